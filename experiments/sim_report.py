@@ -17,7 +17,12 @@ from sklearn.metrics import f1_score
 
 from jaxsel.data import robot_dataset
 
-COMBOS = {"1 kg": (1.0,), "1+2 kg": (1.0, 2.0), "1+2+3 kg": (1.0, 2.0, 3.0), "1+2+3+5 kg": (1.0, 2.0, 3.0, 5.0)}
+COMBOS = {
+    "1 kg": (1.0,),
+    "1+2 kg": (1.0, 2.0),
+    "1+2+3 kg": (1.0, 2.0, 3.0),
+    "1+2+3+5 kg": (1.0, 2.0, 3.0, 5.0),
+}
 
 
 def rf_f1(ds, n_features):
@@ -34,9 +39,13 @@ def main():
     args = ap.parse_args()
     t0 = time.time()
     print(f"# python experiments/sim_report.py --seed {args.seed} --split {args.split}")
-    print(f"# {time.strftime('%Y-%m-%d')} · {platform.processor() or platform.machine()} · {platform.python_version()}")
+    print(
+        f"# {time.strftime('%Y-%m-%d')} · {platform.processor() or platform.machine()} · {platform.python_version()}"
+    )
     print()
-    print("| loads | rows (train/test) | class balance | RF macro-F1, 17 real | RF macro-F1, all 23 |")
+    print(
+        "| loads | rows (train/test) | class balance | RF macro-F1, 17 real | RF macro-F1, all 23 |"
+    )
     print("|---|---|---|---|---|")
     for name, loads in COMBOS.items():
         ds = robot_dataset(loads, seed=args.seed, split=args.split)

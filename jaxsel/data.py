@@ -103,7 +103,9 @@ def validate(ds: Dataset) -> Dataset:
     bad = ~np.isfinite(ds.X)
     if bad.any():
         col = ds.feature_names[int(np.flatnonzero(bad.any(axis=0))[0])]
-        raise JaxselError(f"feature column '{col}' holds NaN or inf values ({int(bad.sum())} cells)")
+        raise JaxselError(
+            f"feature column '{col}' holds NaN or inf values ({int(bad.sum())} cells)"
+        )
     classes = np.unique(ds.y)
     if len(classes) < 2:
         raise JaxselError(f"need at least 2 classes, found {len(classes)}")
@@ -111,7 +113,9 @@ def validate(ds: Dataset) -> Dataset:
         missing = sorted(set(range(ds.n_classes)) - set(np.unique(ds.y[rows]).tolist()))
         if missing:
             names = ", ".join(ds.class_names[m] for m in missing)
-            raise JaxselError(f"the {side} split has no rows of class {names}; use more data or another split")
+            raise JaxselError(
+                f"the {side} split has no rows of class {names}; use more data or another split"
+            )
     return ds
 
 
@@ -227,12 +231,20 @@ def dataset_from_signals(
             raise JaxselError(f"low-pass cutoff {cutoff_hz} Hz must lie in (0, {fs / 2}) Hz")
         sos = sps.butter(filter_order, cutoff_hz, btype="low", fs=fs, output="sos")
     per_run = []  # (run, condition, [filtered signal per group], slice starts, slice labels)
-    for sig, lab, run, cond in zip(log.signals, log.labels, log.run_ids, log.conditions, strict=True):
+    for sig, lab, run, cond in zip(
+        log.signals, log.labels, log.run_ids, log.conditions, strict=True
+    ):
         if len(sig) < slice_len:
-            raise JaxselError(f"recording {run} has {len(sig)} samples, fewer than one slice of {slice_len}")
+            raise JaxselError(
+                f"recording {run} has {len(sig)} samples, fewer than one slice of {slice_len}"
+            )
         chans = []
         for _, idx in groups:
-            s = np.linalg.norm(sig[:, idx], axis=1) if len(idx) == 3 else sig[:, idx[0]].astype(float)
+            s = (
+                np.linalg.norm(sig[:, idx], axis=1)
+                if len(idx) == 3
+                else sig[:, idx[0]].astype(float)
+            )
             if sos is not None:
                 padlen = min(3 * (2 * len(sos) + 1), len(s) - 1)
                 s = sps.sosfiltfilt(sos, s, padlen=padlen)
@@ -254,7 +266,7 @@ def dataset_from_signals(
     sums = np.zeros(len(groups))
     sq = np.zeros(len(groups))
     count = 0
-    for run, _, chans, starts, _ in per_run:
+    for _run, _, chans, starts, _ in per_run:
         train_starts = starts[~is_test[offset : offset + len(starts)]]
         offset += len(starts)
         for g, s in enumerate(chans):
@@ -397,7 +409,9 @@ def _encode_labels(values) -> tuple[np.ndarray, tuple]:
 
 def _require(cols, name, path, role):
     if name not in cols:
-        raise JaxselError(f"{role} column '{name}' not in {path} (columns: {', '.join(list(cols)[:12])})")
+        raise JaxselError(
+            f"{role} column '{name}' not in {path} (columns: {', '.join(list(cols)[:12])})"
+        )
     return cols[name]
 
 
@@ -432,7 +446,9 @@ def load_table(
     if len(np.unique(y)) < 2:
         raise JaxselError(f"target column '{target}' has only one class; need at least 2")
     if len(y) < 2 * len(class_names):
-        raise JaxselError(f"{len(y)} rows are too few for {len(class_names)} classes (need 2 per class)")
+        raise JaxselError(
+            f"{len(y)} rows are too few for {len(class_names)} classes (need 2 per class)"
+        )
     is_test = block_split(y, block, test_size, seed)
     ds = Dataset(
         X=X.astype(np.float32),
@@ -481,7 +497,9 @@ def load_signals(
     if len(class_names) < 2:
         raise JaxselError(f"label column '{label}' has only one class; need at least 2")
     run_codes, _ = _encode_labels(run_raw)
-    cond_codes = _encode_labels(cols[condition])[0] if condition else np.zeros(len(y), dtype=np.int32)
+    cond_codes = (
+        _encode_labels(cols[condition])[0] if condition else np.zeros(len(y), dtype=np.int32)
+    )
     signals, labels, run_ids, conds = [], [], [], []
     for r in np.unique(run_codes):
         rows = np.flatnonzero(run_codes == r)  # sample order within a run is file order
@@ -529,7 +547,9 @@ def robot_dataset(loads=None, seed: int = 0, params=None, **kwargs) -> Dataset:
     if loads is not None:
         unknown = sorted(set(loads) - set(params.loads_kg))
         if unknown:
-            raise JaxselError(f"no simulated load of {unknown} kg; loads are {list(params.loads_kg)}")
+            raise JaxselError(
+                f"no simulated load of {unknown} kg; loads are {list(params.loads_kg)}"
+            )
         keep = np.isin(raw["load_kg"], np.asarray(loads, dtype=np.float32))
     per_run = ("signals", "labels", "run", "condition", "load_kg", "wall_angle_deg")
     sub = {k: (v[keep] if k in per_run else v) for k, v in raw.items()}

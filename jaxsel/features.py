@@ -36,7 +36,10 @@ NOISE_FEATURES = (
 
 # Which real feature each perturbation / shift noise column is built from.
 _PERTURBED = {"noise_perturbed_std": "std", "noise_perturbed_total_power": "total_power"}
-_SHUFFLED = {"noise_time_shuffled_max": "max", "noise_time_shuffled_mean_power_freq": "mean_power_freq"}
+_SHUFFLED = {
+    "noise_time_shuffled_max": "max",
+    "noise_time_shuffled_mean_power_freq": "mean_power_freq",
+}
 
 
 def slice_starts(n_samples: int, length: int = 32, stride: int | None = None) -> np.ndarray:

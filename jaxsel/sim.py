@@ -175,11 +175,17 @@ def _body_response(rng, n_pads, mass, k_i, c, params: RobotParams):
     force = rng.normal(0.0, params.broadband_force_n, n)
     for f_hz, amp in zip(params.motor_harmonics_hz, params.motor_force_n, strict=True):
         jitter = 1.0 + 0.01 * rng.standard_normal()
-        force += amp * rng.uniform(0.7, 1.3) * np.sin(2 * math.pi * f_hz * jitter * t + rng.uniform(0, 2 * math.pi))
+        force += (
+            amp
+            * rng.uniform(0.7, 1.3)
+            * np.sin(2 * math.pi * f_hz * jitter * t + rng.uniform(0, 2 * math.pi))
+        )
     pad_rate = params.track_speed_m_per_s / params.pad_pitch_m
     period = max(1, int(round(fs / pad_rate)))
     phase = int(rng.integers(period))
-    force[phase::period] += params.engagement_impulse_n * rng.uniform(0.8, 1.2, len(force[phase::period]))
+    force[phase::period] += params.engagement_impulse_n * rng.uniform(
+        0.8, 1.2, len(force[phase::period])
+    )
     # A pad that cannot adhere slaps the wall each time it rolls into the adhesion zone.
     n_failed = params.pads_total - n_pads
     slaps = np.zeros(n)
@@ -226,7 +232,9 @@ def _sensor(rng, vib, wall_angle_deg, params: RobotParams):
     reading = world @ mount.T
     lo, hi = params.sensor_bias
     bias = rng.uniform(lo, hi, 3) * rng.choice([-1.0, 1.0], 3)
-    drift = np.cumsum(rng.normal(0.0, params.sensor_drift_std / math.sqrt(params.sample_rate_hz), (n, 3)), axis=0)
+    drift = np.cumsum(
+        rng.normal(0.0, params.sensor_drift_std / math.sqrt(params.sample_rate_hz), (n, 3)), axis=0
+    )
     reading = reading + bias + drift + rng.normal(0.0, params.sensor_noise_rms, (n, 3))
     return np.round(reading / params.sensor_resolution) * params.sensor_resolution
 

@@ -32,31 +32,57 @@ def write_csv(path, data):
         for i in range(0, len(sig), 100_000):
             sl = slice(i, i + 100_000)
             rows = zip(
-                per_run["run"][sl], per_run["condition"][sl], per_run["load_kg"][sl],
-                per_run["wall_angle_deg"][sl], labels[sl], sig[sl, 0], sig[sl, 1], sig[sl, 2],
+                per_run["run"][sl],
+                per_run["condition"][sl],
+                per_run["load_kg"][sl],
+                per_run["wall_angle_deg"][sl],
+                labels[sl],
+                sig[sl, 0],
+                sig[sl, 1],
+                sig[sl, 2],
                 strict=True,
             )
-            f.writelines(f"{r},{c},{lo:g},{a:g},{lab},{x:.4f},{y:.4f},{z:.4f}\n" for r, c, lo, a, lab, x, y, z in rows)
+            f.writelines(
+                f"{r},{c},{lo:g},{a:g},{lab},{x:.4f},{y:.4f},{z:.4f}\n"
+                for r, c, lo, a, lab, x, y, z in rows
+            )
 
 
 @cli_main
 def main(argv=None):
-    ap = argparse.ArgumentParser(prog="python -m jaxsel.simulate", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(
+        prog="python -m jaxsel.simulate", description=__doc__.splitlines()[0]
+    )
     ap.add_argument("--out", required=True, help="output file (.npz or .csv)")
-    ap.add_argument("--format", choices=["npz", "csv"], help="output format (default: from --out's suffix, else npz)")
+    ap.add_argument(
+        "--format",
+        choices=["npz", "csv"],
+        help="output format (default: from --out's suffix, else npz)",
+    )
     ap.add_argument("--seed", type=int, default=0, help="random seed (same seed, same signals)")
-    ap.add_argument("--samples-per-run", type=int, default=sim.RobotParams.samples_per_run, help="samples per run at 100 Hz")
-    ap.add_argument("--repeats", type=int, default=sim.RobotParams.repeats, help="repeats per condition")
+    ap.add_argument(
+        "--samples-per-run",
+        type=int,
+        default=sim.RobotParams.samples_per_run,
+        help="samples per run at 100 Hz",
+    )
+    ap.add_argument(
+        "--repeats", type=int, default=sim.RobotParams.repeats, help="repeats per condition"
+    )
     args = ap.parse_args(argv)
     if args.samples_per_run < 32:
         raise JaxselError(f"--samples-per-run must be at least 32, got {args.samples_per_run}")
     if args.repeats < 1:
         raise JaxselError(f"--repeats must be at least 1, got {args.repeats}")
     fmt = args.format or ("csv" if args.out.lower().endswith(".csv") else "npz")
-    params = dataclasses.replace(sim.RobotParams(), samples_per_run=args.samples_per_run, repeats=args.repeats)
+    params = dataclasses.replace(
+        sim.RobotParams(), samples_per_run=args.samples_per_run, repeats=args.repeats
+    )
     data = sim.simulate(args.seed, params)
     (write_csv if fmt == "csv" else write_npz)(args.out, data)
-    print(f"wrote {args.out}: {data['signals'].shape[0]} runs × {data['signals'].shape[1]} samples × 3 axes")
+    print(
+        f"wrote {args.out}: {data['signals'].shape[0]} runs × {data['signals'].shape[1]} samples × 3 axes"
+    )
 
 
 if __name__ == "__main__":

@@ -1,0 +1,131 @@
+"""Typed training configuration: static fields (shapes, loop sizes) apart from the
+hyperparameters that may differ between agents of one vmapped grid."""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+
+import jax.numpy as jnp
+from flax import struct
+
+from jaxsel.errors import JaxselError
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """Static settings: changing one recompiles."""
+
+    num_envs: int = 64
+    num_steps: int = 16  # rollout length per update
+    total_steps: int = 120_000  # env steps per agent
+    update_epochs: int = 4
+    num_minibatches: int = 4
+    hidden: tuple = (64, 64)
+    updates_per_chunk: int = 10  # updates per jitted call; RF calibration/checkpoints between
+    anneal_lr: bool = True
+    max_steps: int = 0  # episode step budget; 0 → d + 1
+    init_mode: str = "bernoulli"
+    init_size: int = 0
+    calibrate_every: int = 2  # chunks between RF calibrations; 0 disables
+    calibration_subsets: int = 24  # new distinct visited subsets RF-scored per calibration
+    keep_checkpoints: int = 3
+
+    @property
+    def num_updates(self) -> int:
+        return max(1, self.total_steps // (self.num_envs * self.num_steps))
+
+    @property
+    def num_chunks(self) -> int:
+        return -(-self.num_updates // self.updates_per_chunk)
+
+    def validate(self):
+        for name in (
+            "num_envs",
+            "num_steps",
+            "total_steps",
+            "update_epochs",
+            "num_minibatches",
+            "updates_per_chunk",
+        ):
+            if getattr(self, name) < 1:
+                raise JaxselError(f"{name} must be at least 1, got {getattr(self, name)}")
+        if (self.num_envs * self.num_steps) % self.num_minibatches:
+            raise JaxselError(
+                f"num_envs × num_steps ({self.num_envs * self.num_steps}) must divide into {self.num_minibatches} minibatches"
+            )
+        if self.init_mode not in ("empty", "fixed", "bernoulli"):
+            raise JaxselError(
+                f"init_mode must be empty, fixed or bernoulli, got '{self.init_mode}'"
+            )
+        return self
+
+
+class Hyperparams(struct.PyTreeNode):
+    """Per-agent PPO hyperparameters (vmappable). Defaults from the paper: lr 1e-3, clip 0.2, γ 0.95."""
+
+    lr: float = 1e-3
+    clip_eps: float = 0.2
+    ent_coef: float = 0.01
+    vf_coef: float = 0.5
+    gamma: float = 0.95
+    gae_lambda: float = 0.95
+    max_grad_norm: float = 0.5
+    clip_final_frac: float = 1.0  # clip range decays linearly to this fraction of clip_eps
+    init_p: float = 0.1  # Bernoulli initial-subset probability
+
+    def as_dict(self):
+        return {f.name: float(getattr(self, f.name)) for f in dataclasses.fields(self)}
+
+
+GRID_KEYS = {
+    "lr": "lr",
+    "clip": "clip_eps",
+    "ent": "ent_coef",
+    "ent_coef": "ent_coef",
+    "clip_eps": "clip_eps",
+    "gamma": "gamma",
+}
+
+
+def parse_grid(tokens: list[str] | None) -> dict[str, list[float]]:
+    """['lr=1e-4,1e-3', 'clip=0.2,0.3'] → {'lr': [...], 'clip_eps': [...]}."""
+    grid: dict[str, list[float]] = {}
+    for tok in tokens or []:
+        if "=" not in tok:
+            raise JaxselError(
+                f"grid entry '{tok}' must look like name=v1,v2 (names: lr, clip, ent, gamma)"
+            )
+        name, values = tok.split("=", 1)
+        field = GRID_KEYS.get(name.strip())
+        if field is None:
+            raise JaxselError(f"unknown grid parameter '{name}' (use lr, clip, ent or gamma)")
+        try:
+            vals = [float(v) for v in values.split(",") if v.strip()]
+        except ValueError:
+            raise JaxselError(f"grid values for '{name}' must be numbers, got '{values}'") from None
+        if not vals:
+            raise JaxselError(f"grid parameter '{name}' has no values")
+        if any(not (v > 0) for v in vals) and field != "ent_coef":
+            raise JaxselError(f"grid values for '{name}' must be positive, got '{values}'")
+        grid[field] = vals
+    return grid
+
+
+def expand_grid(base: Hyperparams, grid: dict[str, list[float]], seeds: list[int]):
+    """Cartesian product: returns (stacked Hyperparams with a leading agent axis, seeds, rows)."""
+    names = list(grid)
+    rows = []
+    for seed in seeds:
+        for combo in itertools.product(*(grid[n] for n in names)) if names else [()]:
+            rows.append((seed, dict(zip(names, combo, strict=True))))
+    hps = [base.replace(**kw) for _, kw in rows]
+    stacked = _stack(hps)
+    return stacked, [s for s, _ in rows], [kw for _, kw in rows]
+
+
+def _stack(hps):
+    fields = [f.name for f in dataclasses.fields(Hyperparams)]
+    return Hyperparams(
+        **{f: jnp.asarray([float(getattr(h, f)) for h in hps], jnp.float32) for f in fields}
+    )

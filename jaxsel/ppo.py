@@ -1,0 +1,296 @@
+"""Hand-written PPO in the PureJaxRL shape, over the vmapped bitmask environment.
+
+``make_train(config)`` returns pure functions: ``init(key, hp, env_params)`` and
+``run_chunk(state, hp, env_params)`` (``updates_per_chunk`` updates as one ``lax.scan``), plus
+``train(key, hp, env_params)`` that does the whole run in one jittable call. All of them vmap
+over a leading agent axis (seeds × hyperparameters).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+
+from jaxsel import bitmask
+from jaxsel import env as E
+from jaxsel.config import Hyperparams, TrainConfig
+
+NEG = -1e9
+
+
+class ActorCritic(nn.Module):
+    n_actions: int
+    hidden: tuple = (64, 64)
+
+    @nn.compact
+    def __call__(self, obs):
+        x = obs
+        for h in self.hidden:
+            x = nn.tanh(nn.Dense(h, kernel_init=nn.initializers.orthogonal(jnp.sqrt(2.0)))(x))
+        logits = nn.Dense(self.n_actions, kernel_init=nn.initializers.orthogonal(0.01))(x)
+        v = obs
+        for h in self.hidden:
+            v = nn.tanh(nn.Dense(h, kernel_init=nn.initializers.orthogonal(jnp.sqrt(2.0)))(v))
+        value = nn.Dense(1, kernel_init=nn.initializers.orthogonal(1.0))(v)
+        return logits, value[..., 0]
+
+
+def masked_logits(logits, mask):
+    return jnp.where(mask, logits, NEG)
+
+
+def log_softmax_masked(logits, mask):
+    return jax.nn.log_softmax(masked_logits(logits, mask), axis=-1)
+
+
+class RunnerState(struct.PyTreeNode):
+    params: dict
+    opt_state: optax.OptState
+    env_state: E.EnvState
+    obs: jnp.ndarray
+    key: jnp.ndarray
+    update: jnp.ndarray  # () int32, updates done
+    feature_reward_sum: jnp.ndarray  # (d,) sum of step rewards when the feature was added
+    feature_count: jnp.ndarray  # (d,)
+    prev_final: jnp.ndarray  # (E, W) last finished subset per env (for Jaccard)
+    has_prev: jnp.ndarray  # (E,) bool
+    best_score: jnp.ndarray  # ()
+    best_words: jnp.ndarray  # (W,)
+
+
+class Transition(NamedTuple):
+    obs: jnp.ndarray
+    action: jnp.ndarray
+    mask: jnp.ndarray
+    logp: jnp.ndarray
+    value: jnp.ndarray
+    reward: jnp.ndarray
+    done: jnp.ndarray
+
+
+def _optimizer(config: TrainConfig, hp: Hyperparams):
+    minibatch_steps = config.update_epochs * config.num_minibatches
+    total = config.num_updates * minibatch_steps
+
+    def schedule(count):
+        if not config.anneal_lr:
+            return hp.lr
+        return hp.lr * (1.0 - jnp.minimum(count, total) / total)
+
+    return optax.chain(optax.clip_by_global_norm(hp.max_grad_norm), optax.adam(schedule, eps=1e-5))
+
+
+def _jaccard(a_words, b_words):
+    inter = jax.lax.population_count(a_words & b_words).sum(-1)
+    union = jax.lax.population_count(a_words | b_words).sum(-1)
+    return jnp.where(union > 0, inter / jnp.maximum(union, 1), 1.0)
+
+
+def make_train(config: TrainConfig):
+    config.validate()
+
+    def setup(env_params, hp):
+        p = env_params.replace(init_p=hp.init_p)
+        return p, ActorCritic(p.n_features + 1, tuple(config.hidden))
+
+    def init(key, hp: Hyperparams, env_params: E.EnvParams) -> RunnerState:
+        env_params, net = setup(env_params, hp)
+        d = env_params.n_features
+        k_net, k_env, k_run = jax.random.split(key, 3)
+        params = net.init(k_net, jnp.zeros(d + 1))
+        opt_state = _optimizer(config, hp).init(params)
+        obs, env_state = jax.vmap(E.reset, in_axes=(0, None))(
+            jax.random.split(k_env, config.num_envs), env_params
+        )
+        w = bitmask.n_words(d)
+        return RunnerState(
+            params=params,
+            opt_state=opt_state,
+            env_state=env_state,
+            obs=obs,
+            key=k_run,
+            update=jnp.zeros((), jnp.int32),
+            feature_reward_sum=jnp.zeros(d, jnp.float32),
+            feature_count=jnp.zeros(d, jnp.float32),
+            prev_final=jnp.zeros((config.num_envs, w), jnp.uint32),
+            has_prev=jnp.zeros(config.num_envs, bool),
+            best_score=jnp.asarray(-jnp.inf, jnp.float32),
+            best_words=jnp.zeros(w, jnp.uint32),
+        )
+
+    def update_step(rs: RunnerState, hp: Hyperparams, env_params: E.EnvParams):
+        env_params, net = setup(env_params, hp)
+        d = env_params.n_features
+        tx = _optimizer(config, hp)
+
+        def env_step(carry, _):
+            rs = carry
+            key, k_act, k_step = jax.random.split(rs.key, 3)
+            mask = jax.vmap(E.action_mask, in_axes=(0, None))(rs.env_state, env_params)
+            logits, value = net.apply(rs.params, rs.obs)
+            logp_all = log_softmax_masked(logits, mask)
+            action = jax.random.categorical(k_act, masked_logits(logits, mask))
+            logp = jnp.take_along_axis(logp_all, action[:, None], axis=1)[:, 0]
+            obs, env_state, reward, done, info = jax.vmap(E.step, in_axes=(0, 0, 0, None))(
+                jax.random.split(k_step, config.num_envs), rs.env_state, action, env_params
+            )
+            added = info["added"]
+            onehot = jax.nn.one_hot(added, d) * (added >= 0)[:, None]
+            jac = _jaccard(rs.prev_final, info["final_words"])
+            score = jnp.where(done, info["final_score"], -jnp.inf)
+            best_i = jnp.argmax(score)
+            better = score[best_i] > rs.best_score
+            rs = rs.replace(
+                env_state=env_state,
+                obs=obs,
+                key=key,
+                feature_reward_sum=rs.feature_reward_sum + (onehot * reward[:, None]).sum(0),
+                feature_count=rs.feature_count + onehot.sum(0),
+                prev_final=jnp.where(done[:, None], info["final_words"], rs.prev_final),
+                has_prev=rs.has_prev | done,
+                best_score=jnp.where(better, score[best_i], rs.best_score),
+                best_words=jnp.where(better, info["final_words"][best_i], rs.best_words),
+            )
+            tr = Transition(carry.obs, action, mask, logp, value, reward, done)
+            ep = {
+                "done": done,
+                "episode_return": info["episode_return"],
+                "n_features": jax.lax.population_count(info["final_words"]).sum(-1),
+                "jaccard": jac,
+                "jaccard_valid": done & carry.has_prev,
+                "final_words": info["final_words"],
+                "final_score": info["final_score"],
+            }
+            return rs, (tr, ep)
+
+        rs, (traj, ep) = jax.lax.scan(env_step, rs, None, config.num_steps)
+        _, last_value = net.apply(rs.params, rs.obs)
+
+        def gae_step(carry, t):
+            gae, next_value = carry
+            nonterminal = 1.0 - t.done
+            delta = t.reward + hp.gamma * next_value * nonterminal - t.value
+            gae = delta + hp.gamma * hp.gae_lambda * nonterminal * gae
+            return (gae, t.value), gae
+
+        _, adv = jax.lax.scan(
+            gae_step, (jnp.zeros_like(last_value), last_value), traj, reverse=True
+        )
+        targets = adv + traj.value
+        progress = rs.update.astype(jnp.float32) / config.num_updates
+        clip = hp.clip_eps * (1.0 - (1.0 - hp.clip_final_frac) * progress)
+
+        def loss_fn(params, batch):
+            t, a, tgt = batch
+            logits, value = net.apply(params, t.obs)
+            logp_all = log_softmax_masked(logits, t.mask)
+            logp = jnp.take_along_axis(logp_all, t.action[:, None], axis=1)[:, 0]
+            v_clipped = t.value + jnp.clip(value - t.value, -clip, clip)
+            v_loss = 0.5 * jnp.maximum((value - tgt) ** 2, (v_clipped - tgt) ** 2).mean()
+            a_norm = (a - a.mean()) / (a.std() + 1e-8)
+            ratio = jnp.exp(logp - t.logp)
+            pg = -jnp.minimum(ratio * a_norm, jnp.clip(ratio, 1 - clip, 1 + clip) * a_norm).mean()
+            probs = jnp.exp(logp_all)
+            entropy = -(jnp.where(t.mask, probs * logp_all, 0.0)).sum(-1).mean()
+            total = pg + hp.vf_coef * v_loss - hp.ent_coef * entropy
+            approx_kl = ((ratio - 1) - (logp - t.logp)).mean()
+            clip_frac = (jnp.abs(ratio - 1) > clip).mean()
+            return total, (v_loss, pg, entropy, approx_kl, clip_frac)
+
+        def epoch(carry, _):
+            params, opt_state, key = carry
+            key, k_perm = jax.random.split(key)
+            n = config.num_steps * config.num_envs
+            flat = jax.tree_util.tree_map(
+                lambda x: x.reshape(n, *x.shape[2:]), (traj, adv, targets)
+            )
+            perm = jax.random.permutation(k_perm, n)
+            mbs = jax.tree_util.tree_map(
+                lambda x: x[perm].reshape(config.num_minibatches, -1, *x.shape[1:]), flat
+            )
+
+            def minibatch(carry, batch):
+                params, opt_state = carry
+                (_, aux), grads = jax.value_and_grad(loss_fn, has_aux=True)(params, batch)
+                updates, opt_state = tx.update(grads, opt_state, params)
+                return (optax.apply_updates(params, updates), opt_state), aux
+
+            (params, opt_state), aux = jax.lax.scan(minibatch, (params, opt_state), mbs)
+            return (params, opt_state, key), aux
+
+        key, k_epochs = jax.random.split(rs.key)
+        (params, opt_state, _), aux = jax.lax.scan(
+            epoch, (rs.params, rs.opt_state, k_epochs), None, config.update_epochs
+        )
+        rs = rs.replace(params=params, opt_state=opt_state, key=key, update=rs.update + 1)
+        v_loss, pg, entropy, kl, cf = (x.mean() for x in aux)
+        n_done = jnp.maximum(ep["done"].sum(), 1)
+        n_jac = ep["jaccard_valid"].sum()
+        metrics = {
+            "episodes": ep["done"].sum(),
+            "episode_return": (ep["episode_return"] * ep["done"]).sum() / n_done,
+            "final_score": (ep["final_score"] * ep["done"]).sum() / n_done,
+            "n_features": (ep["n_features"] * ep["done"]).sum() / n_done,
+            "jaccard": jnp.where(
+                n_jac > 0,
+                (ep["jaccard"] * ep["jaccard_valid"]).sum() / jnp.maximum(n_jac, 1),
+                jnp.nan,
+            ),
+            "value_loss": v_loss,
+            "policy_loss": pg,
+            "entropy": entropy,
+            "approx_kl": kl,
+            "clip_frac": cf,
+            "step_reward": traj.reward.mean(),
+        }
+        visited = {"done": ep["done"], "words": ep["final_words"]}
+        return rs, (metrics, visited)
+
+    def run_chunk(rs: RunnerState, hp: Hyperparams, env_params: E.EnvParams):
+        """``updates_per_chunk`` updates; returns state, per-update metrics and visited subsets."""
+        return jax.lax.scan(
+            lambda s, _: update_step(s, hp, env_params), rs, None, config.updates_per_chunk
+        )
+
+    def train(key, hp: Hyperparams, env_params: E.EnvParams):
+        rs = init(key, hp, env_params)
+        rs, (metrics, _) = jax.lax.scan(
+            lambda s, _: update_step(s, hp, env_params), rs, None, config.num_updates
+        )
+        return rs, metrics
+
+    return init, run_chunk, train
+
+
+def greedy_rollout(params, net_hidden, env_params: E.EnvParams, start_words):
+    """Deterministic (argmax) episode from ``start_words``; returns final words and the
+    per-step (action, reward) trace. Pure; vmap over starts."""
+    d = env_params.n_features
+    net = ActorCritic(d + 1, tuple(net_hidden))
+    state = E.EnvState(
+        words=start_words,
+        initial_words=start_words,
+        score=E.reward_of_words(env_params.reward, start_words),
+        initial_score=jnp.zeros((), jnp.float32),
+        steps=jnp.zeros((), jnp.int32),
+        episode_return=jnp.zeros((), jnp.float32),
+    )
+    state = state.replace(initial_score=state.score)
+
+    def body(carry, _):
+        state, done = carry
+        obs = E.observation(state, env_params)
+        logits, _ = net.apply(params, obs)
+        action = jnp.argmax(masked_logits(logits, E.action_mask(state, env_params)))
+        nxt, reward, d_now = E.step_env(jax.random.PRNGKey(0), state, action, env_params)
+        nxt = jax.tree_util.tree_map(lambda a, b: jnp.where(done, b, a), nxt, state)
+        reward = jnp.where(done, 0.0, reward)
+        return (nxt, done | d_now), (jnp.where(done, -1, action), reward)
+
+    (final, _), trace = jax.lax.scan(body, (state, jnp.zeros((), bool)), None, env_params.horizon)
+    return final.words, final.score, trace

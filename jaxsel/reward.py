@@ -1,0 +1,401 @@
+"""The composite reward of paper §3.3.2, scored by a jitted proxy classifier, RF-calibrated.
+
+R(F) = λ1·(w1·acc + w2·prec + w3·rec + w4·F1) − λ2·λ·n − λ3·α·mean_{i≠j}|corr(x_i, x_j)|
+
+Proxy: a masked regularized QDA (Friedman's RDA) on rank-Gaussianized features, fitted once
+on the reward's fit rows. For a mask m each class covariance is restricted to the chosen
+features (identity on the rest), so one batched Cholesky and one GEMM score a whole batch of
+masks with no Python per mask. Class-conditional covariances let it see interactions that a
+linear proxy cannot (an XOR pair has opposite within-class correlations).
+
+Empty subset: no features means the classifier can only predict the training prior, so R(∅)
+is the composite score of the majority-class predictor (count and correlation terms are 0).
+The proxy reproduces this exactly (all quadratic forms vanish), and so does the RF judge.
+
+Calibration: every K updates the trainer scores visited subsets with the RandomForest judge
+and fits a monotone map (isotonic, on fixed knots) plus a per-feature linear correction from
+the proxy's classification score to the RF's; the map lives in ``RewardParams`` as arrays of
+fixed shape, so swapping it in does not recompile.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+from scipy import stats
+from sklearn.ensemble import RandomForestClassifier
+from sklearn.isotonic import IsotonicRegression
+from sklearn.linear_model import Ridge
+from sklearn.preprocessing import QuantileTransformer
+
+from jaxsel import bitmask
+from jaxsel.data import Dataset, block_split
+from jaxsel.errors import JaxselError
+
+N_KNOTS = 16
+METRICS = ("accuracy", "precision", "recall", "f1")
+
+
+class RewardWeights(struct.PyTreeNode):
+    """Weights of the composite reward (all may vary across agents)."""
+
+    metric_weights: jnp.ndarray  # (4,) w1..w4 for accuracy, precision, recall, F1
+    lambda_cls: float = 1.0  # λ1
+    lambda_count: float = 1.0  # λ2
+    count_penalty: float = 0.004  # λ, per selected feature
+    lambda_corr: float = 1.0  # λ3
+    corr_penalty: float = 0.02  # α
+
+    @classmethod
+    def default(cls, **kw):
+        w = kw.pop("metric_weights", (0.25, 0.25, 0.25, 0.25))
+        return cls(metric_weights=jnp.asarray(w, dtype=jnp.float32), **kw)
+
+
+class ProxyModel(struct.PyTreeNode):
+    """Fitted class statistics of the masked RDA proxy and the held-out rows it scores."""
+
+    means: jnp.ndarray  # (C, d)
+    covs: jnp.ndarray  # (C, d, d) regularized
+    log_prior: jnp.ndarray  # (C,)
+    z_outer: jnp.ndarray  # (C, n_val, d*d) outer products of centred val rows, or (C, n_val, 0)
+    z_val: jnp.ndarray  # (C, n_val, d) centred val rows
+    y_val: jnp.ndarray  # (n_val,) int32
+    abs_corr: jnp.ndarray  # (d, d) |Pearson| on the fit rows, 1 on the diagonal
+
+
+class Calibration(struct.PyTreeNode):
+    """Proxy→RF map for the classification score: interp on knots, + β·m + b."""
+
+    knots_x: jnp.ndarray  # (N_KNOTS,)
+    knots_y: jnp.ndarray  # (N_KNOTS,)
+    beta: jnp.ndarray  # (d,)
+    bias: jnp.ndarray  # ()
+
+    @classmethod
+    def identity(cls, d):
+        k = jnp.linspace(0.0, 1.0, N_KNOTS, dtype=jnp.float32)
+        return cls(
+            knots_x=k, knots_y=k, beta=jnp.zeros(d, jnp.float32), bias=jnp.zeros((), jnp.float32)
+        )
+
+
+class RewardParams(struct.PyTreeNode):
+    weights: RewardWeights
+    proxy: ProxyModel
+    calibration: Calibration
+
+    @property
+    def n_features(self) -> int:
+        return self.proxy.means.shape[-1]
+
+
+# --------------------------------------------------------------------------- metrics
+
+
+def classification_metrics(y_true, y_pred, n_classes: int):
+    """accuracy and macro precision / recall / F1 (zero_division=0), as scikit-learn computes
+    them when every class occurs in ``y_true``. Works on any leading batch axes of ``y_pred``."""
+    true_1h = jax.nn.one_hot(y_true, n_classes)
+    pred_1h = jax.nn.one_hot(y_pred, n_classes)
+    tp = (true_1h * pred_1h).sum(axis=-2)
+    n_pred = pred_1h.sum(axis=-2)
+    n_true = true_1h.sum(axis=-2)
+    acc = tp.sum(axis=-1) / y_true.shape[-1]
+    prec = jnp.where(n_pred > 0, tp / jnp.maximum(n_pred, 1), 0.0).mean(axis=-1)
+    rec = jnp.where(n_true > 0, tp / jnp.maximum(n_true, 1), 0.0).mean(axis=-1)
+    denom = n_pred + n_true
+    f1 = jnp.where(denom > 0, 2 * tp / jnp.maximum(denom, 1), 0.0).mean(axis=-1)
+    return jnp.stack([acc, prec, rec, f1], axis=-1)
+
+
+def classification_metrics_np(y_true, y_pred, n_classes: int) -> np.ndarray:
+    """Host twin of ``classification_metrics`` for the RF judge."""
+    return np.asarray(classification_metrics(jnp.asarray(y_true), jnp.asarray(y_pred), n_classes))
+
+
+# --------------------------------------------------------------------------- proxy
+
+
+def _proxy_predict(proxy: ProxyModel, m):
+    """(B, d) float masks → (B, n_val) predicted classes."""
+    d = m.shape[-1]
+    mm = m[:, None, :, None] * m[:, None, None, :]  # (B, 1, d, d)
+    eye = jnp.eye(d, dtype=m.dtype)
+    cov = proxy.covs[None] * mm + eye * (1.0 - m)[:, None, None, :]  # (B, C, d, d)
+    chol = jnp.linalg.cholesky(cov)
+    logdet = 2.0 * jnp.log(jnp.diagonal(chol, axis1=-2, axis2=-1)).sum(-1)  # (B, C)
+    inv = jax.scipy.linalg.cho_solve((chol, True), jnp.broadcast_to(eye, cov.shape))
+    prec = inv * mm  # zero on unchosen rows/cols
+    if proxy.z_outer.shape[-1] == d * d:
+        quad = jnp.einsum("bck,cnk->bcn", prec.reshape(*prec.shape[:2], d * d), proxy.z_outer)
+    else:
+        quad = jnp.einsum("cnd,bcde,cne->bcn", proxy.z_val, prec, proxy.z_val)
+    score = proxy.log_prior[None, :, None] - 0.5 * logdet[..., None] - 0.5 * quad
+    return jnp.argmax(score, axis=1)
+
+
+def _corr_term(abs_corr, m):
+    n = m.sum(-1)
+    s = jnp.einsum("bi,ij,bj->b", m, abs_corr, m) - n
+    return jnp.where(n >= 2, s / jnp.maximum(n * (n - 1), 1.0), 0.0)
+
+
+def compose(weights: RewardWeights, cls_score, n, corr):
+    return (
+        weights.lambda_cls * cls_score
+        - weights.lambda_count * weights.count_penalty * n
+        - weights.lambda_corr * weights.corr_penalty * corr
+    )
+
+
+def calibrate_score(cal: Calibration, raw_cls, m):
+    return jnp.interp(raw_cls, cal.knots_x, cal.knots_y) + m @ cal.beta + cal.bias
+
+
+def evaluate(params: RewardParams, masks):
+    """Score a batch of (B, d) masks (bool or float). Returns a dict of (B,) arrays."""
+    m = jnp.asarray(masks, dtype=jnp.float32)
+    n_classes = params.proxy.means.shape[0]
+    pred = _proxy_predict(params.proxy, m)
+    metrics = classification_metrics(params.proxy.y_val, pred, n_classes)  # (B, 4)
+    raw_cls = metrics @ params.weights.metric_weights
+    cls = calibrate_score(params.calibration, raw_cls, m)
+    n = m.sum(-1)
+    corr = _corr_term(params.proxy.abs_corr, m)
+    return {
+        "reward": compose(params.weights, cls, n, corr),
+        "classification": cls,
+        "raw_classification": raw_cls,
+        "metrics": metrics,
+        "n_features": n,
+        "correlation": corr,
+    }
+
+
+evaluate_jit = jax.jit(evaluate)
+
+
+def reward_of_words(params: RewardParams, words):
+    """Calibrated reward of one packed subset (the env's per-step call; vmapped by the env)."""
+    m = bitmask.unpack(words, params.n_features)[None]
+    return evaluate(params, m)["reward"][0]
+
+
+# --------------------------------------------------------------------------- building
+
+
+@dataclasses.dataclass(frozen=True)
+class RewardConfig:
+    """How the reward rows are drawn and the proxy regularized (static, host-side)."""
+
+    val_fraction: float = 0.3  # of the train split, by blocks, held out for scoring subsets
+    max_fit_rows: int = 3000
+    max_val_rows: int = 1000
+    rda_gamma: float = 0.3  # blend of class covariance toward the pooled one
+    shrinkage: float = 0.05  # blend toward the identity
+    rf_trees: int = 100
+    rf_max_fit_rows: int = 3000
+    seed: int = 0
+
+
+def _subsample(rng, rows, limit):
+    return rows if len(rows) <= limit else np.sort(rng.choice(rows, limit, replace=False))
+
+
+def _check_masks(masks, d):
+    masks = np.asarray(masks)
+    if masks.ndim == 1:
+        masks = masks[None]
+    if masks.ndim != 2 or masks.shape[1] != d:
+        raise JaxselError(f"masks must have {d} entries (one per feature), got shape {masks.shape}")
+    return masks.astype(bool)
+
+
+class Reward:
+    """Host-side owner of the reward: rows, the proxy's params, the RF judge and its cache."""
+
+    def __init__(
+        self,
+        dataset: Dataset,
+        weights: RewardWeights | None = None,
+        config: RewardConfig | None = None,
+    ):
+        self.config = config or RewardConfig()
+        cfg = self.config
+        ds = dataset
+        if ds.n_features == 0:
+            raise JaxselError("the dataset has no features (d = 0)")
+        if not np.isfinite(ds.X).all():
+            raise JaxselError("the feature table holds NaN or inf values")
+        if len(np.unique(ds.y)) < 2:
+            raise JaxselError("the labels have only one class; a reward needs at least 2")
+        train = ds.train()
+        inner_test = block_split(train.y, train.block, cfg.val_fraction, cfg.seed)
+        rng = np.random.default_rng([cfg.seed, 11])
+        fit_rows = _subsample(rng, np.flatnonzero(~inner_test), cfg.max_fit_rows)
+        val_rows = _subsample(rng, np.flatnonzero(inner_test), cfg.max_val_rows)
+        C = ds.n_classes
+        for side, rows in (("fit", fit_rows), ("validation", val_rows)):
+            missing = sorted(set(range(C)) - set(np.unique(train.y[rows]).tolist()))
+            if missing:
+                names = ", ".join(ds.class_names[i] for i in missing)
+                raise JaxselError(
+                    f"the reward's {side} rows have no class {names}; the held-out split is missing a class"
+                )
+        self.dataset = ds
+        self.n_features = ds.n_features
+        self.n_classes = C
+        self.X_fit, self.y_fit = train.X[fit_rows], train.y[fit_rows]
+        self.X_val, self.y_val = train.X[val_rows], train.y[val_rows]
+        self.weights = weights or RewardWeights.default()
+        self.params = RewardParams(
+            weights=self.weights,
+            proxy=self._fit_proxy(),
+            calibration=Calibration.identity(self.n_features),
+        )
+        self.rf_cache: dict[bytes, np.ndarray] = {}  # packed subset → RF metrics (4,)
+        self.rf_seconds = 0.0
+
+    def _fit_proxy(self) -> ProxyModel:
+        cfg = self.config
+        qt = QuantileTransformer(
+            n_quantiles=min(1000, len(self.X_fit)),
+            output_distribution="normal",
+            random_state=cfg.seed,
+        )
+        zf = qt.fit_transform(self.X_fit.astype(np.float64))
+        zv = qt.transform(self.X_val.astype(np.float64))
+        d, C = self.n_features, self.n_classes
+        means = np.stack([zf[self.y_fit == c].mean(0) for c in range(C)])
+        covs = np.stack([np.cov(zf[self.y_fit == c], rowvar=False).reshape(d, d) for c in range(C)])
+        prior = np.bincount(self.y_fit, minlength=C) / len(self.y_fit)
+        pooled = np.tensordot(prior, covs, axes=1)
+        covs = (1 - cfg.rda_gamma) * covs + cfg.rda_gamma * pooled
+        covs = (1 - cfg.shrinkage) * covs + cfg.shrinkage * np.eye(d)
+        z = zv[None, :, :] - means[:, None, :]  # (C, n_val, d)
+        small = C * len(zv) * d * d <= 32_000_000
+        z_outer = (
+            (z[..., :, None] * z[..., None, :]).reshape(C, len(zv), d * d)
+            if small
+            else np.zeros((C, len(zv), 0))
+        )
+        with np.errstate(invalid="ignore", divide="ignore"):
+            corr = np.corrcoef(self.X_fit.astype(np.float64), rowvar=False).reshape(d, d)
+        corr = np.nan_to_num(np.abs(corr), nan=0.0)
+        np.fill_diagonal(corr, 1.0)
+        f32 = lambda a: jnp.asarray(a, dtype=jnp.float32)  # noqa: E731
+        return ProxyModel(
+            means=f32(means),
+            covs=f32(covs),
+            log_prior=f32(np.log(prior)),
+            z_outer=f32(z_outer),
+            z_val=f32(z),
+            y_val=jnp.asarray(self.y_val, dtype=jnp.int32),
+            abs_corr=f32(corr),
+        )
+
+    # ------------------------------------------------------------------ scoring
+
+    def proxy(self, masks, params: RewardParams | None = None) -> dict:
+        masks = _check_masks(masks, self.n_features)
+        out = evaluate_jit(params or self.params, jnp.asarray(masks))
+        return {k: np.asarray(v) for k, v in out.items()}
+
+    def rf_metrics(self, masks) -> np.ndarray:
+        """(S, 4) RandomForest(100) metrics on the held-out reward rows, cached by bitmask."""
+        masks = _check_masks(masks, self.n_features)
+        out = np.empty((len(masks), 4))
+        for i, m in enumerate(masks):
+            key = bitmask.key_of(bitmask.pack_np(m))
+            if key not in self.rf_cache:
+                t0 = time.perf_counter()
+                self.rf_cache[key] = self._rf_one(m)
+                self.rf_seconds += time.perf_counter() - t0
+            out[i] = self.rf_cache[key]
+        return out
+
+    def _rf_one(self, m) -> np.ndarray:
+        if not m.any():
+            pred = np.full(len(self.y_val), np.bincount(self.y_fit).argmax())
+        else:
+            n = min(len(self.X_fit), self.config.rf_max_fit_rows)
+            rf = RandomForestClassifier(
+                n_estimators=self.config.rf_trees, random_state=self.config.seed, n_jobs=-1
+            )
+            rf.fit(self.X_fit[:n][:, m], self.y_fit[:n])
+            pred = rf.predict(self.X_val[:, m])
+        return classification_metrics_np(self.y_val, pred, self.n_classes)
+
+    def rf_reward(self, masks) -> dict:
+        """The RF judge's composite reward, same weights and penalties as the proxy's."""
+        masks = _check_masks(masks, self.n_features)
+        metrics = self.rf_metrics(masks)
+        w = np.asarray(self.weights.metric_weights)
+        cls = metrics @ w
+        m = masks.astype(np.float32)
+        n = m.sum(-1)
+        corr = np.asarray(_corr_term(self.params.proxy.abs_corr, jnp.asarray(m)))
+        reward = np.asarray(
+            compose(self.weights, jnp.asarray(cls), jnp.asarray(n), jnp.asarray(corr))
+        )
+        return {
+            "reward": reward,
+            "classification": cls,
+            "metrics": metrics,
+            "n_features": n,
+            "correlation": corr,
+        }
+
+    # ------------------------------------------------------------------ calibration
+
+    def fit_calibration(
+        self, masks, params: RewardParams | None = None
+    ) -> tuple[RewardParams, dict]:
+        """Fit the proxy→RF map on ``masks`` (RF-scored, cached); return new params and agreement.
+
+        ``before`` is the current map on these masks (out of sample for it); ``after`` is the
+        refitted map on the same masks (in sample).
+        """
+        params = params or self.params
+        masks = _check_masks(masks, self.n_features)
+        rf = self.rf_reward(masks)
+        before = self.proxy(masks, params)
+        raw = before["raw_classification"].astype(np.float64)
+        target = rf["classification"]
+        iso = IsotonicRegression(out_of_bounds="clip", increasing=True).fit(raw, target)
+        lo, hi = float(raw.min()), float(raw.max())
+        knots_x = np.linspace(lo, hi if hi > lo else lo + 1e-6, N_KNOTS)
+        knots_y = iso.predict(knots_x)
+        resid = target - iso.predict(raw)
+        ridge = Ridge(alpha=max(1.0, len(masks) / 10)).fit(masks.astype(np.float64), resid)
+        cal = Calibration(
+            knots_x=jnp.asarray(knots_x, jnp.float32),
+            knots_y=jnp.asarray(knots_y, jnp.float32),
+            beta=jnp.asarray(ridge.coef_, jnp.float32),
+            bias=jnp.asarray(ridge.intercept_, jnp.float32),
+        )
+        new_params = params.replace(calibration=cal)
+        after = self.proxy(masks, new_params)
+        stats_ = {
+            "n_subsets": int(len(masks)),
+            **{f"before_{k}": v for k, v in agreement(before["reward"], rf["reward"]).items()},
+            **{f"after_{k}": v for k, v in agreement(after["reward"], rf["reward"]).items()},
+        }
+        return new_params, stats_
+
+
+def agreement(proxy_reward, rf_reward) -> dict:
+    """Spearman rank correlation and mean absolute error between two reward vectors."""
+    p, r = np.asarray(proxy_reward, np.float64), np.asarray(rf_reward, np.float64)
+    rho = (
+        stats.spearmanr(p, r).statistic
+        if len(p) > 2 and p.std() > 0 and r.std() > 0
+        else float("nan")
+    )
+    return {"spearman": float(rho), "mae": float(np.abs(p - r).mean())}

@@ -1,0 +1,47 @@
+"""Shared fixtures: small simulated robot datasets, built once per test session."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from jaxsel import data, sim
+
+SMALL = dataclasses.replace(sim.RobotParams(), samples_per_run=12_000, repeats=2)
+
+
+@pytest.fixture(scope="session")
+def small_sim():
+    return sim.simulate(0, SMALL)
+
+
+@pytest.fixture(scope="session")
+def small_robot():
+    """The 23-feature robot dataset from a short simulation (all loads, 2 repeats)."""
+    return data.robot_dataset(seed=0, params=SMALL)
+
+
+@pytest.fixture(scope="session")
+def robot():
+    """The full default robot dataset (1 kg only keeps it quick)."""
+    return data.robot_dataset(loads=(1.0,), seed=0)
+
+
+def xor_table(n=1200, seed=0):
+    """Two features that predict the class only jointly, plus two pure-noise columns."""
+    rng = np.random.default_rng(seed)
+    a = rng.choice([-1.0, 1.0], n)
+    b = rng.choice([-1.0, 1.0], n)
+    y = ((a * b) > 0).astype(np.int32)
+    X = np.stack(
+        [
+            a + 0.3 * rng.standard_normal(n),
+            b + 0.3 * rng.standard_normal(n),
+            rng.standard_normal(n),
+            rng.standard_normal(n),
+        ],
+        axis=1,
+    )
+    return X.astype(np.float32), y
