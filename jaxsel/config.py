@@ -18,7 +18,7 @@ class TrainConfig:
 
     num_envs: int = 64
     num_steps: int = 16  # rollout length per update
-    total_steps: int = 120_000  # env steps per agent
+    total_steps: int = 100_000  # env steps per agent (rounded up to whole chunks)
     update_epochs: int = 4
     num_minibatches: int = 4
     hidden: tuple = (64, 64)
@@ -27,17 +27,20 @@ class TrainConfig:
     max_steps: int = 0  # episode step budget; 0 → d + 1
     init_mode: str = "bernoulli"
     init_size: int = 0
-    calibrate_every: int = 2  # chunks between RF calibrations; 0 disables
-    calibration_subsets: int = 24  # new distinct visited subsets RF-scored per calibration
+    calibrate_every: int = 3  # chunks between RF calibrations; 0 disables
+    calibration_subsets: int = 6  # new distinct visited subsets RF-scored per calibration
     keep_checkpoints: int = 3
-
-    @property
-    def num_updates(self) -> int:
-        return max(1, self.total_steps // (self.num_envs * self.num_steps))
+    checkpoint_every: int = 1  # chunks between checkpoints; 0 disables
 
     @property
     def num_chunks(self) -> int:
-        return -(-self.num_updates // self.updates_per_chunk)
+        """Jitted chunks of ``updates_per_chunk`` updates that cover ``total_steps`` (rounded up)."""
+        per_chunk = self.num_envs * self.num_steps * self.updates_per_chunk
+        return max(1, -(-self.total_steps // per_chunk))
+
+    @property
+    def num_updates(self) -> int:
+        return self.num_chunks * self.updates_per_chunk
 
     def validate(self):
         for name in (
@@ -54,6 +57,11 @@ class TrainConfig:
             raise JaxselError(
                 f"num_envs × num_steps ({self.num_envs * self.num_steps}) must divide into {self.num_minibatches} minibatches"
             )
+        for name in ("calibrate_every", "calibration_subsets", "keep_checkpoints", "checkpoint_every", "max_steps", "init_size"):
+            if getattr(self, name) < 0:
+                raise JaxselError(f"{name} must not be negative, got {getattr(self, name)}")
+        if not self.hidden or any(h < 1 for h in self.hidden):
+            raise JaxselError(f"hidden layer sizes must be positive, got {self.hidden}")
         if self.init_mode not in ("empty", "fixed", "bernoulli"):
             raise JaxselError(
                 f"init_mode must be empty, fixed or bernoulli, got '{self.init_mode}'"
@@ -129,3 +137,36 @@ def _stack(hps):
     return Hyperparams(
         **{f: jnp.asarray([float(getattr(h, f)) for h in hps], jnp.float32) for f in fields}
     )
+
+
+def load_toml(path) -> dict:
+    """Read a config TOML with optional sections [train] (TrainConfig), [ppo] (Hyperparams)
+    and [reward] (RewardWeights); unknown sections or keys are errors."""
+    import sys
+    from pathlib import Path
+
+    if sys.version_info >= (3, 11):
+        import tomllib
+    else:  # pragma: no cover
+        import tomli as tomllib
+    path = Path(path)
+    try:
+        doc = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise JaxselError(f"config file not found: {path}") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise JaxselError(f"config file {path} is not valid TOML: {exc}") from None
+    from jaxsel.reward import RewardWeights
+
+    known = {
+        "train": {f.name for f in dataclasses.fields(TrainConfig)},
+        "ppo": {f.name for f in dataclasses.fields(Hyperparams)},
+        "reward": {f.name for f in dataclasses.fields(RewardWeights)},
+    }
+    for section, values in doc.items():
+        if section not in known or not isinstance(values, dict):
+            raise JaxselError(f"config file {path}: unknown section [{section}] (use train, ppo, reward)")
+        unknown = sorted(set(values) - known[section])
+        if unknown:
+            raise JaxselError(f"config file {path}: unknown key(s) in [{section}]: {', '.join(unknown)}")
+    return doc

@@ -292,7 +292,7 @@ def dataset_from_signals(
         cols.append(real)
         if noise:
             names += [prefix + n for n in feat.NOISE_FEATURES]
-            cols.append(feat.noise_features(real, run_col, ~is_test, seed))
+            cols.append(feat.noise_features(real, ~is_test, seed))
     X = np.concatenate(cols, axis=1).astype(np.float32)
     ds = Dataset(
         X=X,

@@ -115,7 +115,6 @@ def slice_features(slices: np.ndarray, fs: float) -> np.ndarray:
 
 def noise_features(
     real: np.ndarray,
-    run: np.ndarray,
     train_rows: np.ndarray,
     seed: int,
     perturb_scale: float = 3.0,
@@ -125,10 +124,11 @@ def noise_features(
     - random: pure noise, independent of everything;
     - perturbed: a real feature plus Gaussian noise of ``perturb_scale`` × its train-split std
       (correlated with the signal, but worse than the original);
-    - shuffled in time: a real feature with its time order permuted within each run (the
-      run's marginal distribution, but no alignment with the labels). A fixed circular shift
-      would not do: the states follow each other in a fixed order, so a shifted column still
-      maps each state onto another and stays informative.
+    - shuffled in time: a real feature with its rows permuted across all recordings, within
+      each side of the split (the marginal distribution, no alignment with labels or runs).
+      Shuffling only within a run would not do: the run's marginal still identifies its
+      operating condition (load), which helps a classifier jointly with the real features;
+      a fixed circular shift stays informative too, as the states follow a fixed order.
     """
     rng = np.random.default_rng([seed, 17])
     n = real.shape[0]
@@ -143,8 +143,8 @@ def noise_features(
     for j, name in enumerate(NOISE_FEATURES[4:6], start=4):
         col = real[:, idx[_SHUFFLED[name]]]
         shuffled = np.empty(n)
-        for r in np.unique(run):
-            rows = np.flatnonzero(run == r)
+        for side in (train_rows, ~train_rows):
+            rows = np.flatnonzero(side)
             shuffled[rows] = col[rows][rng.permutation(len(rows))]
         out[:, j] = shuffled
     return out

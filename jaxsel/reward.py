@@ -28,6 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 from scipy import stats
+from sklearn.cluster import KMeans
 from sklearn.ensemble import RandomForestClassifier
 from sklearn.isotonic import IsotonicRegression
 from sklearn.linear_model import Ridge
@@ -60,13 +61,14 @@ class RewardWeights(struct.PyTreeNode):
 class ProxyModel(struct.PyTreeNode):
     """Fitted class statistics of the masked RDA proxy and the held-out rows it scores."""
 
-    means: jnp.ndarray  # (C, d)
-    covs: jnp.ndarray  # (C, d, d) regularized
-    log_prior: jnp.ndarray  # (C,)
-    z_outer: jnp.ndarray  # (C, n_val, d*d) outer products of centred val rows, or (C, n_val, 0)
-    z_val: jnp.ndarray  # (C, n_val, d) centred val rows
+    means: jnp.ndarray  # (G, d), G = C × components, class-major
+    covs: jnp.ndarray  # (G, d, d) regularized
+    log_prior: jnp.ndarray  # (G,) log(class prior × component weight)
+    z_outer: jnp.ndarray  # (G, n_val, d(d+1)/2) packed z zᵀ of centred val rows, or (G, n_val, 0)
+    z_val: jnp.ndarray  # (G, n_val, d) centred val rows
     y_val: jnp.ndarray  # (n_val,) int32
     abs_corr: jnp.ndarray  # (d, d) |Pearson| on the fit rows, 1 on the diagonal
+    n_classes: int = struct.field(pytree_node=False, default=2)
 
 
 class Calibration(struct.PyTreeNode):
@@ -122,22 +124,72 @@ def classification_metrics_np(y_true, y_pred, n_classes: int) -> np.ndarray:
 # --------------------------------------------------------------------------- proxy
 
 
-def _proxy_predict(proxy: ProxyModel, m):
-    """(B, d) float masks → (B, n_val) predicted classes."""
+def sweep_inverse(a):
+    """Inverse and log-determinant of SPD matrices stored batch-last, ``a``: (d, d, N).
+
+    The sweep operator in plain elementwise ops, not a LAPACK custom call: XLA:CPU's batched
+    ``potrf`` shares the enclosing program's thread pool and deadlocked inside the vmapped PPO
+    scan on 2 cores (jaxlib 0.10.2). Batch-last keeps the vector lanes on the batch. SPD input
+    needs no pivoting. Returns (inverse (d, d, N), logdet (N,)).
+    """
+    d = a.shape[0]
+    eye = jnp.eye(d, dtype=a.dtype)
+
+    def body(k, carry):
+        a, logdet = carry
+        e = eye[k]
+        col, row, p = a[:, k, :], a[k, :, :], a[k, k, :]
+        inv_p = 1.0 / p
+        a = a - col[:, None, :] * (row * inv_p)[None, :, :]
+        a = a + (e[:, None, None] * row[None, :, :] + col[:, None, :] * e[None, :, None]) * inv_p
+        a = a - (e[:, None] * e[None, :])[:, :, None] * (inv_p + 2.0)
+        return a, logdet + jnp.log(p)
+
+    init = (a, jnp.zeros(a.shape[-1], a.dtype))
+    swept, logdet = jax.lax.fori_loop(0, d, body, init, unroll=d <= 32)
+    return -swept, logdet
+
+
+def _chunk_size(d: int, n_classes: int) -> int:
+    """Masks per chunk so that one chunk's matrices (~1 MiB) stay in cache through the sweep."""
+    return int(max(1, min(128, 2**18 // (n_classes * d * d))))
+
+
+def _proxy_scores(proxy: ProxyModel, m):
+    """(b, d) float masks → (G, b, n_val) component log-densities (+ log weight) of the masked RDA."""
     d = m.shape[-1]
-    mm = m[:, None, :, None] * m[:, None, None, :]  # (B, 1, d, d)
+    G = proxy.covs.shape[0]
+    b = m.shape[0]
+    mm = m[:, None, :] * m[:, :, None]  # (b, d, d)
     eye = jnp.eye(d, dtype=m.dtype)
-    cov = proxy.covs[None] * mm + eye * (1.0 - m)[:, None, None, :]  # (B, C, d, d)
-    chol = jnp.linalg.cholesky(cov)
-    logdet = 2.0 * jnp.log(jnp.diagonal(chol, axis1=-2, axis2=-1)).sum(-1)  # (B, C)
-    inv = jax.scipy.linalg.cho_solve((chol, True), jnp.broadcast_to(eye, cov.shape))
-    prec = inv * mm  # zero on unchosen rows/cols
-    if proxy.z_outer.shape[-1] == d * d:
-        quad = jnp.einsum("bck,cnk->bcn", prec.reshape(*prec.shape[:2], d * d), proxy.z_outer)
+    # (d, d, G, b): component covariance on the chosen block, identity elsewhere.
+    cov = jnp.einsum("cij,bij->ijcb", proxy.covs, mm) + (eye[:, :, None] * (1.0 - m).T[None])[:, :, None, :]
+    inv, logdet = sweep_inverse(cov.reshape(d, d, G * b))
+    prec = inv.reshape(d, d, G, b) * jnp.transpose(mm, (1, 2, 0))[:, :, None, :]
+    if proxy.z_outer.shape[-1]:
+        iu0, iu1 = np.triu_indices(d)
+        quad = jnp.einsum("tcb,cnt->cbn", prec[iu0, iu1], proxy.z_outer)
     else:
-        quad = jnp.einsum("cnd,bcde,cne->bcn", proxy.z_val, prec, proxy.z_val)
-    score = proxy.log_prior[None, :, None] - 0.5 * logdet[..., None] - 0.5 * quad
-    return jnp.argmax(score, axis=1)
+        quad = jnp.einsum("cni,ijcb,cnj->cbn", proxy.z_val, prec, proxy.z_val)
+    logdet = logdet.reshape(G, b)
+    return proxy.log_prior[:, None, None] - 0.5 * logdet[..., None] - 0.5 * quad
+
+
+def _proxy_predict(proxy: ProxyModel, m):
+    """(B, d) float masks → (B, n_val) predicted classes, in cache-sized chunks."""
+    B, d = m.shape
+    chunk = min(B, _chunk_size(d, proxy.covs.shape[0]))
+    pad = (-B) % chunk
+    mp = jnp.concatenate([m, jnp.zeros((pad, d), m.dtype)]) if pad else m
+    C = proxy.n_classes
+
+    def classes(x):
+        g = _proxy_scores(proxy, x)  # (G, b, n)
+        per_class = jax.nn.logsumexp(g.reshape(C, -1, *g.shape[1:]), axis=1)
+        return jnp.argmax(per_class, axis=0)
+
+    pred = jax.lax.map(classes, mp.reshape(-1, chunk, d))
+    return pred.reshape(B + pad, -1)[:B]
 
 
 def _corr_term(abs_corr, m):
@@ -161,7 +213,7 @@ def calibrate_score(cal: Calibration, raw_cls, m):
 def evaluate(params: RewardParams, masks):
     """Score a batch of (B, d) masks (bool or float). Returns a dict of (B,) arrays."""
     m = jnp.asarray(masks, dtype=jnp.float32)
-    n_classes = params.proxy.means.shape[0]
+    n_classes = params.proxy.n_classes
     pred = _proxy_predict(params.proxy, m)
     metrics = classification_metrics(params.proxy.y_val, pred, n_classes)  # (B, 4)
     raw_cls = metrics @ params.weights.metric_weights
@@ -195,12 +247,13 @@ class RewardConfig:
     """How the reward rows are drawn and the proxy regularized (static, host-side)."""
 
     val_fraction: float = 0.3  # of the train split, by blocks, held out for scoring subsets
-    max_fit_rows: int = 3000
+    max_fit_rows: int = 20000
     max_val_rows: int = 1000
-    rda_gamma: float = 0.3  # blend of class covariance toward the pooled one
-    shrinkage: float = 0.05  # blend toward the identity
+    components: int = 1  # Gaussian components per class (k-means), for multi-modal classes
+    rda_gamma: float = 0.3  # blend of each component's covariance toward the pooled one
+    shrinkage: float = 0.3  # blend toward the identity (measured: best RF rank agreement)
     rf_trees: int = 100
-    rf_max_fit_rows: int = 3000
+    rf_max_fit_rows: int = 4000
     seed: int = 0
 
 
@@ -253,6 +306,8 @@ class Reward:
         self.n_classes = C
         self.X_fit, self.y_fit = train.X[fit_rows], train.y[fit_rows]
         self.X_val, self.y_val = train.X[val_rows], train.y[val_rows]
+        # The RF judge's own random sample of the fit rows (a prefix would miss whole runs).
+        self.rf_rows = _subsample(rng, np.arange(len(fit_rows)), cfg.rf_max_fit_rows)
         self.weights = weights or RewardWeights.default()
         self.params = RewardParams(
             weights=self.weights,
@@ -272,16 +327,34 @@ class Reward:
         zf = qt.fit_transform(self.X_fit.astype(np.float64))
         zv = qt.transform(self.X_val.astype(np.float64))
         d, C = self.n_features, self.n_classes
-        means = np.stack([zf[self.y_fit == c].mean(0) for c in range(C)])
-        covs = np.stack([np.cov(zf[self.y_fit == c], rowvar=False).reshape(d, d) for c in range(C)])
         prior = np.bincount(self.y_fit, minlength=C) / len(self.y_fit)
-        pooled = np.tensordot(prior, covs, axes=1)
+        class_covs = np.stack([np.cov(zf[self.y_fit == c], rowvar=False).reshape(d, d) for c in range(C)])
+        pooled = np.tensordot(prior, class_covs, axes=1)
+        means, covs, log_w = [], [], []
+        for c in range(C):
+            zc = zf[self.y_fit == c]
+            k = cfg.components
+            if k > 1 and len(zc) >= k * (d + 2):
+                labels = KMeans(k, n_init=3, random_state=cfg.seed).fit_predict(zc)
+            else:
+                labels = np.arange(len(zc)) % k  # too few rows to cluster: equal copies
+            for j in range(k):
+                zj = zc[labels == j]
+                if len(zj) < d + 2 or k == 1 or len(zc) < k * (d + 2):
+                    zj = zc
+                means.append(zj.mean(0))
+                covs.append(np.cov(zj, rowvar=False).reshape(d, d))
+                log_w.append(np.log(prior[c]) + np.log(max((labels == j).mean(), 1e-12)))
+        means, covs = np.stack(means), np.stack(covs)
         covs = (1 - cfg.rda_gamma) * covs + cfg.rda_gamma * pooled
         covs = (1 - cfg.shrinkage) * covs + cfg.shrinkage * np.eye(d)
         z = zv[None, :, :] - means[:, None, :]  # (C, n_val, d)
-        small = C * len(zv) * d * d <= 32_000_000
+        # Upper triangle of z zᵀ per row (off-diagonal doubled): the quadratic forms of a whole
+        # batch of masks become one GEMM. Skipped when it would not fit comfortably in memory.
+        iu0, iu1 = np.triu_indices(d)
+        small = C * len(zv) * len(iu0) <= 32_000_000
         z_outer = (
-            (z[..., :, None] * z[..., None, :]).reshape(C, len(zv), d * d)
+            z[..., iu0] * z[..., iu1] * np.where(iu0 == iu1, 1.0, 2.0)
             if small
             else np.zeros((C, len(zv), 0))
         )
@@ -293,19 +366,26 @@ class Reward:
         return ProxyModel(
             means=f32(means),
             covs=f32(covs),
-            log_prior=f32(np.log(prior)),
+            log_prior=f32(np.array(log_w)),
             z_outer=f32(z_outer),
             z_val=f32(z),
             y_val=jnp.asarray(self.y_val, dtype=jnp.int32),
             abs_corr=f32(corr),
+            n_classes=C,
         )
 
     # ------------------------------------------------------------------ scoring
 
     def proxy(self, masks, params: RewardParams | None = None) -> dict:
+        """Score (B, d) masks on host; batches are padded to power-of-two buckets so calls of
+        varying size reuse a handful of compiled programs instead of recompiling."""
         masks = _check_masks(masks, self.n_features)
-        out = evaluate_jit(params or self.params, jnp.asarray(masks))
-        return {k: np.asarray(v) for k, v in out.items()}
+        n = len(masks)
+        bucket = max(64, 1 << max(0, n - 1).bit_length())
+        padded = np.zeros((bucket, self.n_features), dtype=bool)
+        padded[:n] = masks
+        out = evaluate_jit(params or self.params, jnp.asarray(padded))
+        return {k: np.asarray(v)[:n] for k, v in out.items()}
 
     def rf_metrics(self, masks) -> np.ndarray:
         """(S, 4) RandomForest(100) metrics on the held-out reward rows, cached by bitmask."""
@@ -324,11 +404,11 @@ class Reward:
         if not m.any():
             pred = np.full(len(self.y_val), np.bincount(self.y_fit).argmax())
         else:
-            n = min(len(self.X_fit), self.config.rf_max_fit_rows)
+            rows = self.rf_rows
             rf = RandomForestClassifier(
                 n_estimators=self.config.rf_trees, random_state=self.config.seed, n_jobs=-1
             )
-            rf.fit(self.X_fit[:n][:, m], self.y_fit[:n])
+            rf.fit(self.X_fit[rows][:, m], self.y_fit[rows])
             pred = rf.predict(self.X_val[:, m])
         return classification_metrics_np(self.y_val, pred, self.n_classes)
 

@@ -97,14 +97,16 @@ def test_slice_starts():
 def test_noise_features_named_and_uninformative():
     rng = np.random.default_rng(0)
     real = rng.standard_normal((400, 17))
-    run = np.repeat(np.arange(4), 100)
-    out = F.noise_features(real, run, np.ones(400, bool), seed=0)
+    train = np.arange(400) < 280
+    out = F.noise_features(real, train, seed=0)
     assert out.shape == (400, 6)
     assert all(n.startswith("noise_") for n in F.NOISE_FEATURES)
-    # The time-shuffled columns keep each run's values, in another order.
+    # The time-shuffled columns keep each split side's values, in another order.
     col = real[:, F.REAL_FEATURES.index("max")]
-    for r in range(4):
-        rows = run == r
-        np.testing.assert_allclose(np.sort(out[rows, 4]), np.sort(col[rows]))
-    assert not np.allclose(out[:, 4], col)
-    np.testing.assert_array_equal(out, F.noise_features(real, run, np.ones(400, bool), seed=0))
+    for side in (train, ~train):
+        np.testing.assert_allclose(np.sort(out[side, 4]), np.sort(col[side]))
+    assert abs(np.corrcoef(out[:, 4], col)[0, 1]) < 0.2
+    # Perturbed columns correlate with their source, but only loosely.
+    std = real[:, F.REAL_FEATURES.index("std")]
+    assert 0.1 < np.corrcoef(out[:, 2], std)[0, 1] < 0.6
+    np.testing.assert_array_equal(out, F.noise_features(real, train, seed=0))

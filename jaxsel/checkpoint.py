@@ -1,0 +1,69 @@
+"""Orbax checkpoints of the training loop: device state plus host-side state, atomic, last few kept.
+
+Each checkpoint holds ``state`` (the stacked PPO runner state and the reward calibration, as a
+pytree) and ``host`` (JSON: chunk index, the RF cache, the run identity). Orbax writes into a
+temp directory and renames it, so a kill mid-save leaves the previous checkpoint intact. A
+checkpoint that fails to restore is skipped in favour of the next older one.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import jax
+import numpy as np
+import orbax.checkpoint as ocp
+
+from jaxsel.errors import JaxselError
+
+logging.getLogger("absl").setLevel(logging.ERROR)
+
+
+class Checkpoints:
+    def __init__(self, directory, keep: int = 3):
+        self.directory = Path(directory).absolute()
+        self.manager = ocp.CheckpointManager(
+            self.directory,
+            options=ocp.CheckpointManagerOptions(max_to_keep=max(1, keep), create=True),
+        )
+
+    def save(self, step: int, state, host: dict) -> None:
+        state = jax.tree_util.tree_map(np.asarray, state)
+        self.manager.save(
+            step,
+            args=ocp.args.Composite(state=ocp.args.StandardSave(state), host=ocp.args.JsonSave(host)),
+            force=True,
+        )
+        self.manager.wait_until_finished()
+
+    def steps(self) -> list[int]:
+        self.manager.reload()
+        return sorted(self.manager.all_steps(), reverse=True)
+
+    def restore_latest(self, like):
+        """(step, state, host) from the newest checkpoint that restores; skipped ones are
+        reported in ``host['skipped']``. Raises JaxselError when none does."""
+        like = jax.tree_util.tree_map(np.asarray, like)
+        skipped = []
+        for step in self.steps():
+            try:
+                out = self.manager.restore(
+                    step,
+                    args=ocp.args.Composite(
+                        state=ocp.args.StandardRestore(like), host=ocp.args.JsonRestore()
+                    ),
+                )
+                host = dict(out["host"])
+                host["skipped"] = skipped
+                return step, out["state"], host
+            except Exception as exc:  # a corrupt or foreign checkpoint: try the older one
+                skipped.append(f"{step}: {exc.__class__.__name__}")
+        if skipped:
+            raise JaxselError(
+                f"no checkpoint in {self.directory} could be restored ({'; '.join(skipped)})"
+            )
+        raise JaxselError(f"--resume: no checkpoint in {self.directory}")
+
+    def close(self):
+        self.manager.close()

@@ -1,0 +1,141 @@
+"""Derive the feature subset from trained policies, RF-verify it, and measure it on test rows.
+
+For each agent: deterministic (argmax) rollouts from the empty set and from random starts give
+candidate subsets, each also polished by a hill climb of single-feature flips on the calibrated
+proxy (cheap: one batched call per round); the per-feature score is the mean step reward when the policy added that
+feature (the paper's feature score). The best candidates by proxy reward, with each agent's
+best-seen subset, are re-scored by the RandomForest judge on the reward's held-out rows; the
+best by RF reward wins. The winner and the all-features baseline are then measured once on
+the dataset's test split (RF fitted on the train split), which selection never looked at.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from sklearn.ensemble import RandomForestClassifier
+
+from jaxsel import bitmask
+from jaxsel import env as E
+from jaxsel.ppo import greedy_rollout
+from jaxsel.reward import METRICS, Reward, classification_metrics_np
+
+
+@dataclasses.dataclass
+class Selection:
+    mask: np.ndarray  # (d,) bool
+    agent: int  # index of the agent whose candidate won
+    feature_scores: np.ndarray  # (d,) of the winning agent; NaN where never added
+    rf: dict  # RF judge on the reward's held-out rows (reward, metrics…)
+    proxy: dict  # calibrated proxy on the same rows
+    agents: list  # per agent: best RF-verified reward, its subset, n candidates
+    candidates: int
+
+
+def feature_scores(reward_sum, count) -> np.ndarray:
+    """Mean step reward when each feature was added; NaN for features never added."""
+    reward_sum = np.asarray(reward_sum, dtype=np.float64)
+    count = np.asarray(count, dtype=np.float64)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(count > 0, reward_sum / np.maximum(count, 1), np.nan)
+
+
+def candidate_words(net_params, hidden, env_params: E.EnvParams, key, n_random: int):
+    """Greedy final subsets from the empty set and ``n_random`` Bernoulli(init_p) starts."""
+    d = env_params.n_features
+    starts = jax.random.bernoulli(key, env_params.init_p, (n_random, d))
+    starts = jnp.concatenate([jnp.zeros((1, d), bool), starts])
+    words = bitmask.pack(starts)
+    roll = jax.vmap(lambda w: greedy_rollout(net_params, hidden, env_params, w)[0])
+    return roll(words)
+
+
+def hill_climb(reward: Reward, masks, max_rounds: int | None = None) -> np.ndarray:
+    """Polish subsets by single-feature flips (add or drop) while the calibrated proxy reward
+    rises: one batched proxy call per round for all candidates and all their neighbours."""
+    masks = np.array(masks, dtype=bool)
+    n, d = masks.shape
+    current = reward.proxy(masks)["reward"]
+    flips = np.eye(d, dtype=bool)
+    for _ in range(max_rounds or 2 * d):
+        neigh = masks[:, None, :] ^ flips[None]  # (n, d, d)
+        scores = reward.proxy(neigh.reshape(n * d, d))["reward"].reshape(n, d)
+        best = scores.argmax(axis=1)
+        gain = scores[np.arange(n), best] > current + 1e-7
+        if not gain.any():
+            break
+        masks[gain] = neigh[gain, best[gain]]
+        current = np.where(gain, scores[np.arange(n), best], current)
+    return masks
+
+
+def select(
+    reward: Reward,
+    runner,
+    env_params: E.EnvParams,
+    hidden,
+    seeds,
+    n_random: int = 16,
+    verify_top: int = 6,
+) -> Selection:
+    """Pick the subset from a (stacked, leading agent axis) runner state."""
+    d = reward.n_features
+    n_agents = int(np.asarray(runner.update).shape[0])
+    keys = jnp.stack([jax.random.fold_in(jax.random.PRNGKey(int(s)), 7) for s in seeds])
+    cand = jax.jit(
+        jax.vmap(
+            lambda p, k: candidate_words(p, hidden, env_params, k, n_random), in_axes=(0, 0)
+        )
+    )(runner.params, keys)
+    cand = np.asarray(cand)  # (A, 1 + n_random, W)
+    best = np.asarray(runner.best_words)  # (A, W)
+    agents = []
+    winner = None
+    for a in range(n_agents):
+        masks = bitmask.unpack_np(np.concatenate([cand[a], best[a][None]]), d)
+        masks = np.unique(np.concatenate([masks, hill_climb(reward, masks)]), axis=0)
+        proxy_r = reward.proxy(masks)["reward"]
+        top = masks[np.argsort(-proxy_r, kind="stable")[:verify_top]]
+        rf = reward.rf_reward(top)
+        i = int(np.argmax(rf["reward"]))
+        agents.append(
+            {
+                "agent": a,
+                "rf_reward": float(rf["reward"][i]),
+                "rf_f1": float(rf["metrics"][i, 3]),
+                "mask": top[i],
+                "candidates": int(len(masks)),
+            }
+        )
+        if winner is None or rf["reward"][i] > winner[0]:
+            winner = (float(rf["reward"][i]), a, top[i])
+    _, agent, mask = winner
+    rf = reward.rf_reward(mask[None])
+    proxy = reward.proxy(mask[None])
+    scores = feature_scores(runner.feature_reward_sum[agent], runner.feature_count[agent])
+    return Selection(
+        mask=mask,
+        agent=agent,
+        feature_scores=scores,
+        rf={k: np.asarray(v)[0] for k, v in rf.items()},
+        proxy={k: np.asarray(v)[0] for k, v in proxy.items()},
+        agents=agents,
+        candidates=sum(x["candidates"] for x in agents),
+    )
+
+
+def heldout_metrics(dataset, mask, seed: int = 0, trees: int = 100) -> dict:
+    """RF(trees) fitted on the train split with the masked columns, scored on the test split."""
+    mask = np.asarray(mask, dtype=bool)
+    tr, te = dataset.train(), dataset.test()
+    if not mask.any():
+        pred = np.full(len(te.y), np.bincount(tr.y).argmax())
+    else:
+        rf = RandomForestClassifier(n_estimators=trees, random_state=seed, n_jobs=-1)
+        rf.fit(tr.X[:, mask], tr.y)
+        pred = rf.predict(te.X[:, mask])
+    vals = classification_metrics_np(te.y, pred, dataset.n_classes)
+    return {name: float(v) for name, v in zip(METRICS, vals, strict=True)}
