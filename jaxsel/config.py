@@ -28,7 +28,7 @@ class TrainConfig:
     init_mode: str = "bernoulli"
     init_size: int = 0
     calibrate_every: int = 3  # chunks between RF calibrations; 0 disables
-    calibration_subsets: int = 6  # new distinct visited subsets RF-scored per calibration
+    calibration_subsets: int = 5  # new distinct visited subsets RF-scored per calibration
     keep_checkpoints: int = 3
     checkpoint_every: int = 1  # chunks between checkpoints; 0 disables
 

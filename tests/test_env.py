@@ -1,0 +1,135 @@
+"""Property tests of the bitmask environment (hypothesis)."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from jaxsel import bitmask
+from jaxsel import env as E
+from jaxsel import reward as R
+
+from .conftest import xor_table
+from .test_reward import table
+
+
+@pytest.fixture(scope="module")
+def params():
+    X, y = xor_table(600)
+    rng = np.random.default_rng(0)
+    X = np.concatenate([X, rng.standard_normal((600, 36)).astype(np.float32)], axis=1)  # d = 40: two words
+    return E.EnvParams(reward=R.Reward(table(X, y)).params, init_p=0.2)
+
+
+step_jit = jax.jit(E.step)
+step_env_jit = jax.jit(E.step_env)
+reset_jit = jax.jit(E.reset)
+
+
+def rollout(params, seed, actions):
+    """Run actions from a reset (no auto-reset); returns states, rewards, dones."""
+    _, s = reset_jit(jax.random.PRNGKey(seed), params)
+    states, rewards, dones = [s], [], []
+    for a in actions:
+        s, r, d = step_env_jit(jax.random.PRNGKey(0), s, jnp.int32(a), params)
+        states.append(s)
+        rewards.append(float(r))
+        dones.append(bool(d))
+        if d:
+            break
+    return states, rewards, dones
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**16), actions=st.lists(st.integers(0, 40), min_size=1, max_size=45))
+def test_step_never_removes_and_rewards_telescope(params, seed, actions):
+    d = params.n_features
+    states, rewards, dones = rollout(params, seed, actions)
+    for before, after in zip(states, states[1:], strict=False):
+        b = bitmask.unpack_np(np.asarray(before.words), d)
+        a = bitmask.unpack_np(np.asarray(after.words), d)
+        assert (a >= b).all()
+        assert a.sum() - b.sum() <= 1
+    final, first = states[-1], states[0]
+    r_final = float(R.reward_of_words(params.reward, final.words))
+    r_first = float(R.reward_of_words(params.reward, first.words))
+    assert sum(rewards) == pytest.approx(r_final - r_first, abs=1e-5)
+    assert float(final.episode_return) == pytest.approx(r_final - r_first, abs=1e-5)
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**16))
+def test_masked_action_is_a_noop(params, seed):
+    d = params.n_features
+    _, s = reset_jit(jax.random.PRNGKey(seed), params)
+    s, _, _ = step_env_jit(jax.random.PRNGKey(0), s, jnp.int32(seed % d), params)  # now chosen
+    mask = np.asarray(E.action_mask(s, params))
+    assert not mask[seed % d] and mask[d]
+    after, r, done = step_env_jit(jax.random.PRNGKey(0), s, jnp.int32(seed % d), params)
+    np.testing.assert_array_equal(np.asarray(after.words), np.asarray(s.words))
+    assert float(r) == 0.0
+    assert int(after.steps) == int(s.steps) + 1
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 2**16))
+def test_episode_ends_within_d_plus_1_steps(params, seed):
+    """Even a policy that only ever repeats masked actions is stopped by the step budget."""
+    d = params.n_features
+    rng = np.random.default_rng(seed)
+    _, s = reset_jit(jax.random.PRNGKey(seed), params)
+    for t in range(d + 1):
+        chosen = np.flatnonzero(bitmask.unpack_np(np.asarray(s.words), d))
+        a = int(rng.choice(chosen)) if len(chosen) and rng.random() < 0.5 else int(rng.integers(0, d))
+        s, _, done = step_env_jit(jax.random.PRNGKey(t), s, jnp.int32(a), params)
+        if done:
+            break
+    assert bool(done)
+
+
+def test_policy_respecting_mask_never_picks_chosen(params):
+    from jaxsel.ppo import masked_logits
+
+    _, s = reset_jit(jax.random.PRNGKey(3), params)
+    mask = E.action_mask(s, params)
+    logits = jnp.zeros(params.n_features + 1)
+    samples = jax.random.categorical(jax.random.PRNGKey(0), masked_logits(logits, mask), shape=(4000,))
+    assert np.asarray(mask)[np.asarray(samples)].all()
+
+
+@settings(max_examples=10, deadline=None)
+@given(seed=st.integers(0, 2**16), action=st.integers(0, 40))
+def test_jit_and_eager_agree(params, seed, action):
+    key = jax.random.PRNGKey(seed)
+    o1, s1 = E.reset(key, params)
+    o2, s2 = reset_jit(key, params)
+    np.testing.assert_array_equal(np.asarray(o1), np.asarray(o2))
+    out1 = E.step(key, s1, jnp.int32(action), params)
+    out2 = step_jit(key, s2, jnp.int32(action), params)
+    for a, b in zip(jax.tree_util.tree_leaves(out1), jax.tree_util.tree_leaves(out2), strict=True):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-6, atol=1e-6)
+
+
+def test_vmap_over_envs_and_auto_reset(params):
+    n = 16
+    obs, s = jax.vmap(E.reset, in_axes=(0, None))(jax.random.split(jax.random.PRNGKey(0), n), params)
+    assert obs.shape == (n, params.n_features + 1)
+    stop = jnp.full(n, params.n_features)
+    obs2, s2, r, done, info = jax.jit(jax.vmap(E.step, in_axes=(0, 0, 0, None)))(
+        jax.random.split(jax.random.PRNGKey(1), n), s, stop, params
+    )
+    assert np.asarray(done).all() and np.asarray(r).tolist() == [0.0] * n
+    assert (np.asarray(s2.steps) == 0).all()  # reset after the stop
+    np.testing.assert_array_equal(np.asarray(info["final_words"]), np.asarray(s.words))
+    assert (np.asarray(info["added"]) == -1).all()
+
+
+@pytest.mark.parametrize("mode,size", [("empty", 0), ("fixed", 5)])
+def test_initial_subset_modes(params, mode, size):
+    p = params.replace(init_mode=mode, init_size=size)
+    _, s = E.reset(jax.random.PRNGKey(0), p)
+    assert bitmask.unpack_np(np.asarray(s.words), p.n_features).sum() == size

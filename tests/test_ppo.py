@@ -1,0 +1,119 @@
+"""PPO: learning on a small problem, the vmapped grid, determinism, sharding over devices."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import textwrap
+
+import jax
+import numpy as np
+import pytest
+
+from jaxsel import train as T
+from jaxsel.config import Hyperparams, TrainConfig, parse_grid
+from jaxsel.errors import JaxselError
+from jaxsel.reward import RewardConfig, RewardWeights
+
+from .conftest import xor_table
+from .test_reward import table
+
+TINY = TrainConfig(
+    num_envs=16, num_steps=8, total_steps=16 * 8 * 2 * 6, update_epochs=2, num_minibatches=2,
+    hidden=(32,), updates_per_chunk=2, calibrate_every=2, calibration_subsets=3,
+)
+
+
+def xor_dataset(extra_noise=6, n=800):
+    X, y = xor_table(n)
+    rng = np.random.default_rng(1)
+    X = np.concatenate([X, rng.standard_normal((n, extra_noise)).astype(np.float32)], axis=1)
+    return table(X, y)
+
+
+def spec(config=TINY, grid=None, seeds=(0,), devices=1):
+    return T.RunSpec(
+        config=config, base=Hyperparams(), grid=parse_grid(grid), seeds=list(seeds),
+        weights=RewardWeights.default(), reward_config=RewardConfig(), devices=devices,
+    )
+
+
+@pytest.fixture(scope="module")
+def xor():
+    return xor_dataset()
+
+
+def test_learns_the_xor_pair(xor, tmp_path):
+    cfg = TrainConfig(**{**TINY.__dict__, "total_steps": 16 * 8 * 2 * 15, "calibrate_every": 0})
+    doc = T.train_run(xor, spec(cfg), out=tmp_path, progress=False)
+    assert {"f0", "f1"} <= set(doc["selected"]) and len(doc["selected"]) <= 3
+    assert doc["metrics"]["rf_test"]["f1"] > 0.9
+    lines = [json.loads(x) for x in (tmp_path / "metrics.jsonl").read_text().splitlines()]
+    returns = [x["episode_return"] for x in lines]
+    assert np.mean(returns[-3:]) > np.mean(returns[:3]) + 0.05  # learning is visible
+    scores = doc["feature_scores"]
+    assert min(scores["f0"], scores["f1"]) > max(v for k, v in scores.items() if k not in ("f0", "f1") and v is not None)
+
+
+def test_grid_is_one_program_and_deterministic(xor, tmp_path):
+    s = spec(grid=["lr=1e-3,3e-3", "clip=0.1,0.3"], seeds=(0, 1))
+    doc = T.train_run(xor, s, out=tmp_path / "a", progress=False)
+    assert len(doc["agents"]) == 8
+    assert {json.dumps(a["hyperparams"], sort_keys=True) for a in doc["agents"]} == {
+        json.dumps({"lr": lr, "clip_eps": c}, sort_keys=True) for lr in (1e-3, 3e-3) for c in (0.1, 0.3)
+    }
+    again = T.train_run(xor, s, out=tmp_path / "b", progress=False)
+    strip = lambda d: {k: v for k, v in d.items() if k != "provenance"}  # noqa: E731
+    assert strip(doc) == strip(again)
+    lines = [json.loads(x) for x in (tmp_path / "a" / "metrics.jsonl").read_text().splitlines()]
+    assert len(lines) == TINY.num_chunks
+    assert len(lines[0]["episode_return_per_agent"]) == 8
+    for key in ("episode_return", "value_loss", "policy_loss", "entropy", "approx_kl", "clip_frac", "n_features", "jaccard"):
+        assert key in lines[0]
+    assert "after_spearman" in lines[1]["calibration"]
+
+
+def test_grid_parse_errors():
+    for bad, msg in ((["lr"], "name=v1"), (["lr=a,b"], "numbers"), (["foo=1"], "unknown"), (["lr=-1"], "positive")):
+        with pytest.raises(JaxselError, match=msg):
+            parse_grid(bad)
+
+
+def test_two_devices_match_one(tmp_path):
+    """Sharding the agents over 2 CPU devices gives the same result as 1 device."""
+    code = textwrap.dedent(
+        """
+        import json, sys
+        import jax
+        sys.path.insert(0, ".")
+        from tests.test_ppo import spec, xor_dataset
+        from jaxsel import train as T
+        assert len(jax.devices()) == 2
+        ds = xor_dataset()
+        out = {}
+        for n in (1, 2):
+            doc = T.train_run(ds, spec(grid=["lr=1e-3,3e-3"], devices=n), progress=False)
+            out[n] = {"selected": doc["selected"], "scores": doc["feature_scores"], "agents": doc["agents"]}
+        print(json.dumps(out))
+        """
+    )
+    env = {"XLA_FLAGS": "--xla_force_host_platform_device_count=2", "JAX_PLATFORMS": "cpu", "PATH": "/usr/bin:/bin"}
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600)
+    assert res.returncode == 0, res.stderr[-2000:]
+    out = json.loads(res.stdout.strip().splitlines()[-1])
+    assert out["1"]["selected"] == out["2"]["selected"]
+    for a, b in zip(out["1"]["agents"], out["2"]["agents"], strict=True):
+        assert a["selected"] == b["selected"]
+        assert a["rf_reward"] == pytest.approx(b["rf_reward"], abs=1e-6)
+    np.testing.assert_allclose(
+        [v if v is not None else np.nan for v in out["1"]["scores"].values()],
+        [v if v is not None else np.nan for v in out["2"]["scores"].values()],
+        rtol=1e-4, atol=1e-6,
+    )
+
+
+def test_devices_must_divide_agents(xor):
+    if len(jax.devices()) < 2:
+        with pytest.raises(JaxselError, match="device"):
+            T.train_run(xor, spec(devices=2), progress=False)

@@ -1,0 +1,173 @@
+"""Composite reward: JAX metrics vs scikit-learn, the proxy vs a NumPy QDA, XOR interactions,
+calibration, bad input."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from sklearn.metrics import accuracy_score, f1_score, precision_score, recall_score
+
+from jaxsel import data
+from jaxsel import reward as R
+from jaxsel.errors import JaxselError
+
+from .conftest import xor_table
+
+
+def table(X, y, block_rows=20, seed=0):
+    n = len(y)
+    block = np.arange(n) // block_rows
+    return data.Dataset(
+        X=np.asarray(X, np.float32), y=np.asarray(y, np.int32),
+        feature_names=tuple(f"f{i}" for i in range(X.shape[1])),
+        class_names=tuple(str(c) for c in range(int(y.max()) + 1)),
+        run=np.zeros(n, np.int64), block=block, condition=np.zeros(n, np.int64),
+        is_test=data.block_split(y, block, 0.3, seed),
+    )
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(2, 5).flatmap(lambda c: st.tuples(
+    st.just(c),
+    st.lists(st.integers(0, c - 1), min_size=c, max_size=60),
+    st.randoms(use_true_random=False),
+)))
+def test_metrics_equal_sklearn(case):
+    c, y_pred, rnd = case
+    y_true = list(range(c)) + [rnd.randrange(c) for _ in range(len(y_pred) - c)]  # every class present
+    rnd.shuffle(y_true)
+    got = np.asarray(R.classification_metrics(jnp.asarray(y_true), jnp.asarray(y_pred), c))
+    kw = {"average": "macro", "zero_division": 0, "labels": list(range(c))}
+    want = [
+        accuracy_score(y_true, y_pred),
+        precision_score(y_true, y_pred, **kw),
+        recall_score(y_true, y_pred, **kw),
+        f1_score(y_true, y_pred, **kw),
+    ]
+    np.testing.assert_allclose(got, want, atol=1e-6)
+
+
+def test_sweep_inverse_matches_numpy():
+    rng = np.random.default_rng(0)
+    for d in (1, 5, 40):
+        a = rng.standard_normal((6, d, d + 3))
+        a = a @ a.transpose(0, 2, 1) / (d + 3) + 0.2 * np.eye(d)
+        inv, logdet = R.sweep_inverse(jnp.asarray(np.moveaxis(a, 0, -1), jnp.float32))
+        np.testing.assert_allclose(np.moveaxis(np.asarray(inv), -1, 0), np.linalg.inv(a), atol=2e-4)
+        np.testing.assert_allclose(np.asarray(logdet), np.linalg.slogdet(a)[1], atol=2e-4)
+
+
+@pytest.fixture(scope="module")
+def cancer_reward():
+    from sklearn.datasets import load_breast_cancer
+
+    X, y = load_breast_cancer(return_X_y=True)
+    return R.Reward(table(X, y))
+
+
+def test_proxy_equals_numpy_qda(cancer_reward):
+    rw = cancer_reward
+    p = rw.params.proxy
+    rng = np.random.default_rng(1)
+    masks = rng.random((40, rw.n_features)) < 0.3
+    masks[0] = False
+    got = np.asarray(jax.jit(R._proxy_predict)(p, jnp.asarray(masks, jnp.float32)))
+    covs, z, lp = (np.asarray(a, np.float64) for a in (p.covs, p.z_val, p.log_prior))
+    for i, m in enumerate(masks):
+        idx = np.flatnonzero(m)
+        scores = []
+        for c in range(len(lp)):
+            s = covs[c][np.ix_(idx, idx)]
+            zz = z[c][:, idx]
+            quad = np.einsum("ni,ij,nj->n", zz, np.linalg.inv(s), zz) if len(idx) else 0.0
+            scores.append(lp[c] - 0.5 * (np.linalg.slogdet(s)[1] if len(idx) else 0.0) - 0.5 * quad)
+        np.testing.assert_array_equal(got[i], np.argmax(np.array(scores), axis=0))
+
+
+def test_empty_set_is_majority_predictor(cancer_reward):
+    rw = cancer_reward
+    empty = np.zeros((1, rw.n_features), bool)
+    proxy = rw.proxy(empty)
+    rf = rw.rf_reward(empty)
+    majority = np.full(len(rw.y_val), np.bincount(rw.y_fit).argmax())
+    want = R.classification_metrics_np(rw.y_val, majority, 2)
+    np.testing.assert_allclose(proxy["metrics"][0], want, atol=1e-6)
+    np.testing.assert_allclose(rf["metrics"][0], want, atol=1e-6)
+    assert proxy["n_features"][0] == 0 and proxy["correlation"][0] == 0
+
+
+def test_reward_composition(cancer_reward):
+    rw = cancer_reward
+    m = np.zeros((1, rw.n_features), bool)
+    m[0, [0, 3, 7]] = True
+    out = rw.proxy(m)
+    w = rw.weights
+    corr = np.asarray(rw.params.proxy.abs_corr)[np.ix_([0, 3, 7], [0, 3, 7])]
+    mean_corr = (corr.sum() - 3) / 6
+    want = out["classification"][0] - w.count_penalty * 3 - w.corr_penalty * mean_corr
+    np.testing.assert_allclose(out["reward"][0], want, atol=1e-6)
+    np.testing.assert_allclose(out["correlation"][0], mean_corr, atol=1e-6)
+
+
+def test_xor_pair_beats_either_alone():
+    X, y = xor_table()
+    rw = R.Reward(table(X, y))
+    masks = np.array([[1, 1, 0, 0], [1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 1]], bool)
+    r = rw.proxy(masks)["classification"]
+    assert r[0] > r[1] + 0.2 and r[0] > r[2] + 0.2 and r[0] > r[3] + 0.2
+
+
+def test_calibration_swaps_in_without_recompiling(cancer_reward):
+    rw = cancer_reward
+    rng = np.random.default_rng(2)
+    masks = rng.random((24, rw.n_features)) < rng.uniform(0.05, 0.6, (24, 1))
+    f = jax.jit(lambda p, m: R.evaluate(p, m)["reward"])
+    before = f(rw.params, jnp.asarray(masks))
+    new_params, info = rw.fit_calibration(masks)
+    after = f(new_params, jnp.asarray(masks))
+    assert f._cache_size() == 1
+    assert not np.allclose(before, after)
+    assert info["after_mae"] <= info["before_mae"] + 1e-9
+    assert info["after_spearman"] >= info["before_spearman"] - 0.05
+    from jaxsel import bitmask
+
+    assert all(bitmask.key_of(bitmask.pack_np(m)) in rw.rf_cache for m in masks)
+
+
+@pytest.mark.parametrize(
+    ("mutate", "message"),
+    [
+        (lambda X, y: (X[:, :0], y), "no features"),
+        (lambda X, y: (X, np.zeros_like(y)), "one class"),
+        (lambda X, y: (np.where(np.arange(X.shape[1]) == 2, np.nan, X), y), "NaN"),
+    ],
+)
+def test_bad_data_is_refused_at_construction(mutate, message):
+    X, y = xor_table(400)
+    X2, y2 = mutate(X, y)
+    ds = dataclasses.replace(table(X, y), X=np.asarray(X2, np.float32), y=np.asarray(y2, np.int32),
+                             feature_names=tuple(f"f{i}" for i in range(X2.shape[1])))
+    with pytest.raises(JaxselError, match=message):
+        R.Reward(ds)
+
+
+def test_missing_class_in_reward_rows_is_refused():
+    X, y = xor_table(400)
+    y = y.copy()
+    y[:] = 0
+    y[:30] = 1  # class 1 only in the first block: the inner validation split cannot hold it
+    with pytest.raises(JaxselError, match="class"):
+        R.Reward(table(X, y, block_rows=30))
+
+
+def test_wrong_mask_length_is_refused(cancer_reward):
+    with pytest.raises(JaxselError, match="30 entries"):
+        cancer_reward.proxy(np.ones((2, 5), bool))
+    with pytest.raises(JaxselError, match="30 entries"):
+        cancer_reward.rf_reward(np.ones(31, bool))
