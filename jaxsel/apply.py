@@ -42,9 +42,15 @@ def select_columns(doc: dict, columns: dict, keep=()) -> dict:
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m jaxsel.apply", description=__doc__.splitlines()[0])
     ap.add_argument("--mask", required=True, help="mask.json written by jaxsel.train")
-    ap.add_argument("--data", required=True, help="feature table (CSV or NPZ) with the mask's feature columns")
+    ap.add_argument(
+        "--data", required=True, help="feature table (CSV or NPZ) with the mask's feature columns"
+    )
     ap.add_argument("--out", required=True, help="output CSV with only the selected columns")
-    ap.add_argument("--keep", default="", help="comma-separated non-feature columns to carry over (e.g. label,run)")
+    ap.add_argument(
+        "--keep",
+        default="",
+        help="comma-separated non-feature columns to carry over (e.g. label,run)",
+    )
     args = ap.parse_args(argv)
     doc = load_mask(args.mask)
     cols = read_columns(args.data)

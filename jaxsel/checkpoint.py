@@ -9,6 +9,7 @@ checkpoint that fails to restore is skipped in favour of the next older one.
 from __future__ import annotations
 
 import logging
+import shutil
 from pathlib import Path
 
 import jax
@@ -32,7 +33,9 @@ class Checkpoints:
         state = jax.tree_util.tree_map(np.asarray, state)
         self.manager.save(
             step,
-            args=ocp.args.Composite(state=ocp.args.StandardSave(state), host=ocp.args.JsonSave(host)),
+            args=ocp.args.Composite(
+                state=ocp.args.StandardSave(state), host=ocp.args.JsonSave(host)
+            ),
             force=True,
         )
         self.manager.wait_until_finished()
@@ -46,6 +49,15 @@ class Checkpoints:
         reported in ``host['skipped']``. Raises JaxselError when none does."""
         like = jax.tree_util.tree_map(np.asarray, like)
         skipped = []
+        absl_logger = logging.getLogger("absl")
+        level = absl_logger.level
+        absl_logger.setLevel(logging.CRITICAL)  # orbax logs each unreadable file; we report once
+        try:
+            return self._restore(like, skipped)
+        finally:
+            absl_logger.setLevel(level)
+
+    def _restore(self, like, skipped):
         for step in self.steps():
             try:
                 out = self.manager.restore(
@@ -56,6 +68,7 @@ class Checkpoints:
                 )
                 host = dict(out["host"])
                 host["skipped"] = skipped
+                self._drop_newer_than(step)
                 return step, out["state"], host
             except Exception as exc:  # a corrupt or foreign checkpoint: try the older one
                 skipped.append(f"{step}: {exc.__class__.__name__}")
@@ -64,6 +77,14 @@ class Checkpoints:
                 f"no checkpoint in {self.directory} could be restored ({'; '.join(skipped)})"
             )
         raise JaxselError(f"--resume: no checkpoint in {self.directory}")
+
+    def _drop_newer_than(self, step):
+        """Remove unreadable checkpoints newer than the one restored, so training can save
+        those steps again."""
+        for other in self.steps():
+            if other > step:
+                shutil.rmtree(self.directory / str(other), ignore_errors=True)
+        self.manager.reload()
 
     def close(self):
         self.manager.close()

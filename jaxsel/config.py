@@ -57,7 +57,14 @@ class TrainConfig:
             raise JaxselError(
                 f"num_envs × num_steps ({self.num_envs * self.num_steps}) must divide into {self.num_minibatches} minibatches"
             )
-        for name in ("calibrate_every", "calibration_subsets", "keep_checkpoints", "checkpoint_every", "max_steps", "init_size"):
+        for name in (
+            "calibrate_every",
+            "calibration_subsets",
+            "keep_checkpoints",
+            "checkpoint_every",
+            "max_steps",
+            "init_size",
+        ):
             if getattr(self, name) < 0:
                 raise JaxselError(f"{name} must not be negative, got {getattr(self, name)}")
         if not self.hidden or any(h < 1 for h in self.hidden):
@@ -165,8 +172,12 @@ def load_toml(path) -> dict:
     }
     for section, values in doc.items():
         if section not in known or not isinstance(values, dict):
-            raise JaxselError(f"config file {path}: unknown section [{section}] (use train, ppo, reward)")
+            raise JaxselError(
+                f"config file {path}: unknown section [{section}] (use train, ppo, reward)"
+            )
         unknown = sorted(set(values) - known[section])
         if unknown:
-            raise JaxselError(f"config file {path}: unknown key(s) in [{section}]: {', '.join(unknown)}")
+            raise JaxselError(
+                f"config file {path}: unknown key(s) in [{section}]: {', '.join(unknown)}"
+            )
     return doc

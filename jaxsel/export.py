@@ -95,7 +95,9 @@ def load_mask(path) -> dict:
     try:
         doc = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise JaxselError(f"mask file {path} is not valid JSON (line {exc.lineno}: {exc.msg})") from None
+        raise JaxselError(
+            f"mask file {path} is not valid JSON (line {exc.lineno}: {exc.msg})"
+        ) from None
     if isinstance(doc, dict) and doc.get("schema_version") != SCHEMA_VERSION:
         raise JaxselError(
             f"mask file {path} has schema_version {doc.get('schema_version')!r}; this jaxsel reads version {SCHEMA_VERSION}"

@@ -38,7 +38,9 @@ def training_curves(updates: list[dict], out_dir) -> list[str]:
     ax[0].plot(ep, col["n_features"], color="tab:green")
     ax[0].set(xlabel="episodes", ylabel="#features in final subsets", title="Subset size")
     ax[1].plot(ep, col["jaccard"], color="tab:purple")
-    ax[1].set(xlabel="episodes", ylabel="Jaccard", ylim=(0, 1.02), title="Consecutive final subsets")
+    ax[1].set(
+        xlabel="episodes", ylabel="Jaccard", ylim=(0, 1.02), title="Consecutive final subsets"
+    )
     path = f"{out_dir}/features_jaccard.png"
     _save(fig, path)
     written.append(path)

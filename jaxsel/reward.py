@@ -163,7 +163,10 @@ def _proxy_scores(proxy: ProxyModel, m):
     mm = m[:, None, :] * m[:, :, None]  # (b, d, d)
     eye = jnp.eye(d, dtype=m.dtype)
     # (d, d, G, b): component covariance on the chosen block, identity elsewhere.
-    cov = jnp.einsum("cij,bij->ijcb", proxy.covs, mm) + (eye[:, :, None] * (1.0 - m).T[None])[:, :, None, :]
+    cov = (
+        jnp.einsum("cij,bij->ijcb", proxy.covs, mm)
+        + (eye[:, :, None] * (1.0 - m).T[None])[:, :, None, :]
+    )
     inv, logdet = sweep_inverse(cov.reshape(d, d, G * b))
     prec = inv.reshape(d, d, G, b) * jnp.transpose(mm, (1, 2, 0))[:, :, None, :]
     if proxy.z_outer.shape[-1]:
@@ -328,7 +331,9 @@ class Reward:
         zv = qt.transform(self.X_val.astype(np.float64))
         d, C = self.n_features, self.n_classes
         prior = np.bincount(self.y_fit, minlength=C) / len(self.y_fit)
-        class_covs = np.stack([np.cov(zf[self.y_fit == c], rowvar=False).reshape(d, d) for c in range(C)])
+        class_covs = np.stack(
+            [np.cov(zf[self.y_fit == c], rowvar=False).reshape(d, d) for c in range(C)]
+        )
         pooled = np.tensordot(prior, class_covs, axes=1)
         means, covs, log_w = [], [], []
         for c in range(C):

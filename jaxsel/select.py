@@ -86,9 +86,7 @@ def select(
     n_agents = int(np.asarray(runner.update).shape[0])
     keys = jnp.stack([jax.random.fold_in(jax.random.PRNGKey(int(s)), 7) for s in seeds])
     cand = jax.jit(
-        jax.vmap(
-            lambda p, k: candidate_words(p, hidden, env_params, k, n_random), in_axes=(0, 0)
-        )
+        jax.vmap(lambda p, k: candidate_words(p, hidden, env_params, k, n_random), in_axes=(0, 0))
     )(runner.params, keys)
     cand = np.asarray(cand)  # (A, 1 + n_random, W)
     best = np.asarray(runner.best_words)  # (A, W)

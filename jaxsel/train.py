@@ -60,13 +60,24 @@ class RunSpec:
             "seeds": list(self.seeds),
             "reward": {
                 "metric_weights": [float(x) for x in np.asarray(w.metric_weights)],
-                **{k: float(getattr(w, k)) for k in ("lambda_cls", "lambda_count", "count_penalty", "lambda_corr", "corr_penalty")},
+                **{
+                    k: float(getattr(w, k))
+                    for k in (
+                        "lambda_cls",
+                        "lambda_count",
+                        "count_penalty",
+                        "lambda_corr",
+                        "corr_penalty",
+                    )
+                },
             },
             "reward_rows": dataclasses.asdict(self.reward_config),
         }
 
     def identity(self, fingerprint: dict) -> str:
-        blob = json.dumps({"config": self.resolved(), "data": fingerprint["sha256"]}, sort_keys=True)
+        blob = json.dumps(
+            {"config": self.resolved(), "data": fingerprint["sha256"]}, sort_keys=True
+        )
         return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
@@ -80,7 +91,9 @@ def prepare_out(out: Path, identity: str, resume: bool) -> None:
     entries = {p.name for p in out.iterdir()} if out.exists() else set()
     marker = out / "run.json"
     if entries and not marker.exists():
-        raise JaxselError(f"--out {out} is not empty and holds no jaxsel run; choose another folder")
+        raise JaxselError(
+            f"--out {out} is not empty and holds no jaxsel run; choose another folder"
+        )
     if marker.exists():
         try:
             other = json.loads(marker.read_text()).get("identity")
@@ -112,14 +125,19 @@ def _agent_means(metrics: dict) -> tuple[list[dict], dict]:
     m = {k: np.asarray(v, dtype=np.float64) for k, v in metrics.items()}
     n_updates = next(iter(m.values())).shape[1]
     curves = [
-        {k: float(np.nanmean(m[k][:, u])) if np.isfinite(m[k][:, u]).any() else None for k in CURVE_KEYS}
+        {
+            k: float(np.nanmean(m[k][:, u])) if np.isfinite(m[k][:, u]).any() else None
+            for k in CURVE_KEYS
+        }
         for u in range(n_updates)
     ]
     summary = {}
     for k, v in m.items():
         finite = v[np.isfinite(v)]
         summary[k] = float(finite.mean()) if finite.size else None
-    summary["episode_return_per_agent"] = [float(x) for x in np.nanmean(m["episode_return"], axis=1)]
+    summary["episode_return_per_agent"] = [
+        float(x) for x in np.nanmean(m["episode_return"], axis=1)
+    ]
     return curves, summary
 
 
@@ -135,11 +153,15 @@ def _calibrate(reward: Reward, visited, best_words, count: int, rng) -> dict:
     new += [m for m in best if bitmask.key_of(bitmask.pack_np(m)) not in reward.rf_cache]
     info = {"new_subsets": len(new)}
     if len(new) >= 3:  # out of sample for the current map
-        ag = agreement(reward.proxy(np.array(new))["reward"], reward.rf_reward(np.array(new))["reward"])
+        ag = agreement(
+            reward.proxy(np.array(new))["reward"], reward.rf_reward(np.array(new))["reward"]
+        )
         info.update({f"holdout_{k}": v for k, v in ag.items()})
     if not new and not reward.rf_cache:
         return info
-    cached = np.array([bitmask.unpack_np(np.frombuffer(k, np.uint32), d) for k in reward.rf_cache] + new)
+    cached = np.array(
+        [bitmask.unpack_np(np.frombuffer(k, np.uint32), d) for k in reward.rf_cache] + new
+    )
     cached = np.unique(cached, axis=0)
     if len(cached) < 4:
         reward.rf_reward(cached)
@@ -157,7 +179,9 @@ def _rf_cache_load(reward: Reward, rows: list) -> None:
     reward.rf_cache = {bytes.fromhex(k): np.asarray(v, dtype=np.float64) for k, v in rows}
 
 
-def train_run(dataset, spec: RunSpec, out: Path | None = None, resume: bool = False, progress: bool = True) -> dict:
+def train_run(
+    dataset, spec: RunSpec, out: Path | None = None, resume: bool = False, progress: bool = True
+) -> dict:
     """Train, select, export. Returns the mask document (also written to ``out``)."""
     t_start = time.perf_counter()
     config = spec.config.validate()
@@ -166,13 +190,19 @@ def train_run(dataset, spec: RunSpec, out: Path | None = None, resume: bool = Fa
     if out is not None:
         prepare_out(out, identity, resume)
         out.mkdir(parents=True, exist_ok=True)
-        write_json(out / "run.json", {"identity": identity, "config": spec.resolved(), "dataset": fingerprint})
+        write_json(
+            out / "run.json",
+            {"identity": identity, "config": spec.resolved(), "dataset": fingerprint},
+        )
     reward = Reward(dataset, spec.weights, spec.reward_config)
     hps, seeds, rows = expand_grid(spec.base, spec.grid, spec.seeds)
     n_agents = len(seeds)
     env_params = E.EnvParams(
-        reward=reward.params, init_p=spec.base.init_p, max_steps=config.max_steps,
-        init_mode=config.init_mode, init_size=config.init_size,
+        reward=reward.params,
+        init_p=spec.base.init_p,
+        max_steps=config.max_steps,
+        init_mode=config.init_mode,
+        init_size=config.init_size,
     )
     if config.init_mode == "fixed" and not 0 <= config.init_size <= dataset.n_features:
         raise JaxselError(f"init_size must lie in 0..{dataset.n_features}, got {config.init_size}")
@@ -185,7 +215,11 @@ def train_run(dataset, spec: RunSpec, out: Path | None = None, resume: bool = Fa
     if sharding is not None:
         runner, hps = jax.device_put((runner, hps), sharding)
 
-    ckpt = Checkpoints(out / "checkpoints", config.keep_checkpoints) if out is not None and config.checkpoint_every else None
+    ckpt = (
+        Checkpoints(out / "checkpoints", config.keep_checkpoints)
+        if out is not None and config.checkpoint_every
+        else None
+    )
     start_chunk, lines, curves = 0, [], []
     if resume:
         if ckpt is None:
@@ -197,13 +231,18 @@ def train_run(dataset, spec: RunSpec, out: Path | None = None, resume: bool = Fa
         runner = jax.tree_util.tree_map(jnp.asarray, state["runner"])
         if sharding is not None:
             runner = jax.device_put(runner, sharding)
-        reward.params = reward.params.replace(calibration=jax.tree_util.tree_map(jnp.asarray, state["calibration"]))
+        reward.params = reward.params.replace(
+            calibration=jax.tree_util.tree_map(jnp.asarray, state["calibration"])
+        )
         _rf_cache_load(reward, host["rf_cache"])
         start_chunk = int(host["chunk"])
         lines = _read_metrics(out / "metrics.jsonl", start_chunk)
         curves = [u for line in lines for u in line["updates"]]
         if host["skipped"]:
-            print(f"warning: skipped unreadable checkpoint(s): {', '.join(host['skipped'])}", file=sys.stderr)
+            print(
+                f"warning: skipped unreadable checkpoint(s): {', '.join(host['skipped'])}",
+                file=sys.stderr,
+            )
 
     bar = _progress(config.num_chunks, start_chunk, progress)
     steps_per_chunk = config.num_envs * config.num_steps * config.updates_per_chunk
@@ -226,17 +265,23 @@ def train_run(dataset, spec: RunSpec, out: Path | None = None, resume: bool = Fa
         if config.calibrate_every and (chunk + 1) % config.calibrate_every == 0:
             rng = np.random.default_rng([int(spec.seeds[0]), chunk, 5])
             t1 = time.perf_counter()
-            line["calibration"] = _calibrate(reward, _host(visited), _host(runner.best_words), config.calibration_subsets, rng)
+            line["calibration"] = _calibrate(
+                reward, _host(visited), _host(runner.best_words), config.calibration_subsets, rng
+            )
             line["calibration"]["seconds"] = time.perf_counter() - t1
         lines.append(line)
         if out is not None:
             with open(out / "metrics.jsonl", "a") as f:
                 f.write(json.dumps(line) + "\n")
-        if ckpt is not None and ((chunk + 1) % config.checkpoint_every == 0 or chunk + 1 == config.num_chunks):
+        if ckpt is not None and (
+            (chunk + 1) % config.checkpoint_every == 0 or chunk + 1 == config.num_chunks
+        ):
             host = {"chunk": chunk + 1, "identity": identity, "rf_cache": _rf_cache_json(reward)}
             ckpt.save(chunk + 1, {"runner": runner, "calibration": reward.params.calibration}, host)
         bar.update(1)
-        bar.set_postfix(ret=f"{summary['episode_return']:.3f}", nfeat=f"{summary['n_features']:.1f}")
+        bar.set_postfix(
+            ret=f"{summary['episode_return']:.3f}", nfeat=f"{summary['n_features']:.1f}"
+        )
     bar.close()
     if ckpt is not None:
         ckpt.close()
@@ -245,7 +290,9 @@ def train_run(dataset, spec: RunSpec, out: Path | None = None, resume: bool = Fa
     runner_host = _host(runner)
     sel = S.select(reward, runner_host, env_params, config.hidden, seeds)
     test = S.heldout_metrics(dataset, sel.mask, seed=spec.reward_config.seed)
-    test_all = S.heldout_metrics(dataset, np.ones(dataset.n_features, bool), seed=spec.reward_config.seed)
+    test_all = S.heldout_metrics(
+        dataset, np.ones(dataset.n_features, bool), seed=spec.reward_config.seed
+    )
     doc = mask_document(
         dataset.feature_names,
         sel.mask,
@@ -282,7 +329,9 @@ def train_run(dataset, spec: RunSpec, out: Path | None = None, resume: bool = Fa
                 "rf_reward": a["rf_reward"],
                 "rf_f1": a["rf_f1"],
                 "selected": [n for n, m in zip(dataset.feature_names, a["mask"], strict=True) if m],
-                "final_episode_return": lines[-1]["episode_return_per_agent"][a["agent"]] if lines else None,
+                "final_episode_return": lines[-1]["episode_return_per_agent"][a["agent"]]
+                if lines
+                else None,
             }
             for a in sel.agents
         ],
@@ -309,7 +358,9 @@ def _reward_parts(r) -> dict:
 
 
 def _jsonable(obj):
-    return json.loads(json.dumps(obj, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o)))
+    return json.loads(
+        json.dumps(obj, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o))
+    )
 
 
 def _read_metrics(path: Path, upto: int) -> list:
@@ -372,31 +423,63 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     src = ap.add_argument_group("data")
-    src.add_argument("--data", default="robot", help="'robot' (the embedded simulated robot) or a feature-table CSV/NPZ")
-    src.add_argument("--signals", help="a raw signal log CSV/NPZ (one row a sample) instead of --data")
+    src.add_argument(
+        "--data",
+        default="robot",
+        help="'robot' (the embedded simulated robot) or a feature-table CSV/NPZ",
+    )
+    src.add_argument(
+        "--signals", help="a raw signal log CSV/NPZ (one row a sample) instead of --data"
+    )
     src.add_argument("--target", default="label", help="label column of --data / --signals")
-    src.add_argument("--group", help="run/recording id column of --data (split keeps each group on one side)")
+    src.add_argument(
+        "--group", help="run/recording id column of --data (split keeps each group on one side)"
+    )
     src.add_argument("--run-column", default="run", help="recording id column of --signals")
     src.add_argument("--sample-rate", type=float, help="sampling rate in Hz of --signals")
-    src.add_argument("--channels", help="comma-separated channel columns of --signals (default: all others)")
-    src.add_argument("--conditions", help="robot loads in kg, e.g. 1+2+3 (default: all of 1, 2, 3, 5)")
-    src.add_argument("--split", choices=["block", "run"], default="block", help="robot/signals split unit")
+    src.add_argument(
+        "--channels", help="comma-separated channel columns of --signals (default: all others)"
+    )
+    src.add_argument(
+        "--conditions", help="robot loads in kg, e.g. 1+2+3 (default: all of 1, 2, 3, 5)"
+    )
+    src.add_argument(
+        "--split", choices=["block", "run"], default="block", help="robot/signals split unit"
+    )
     src.add_argument("--test-size", type=float, default=0.3, help="held-out fraction")
     run = ap.add_argument_group("run")
     run.add_argument("--out", default="runs/robot", help="output folder")
-    run.add_argument("--config", help="TOML with [train], [ppo] and [reward] sections; flags override it")
-    run.add_argument("--seed", type=int, default=0, help="seed of the data split, reward rows and the agent")
-    run.add_argument("--seeds", help="comma-separated agent seeds for a grid (overrides --seed for agents)")
-    run.add_argument("--grid", nargs="+", metavar="NAME=V1,V2", help="hyperparameter grid: lr, clip, ent, gamma")
-    run.add_argument("--devices", type=int, default=1, help="shard the agents over this many devices")
-    run.add_argument("--resume", action="store_true", help="continue from the newest good checkpoint in --out")
+    run.add_argument(
+        "--config", help="TOML with [train], [ppo] and [reward] sections; flags override it"
+    )
+    run.add_argument(
+        "--seed", type=int, default=0, help="seed of the data split, reward rows and the agent"
+    )
+    run.add_argument(
+        "--seeds", help="comma-separated agent seeds for a grid (overrides --seed for agents)"
+    )
+    run.add_argument(
+        "--grid", nargs="+", metavar="NAME=V1,V2", help="hyperparameter grid: lr, clip, ent, gamma"
+    )
+    run.add_argument(
+        "--devices", type=int, default=1, help="shard the agents over this many devices"
+    )
+    run.add_argument(
+        "--resume", action="store_true", help="continue from the newest good checkpoint in --out"
+    )
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
     hp = ap.add_argument_group("training (defaults from TrainConfig / Hyperparams)")
-    hp.add_argument("--total-steps", type=int, help=f"env steps per agent (default {TrainConfig.total_steps})")
-    hp.add_argument("--num-envs", type=int, help=f"parallel envs per agent (default {TrainConfig.num_envs})")
+    hp.add_argument(
+        "--total-steps", type=int, help=f"env steps per agent (default {TrainConfig.total_steps})"
+    )
+    hp.add_argument(
+        "--num-envs", type=int, help=f"parallel envs per agent (default {TrainConfig.num_envs})"
+    )
     hp.add_argument("--lr", type=float, help=f"learning rate (default {Hyperparams.lr})")
     hp.add_argument("--clip", type=float, help=f"PPO clip range (default {Hyperparams.clip_eps})")
-    hp.add_argument("--ent-coef", type=float, help=f"entropy bonus (default {Hyperparams.ent_coef})")
+    hp.add_argument(
+        "--ent-coef", type=float, help=f"entropy bonus (default {Hyperparams.ent_coef})"
+    )
     return ap
 
 
@@ -424,7 +507,9 @@ def spec_from_args(args) -> RunSpec:
         try:
             seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
         except ValueError:
-            raise JaxselError(f"--seeds must be comma-separated integers, got '{args.seeds}'") from None
+            raise JaxselError(
+                f"--seeds must be comma-separated integers, got '{args.seeds}'"
+            ) from None
         if not seeds:
             raise JaxselError("--seeds is empty")
     else:
@@ -445,13 +530,28 @@ def dataset_from_args(args):
         raise JaxselError(f"--test-size must lie in (0, 1), got {args.test_size}")
     if args.signals:
         channels = [c.strip() for c in args.channels.split(",")] if args.channels else None
-        log = data.load_signals(args.signals, label=args.target, run=args.run_column, sample_rate_hz=args.sample_rate, channels=channels)
-        return data.dataset_from_signals(log, split=args.split, test_size=args.test_size, seed=args.seed)
+        log = data.load_signals(
+            args.signals,
+            label=args.target,
+            run=args.run_column,
+            sample_rate_hz=args.sample_rate,
+            channels=channels,
+        )
+        return data.dataset_from_signals(
+            log, split=args.split, test_size=args.test_size, seed=args.seed
+        )
     if args.data == "robot":
-        return data.robot_dataset(data.parse_loads(args.conditions), seed=args.seed, split=args.split, test_size=args.test_size)
+        return data.robot_dataset(
+            data.parse_loads(args.conditions),
+            seed=args.seed,
+            split=args.split,
+            test_size=args.test_size,
+        )
     if args.conditions:
         raise JaxselError("--conditions applies only to --data robot")
-    return data.load_table(args.data, target=args.target, group=args.group, test_size=args.test_size, seed=args.seed)
+    return data.load_table(
+        args.data, target=args.target, group=args.group, test_size=args.test_size, seed=args.seed
+    )
 
 
 def summary_text(doc: dict, out) -> str:
@@ -471,6 +571,11 @@ def summary_text(doc: dict, out) -> str:
 def main(argv=None):
     args = build_parser().parse_args(argv)
     spec = spec_from_args(args)
+    if spec.devices < 1 or spec.devices > len(jax.devices()):
+        raise JaxselError(
+            f"--devices {spec.devices}: {len(jax.devices())} device(s) visible "
+            "(on CPU set XLA_FLAGS=--xla_force_host_platform_device_count=N)"
+        )
     dataset = dataset_from_args(args)
     out = Path(args.out)
     doc = train_run(dataset, spec, out=out, resume=args.resume, progress=not args.no_progress)

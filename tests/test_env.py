@@ -21,7 +21,9 @@ from .test_reward import table
 def params():
     X, y = xor_table(600)
     rng = np.random.default_rng(0)
-    X = np.concatenate([X, rng.standard_normal((600, 36)).astype(np.float32)], axis=1)  # d = 40: two words
+    X = np.concatenate(
+        [X, rng.standard_normal((600, 36)).astype(np.float32)], axis=1
+    )  # d = 40: two words
     return E.EnvParams(reward=R.Reward(table(X, y)).params, init_p=0.2)
 
 
@@ -84,7 +86,11 @@ def test_episode_ends_within_d_plus_1_steps(params, seed):
     _, s = reset_jit(jax.random.PRNGKey(seed), params)
     for t in range(d + 1):
         chosen = np.flatnonzero(bitmask.unpack_np(np.asarray(s.words), d))
-        a = int(rng.choice(chosen)) if len(chosen) and rng.random() < 0.5 else int(rng.integers(0, d))
+        a = (
+            int(rng.choice(chosen))
+            if len(chosen) and rng.random() < 0.5
+            else int(rng.integers(0, d))
+        )
         s, _, done = step_env_jit(jax.random.PRNGKey(t), s, jnp.int32(a), params)
         if done:
             break
@@ -97,7 +103,9 @@ def test_policy_respecting_mask_never_picks_chosen(params):
     _, s = reset_jit(jax.random.PRNGKey(3), params)
     mask = E.action_mask(s, params)
     logits = jnp.zeros(params.n_features + 1)
-    samples = jax.random.categorical(jax.random.PRNGKey(0), masked_logits(logits, mask), shape=(4000,))
+    samples = jax.random.categorical(
+        jax.random.PRNGKey(0), masked_logits(logits, mask), shape=(4000,)
+    )
     assert np.asarray(mask)[np.asarray(samples)].all()
 
 
@@ -116,7 +124,9 @@ def test_jit_and_eager_agree(params, seed, action):
 
 def test_vmap_over_envs_and_auto_reset(params):
     n = 16
-    obs, s = jax.vmap(E.reset, in_axes=(0, None))(jax.random.split(jax.random.PRNGKey(0), n), params)
+    obs, s = jax.vmap(E.reset, in_axes=(0, None))(
+        jax.random.split(jax.random.PRNGKey(0), n), params
+    )
     assert obs.shape == (n, params.n_features + 1)
     stop = jnp.full(n, params.n_features)
     obs2, s2, r, done, info = jax.jit(jax.vmap(E.step, in_axes=(0, 0, 0, None)))(

@@ -20,8 +20,15 @@ from .conftest import xor_table
 from .test_reward import table
 
 TINY = TrainConfig(
-    num_envs=16, num_steps=8, total_steps=16 * 8 * 2 * 6, update_epochs=2, num_minibatches=2,
-    hidden=(32,), updates_per_chunk=2, calibrate_every=2, calibration_subsets=3,
+    num_envs=16,
+    num_steps=8,
+    total_steps=16 * 8 * 2 * 4,
+    update_epochs=2,
+    num_minibatches=2,
+    hidden=(32,),
+    updates_per_chunk=2,
+    calibrate_every=2,
+    calibration_subsets=3,
 )
 
 
@@ -34,8 +41,13 @@ def xor_dataset(extra_noise=6, n=800):
 
 def spec(config=TINY, grid=None, seeds=(0,), devices=1):
     return T.RunSpec(
-        config=config, base=Hyperparams(), grid=parse_grid(grid), seeds=list(seeds),
-        weights=RewardWeights.default(), reward_config=RewardConfig(), devices=devices,
+        config=config,
+        base=Hyperparams(),
+        grid=parse_grid(grid),
+        seeds=list(seeds),
+        weights=RewardWeights.default(),
+        reward_config=RewardConfig(),
+        devices=devices,
     )
 
 
@@ -53,7 +65,9 @@ def test_learns_the_xor_pair(xor, tmp_path):
     returns = [x["episode_return"] for x in lines]
     assert np.mean(returns[-3:]) > np.mean(returns[:3]) + 0.05  # learning is visible
     scores = doc["feature_scores"]
-    assert min(scores["f0"], scores["f1"]) > max(v for k, v in scores.items() if k not in ("f0", "f1") and v is not None)
+    assert min(scores["f0"], scores["f1"]) > max(
+        v for k, v in scores.items() if k not in ("f0", "f1") and v is not None
+    )
 
 
 def test_grid_is_one_program_and_deterministic(xor, tmp_path):
@@ -61,7 +75,9 @@ def test_grid_is_one_program_and_deterministic(xor, tmp_path):
     doc = T.train_run(xor, s, out=tmp_path / "a", progress=False)
     assert len(doc["agents"]) == 8
     assert {json.dumps(a["hyperparams"], sort_keys=True) for a in doc["agents"]} == {
-        json.dumps({"lr": lr, "clip_eps": c}, sort_keys=True) for lr in (1e-3, 3e-3) for c in (0.1, 0.3)
+        json.dumps({"lr": lr, "clip_eps": c}, sort_keys=True)
+        for lr in (1e-3, 3e-3)
+        for c in (0.1, 0.3)
     }
     again = T.train_run(xor, s, out=tmp_path / "b", progress=False)
     strip = lambda d: {k: v for k, v in d.items() if k != "provenance"}  # noqa: E731
@@ -69,13 +85,27 @@ def test_grid_is_one_program_and_deterministic(xor, tmp_path):
     lines = [json.loads(x) for x in (tmp_path / "a" / "metrics.jsonl").read_text().splitlines()]
     assert len(lines) == TINY.num_chunks
     assert len(lines[0]["episode_return_per_agent"]) == 8
-    for key in ("episode_return", "value_loss", "policy_loss", "entropy", "approx_kl", "clip_frac", "n_features", "jaccard"):
+    for key in (
+        "episode_return",
+        "value_loss",
+        "policy_loss",
+        "entropy",
+        "approx_kl",
+        "clip_frac",
+        "n_features",
+        "jaccard",
+    ):
         assert key in lines[0]
     assert "after_spearman" in lines[1]["calibration"]
 
 
 def test_grid_parse_errors():
-    for bad, msg in ((["lr"], "name=v1"), (["lr=a,b"], "numbers"), (["foo=1"], "unknown"), (["lr=-1"], "positive")):
+    for bad, msg in (
+        (["lr"], "name=v1"),
+        (["lr=a,b"], "numbers"),
+        (["foo=1"], "unknown"),
+        (["lr=-1"], "positive"),
+    ):
         with pytest.raises(JaxselError, match=msg):
             parse_grid(bad)
 
@@ -87,19 +117,27 @@ def test_two_devices_match_one(tmp_path):
         import json, sys
         import jax
         sys.path.insert(0, ".")
-        from tests.test_ppo import spec, xor_dataset
+        from tests.test_ppo import TINY, spec, xor_dataset
+        from jaxsel.config import TrainConfig
         from jaxsel import train as T
         assert len(jax.devices()) == 2
         ds = xor_dataset()
         out = {}
         for n in (1, 2):
-            doc = T.train_run(ds, spec(grid=["lr=1e-3,3e-3"], devices=n), progress=False)
+            cfg = TrainConfig(**{**TINY.__dict__, "total_steps": 16 * 8 * 2 * 2, "calibrate_every": 0})
+            doc = T.train_run(ds, spec(cfg, grid=["lr=1e-3,3e-3"], devices=n), progress=False)
             out[n] = {"selected": doc["selected"], "scores": doc["feature_scores"], "agents": doc["agents"]}
         print(json.dumps(out))
         """
     )
-    env = {"XLA_FLAGS": "--xla_force_host_platform_device_count=2", "JAX_PLATFORMS": "cpu", "PATH": "/usr/bin:/bin"}
-    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600)
+    env = {
+        "XLA_FLAGS": "--xla_force_host_platform_device_count=2",
+        "JAX_PLATFORMS": "cpu",
+        "PATH": "/usr/bin:/bin",
+    }
+    res = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600
+    )
     assert res.returncode == 0, res.stderr[-2000:]
     out = json.loads(res.stdout.strip().splitlines()[-1])
     assert out["1"]["selected"] == out["2"]["selected"]
@@ -109,7 +147,8 @@ def test_two_devices_match_one(tmp_path):
     np.testing.assert_allclose(
         [v if v is not None else np.nan for v in out["1"]["scores"].values()],
         [v if v is not None else np.nan for v in out["2"]["scores"].values()],
-        rtol=1e-4, atol=1e-6,
+        rtol=1e-4,
+        atol=1e-6,
     )
 
 

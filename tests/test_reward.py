@@ -24,23 +24,32 @@ def table(X, y, block_rows=20, seed=0):
     n = len(y)
     block = np.arange(n) // block_rows
     return data.Dataset(
-        X=np.asarray(X, np.float32), y=np.asarray(y, np.int32),
+        X=np.asarray(X, np.float32),
+        y=np.asarray(y, np.int32),
         feature_names=tuple(f"f{i}" for i in range(X.shape[1])),
         class_names=tuple(str(c) for c in range(int(y.max()) + 1)),
-        run=np.zeros(n, np.int64), block=block, condition=np.zeros(n, np.int64),
+        run=np.zeros(n, np.int64),
+        block=block,
+        condition=np.zeros(n, np.int64),
         is_test=data.block_split(y, block, 0.3, seed),
     )
 
 
 @settings(max_examples=60, deadline=None)
-@given(st.integers(2, 5).flatmap(lambda c: st.tuples(
-    st.just(c),
-    st.lists(st.integers(0, c - 1), min_size=c, max_size=60),
-    st.randoms(use_true_random=False),
-)))
+@given(
+    st.integers(2, 5).flatmap(
+        lambda c: st.tuples(
+            st.just(c),
+            st.lists(st.integers(0, c - 1), min_size=c, max_size=60),
+            st.randoms(use_true_random=False),
+        )
+    )
+)
 def test_metrics_equal_sklearn(case):
     c, y_pred, rnd = case
-    y_true = list(range(c)) + [rnd.randrange(c) for _ in range(len(y_pred) - c)]  # every class present
+    y_true = list(range(c)) + [
+        rnd.randrange(c) for _ in range(len(y_pred) - c)
+    ]  # every class present
     rnd.shuffle(y_true)
     got = np.asarray(R.classification_metrics(jnp.asarray(y_true), jnp.asarray(y_pred), c))
     kw = {"average": "macro", "zero_division": 0, "labels": list(range(c))}
@@ -151,8 +160,12 @@ def test_calibration_swaps_in_without_recompiling(cancer_reward):
 def test_bad_data_is_refused_at_construction(mutate, message):
     X, y = xor_table(400)
     X2, y2 = mutate(X, y)
-    ds = dataclasses.replace(table(X, y), X=np.asarray(X2, np.float32), y=np.asarray(y2, np.int32),
-                             feature_names=tuple(f"f{i}" for i in range(X2.shape[1])))
+    ds = dataclasses.replace(
+        table(X, y),
+        X=np.asarray(X2, np.float32),
+        y=np.asarray(y2, np.int32),
+        feature_names=tuple(f"f{i}" for i in range(X2.shape[1])),
+    )
     with pytest.raises(JaxselError, match=message):
         R.Reward(ds)
 

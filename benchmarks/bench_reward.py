@@ -1,0 +1,146 @@
+"""Reward benchmark: proxy throughput vs batch and d, RF cost, proxy↔RF agreement.
+
+    python benchmarks/bench_reward.py [--quick] [--json OUT.json]
+
+Prints a table and machine info; ``--json`` writes a list of records: ``{d, batch,
+subsets_per_s}`` per throughput cell, ``{rf_s_per_subset}``, and ``{dataset,
+spearman_before, spearman_after, ...}`` per dataset. Agreement is measured on random subsets
+of any size that the calibration never saw (the map is fitted on a separate random set).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxsel import data
+from jaxsel import reward as R
+from jaxsel.atomic import write_json
+
+
+def synthetic(d, n=4000, n_classes=3, seed=0):
+    rng = np.random.default_rng(seed)
+    y = rng.integers(0, n_classes, n).astype(np.int32)
+    X = rng.standard_normal((n, d)).astype(np.float32)
+    X[:, : min(d, 8)] += y[:, None] * 0.5
+    return table(X, y)
+
+
+def table(X, y, block_rows=20):
+    n = len(y)
+    block = np.arange(n) // block_rows
+    return data.Dataset(
+        X=np.asarray(X, np.float32),
+        y=np.asarray(y, np.int32),
+        feature_names=tuple(f"f{i}" for i in range(X.shape[1])),
+        class_names=tuple(str(c) for c in range(int(y.max()) + 1)),
+        run=np.zeros(n, np.int64),
+        block=block,
+        condition=np.zeros(n, np.int64),
+        is_test=data.block_split(y, block, 0.3, 0),
+    )
+
+
+def throughput(reward, batch, min_seconds):
+    f = jax.jit(lambda p, m: R.evaluate(p, m)["reward"])
+    masks = jnp.asarray(np.random.default_rng(batch).random((batch, reward.n_features)) < 0.5)
+    f(reward.params, masks).block_until_ready()  # compile
+    n, t0 = 0, time.perf_counter()
+    while True:
+        f(reward.params, masks).block_until_ready()
+        n += 1
+        if time.perf_counter() - t0 >= min_seconds:
+            break
+    return batch * n / (time.perf_counter() - t0)
+
+
+def random_masks(rng, n, d):
+    sizes = rng.integers(1, d + 1, n)
+    out = np.zeros((n, d), bool)
+    for i, k in enumerate(sizes):
+        out[i, rng.choice(d, k, replace=False)] = True
+    return out
+
+
+def agreement(name, ds, n_eval, n_fit):
+    rw = R.Reward(ds)
+    rng = np.random.default_rng(0)
+    eval_m, fit_m = (
+        random_masks(rng, n_eval, ds.n_features),
+        random_masks(rng, n_fit, ds.n_features),
+    )
+    t0 = time.perf_counter()
+    rf_eval = rw.rf_reward(eval_m)["reward"]
+    rf_s = (time.perf_counter() - t0) / len(eval_m)
+    before = R.agreement(rw.proxy(eval_m)["reward"], rf_eval)
+    params, _ = rw.fit_calibration(fit_m)
+    after = R.agreement(rw.proxy(eval_m, params)["reward"], rf_eval)
+    return {
+        "dataset": name,
+        "d": ds.n_features,
+        "n_eval_subsets": n_eval,
+        "n_calibration_subsets": n_fit,
+        "spearman_before": before["spearman"],
+        "spearman_after": after["spearman"],
+        "mae_before": before["mae"],
+        "mae_after": after["mae"],
+        "rf_s_per_subset": rf_s,
+    }
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fewer cells and subsets (about a minute)")
+    ap.add_argument("--json", help="write the records here")
+    args = ap.parse_args()
+    print(
+        f"# jax {jax.__version__} · {platform.machine()} · {os.cpu_count()} CPUs · {platform.python_version()} · {jax.default_backend()}"
+    )
+    records = []
+    dims = (23, 128, 512) if args.quick else (23, 128, 512, 1024)
+    print("\n| d | batch | subsets/s | µs/subset |\n|---|---|---|---|")
+    for d in dims:
+        ds = data.robot_dataset(seed=0) if d == 23 else synthetic(d)
+        rw = R.Reward(ds)
+        batches = (64, 256, 1024, 4096) if d <= 128 else (64, 256)
+        if args.quick:
+            batches = (64, 1024) if d <= 128 else (64,)
+        for b in batches:
+            sps = throughput(rw, b, 0.5 if args.quick else 2.0)
+            records.append({"d": d, "batch": b, "subsets_per_s": sps})
+            print(f"| {d} | {b} | {sps:,.0f} | {1e6 / sps:,.1f} |", flush=True)
+    n_eval, n_fit = (60, 40) if args.quick else (500, 150)
+    from sklearn.datasets import load_breast_cancer, load_digits
+
+    sets = [("robot", data.robot_dataset(seed=0))]
+    for name, loader in (("breast_cancer", load_breast_cancer), ("digits", load_digits)):
+        X, y = loader(return_X_y=True)
+        order = np.random.default_rng(0).permutation(len(y))  # the bundled tables are sorted
+        sets.append((name, table(X[order], y[order])))
+    print(
+        "\n| dataset | d | Spearman before | after | MAE before | after | RF s/subset |\n|---|---|---|---|---|---|---|"
+    )
+    rf_times = []
+    for name, ds in sets:
+        rec = agreement(name, ds, n_eval, n_fit)
+        records.append(rec)
+        rf_times.append(rec["rf_s_per_subset"])
+        print(
+            f"| {name} | {rec['d']} | {rec['spearman_before']:.3f} | {rec['spearman_after']:.3f} | "
+            f"{rec['mae_before']:.4f} | {rec['mae_after']:.4f} | {rec['rf_s_per_subset']:.3f} |",
+            flush=True,
+        )
+    records.append({"rf_s_per_subset": float(np.mean(rf_times))})
+    print(f"\nRF(100) judge: {np.mean(rf_times):.3f} s per subset (mean over datasets)")
+    if args.json:
+        write_json(args.json, records)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,248 @@
+"""The CLIs end to end: train on a feature table, mask.json, apply, resume after SIGKILL,
+determinism, and refusals with exit code 2."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from jaxsel.export import load_mask
+
+from .conftest import xor_table
+
+CONFIG = """
+[train]
+num_envs = 16
+num_steps = 8
+total_steps = {total}
+update_epochs = 2
+num_minibatches = 2
+hidden = [32]
+updates_per_chunk = 2
+calibrate_every = 2
+calibration_subsets = 3
+"""
+
+
+def write_table(path, n=800, seed=0):
+    X, y = xor_table(n, seed)
+    rng = np.random.default_rng(seed + 1)
+    X = np.concatenate([X, rng.standard_normal((n, 4))], axis=1)
+    with open(path, "w") as f:
+        f.write(",".join(f"f{i}" for i in range(X.shape[1])) + ",label,run\n")
+        for i in range(n):
+            f.write(",".join(f"{v:.5f}" for v in X[i]) + f",{'ab'[y[i]]},{i // 100}\n")
+    return path
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    d = tmp_path_factory.mktemp("cli")
+    table = write_table(d / "table.csv")
+    cfg = d / "tiny.toml"
+    cfg.write_text(CONFIG.format(total=16 * 8 * 2 * 6))
+    return d, table, cfg
+
+
+def train(*args, check=True, **kw):
+    cmd = [sys.executable, "-m", "jaxsel.train", "--no-progress", *map(str, args)]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=600, **kw)
+    if check:
+        assert res.returncode == 0, res.stderr[-3000:]
+    return res
+
+
+@pytest.fixture(scope="module")
+def finished(files):
+    d, table, cfg = files
+    out = d / "run"
+    train("--data", table, "--target", "label", "--group", "run", "--config", cfg, "--out", out)
+    return out
+
+
+def test_outputs_and_schema(finished):
+    names = {p.name for p in finished.iterdir()}
+    assert {
+        "mask.json",
+        "metrics.jsonl",
+        "run.json",
+        "checkpoints",
+        "reward_value_loss.png",
+        "features_jaccard.png",
+        "selected_correlation.png",
+    } <= names
+    doc = load_mask(finished / "mask.json")
+    assert doc["feature_names"] == [f"f{i}" for i in range(8)]
+    assert doc["selected"] == [
+        n for n, m in zip(doc["feature_names"], doc["mask"], strict=True) if m
+    ]
+    assert doc["selected_indices"] == [i for i, m in enumerate(doc["mask"]) if m]
+    assert {"f0", "f1"} <= set(doc["selected"])
+    for part in ("rf_test", "rf_validation", "proxy_validation"):
+        assert set(doc["metrics"][part]) == {"accuracy", "precision", "recall", "f1"}
+    assert len(doc["dataset"]["sha256"]) == 64 and doc["dataset"]["classes"] == ["a", "b"]
+    assert doc["config"]["train"]["num_envs"] == 16
+    assert doc["provenance"]["seed"] == 0
+    # Checkpoints: only the last few are kept.
+    assert len([p for p in (finished / "checkpoints").iterdir() if p.name.isdigit()]) == 3
+
+
+def test_apply_keeps_selected_columns(finished, files, tmp_path):
+    d, table, _ = files
+    out = tmp_path / "sel.csv"
+    cmd = [
+        sys.executable,
+        "-m",
+        "jaxsel.apply",
+        "--mask",
+        finished / "mask.json",
+        "--data",
+        table,
+        "--out",
+        out,
+        "--keep",
+        "label,run",
+    ]
+    res = subprocess.run(list(map(str, cmd)), capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    doc = load_mask(finished / "mask.json")
+    assert out.read_text().splitlines()[0].split(",") == ["label", "run", *doc["selected"]]
+    # A table whose columns do not match is refused, and nothing is written.
+    bad = tmp_path / "bad.csv"
+    bad.write_text("g0,g1,label\n1,2,a\n")
+    out2 = tmp_path / "nope.csv"
+    res = subprocess.run(
+        list(map(str, [*cmd[:6], bad, "--out", out2])), capture_output=True, text=True
+    )
+    assert res.returncode == 2 and "lacks" in res.stderr and not out2.exists()
+
+
+def test_resume_after_sigkill_matches_uninterrupted(files, finished):
+    d, table, cfg = files
+    out = d / "killed"
+    args = ["--data", table, "--target", "label", "--group", "run", "--config", cfg, "--out", out]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "jaxsel.train", "--no-progress", *map(str, args)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    ckpt = out / "checkpoints"
+    deadline = time.time() + 300
+    while time.time() < deadline and proc.poll() is None:
+        if ckpt.exists() and any(p.name.isdigit() for p in ckpt.iterdir()):
+            break
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert proc.returncode == -signal.SIGKILL, "the run finished before it could be killed"
+    assert not (out / "mask.json").exists()
+    train(*args, "--resume")
+    a = json.loads((finished / "mask.json").read_text())
+    b = json.loads((out / "mask.json").read_text())
+    for key in ("selected", "mask", "feature_scores", "metrics", "reward", "agents"):
+        assert a[key] == b[key], key
+
+
+def test_corrupt_newest_checkpoint_falls_back(files, finished, tmp_path):
+    import shutil
+
+    out = tmp_path / "copy"
+    shutil.copytree(finished, out)
+    steps = sorted(int(p.name) for p in (out / "checkpoints").iterdir() if p.name.isdigit())
+    for root, _, fs in os.walk(out / "checkpoints" / str(steps[-1])):
+        for f in fs:
+            with open(os.path.join(root, f), "wb") as fh:
+                fh.write(b"\x00garbage")
+    d, table, cfg = files
+    res = train(
+        "--data",
+        table,
+        "--target",
+        "label",
+        "--group",
+        "run",
+        "--config",
+        cfg,
+        "--out",
+        out,
+        "--resume",
+    )
+    assert "skipped unreadable checkpoint" in res.stderr
+    assert (
+        json.loads((out / "mask.json").read_text())["selected"]
+        == load_mask(finished / "mask.json")["selected"]
+    )
+
+
+def test_same_seed_same_mask_json(files, finished, tmp_path):
+    d, table, cfg = files
+    out = tmp_path / "again"
+    train("--data", table, "--target", "label", "--group", "run", "--config", cfg, "--out", out)
+    a = json.loads((finished / "mask.json").read_text())
+    b = json.loads((out / "mask.json").read_text())
+    a_prov, b_prov = a.pop("provenance"), b.pop("provenance")
+    assert a == b
+    for volatile in ("created", "wall_clock_s", "rf_seconds"):
+        a_prov.pop(volatile), b_prov.pop(volatile)
+    assert a_prov == b_prov
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--bogus"], "unrecognized arguments"),
+        (["--grid", "lr=abc"], "must be numbers"),
+        (["--grid", "lr"], "name=v1,v2"),
+        (["--target", "nope"], "target column 'nope'"),
+        (["--group", "nope"], "group column 'nope'"),
+        (["--seeds", "a,b"], "--seeds"),
+        (["--devices", "64"], "device"),
+        (["--total-steps", "0"], "total_steps"),
+    ],
+)
+def test_cli_refusals(files, tmp_path, extra, message):
+    d, table, cfg = files
+    out = tmp_path / "o"
+    res = train("--data", table, "--config", cfg, "--out", out, *extra, check=False)
+    assert res.returncode == 2
+    lines = res.stderr.strip().splitlines()
+    assert message in lines[-1]  # one line names the problem (argparse prints its usage above)
+    assert len(lines) == 1 or lines[0].startswith("usage:")
+    assert not (out / "mask.json").exists()
+
+
+def test_out_folder_of_another_run_is_refused(files, finished):
+    d, table, cfg = files
+    before = (finished / "mask.json").read_bytes()
+    res = train(
+        "--data",
+        table,
+        "--target",
+        "label",
+        "--group",
+        "run",
+        "--config",
+        cfg,
+        "--out",
+        finished,
+        "--seed",
+        "5",
+        check=False,
+    )
+    assert res.returncode == 2 and "holds another run" in res.stderr
+    assert (finished / "mask.json").read_bytes() == before
+
+
+def test_resume_without_checkpoint_is_refused(files, tmp_path):
+    d, table, cfg = files
+    res = train(
+        "--data", table, "--config", cfg, "--out", tmp_path / "empty", "--resume", check=False
+    )
+    assert res.returncode == 2 and "no checkpoint" in res.stderr
