@@ -1,0 +1,156 @@
+"""``PPOSelector``: the PPO feature selector as a scikit-learn selector (fit / transform /
+get_support), usable inside ``Pipeline`` and ``GridSearchCV``; ``to_json`` writes the same
+mask JSON as the CLI and ``from_json`` restores a fitted selector from it."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from sklearn.base import BaseEstimator
+from sklearn.feature_selection import SelectorMixin
+from sklearn.utils.multiclass import check_classification_targets
+from sklearn.utils.validation import check_is_fitted, validate_data
+
+from jaxsel import data
+from jaxsel.config import Hyperparams, TrainConfig
+from jaxsel.errors import JaxselError
+from jaxsel.export import load_mask, save_mask
+from jaxsel.reward import RewardConfig, RewardWeights
+
+
+class PPOSelector(SelectorMixin, BaseEstimator):
+    """Select features with a PPO agent over the bitmask environment.
+
+    Rows are taken to be in time order: the held-out split uses consecutive blocks of
+    ``block_rows`` rows (or the ``groups`` passed to ``fit``), never shuffled rows.
+    """
+
+    def __init__(
+        self,
+        total_steps: int = 20_000,
+        num_envs: int = 32,
+        num_steps: int = 8,
+        hidden: tuple = (64,),
+        lr: float = 1e-3,
+        clip: float = 0.2,
+        ent_coef: float = 0.01,
+        gamma: float = 0.95,
+        count_penalty: float = 0.004,
+        corr_penalty: float = 0.02,
+        calibrate_every: int = 3,
+        test_size: float = 0.3,
+        block_rows: int | None = None,
+        random_state: int = 0,
+    ):
+        self.total_steps = total_steps
+        self.num_envs = num_envs
+        self.num_steps = num_steps
+        self.hidden = hidden
+        self.lr = lr
+        self.clip = clip
+        self.ent_coef = ent_coef
+        self.gamma = gamma
+        self.count_penalty = count_penalty
+        self.corr_penalty = corr_penalty
+        self.calibrate_every = calibrate_every
+        self.test_size = test_size
+        self.block_rows = block_rows
+        self.random_state = random_state
+
+    def _spec(self):
+        from jaxsel.train import RunSpec
+
+        config = TrainConfig(
+            num_envs=self.num_envs,
+            num_steps=self.num_steps,
+            total_steps=self.total_steps,
+            num_minibatches=2 if (self.num_envs * self.num_steps) % 2 == 0 else 1,
+            hidden=tuple(self.hidden),
+            updates_per_chunk=5,
+            calibrate_every=self.calibrate_every,
+            checkpoint_every=0,
+        )
+        return RunSpec(
+            config=config,
+            base=Hyperparams(lr=self.lr, clip_eps=self.clip, ent_coef=self.ent_coef, gamma=self.gamma),
+            grid={},
+            seeds=[int(self.random_state)],
+            weights=RewardWeights.default(count_penalty=self.count_penalty, corr_penalty=self.corr_penalty),
+            reward_config=RewardConfig(seed=int(self.random_state)),
+        )
+
+    def fit(self, X, y, groups=None):
+        """Train the agent on (X, y) and keep the selected subset. Returns self."""
+        from jaxsel.train import train_run
+
+        X, y = validate_data(self, X, y, dtype=np.float64, ensure_min_samples=2)
+        check_classification_targets(y)
+        self.classes_, y_enc = np.unique(y, return_inverse=True)
+        if len(self.classes_) < 2:
+            raise JaxselError(f"need at least 2 classes, got {len(self.classes_)}")
+        n = len(y_enc)
+        if groups is not None:
+            block = np.unique(np.asarray(groups), return_inverse=True)[1].astype(np.int64)
+            if len(block) != n:
+                raise JaxselError(f"groups has {len(block)} entries for {n} rows")
+        else:
+            size = self.block_rows or max(1, min(50, n // 20))
+            block = np.arange(n, dtype=np.int64) // size
+        names = tuple(str(c) for c in getattr(self, "feature_names_in_", [f"x{i}" for i in range(X.shape[1])]))
+        ds = data.Dataset(
+            X=X.astype(np.float32),
+            y=y_enc.astype(np.int32),
+            feature_names=names,
+            class_names=tuple(str(c) for c in self.classes_),
+            run=np.zeros(n, np.int64),
+            block=block,
+            condition=np.zeros(n, np.int64),
+            is_test=data.block_split(y_enc, block, self.test_size, int(self.random_state)),
+        )
+        data.validate(ds)
+        self.mask_document_ = train_run(ds, self._spec(), out=None, progress=False)
+        self._set_from_document(self.mask_document_)
+        return self
+
+    def _set_from_document(self, doc):
+        self.support_ = np.asarray(doc["mask"], dtype=bool)
+        self.feature_scores_ = np.array(
+            [np.nan if doc["feature_scores"][n] is None else doc["feature_scores"][n] for n in doc["feature_names"]]
+        )
+        self.n_features_in_ = len(doc["feature_names"])
+
+    def _get_support_mask(self):
+        check_is_fitted(self, "support_")
+        return self.support_
+
+    def to_json(self, path) -> None:
+        """Write the mask JSON (same schema as ``python -m jaxsel.train``)."""
+        check_is_fitted(self, "mask_document_")
+        save_mask(path, self.mask_document_)
+
+    @classmethod
+    def from_json(cls, path) -> PPOSelector:
+        """A fitted selector restored from a mask JSON (its training config becomes the params)."""
+        doc = load_mask(path)
+        train, ppo = doc["config"].get("train", {}), doc["config"].get("ppo", {})
+        sel = cls()
+        known = {f.name for f in dataclasses.fields(TrainConfig)}
+        for name in ("total_steps", "num_envs", "num_steps", "calibrate_every"):
+            if name in train and name in known:
+                setattr(sel, name, train[name])
+        for attr, key in (("lr", "lr"), ("clip", "clip_eps"), ("ent_coef", "ent_coef"), ("gamma", "gamma")):
+            if key in ppo:
+                setattr(sel, attr, ppo[key])
+        sel.mask_document_ = doc
+        sel._set_from_document(doc)
+        names = doc["feature_names"]
+        if not all(n.startswith("x") and n[1:].isdigit() for n in names):
+            sel.feature_names_in_ = np.asarray(names, dtype=object)
+        return sel
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.target_tags.required = True
+        tags.input_tags.allow_nan = False
+        return tags
