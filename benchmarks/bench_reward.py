@@ -108,7 +108,7 @@ def main():
     for d in dims:
         ds = data.robot_dataset(seed=0) if d == 23 else synthetic(d)
         rw = R.Reward(ds)
-        batches = (64, 256, 1024, 4096) if d <= 128 else (64, 256)
+        batches = (64, 256, 1024, 4096) if d <= 128 else (64,)
         if args.quick:
             batches = (64, 1024) if d <= 128 else (64,)
         for b in batches:

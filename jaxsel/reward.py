@@ -150,9 +150,10 @@ def sweep_inverse(a):
     return -swept, logdet
 
 
-def _chunk_size(d: int, n_classes: int) -> int:
-    """Masks per chunk so that one chunk's matrices (~1 MiB) stay in cache through the sweep."""
-    return int(max(1, min(128, 2**18 // (n_classes * d * d))))
+def _chunk_size(d: int, n_components: int) -> int:
+    """Masks per chunk: small d keeps a chunk's matrices (~1 MiB) in cache through the sweep;
+    large d takes at least 8 masks per chunk so loop overhead does not dominate."""
+    return int(max(min(8, 2**18 // d), min(128, 2**18 // (n_components * d * d)), 1))
 
 
 def _proxy_scores(proxy: ProxyModel, m):

@@ -12,6 +12,7 @@ the dataset's test split (RF fitted on the train split), which selection never l
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -53,6 +54,17 @@ def candidate_words(net_params, hidden, env_params: E.EnvParams, key, n_random: 
     return roll(words)
 
 
+@functools.lru_cache(maxsize=8)
+def _candidates_fn(hidden: tuple, n_random: int):
+    """Jitted candidate rollouts for all agents, built once per network shape."""
+    return jax.jit(
+        jax.vmap(
+            lambda p, k, env_params: candidate_words(p, hidden, env_params, k, n_random),
+            in_axes=(0, 0, None),
+        )
+    )
+
+
 def hill_climb(reward: Reward, masks, max_rounds: int | None = None) -> np.ndarray:
     """Polish subsets by single-feature flips (add or drop) while the calibrated proxy reward
     rises: one batched proxy call per round for all candidates and all their neighbours."""
@@ -85,9 +97,7 @@ def select(
     d = reward.n_features
     n_agents = int(np.asarray(runner.update).shape[0])
     keys = jnp.stack([jax.random.fold_in(jax.random.PRNGKey(int(s)), 7) for s in seeds])
-    cand = jax.jit(
-        jax.vmap(lambda p, k: candidate_words(p, hidden, env_params, k, n_random), in_axes=(0, 0))
-    )(runner.params, keys)
+    cand = _candidates_fn(tuple(hidden), n_random)(runner.params, keys, env_params)
     cand = np.asarray(cand)  # (A, 1 + n_random, W)
     best = np.asarray(runner.best_words)  # (A, W)
     agents = []

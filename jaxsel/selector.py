@@ -73,10 +73,14 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         )
         return RunSpec(
             config=config,
-            base=Hyperparams(lr=self.lr, clip_eps=self.clip, ent_coef=self.ent_coef, gamma=self.gamma),
+            base=Hyperparams(
+                lr=self.lr, clip_eps=self.clip, ent_coef=self.ent_coef, gamma=self.gamma
+            ),
             grid={},
             seeds=[int(self.random_state)],
-            weights=RewardWeights.default(count_penalty=self.count_penalty, corr_penalty=self.corr_penalty),
+            weights=RewardWeights.default(
+                count_penalty=self.count_penalty, corr_penalty=self.corr_penalty
+            ),
             reward_config=RewardConfig(seed=int(self.random_state)),
         )
 
@@ -97,7 +101,9 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         else:
             size = self.block_rows or max(1, min(50, n // 20))
             block = np.arange(n, dtype=np.int64) // size
-        names = tuple(str(c) for c in getattr(self, "feature_names_in_", [f"x{i}" for i in range(X.shape[1])]))
+        names = tuple(
+            str(c) for c in getattr(self, "feature_names_in_", [f"x{i}" for i in range(X.shape[1])])
+        )
         ds = data.Dataset(
             X=X.astype(np.float32),
             y=y_enc.astype(np.int32),
@@ -116,7 +122,10 @@ class PPOSelector(SelectorMixin, BaseEstimator):
     def _set_from_document(self, doc):
         self.support_ = np.asarray(doc["mask"], dtype=bool)
         self.feature_scores_ = np.array(
-            [np.nan if doc["feature_scores"][n] is None else doc["feature_scores"][n] for n in doc["feature_names"]]
+            [
+                np.nan if doc["feature_scores"][n] is None else doc["feature_scores"][n]
+                for n in doc["feature_names"]
+            ]
         )
         self.n_features_in_ = len(doc["feature_names"])
 
@@ -139,7 +148,12 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         for name in ("total_steps", "num_envs", "num_steps", "calibrate_every"):
             if name in train and name in known:
                 setattr(sel, name, train[name])
-        for attr, key in (("lr", "lr"), ("clip", "clip_eps"), ("ent_coef", "ent_coef"), ("gamma", "gamma")):
+        for attr, key in (
+            ("lr", "lr"),
+            ("clip", "clip_eps"),
+            ("ent_coef", "ent_coef"),
+            ("gamma", "gamma"),
+        ):
             if key in ppo:
                 setattr(sel, attr, ppo[key])
         sel.mask_document_ = doc

@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import datetime as dt
+import functools
 import hashlib
 import json
 import shutil
@@ -179,6 +180,17 @@ def _rf_cache_load(reward: Reward, rows: list) -> None:
     reward.rf_cache = {bytes.fromhex(k): np.asarray(v, dtype=np.float64) for k, v in rows}
 
 
+@functools.lru_cache(maxsize=8)
+def compiled_train(config: TrainConfig):
+    """Jitted, agent-vmapped ``init`` and ``run_chunk`` for a static config, built once per
+    process so repeated runs (a selector in a grid search, a rerun) reuse compiled programs."""
+    init, run_chunk, _ = make_train(config)
+    return (
+        jax.jit(jax.vmap(init, in_axes=(0, 0, None))),
+        jax.jit(jax.vmap(run_chunk, in_axes=(0, 0, None))),
+    )
+
+
 def train_run(
     dataset, spec: RunSpec, out: Path | None = None, resume: bool = False, progress: bool = True
 ) -> dict:
@@ -206,9 +218,7 @@ def train_run(
     )
     if config.init_mode == "fixed" and not 0 <= config.init_size <= dataset.n_features:
         raise JaxselError(f"init_size must lie in 0..{dataset.n_features}, got {config.init_size}")
-    init, run_chunk, _ = make_train(config)
-    init_v = jax.jit(jax.vmap(init, in_axes=(0, 0, None)))
-    chunk_v = jax.jit(jax.vmap(run_chunk, in_axes=(0, 0, None)))
+    init_v, chunk_v = compiled_train(config)
     keys = jnp.stack([jax.random.PRNGKey(int(s)) for s in seeds])
     runner = init_v(keys, hps, env_params)
     sharding = _agent_sharding(spec.devices, n_agents)

@@ -1,0 +1,89 @@
+"""Is the selected subset good? Compares a run's mask.json with baselines on the same reward.
+
+    python experiments/selection_report.py [--mask runs/robot/mask.json] [--random 1000]
+
+Rebuilds the run's robot dataset and reward rows (same seed and conditions), then reports, on
+the RandomForest judge's reward (held-out reward rows, same weights and penalties):
+the selected subset; the best of N random subsets of any size (all N ranked by the raw proxy,
+the top 20 RF-verified); greedy forward selection on the RF reward itself; and all 23
+features. It also prints the test-split macro-F1 of the subset and of all features, and the
+number of noise features selected.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from jaxsel import data
+from jaxsel.export import load_mask
+from jaxsel.reward import Reward, RewardConfig, RewardWeights
+from jaxsel.select import heldout_metrics
+
+
+def greedy_forward(reward: Reward):
+    """Add the feature that most raises the RF reward; stop when none does."""
+    d = reward.n_features
+    mask = np.zeros(d, bool)
+    best = float(reward.rf_reward(mask[None])["reward"][0])
+    while not mask.all():
+        cands = np.array([mask | (np.arange(d) == j) for j in np.flatnonzero(~mask)])
+        r = reward.rf_reward(cands)["reward"]
+        if r.max() <= best:
+            break
+        best, mask = float(r.max()), cands[int(np.argmax(r))]
+    return mask, best
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--mask", default="runs/robot/mask.json")
+    ap.add_argument("--random", type=int, default=1000)
+    args = ap.parse_args()
+    doc = load_mask(args.mask)
+    meta = doc["config"]["dataset_meta"]
+    loads = tuple(meta["loads_kg"]) if meta.get("source") == "robot" else None
+    ds = data.robot_dataset(
+        loads, seed=int(meta.get("sim_seed", 0)), split=meta.get("split", "block")
+    )
+    assert ds.fingerprint()["sha256"] == doc["dataset"]["sha256"], "dataset does not match the mask"
+    w = doc["config"]["reward"]
+    weights = RewardWeights.default(**w)
+    rows = doc["config"]["reward_rows"]
+    reward = Reward(ds, weights, RewardConfig(**rows))
+    t0 = time.time()
+    mask = np.array(doc["mask"])
+    sel_r = float(reward.rf_reward(mask[None])["reward"][0])
+    rng = np.random.default_rng(0)
+    d = ds.n_features
+    rand = np.zeros((args.random, d), bool)
+    for i, k in enumerate(rng.integers(1, d + 1, args.random)):
+        rand[i, rng.choice(d, k, replace=False)] = True
+    top = rand[np.argsort(-reward.proxy(rand)["reward"])[:20]]
+    rand_r = reward.rf_reward(top)["reward"]
+    g_mask, g_r = greedy_forward(reward)
+    all_r = float(reward.rf_reward(np.ones((1, d), bool))["reward"][0])
+    noise = [n for n in doc["selected"] if n.startswith("noise_")]
+    names = np.array(ds.feature_names)
+    print(f"# {args.mask} · {time.time() - t0:.0f} s\n")
+    print("| subset | #features | RF reward (reward rows) | test macro-F1 |\n|---|---|---|---|")
+    for label, m, r in (
+        ("selected (PPO)", mask, sel_r),
+        (
+            f"best of {args.random} random (top 20 by proxy, RF-verified)",
+            top[int(np.argmax(rand_r))],
+            float(rand_r.max()),
+        ),
+        ("greedy forward on the RF reward", g_mask, g_r),
+        ("all features", np.ones(d, bool), all_r),
+    ):
+        f1 = heldout_metrics(ds, m)["f1"]
+        print(f"| {label} | {int(m.sum())} | {r:.4f} | {f1:.3f} |")
+    print(f"\nnoise features selected: {len(noise)} {noise}")
+    print(f"greedy forward picked: {', '.join(names[g_mask])}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,78 @@
+"""PPOSelector: the scikit-learn contract, Pipeline / GridSearchCV, JSON round trip."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from sklearn.ensemble import RandomForestClassifier
+from sklearn.model_selection import GridSearchCV
+from sklearn.pipeline import make_pipeline
+from sklearn.utils.estimator_checks import parametrize_with_checks
+
+from jaxsel import PPOSelector
+
+from .conftest import xor_table
+
+FAST = dict(total_steps=8 * 4 * 5 * 2, num_envs=8, num_steps=4, hidden=(16,), calibrate_every=0)
+
+# Checks that cannot hold for this selector, with the reason.
+EXPECTED_FAILURES = {
+    # The subset is chosen by held-out blocks of consecutive rows; a handful of rows cannot
+    # give every class on both sides, which fit refuses with a ValueError naming the problem.
+}
+
+
+def xor_data(n=600):
+    X, y = xor_table(n)
+    rng = np.random.default_rng(3)
+    return np.concatenate([X, rng.standard_normal((n, 4))], axis=1), y
+
+
+@parametrize_with_checks(
+    [PPOSelector(**FAST)], expected_failed_checks=lambda est: EXPECTED_FAILURES
+)
+def test_sklearn_estimator_checks(estimator, check):
+    check(estimator)
+
+
+def test_selects_the_xor_pair_in_a_pipeline():
+    X, y = xor_data()
+    sel = PPOSelector(**{**FAST, "total_steps": 8 * 4 * 5 * 12})
+    pipe = make_pipeline(sel, RandomForestClassifier(n_estimators=30, random_state=0)).fit(X, y)
+    support = pipe[0].get_support()
+    assert support[:2].all() and support.sum() <= 3
+    assert pipe[0].transform(X).shape == (len(X), support.sum())
+    assert list(pipe[0].get_feature_names_out())[:2] == ["x0", "x1"]
+    assert pipe[0].feature_scores_.shape == (8,)
+    assert pipe.score(X, y) > 0.9
+
+
+def test_grid_search_over_lr():
+    X, y = xor_data(400)
+    gs = GridSearchCV(
+        make_pipeline(PPOSelector(**FAST), RandomForestClassifier(n_estimators=10, random_state=0)),
+        {"pposelector__lr": [1e-3, 3e-3]},
+        cv=2,
+    ).fit(X, y)
+    assert gs.best_params_["pposelector__lr"] in (1e-3, 3e-3)
+
+
+def test_json_round_trip(tmp_path):
+    X, y = xor_data(400)
+    sel = PPOSelector(**FAST).fit(X, y)
+    path = tmp_path / "mask.json"
+    sel.to_json(path)
+    back = PPOSelector.from_json(path)
+    np.testing.assert_array_equal(back.get_support(), sel.get_support())
+    np.testing.assert_array_equal(back.transform(X), sel.transform(X))
+    assert back.n_features_in_ == 8
+    np.testing.assert_allclose(back.feature_scores_, sel.feature_scores_, equal_nan=True)
+
+
+def test_pandas_names_are_kept():
+    pd = pytest.importorskip("pandas")
+    X, y = xor_data(400)
+    df = pd.DataFrame(X, columns=["a", "b", "n1", "n2", "n3", "n4", "n5", "n6"])
+    sel = PPOSelector(**FAST).fit(df, y)
+    assert list(sel.feature_names_in_) == list(df.columns)
+    assert set(sel.get_feature_names_out()) <= set(df.columns)
