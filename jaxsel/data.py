@@ -106,6 +106,12 @@ def validate(ds: Dataset) -> Dataset:
         raise JaxselError(
             f"feature column '{col}' holds NaN or inf values ({int(bad.sum())} cells)"
         )
+    train_X = ds.X[~ds.is_test]
+    if len(train_X):
+        flat = np.flatnonzero(train_X.max(axis=0) == train_X.min(axis=0))
+        if len(flat):
+            names = ", ".join(f"'{ds.feature_names[i]}'" for i in flat[:3])
+            raise JaxselError(f"feature column {names} is constant on the training rows; drop it")
     classes = np.unique(ds.y)
     if len(classes) < 2:
         raise JaxselError(f"need at least 2 classes, found {len(classes)}")

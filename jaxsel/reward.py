@@ -102,13 +102,15 @@ class RewardParams(struct.PyTreeNode):
 
 def classification_metrics(y_true, y_pred, n_classes: int):
     """accuracy and macro precision / recall / F1 (zero_division=0), as scikit-learn computes
-    them when every class occurs in ``y_true``. Works on any leading batch axes of ``y_pred``."""
+    them when every class occurs in ``y_true``. Works on any leading batch axes of ``y_pred``;
+    rows whose true label is −1 are padding and count nowhere."""
+    valid = (y_true >= 0).astype(jnp.float32)  # label −1 marks padding rows
     true_1h = jax.nn.one_hot(y_true, n_classes)
-    pred_1h = jax.nn.one_hot(y_pred, n_classes)
+    pred_1h = jax.nn.one_hot(y_pred, n_classes) * valid[..., None]
     tp = (true_1h * pred_1h).sum(axis=-2)
     n_pred = pred_1h.sum(axis=-2)
     n_true = true_1h.sum(axis=-2)
-    acc = tp.sum(axis=-1) / y_true.shape[-1]
+    acc = tp.sum(axis=-1) / jnp.maximum(valid.sum(axis=-1), 1.0)
     prec = jnp.where(n_pred > 0, tp / jnp.maximum(n_pred, 1), 0.0).mean(axis=-1)
     rec = jnp.where(n_true > 0, tp / jnp.maximum(n_true, 1), 0.0).mean(axis=-1)
     denom = n_pred + n_true
@@ -117,8 +119,17 @@ def classification_metrics(y_true, y_pred, n_classes: int):
 
 
 def classification_metrics_np(y_true, y_pred, n_classes: int) -> np.ndarray:
-    """Host twin of ``classification_metrics`` for the RF judge."""
-    return np.asarray(classification_metrics(jnp.asarray(y_true), jnp.asarray(y_pred), n_classes))
+    """NumPy twin of ``classification_metrics`` for host-side scoring (the RF judge): no
+    per-shape compilation."""
+    y_true, y_pred = np.asarray(y_true), np.asarray(y_pred)
+    cm = np.zeros((n_classes, n_classes))
+    np.add.at(cm, (y_true, y_pred), 1.0)
+    tp, n_pred, n_true = np.diag(cm), cm.sum(0), cm.sum(1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        prec = np.where(n_pred > 0, tp / np.maximum(n_pred, 1), 0.0).mean()
+        rec = np.where(n_true > 0, tp / np.maximum(n_true, 1), 0.0).mean()
+        f1 = np.where(n_pred + n_true > 0, 2 * tp / np.maximum(n_pred + n_true, 1), 0.0).mean()
+    return np.array([tp.sum() / max(len(y_true), 1), prec, rec, f1])
 
 
 # --------------------------------------------------------------------------- proxy
@@ -354,15 +365,21 @@ class Reward:
         means, covs = np.stack(means), np.stack(covs)
         covs = (1 - cfg.rda_gamma) * covs + cfg.rda_gamma * pooled
         covs = (1 - cfg.shrinkage) * covs + cfg.shrinkage * np.eye(d)
-        z = zv[None, :, :] - means[:, None, :]  # (C, n_val, d)
+        # Validation rows padded to a power of two (label −1, zero rows) so that datasets of
+        # different lengths share compiled programs.
+        n_val = len(zv)
+        n_pad = max(64, 1 << (n_val - 1).bit_length()) - n_val
+        z = zv[None, :, :] - means[:, None, :]  # (G, n_val, d)
+        z = np.concatenate([z, np.zeros((len(means), n_pad, d))], axis=1)
+        y_val = np.concatenate([self.y_val, np.full(n_pad, -1)])
         # Upper triangle of z zᵀ per row (off-diagonal doubled): the quadratic forms of a whole
         # batch of masks become one GEMM. Skipped when it would not fit comfortably in memory.
         iu0, iu1 = np.triu_indices(d)
-        small = C * len(zv) * len(iu0) <= 32_000_000
+        small = z.shape[0] * z.shape[1] * len(iu0) <= 32_000_000
         z_outer = (
             z[..., iu0] * z[..., iu1] * np.where(iu0 == iu1, 1.0, 2.0)
             if small
-            else np.zeros((C, len(zv), 0))
+            else np.zeros((*z.shape[:2], 0))
         )
         with np.errstate(invalid="ignore", divide="ignore"):
             corr = np.corrcoef(self.X_fit.astype(np.float64), rowvar=False).reshape(d, d)
@@ -375,7 +392,7 @@ class Reward:
             log_prior=f32(np.array(log_w)),
             z_outer=f32(z_outer),
             z_val=f32(z),
-            y_val=jnp.asarray(self.y_val, dtype=jnp.int32),
+            y_val=jnp.asarray(y_val, dtype=jnp.int32),
             abs_corr=f32(corr),
             n_classes=C,
         )
@@ -424,11 +441,16 @@ class Reward:
         metrics = self.rf_metrics(masks)
         w = np.asarray(self.weights.metric_weights)
         cls = metrics @ w
-        m = masks.astype(np.float32)
+        m = masks.astype(np.float64)
         n = m.sum(-1)
-        corr = np.asarray(_corr_term(self.params.proxy.abs_corr, jnp.asarray(m)))
-        reward = np.asarray(
-            compose(self.weights, jnp.asarray(cls), jnp.asarray(n), jnp.asarray(corr))
+        abs_corr = np.asarray(self.params.proxy.abs_corr, np.float64)
+        pair_sum = np.einsum("bi,ij,bj->b", m, abs_corr, m) - n
+        corr = np.where(n >= 2, pair_sum / np.maximum(n * (n - 1), 1.0), 0.0)
+        w = self.weights
+        reward = (
+            float(w.lambda_cls) * cls
+            - float(w.lambda_count) * float(w.count_penalty) * n
+            - float(w.lambda_corr) * float(w.corr_penalty) * corr
         )
         return {
             "reward": reward,

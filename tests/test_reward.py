@@ -184,3 +184,14 @@ def test_wrong_mask_length_is_refused(cancer_reward):
         cancer_reward.proxy(np.ones((2, 5), bool))
     with pytest.raises(JaxselError, match="30 entries"):
         cancer_reward.rf_reward(np.ones(31, bool))
+
+
+def test_numpy_metrics_twin_equals_jax():
+    rng = np.random.default_rng(5)
+    y_true = np.concatenate([np.arange(4), rng.integers(0, 4, 96)])
+    y_pred = rng.integers(0, 4, 100)
+    np.testing.assert_allclose(
+        R.classification_metrics_np(y_true, y_pred, 4),
+        np.asarray(R.classification_metrics(jnp.asarray(y_true), jnp.asarray(y_pred), 4)),
+        atol=1e-6,
+    )

@@ -1,0 +1,244 @@
+"""Bad input across the CLIs and the Python API: one line naming the problem, exit code 2 from
+a CLI, and no output file left behind."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from jaxsel import apply as apply_cli
+from jaxsel import data
+from jaxsel import train as train_cli
+from jaxsel.errors import JaxselError
+from jaxsel.export import load_mask
+
+from .conftest import xor_table
+
+
+def table_csv(path, n=300, mutate=None):
+    X, y = xor_table(n)
+    rows = [
+        [f"{v:.4f}" for v in x] + ["ab"[t], str(i // 50)]
+        for i, (x, t) in enumerate(zip(X, y, strict=True))
+    ]
+    if mutate:
+        mutate(rows)
+    path.write_text("f0,f1,f2,f3,label,run\n" + "".join(",".join(r) + "\n" for r in rows))
+    return path
+
+
+def run_cli(main, argv, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(list(map(str, argv)))
+    err = capsys.readouterr().err.strip()
+    assert exc.value.code == 2
+    return err
+
+
+def one_line(err):
+    lines = err.splitlines()
+    return (
+        lines[-1]
+        if lines[0].startswith("usage:")
+        else (lines[0] if len(lines) == 1 else pytest.fail(err))
+    )
+
+
+TABLE_CASES = {
+    "nan": (lambda r: r[5].__setitem__(1, "nan"), "NaN"),
+    "inf": (lambda r: r[7].__setitem__(2, "inf"), "NaN or inf"),
+    "non-numeric": (lambda r: r[9].__setitem__(0, "abc"), "non-numeric value: 'abc'"),
+    "constant column": (lambda r: [x.__setitem__(3, "1.0") for x in r], "'f3' is constant"),
+    "one class": (lambda r: [x.__setitem__(4, "a") for x in r], "only one class"),
+    "truncated": (lambda r: r[-1].__delitem__(slice(3, None)), "truncated or ragged"),
+}
+
+
+@pytest.mark.parametrize("case", list(TABLE_CASES))
+def test_bad_table_cli(case, tmp_path, capsys):
+    mutate, message = TABLE_CASES[case]
+    path = table_csv(tmp_path / "t.csv", mutate=mutate)
+    out = tmp_path / "out"
+    err = run_cli(
+        train_cli.main, ["--data", path, "--group", "run", "--out", out, "--no-progress"], capsys
+    )
+    assert message in one_line(err)
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--target", "nope"], "target column 'nope'"),
+        (["--group", "nope"], "group column 'nope'"),
+        (["--grid", "lr=1e-3,x"], "must be numbers"),
+        (["--grid", "momentum=0.9"], "unknown grid parameter"),
+        (["--test-size", "1.5"], "--test-size"),
+        (["--num-envs", "0"], "num_envs"),
+        (["--resume"], "no checkpoint"),
+        (["--conditions", "1+2"], "--conditions applies only"),
+    ],
+)
+def test_bad_train_options(argv, message, tmp_path, capsys):
+    path = table_csv(tmp_path / "t.csv")
+    out = tmp_path / "out"
+    err = run_cli(train_cli.main, ["--data", path, "--out", out, "--no-progress", *argv], capsys)
+    assert message in one_line(err)
+    assert not (out / "mask.json").exists()
+
+
+def test_missing_and_empty_files(tmp_path, capsys):
+    err = run_cli(
+        train_cli.main, ["--data", tmp_path / "nope.csv", "--out", tmp_path / "o"], capsys
+    )
+    assert "file not found" in err
+    empty = tmp_path / "empty.csv"
+    empty.write_text("")
+    assert "is empty" in run_cli(train_cli.main, ["--data", empty, "--out", tmp_path / "o"], capsys)
+    header = tmp_path / "header.csv"
+    header.write_text("a,b,label\n")
+    assert "no data rows" in run_cli(
+        train_cli.main, ["--data", header, "--out", tmp_path / "o"], capsys
+    )
+    npz = tmp_path / "broken.npz"
+    npz.write_bytes(b"PK\x03\x04 truncated")
+    assert "cannot read" in run_cli(
+        train_cli.main, ["--data", npz, "--out", tmp_path / "o"], capsys
+    )
+
+
+def test_fewer_rows_than_classes(tmp_path, capsys):
+    path = tmp_path / "t.csv"
+    path.write_text("f0,label\n1,a\n2,b\n3,c\n")
+    assert "too few" in run_cli(train_cli.main, ["--data", path, "--out", tmp_path / "o"], capsys)
+
+
+def test_bad_config_file(tmp_path, capsys):
+    path = table_csv(tmp_path / "t.csv")
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[train]\nnum_envz = 3\n")
+    assert "unknown key(s) in [train]: num_envz" in run_cli(
+        train_cli.main, ["--data", path, "--config", cfg, "--out", tmp_path / "o"], capsys
+    )
+    cfg.write_text("[train\n")
+    assert "not valid TOML" in run_cli(
+        train_cli.main, ["--data", path, "--config", cfg, "--out", tmp_path / "o"], capsys
+    )
+
+
+def test_out_folder_with_foreign_files(tmp_path, capsys):
+    path = table_csv(tmp_path / "t.csv")
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    assert "holds no jaxsel run" in run_cli(train_cli.main, ["--data", path, "--out", out], capsys)
+    assert (out / "notes.txt").read_text() == "mine"
+
+
+def test_signals_bad_input(tmp_path, capsys):
+    log = tmp_path / "log.csv"
+    log.write_text(
+        "run,label,ax,ay,az\n" + "".join(f"0,{'ab'[i % 2]},{i},{i},{i}\n" for i in range(20))
+    )
+    assert "--sample-rate" in run_cli(
+        train_cli.main, ["--signals", log, "--out", tmp_path / "o"], capsys
+    )
+    assert "fewer than one slice" in run_cli(
+        train_cli.main, ["--signals", log, "--sample-rate", "100", "--out", tmp_path / "o"], capsys
+    )
+    with pytest.raises(JaxselError, match="label column 'lab'"):
+        data.load_signals(log, label="lab", sample_rate_hz=100)
+
+
+@pytest.fixture()
+def mask_file(tmp_path):
+    doc = {
+        "schema_version": 1,
+        "feature_names": ["f0", "f1"],
+        "mask": [True, False],
+        "selected": ["f0"],
+        "selected_indices": [0],
+        "feature_scores": {"f0": 0.1, "f1": None},
+        "metrics": {
+            k: {"accuracy": 1, "precision": 1, "recall": 1, "f1": 1}
+            for k in ("rf_test", "rf_validation", "proxy_validation")
+        },
+        "reward": {
+            "rf": {"total": 1, "classification": 1, "n_features": 1, "correlation": 0},
+            "proxy": {"total": 1, "classification": 1, "n_features": 1, "correlation": 0},
+            "weights": {},
+        },
+        "config": {},
+        "dataset": {"sha256": "0" * 64, "shape": [10, 2], "classes": ["a", "b"]},
+        "provenance": {
+            "jaxsel_version": "0",
+            "jax_version": "0",
+            "seed": 0,
+            "created": "now",
+            "wall_clock_s": 1.0,
+        },
+    }
+    path = tmp_path / "mask.json"
+    path.write_text(json.dumps(doc))
+    assert load_mask(path)["selected"] == ["f0"]
+    return path, doc
+
+
+def test_mask_json_corrupt_version_and_content(mask_file, tmp_path):
+    path, doc = mask_file
+    path.write_text(json.dumps(doc)[:-20])
+    with pytest.raises(JaxselError, match="not valid JSON"):
+        load_mask(path)
+    path.write_text(json.dumps(doc | {"schema_version": 2}))
+    with pytest.raises(JaxselError, match="schema_version 2"):
+        load_mask(path)
+    path.write_text(json.dumps(doc | {"selected": ["f1"]}))
+    with pytest.raises(JaxselError, match="'selected' does not match"):
+        load_mask(path)
+    path.write_text(json.dumps(doc | {"mask": "yes"}))
+    with pytest.raises(JaxselError, match="at mask"):
+        load_mask(path)
+
+
+def test_apply_refuses_mismatched_table(mask_file, tmp_path, capsys):
+    path, _ = mask_file
+    data_csv = tmp_path / "x.csv"
+    data_csv.write_text("f0,g1\n1,2\n")
+    out = tmp_path / "y.csv"
+    err = run_cli(apply_cli.main, ["--mask", path, "--data", data_csv, "--out", out], capsys)
+    assert "lacks 1 of the mask's features: f1" in err and not out.exists()
+    data_csv.write_text("f0,f1,extra\n1,2,3\n")
+    err = run_cli(apply_cli.main, ["--mask", path, "--data", data_csv, "--out", out], capsys)
+    assert "does not know: extra" in err and not out.exists()
+    err = run_cli(
+        apply_cli.main, ["--mask", tmp_path / "none.json", "--data", data_csv, "--out", out], capsys
+    )
+    assert "mask file not found" in err
+
+
+def test_all_checkpoints_corrupt(tmp_path):
+    from jaxsel.checkpoint import Checkpoints
+
+    ck = Checkpoints(tmp_path / "ck", keep=2)
+    ck.save(1, {"a": np.zeros(3)}, {"chunk": 1})
+    for f in (tmp_path / "ck" / "1").rglob("*"):
+        if f.is_file():
+            f.write_bytes(b"junk")
+    with pytest.raises(JaxselError, match="could be restored"):
+        Checkpoints(tmp_path / "ck").restore_latest({"a": np.zeros(3)})
+
+
+def test_selector_rejects_bad_arrays():
+    from jaxsel import PPOSelector
+
+    sel = PPOSelector(total_steps=64, num_envs=8, num_steps=4)
+    with pytest.raises(ValueError, match="2D"):
+        sel.fit(np.arange(10.0), np.arange(10) % 2)
+    X = np.random.default_rng(0).standard_normal((40, 3))
+    X[3, 1] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        sel.fit(X, np.arange(40) % 2)
+    with pytest.raises(ValueError, match="class"):
+        sel.fit(np.random.default_rng(0).standard_normal((40, 3)), np.zeros(40))
