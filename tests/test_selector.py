@@ -15,11 +15,8 @@ from .conftest import xor_table
 
 FAST = dict(total_steps=8 * 4 * 5 * 2, num_envs=8, num_steps=4, hidden=(16,), calibrate_every=0)
 
-# Checks that cannot hold for this selector, with the reason.
-EXPECTED_FAILURES = {
-    # The subset is chosen by held-out blocks of consecutive rows; a handful of rows cannot
-    # give every class on both sides, which fit refuses with a ValueError naming the problem.
-}
+# Checks expected to fail, with the reason: none at present (every check passes).
+EXPECTED_FAILURES: dict[str, str] = {}
 
 
 def xor_data(n=600):
