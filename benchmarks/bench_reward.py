@@ -97,13 +97,18 @@ def agreement(name, ds, n_eval, n_fit):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer cells and subsets (about a minute)")
+    ap.add_argument(
+        "--smoke",
+        action="store_true",
+        help="a tiny budget, for the test that keeps this script working",
+    )
     ap.add_argument("--json", help="write the records here")
     args = ap.parse_args()
     print(
         f"# jax {jax.__version__} · {platform.machine()} · {os.cpu_count()} CPUs · {platform.python_version()} · {jax.default_backend()}"
     )
     records = []
-    dims = (23, 128, 512) if args.quick else (23, 128, 512, 1024)
+    dims = (23,) if args.smoke else (23, 128, 512) if args.quick else (23, 128, 512, 1024)
     print("\n| d | batch | subsets/s | µs/subset |\n|---|---|---|---|")
     for d in dims:
         ds = data.robot_dataset(seed=0) if d == 23 else synthetic(d)
@@ -111,15 +116,19 @@ def main():
         batches = (64, 256, 1024, 4096) if d <= 128 else (64,)
         if args.quick:
             batches = (64, 1024) if d <= 128 else (64,)
+        if args.smoke:
+            batches = (64,)
         for b in batches:
-            sps = throughput(rw, b, 0.5 if args.quick else 2.0)
+            sps = throughput(rw, b, 0.2 if args.smoke else 0.5 if args.quick else 2.0)
             records.append({"d": d, "batch": b, "subsets_per_s": sps})
             print(f"| {d} | {b} | {sps:,.0f} | {1e6 / sps:,.1f} |", flush=True)
-    n_eval, n_fit = (60, 40) if args.quick else (500, 150)
+    n_eval, n_fit = (12, 8) if args.smoke else (60, 40) if args.quick else (500, 150)
     from sklearn.datasets import load_breast_cancer, load_digits
 
     sets = [("robot", data.robot_dataset(seed=0))]
-    for name, loader in (("breast_cancer", load_breast_cancer), ("digits", load_digits)):
+    for name, loader in (
+        () if args.smoke else (("breast_cancer", load_breast_cancer), ("digits", load_digits))
+    ):
         X, y = loader(return_X_y=True)
         order = np.random.default_rng(0).permutation(len(y))  # the bundled tables are sorted
         sets.append((name, table(X[order], y[order])))

@@ -476,26 +476,70 @@ class Reward:
         before = self.proxy(masks, params)
         raw = before["raw_classification"].astype(np.float64)
         target = rf["classification"]
-        iso = IsotonicRegression(out_of_bounds="clip", increasing=True).fit(raw, target)
-        lo, hi = float(raw.min()), float(raw.max())
-        knots_x = np.linspace(lo, hi if hi > lo else lo + 1e-6, N_KNOTS)
-        knots_y = iso.predict(knots_x)
-        resid = target - iso.predict(raw)
-        ridge = Ridge(alpha=max(1.0, len(masks) / 10)).fit(masks.astype(np.float64), resid)
-        cal = Calibration(
-            knots_x=jnp.asarray(knots_x, jnp.float32),
-            knots_y=jnp.asarray(knots_y, jnp.float32),
-            beta=jnp.asarray(ridge.coef_, jnp.float32),
-            bias=jnp.asarray(ridge.intercept_, jnp.float32),
-        )
+        alpha, cv = _choose_ridge_alpha(raw, masks, target, self.config.seed)
+        cal = _fit_map(raw, masks, target, alpha)
         new_params = params.replace(calibration=cal)
         after = self.proxy(masks, new_params)
         stats_ = {
             "n_subsets": int(len(masks)),
+            "ridge_alpha": None if alpha is None else float(alpha),
+            "cv_spearman": cv,
             **{f"before_{k}": v for k, v in agreement(before["reward"], rf["reward"]).items()},
             **{f"after_{k}": v for k, v in agreement(after["reward"], rf["reward"]).items()},
         }
         return new_params, stats_
+
+
+def _fit_map(raw, masks, target, alpha) -> Calibration:
+    """Isotonic map of the raw proxy score, plus (if ``alpha``) a ridge per-feature correction
+    of its residual."""
+    iso = IsotonicRegression(out_of_bounds="clip", increasing=True).fit(raw, target)
+    lo, hi = float(raw.min()), float(raw.max())
+    knots_x = np.linspace(lo, hi if hi > lo else lo + 1e-6, N_KNOTS)
+    d = masks.shape[1]
+    beta, bias = np.zeros(d), 0.0
+    if alpha is not None:
+        ridge = Ridge(alpha=alpha).fit(masks.astype(np.float64), target - iso.predict(raw))
+        beta, bias = ridge.coef_, float(ridge.intercept_)
+    return Calibration(
+        knots_x=jnp.asarray(knots_x, jnp.float32),
+        knots_y=jnp.asarray(iso.predict(knots_x), jnp.float32),
+        beta=jnp.asarray(beta, jnp.float32),
+        bias=jnp.asarray(bias, jnp.float32),
+    )
+
+
+def _apply_map(cal: Calibration, raw, masks):
+    return (
+        np.interp(raw, np.asarray(cal.knots_x), np.asarray(cal.knots_y))
+        + masks @ np.asarray(cal.beta)
+        + float(cal.bias)
+    )
+
+
+def _choose_ridge_alpha(raw, masks, target, seed, alphas=(None, 30.0, 10.0, 3.0, 1.0)):
+    """Pick the residual-ridge strength (None: isotonic only) by 5-fold CV Spearman, so a few
+    calibration subsets do not buy an overfitted per-feature correction."""
+    n = len(raw)
+    if n < 10:
+        return None, None
+    from sklearn.model_selection import KFold
+
+    folds = list(KFold(5, shuffle=True, random_state=seed).split(raw))
+    best = (None, -np.inf)
+    for alpha in alphas:
+        pred = np.empty(n)
+        for tr, te in folds:
+            pred[te] = _apply_map(
+                _fit_map(raw[tr], masks[tr], target[tr], alpha),
+                raw[te],
+                masks[te].astype(np.float64),
+            )
+        rho = agreement(pred, target)["spearman"]
+        rho = -np.inf if np.isnan(rho) else rho
+        if rho > best[1] + 1e-9:
+            best = (alpha, rho)
+    return best[0], (None if not np.isfinite(best[1]) else float(best[1]))
 
 
 def agreement(proxy_reward, rf_reward) -> dict:

@@ -1,0 +1,84 @@
+"""The benchmarks' own pieces: the NumPy twin of the reward equals jaxsel's, and each
+benchmark script runs with --quick (skipped where its extra is not installed)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from jaxsel import reward as R
+
+from .conftest import xor_table
+from .test_reward import table
+
+BENCH = Path(__file__).parent.parent / "benchmarks"
+sys.path.insert(0, str(BENCH))
+
+
+def test_numpy_reward_equals_jaxsel():
+    from numpy_reward import NumpyProxy
+
+    X, y = xor_table(600)
+    rng = np.random.default_rng(0)
+    X = np.concatenate([X, rng.standard_normal((600, 6)).astype(np.float32)], axis=1)
+    rw = R.Reward(table(X, y))
+    masks = rng.random((40, 10)) < 0.4
+    masks[0] = False
+    params, _ = rw.fit_calibration(masks[:12])  # a non-trivial calibration map too
+    want = rw.proxy(masks, params)["reward"]
+    twin = NumpyProxy(params)
+    got = np.array([twin(m) for m in masks])
+    np.testing.assert_allclose(got, want, atol=1e-4)
+
+
+def test_gym_env_matches_jax_env():
+    pytest.importorskip("gymnasium")
+    from gym_env import FeatureSelectionEnv
+
+    X, y = xor_table(600)
+    rw = R.Reward(table(X, y))
+    env = FeatureSelectionEnv(rw, init_p=0.0)
+    obs, _ = env.reset(seed=0)
+    total = 0.0
+    for a in (0, 0, 1, 4):  # add, no-op, add, stop
+        obs, r, done, _, _ = env.step(a)
+        total += r
+    assert done
+    want = (
+        rw.proxy(np.array([[1, 1, 0, 0]], bool))["reward"][0]
+        - rw.proxy(np.zeros((1, 4), bool))["reward"][0]
+    )
+    assert total == pytest.approx(want, abs=1e-4)
+
+
+def test_bench_reward_quick(tmp_path):
+    out = tmp_path / "b.json"
+    res = subprocess.run(
+        [sys.executable, str(BENCH / "bench_reward.py"), "--smoke", "--json", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert res.returncode == 0, res.stderr[-2000:]
+    recs = json.loads(out.read_text())
+    assert any("subsets_per_s" in r for r in recs) and any("spearman_after" in r for r in recs)
+    assert any("rf_s_per_subset" in r and len(r) == 1 for r in recs)
+
+
+def test_bench_vs_sb3_quick(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    out = tmp_path / "s.json"
+    res = subprocess.run(
+        [sys.executable, str(BENCH / "bench_vs_sb3.py"), "--smoke", "--json", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
+    assert res.returncode == 0, res.stderr[-2000:]
+    summary = json.loads(out.read_text())[-1]
+    assert {"sb3_steps_per_s", "jaxsel_steps_per_s", "ratio"} <= set(summary)
