@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import gymnasium as gym
 import numpy as np
-
 from numpy_reward import NumpyProxy
 
 from jaxsel.reward import Reward

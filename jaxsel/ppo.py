@@ -23,6 +23,31 @@ from jaxsel.config import Hyperparams, TrainConfig
 NEG = -1e9
 
 
+def orthogonal(scale: float = 1.0):
+    """Orthogonal initializer by modified Gram–Schmidt in plain ops.
+
+    ``flax.linen.initializers.orthogonal`` calls LAPACK's QR, whose batched FFI kernel
+    deadlocked on 2 CPU cores when the init is vmapped over a grid of agents (jaxlib 0.10.2,
+    as ``potrf`` did; see ``reward.sweep_inverse``)."""
+
+    def init(key, shape, dtype=jnp.float32):
+        rows, cols = shape
+        n, m = max(rows, cols), min(rows, cols)
+        a = jax.random.normal(key, (n, m), jnp.float32)
+
+        def body(j, q):
+            v = q[:, j]
+            earlier = (jnp.arange(m) < j).astype(q.dtype)
+            v = v - q @ ((q.T @ v) * earlier)
+            return q.at[:, j].set(v / jnp.linalg.norm(v))
+
+        q = jax.lax.fori_loop(0, m, body, a)
+        q = q if rows >= cols else q.T
+        return (scale * q).astype(dtype)
+
+    return init
+
+
 class ActorCritic(nn.Module):
     n_actions: int
     hidden: tuple = (64, 64)
@@ -31,12 +56,12 @@ class ActorCritic(nn.Module):
     def __call__(self, obs):
         x = obs
         for h in self.hidden:
-            x = nn.tanh(nn.Dense(h, kernel_init=nn.initializers.orthogonal(jnp.sqrt(2.0)))(x))
-        logits = nn.Dense(self.n_actions, kernel_init=nn.initializers.orthogonal(0.01))(x)
+            x = nn.tanh(nn.Dense(h, kernel_init=orthogonal(2.0**0.5))(x))
+        logits = nn.Dense(self.n_actions, kernel_init=orthogonal(0.01))(x)
         v = obs
         for h in self.hidden:
-            v = nn.tanh(nn.Dense(h, kernel_init=nn.initializers.orthogonal(jnp.sqrt(2.0)))(v))
-        value = nn.Dense(1, kernel_init=nn.initializers.orthogonal(1.0))(v)
+            v = nn.tanh(nn.Dense(h, kernel_init=orthogonal(2.0**0.5))(v))
+        value = nn.Dense(1, kernel_init=orthogonal(1.0))(v)
         return logits, value[..., 0]
 
 

@@ -96,6 +96,8 @@ def select(
     """Pick the subset from a (stacked, leading agent axis) runner state."""
     d = reward.n_features
     n_agents = int(np.asarray(runner.update).shape[0])
+    if n_agents > 1:  # a grid: RF-verify fewer candidates per agent (each costs one RF fit)
+        verify_top = min(verify_top, 2)
     keys = jnp.stack([jax.random.fold_in(jax.random.PRNGKey(int(s)), 7) for s in seeds])
     cand = _candidates_fn(tuple(hidden), n_random)(runner.params, keys, env_params)
     cand = np.asarray(cand)  # (A, 1 + n_random, W)

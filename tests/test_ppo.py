@@ -156,3 +156,37 @@ def test_devices_must_divide_agents(xor):
     if len(jax.devices()) < 2:
         with pytest.raises(JaxselError, match="device"):
             T.train_run(xor, spec(devices=2), progress=False)
+
+
+def test_orthogonal_init_without_lapack():
+    from jaxsel.ppo import orthogonal
+
+    for shape in ((24, 64), (64, 64), (64, 1)):
+        w = np.asarray(orthogonal(2.0)(jax.random.PRNGKey(0), shape))
+        small = min(shape)
+        gram = w.T @ w if shape[0] >= shape[1] else w @ w.T
+        np.testing.assert_allclose(gram, 4.0 * np.eye(small), atol=1e-4)
+    # vmapped over agents (the grid's init) it stays plain ops: no LAPACK custom call.
+    hlo = (
+        jax.jit(jax.vmap(lambda k: orthogonal()(k, (24, 64))))
+        .lower(jax.random.split(jax.random.PRNGKey(0), 3))
+        .as_text()
+    )
+    assert "lapack" not in hlo.lower()
+
+
+def test_training_program_has_no_lapack_calls(xor):
+    """LAPACK's batched FFI kernels (potrf, geqrf) deadlocked inside the vmapped training
+    program on 2 cores; the compiled init and chunk must not contain any."""
+    from jaxsel import env as E
+    from jaxsel.config import expand_grid
+    from jaxsel.reward import Reward
+
+    reward = Reward(xor)
+    hps, seeds, _ = expand_grid(Hyperparams(), parse_grid(["lr=1e-3,3e-3"]), [0])
+    env_params = E.EnvParams(reward=reward.params)
+    init_v, chunk_v = T.compiled_train(TINY)
+    keys = jax.numpy.stack([jax.random.PRNGKey(s) for s in seeds])
+    assert "lapack" not in init_v.lower(keys, hps, env_params).as_text().lower()
+    rs = init_v(keys, hps, env_params)
+    assert "lapack" not in chunk_v.lower(rs, hps, env_params).as_text().lower()
