@@ -18,7 +18,7 @@ class TrainConfig:
 
     num_envs: int = 64
     num_steps: int = 16  # rollout length per update
-    total_steps: int = 100_000  # env steps per agent (rounded up to whole chunks)
+    total_steps: int = 81_920  # env steps per agent (rounded up to whole chunks)
     update_epochs: int = 4
     num_minibatches: int = 4
     hidden: tuple = (64, 64)
