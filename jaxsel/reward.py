@@ -263,7 +263,8 @@ class RewardConfig:
 
     val_fraction: float = 0.3  # of the train split, by blocks, held out for scoring subsets
     max_fit_rows: int = 20000
-    max_val_rows: int = 1000
+    max_val_rows: int = 1000  # rows the proxy scores every subset on (cost ∝ rows)
+    rf_max_val_rows: int = 8000  # rows the RF judge scores on: more rows, less judge noise
     components: int = 1  # Gaussian components per class (k-means), for multi-modal classes
     rda_gamma: float = 0.3  # blend of each component's covariance toward the pooled one
     shrinkage: float = 0.3  # blend toward the identity (measured: best RF rank agreement)
@@ -307,7 +308,10 @@ class Reward:
         inner_test = block_split(train.y, train.block, cfg.val_fraction, cfg.seed)
         rng = np.random.default_rng([cfg.seed, 11])
         fit_rows = _subsample(rng, np.flatnonzero(~inner_test), cfg.max_fit_rows)
-        val_rows = _subsample(rng, np.flatnonzero(inner_test), cfg.max_val_rows)
+        rf_val_rows = _subsample(
+            rng, np.flatnonzero(inner_test), max(cfg.rf_max_val_rows, cfg.max_val_rows)
+        )
+        val_rows = _subsample(rng, rf_val_rows, cfg.max_val_rows)
         C = ds.n_classes
         for side, rows in (("fit", fit_rows), ("validation", val_rows)):
             missing = sorted(set(range(C)) - set(np.unique(train.y[rows]).tolist()))
@@ -321,6 +325,7 @@ class Reward:
         self.n_classes = C
         self.X_fit, self.y_fit = train.X[fit_rows], train.y[fit_rows]
         self.X_val, self.y_val = train.X[val_rows], train.y[val_rows]
+        self.X_rf_val, self.y_rf_val = train.X[rf_val_rows], train.y[rf_val_rows]
         # The RF judge's own random sample of the fit rows (a prefix would miss whole runs).
         self.rf_rows = _subsample(rng, np.arange(len(fit_rows)), cfg.rf_max_fit_rows)
         self.weights = weights or RewardWeights.default()
@@ -425,15 +430,15 @@ class Reward:
 
     def _rf_one(self, m) -> np.ndarray:
         if not m.any():
-            pred = np.full(len(self.y_val), np.bincount(self.y_fit).argmax())
+            pred = np.full(len(self.y_rf_val), np.bincount(self.y_fit).argmax())
         else:
             rows = self.rf_rows
             rf = RandomForestClassifier(
                 n_estimators=self.config.rf_trees, random_state=self.config.seed, n_jobs=-1
             )
             rf.fit(self.X_fit[rows][:, m], self.y_fit[rows])
-            pred = rf.predict(self.X_val[:, m])
-        return classification_metrics_np(self.y_val, pred, self.n_classes)
+            pred = rf.predict(self.X_rf_val[:, m])
+        return classification_metrics_np(self.y_rf_val, pred, self.n_classes)
 
     def rf_reward(self, masks) -> dict:
         """The RF judge's composite reward, same weights and penalties as the proxy's."""

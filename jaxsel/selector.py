@@ -41,6 +41,8 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         calibrate_every: int = 3,
         test_size: float = 0.3,
         block_rows: int | None = None,
+        selection_starts: int = 16,
+        verify_top: int = 6,
         random_state: int = 0,
     ):
         self.total_steps = total_steps
@@ -56,6 +58,8 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         self.calibrate_every = calibrate_every
         self.test_size = test_size
         self.block_rows = block_rows
+        self.selection_starts = selection_starts
+        self.verify_top = verify_top
         self.random_state = random_state
 
     def _spec(self):
@@ -82,6 +86,8 @@ class PPOSelector(SelectorMixin, BaseEstimator):
                 count_penalty=self.count_penalty, corr_penalty=self.corr_penalty
             ),
             reward_config=RewardConfig(seed=int(self.random_state)),
+            selection_starts=int(self.selection_starts),
+            verify_top=int(self.verify_top),
         )
 
     def fit(self, X, y, groups=None):

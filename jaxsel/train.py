@@ -51,6 +51,8 @@ class RunSpec:
     weights: RewardWeights
     reward_config: RewardConfig
     devices: int = 1
+    selection_starts: int = 16  # random starts for the greedy rollouts (plus the empty set)
+    verify_top: int = 6  # candidates per agent re-scored by the RF judge
 
     def resolved(self) -> dict:
         w = self.weights
@@ -298,7 +300,15 @@ def train_run(
 
     env_params = env_params.replace(reward=reward.params)
     runner_host = _host(runner)
-    sel = S.select(reward, runner_host, env_params, config.hidden, seeds)
+    sel = S.select(
+        reward,
+        runner_host,
+        env_params,
+        config.hidden,
+        seeds,
+        n_random=spec.selection_starts,
+        verify_top=spec.verify_top,
+    )
     test = S.heldout_metrics(dataset, sel.mask, seed=spec.reward_config.seed)
     test_all = S.heldout_metrics(
         dataset, np.ones(dataset.n_features, bool), seed=spec.reward_config.seed

@@ -196,15 +196,9 @@ def test_same_seed_same_mask_json(files, finished, tmp_path):
 
 @pytest.mark.parametrize(
     ("extra", "message"),
-    [
+    [  # a subprocess each; the in-process cases are in test_bad_input.py
         (["--bogus"], "unrecognized arguments"),
-        (["--grid", "lr=abc"], "must be numbers"),
-        (["--grid", "lr"], "name=v1,v2"),
-        (["--target", "nope"], "target column 'nope'"),
-        (["--group", "nope"], "group column 'nope'"),
-        (["--seeds", "a,b"], "--seeds"),
         (["--devices", "64"], "device"),
-        (["--total-steps", "0"], "total_steps"),
     ],
 )
 def test_cli_refusals(files, tmp_path, extra, message):

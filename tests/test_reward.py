@@ -104,10 +104,11 @@ def test_empty_set_is_majority_predictor(cancer_reward):
     empty = np.zeros((1, rw.n_features), bool)
     proxy = rw.proxy(empty)
     rf = rw.rf_reward(empty)
-    majority = np.full(len(rw.y_val), np.bincount(rw.y_fit).argmax())
-    want = R.classification_metrics_np(rw.y_val, majority, 2)
+    label = np.bincount(rw.y_fit).argmax()
+    want = R.classification_metrics_np(rw.y_val, np.full(len(rw.y_val), label), 2)
     np.testing.assert_allclose(proxy["metrics"][0], want, atol=1e-6)
-    np.testing.assert_allclose(rf["metrics"][0], want, atol=1e-6)
+    want_rf = R.classification_metrics_np(rw.y_rf_val, np.full(len(rw.y_rf_val), label), 2)
+    np.testing.assert_allclose(rf["metrics"][0], want_rf, atol=1e-6)
     assert proxy["n_features"][0] == 0 and proxy["correlation"][0] == 0
 
 

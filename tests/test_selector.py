@@ -13,7 +13,15 @@ from jaxsel import PPOSelector
 
 from .conftest import xor_table
 
-FAST = dict(total_steps=8 * 4 * 5 * 2, num_envs=8, num_steps=4, hidden=(16,), calibrate_every=0)
+FAST = dict(
+    total_steps=8 * 4 * 5 * 2,
+    num_envs=8,
+    num_steps=4,
+    hidden=(16,),
+    calibrate_every=0,
+    selection_starts=3,
+    verify_top=2,
+)
 
 # Checks expected to fail, with the reason: none at present (every check passes).
 EXPECTED_FAILURES: dict[str, str] = {}
