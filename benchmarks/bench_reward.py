@@ -33,18 +33,7 @@ def synthetic(d, n=4000, n_classes=3, seed=0):
 
 
 def table(X, y, block_rows=20):
-    n = len(y)
-    block = np.arange(n) // block_rows
-    return data.Dataset(
-        X=np.asarray(X, np.float32),
-        y=np.asarray(y, np.int32),
-        feature_names=tuple(f"f{i}" for i in range(X.shape[1])),
-        class_names=tuple(str(c) for c in range(int(y.max()) + 1)),
-        run=np.zeros(n, np.int64),
-        block=block,
-        condition=np.zeros(n, np.int64),
-        is_test=data.block_split(y, block, 0.3, 0),
-    )
+    return data.from_arrays(X, y, block_rows=block_rows, seed=0)
 
 
 def throughput(reward, batch, min_seconds):

@@ -125,6 +125,31 @@ def validate(ds: Dataset) -> Dataset:
     return ds
 
 
+def from_arrays(
+    X, y, block=None, feature_names=None, class_names=None, test_size=0.3, block_rows=20, seed=0
+) -> Dataset:
+    """A Dataset from in-memory arrays (y already coded 0..C−1). Without ``block`` ids, rows
+    are taken in time order and cut into consecutive blocks of ``block_rows``."""
+    X = np.asarray(X, np.float32)
+    y = np.asarray(y, np.int32)
+    n = len(y)
+    block = (
+        np.arange(n, dtype=np.int64) // max(1, block_rows)
+        if block is None
+        else np.asarray(block, np.int64)
+    )
+    return Dataset(
+        X=X,
+        y=y,
+        feature_names=tuple(feature_names or (f"f{i}" for i in range(X.shape[1]))),
+        class_names=tuple(class_names or (str(c) for c in range(int(y.max()) + 1))),
+        run=np.zeros(n, np.int64),
+        block=block,
+        condition=np.zeros(n, np.int64),
+        is_test=block_split(y, block, test_size, seed),
+    )
+
+
 # --------------------------------------------------------------------------- splitting
 
 

@@ -110,15 +110,14 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         names = tuple(
             str(c) for c in getattr(self, "feature_names_in_", [f"x{i}" for i in range(X.shape[1])])
         )
-        ds = data.Dataset(
-            X=X.astype(np.float32),
-            y=y_enc.astype(np.int32),
-            feature_names=names,
-            class_names=tuple(str(c) for c in self.classes_),
-            run=np.zeros(n, np.int64),
+        ds = data.from_arrays(
+            X,
+            y_enc,
             block=block,
-            condition=np.zeros(n, np.int64),
-            is_test=data.block_split(y_enc, block, self.test_size, int(self.random_state)),
+            feature_names=names,
+            class_names=[str(c) for c in self.classes_],
+            test_size=self.test_size,
+            seed=int(self.random_state),
         )
         data.validate(ds)
         self.mask_document_ = train_run(ds, self._spec(), out=None, progress=False)
