@@ -414,23 +414,17 @@ def _agent_sharding(devices: int, n_agents: int):
     return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("agents"))
 
 
-class _NoBar:
-    def update(self, n):
-        pass
-
-    def set_postfix(self, **kw):
-        pass
-
-    def close(self):
-        pass
-
-
 def _progress(total, initial, enabled):
-    if not enabled:
-        return _NoBar()
     from tqdm.auto import tqdm
 
-    return tqdm(total=total, initial=initial, desc="chunks", unit="chunk", file=sys.stderr)
+    return tqdm(
+        total=total,
+        initial=initial,
+        desc="chunks",
+        unit="chunk",
+        file=sys.stderr,
+        disable=not enabled,
+    )
 
 
 # --------------------------------------------------------------------------- CLI

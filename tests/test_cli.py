@@ -51,6 +51,11 @@ def files(tmp_path_factory):
     return d, table, cfg
 
 
+def run_args(table, cfg):
+    """The options every run of the shared table uses (all but --out)."""
+    return ["--data", table, "--target", "label", "--group", "run", "--config", cfg]
+
+
 def train(*args, check=True, **kw):
     cmd = [sys.executable, "-m", "jaxsel.train", "--no-progress", *map(str, args)]
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=600, **kw)
@@ -63,7 +68,7 @@ def train(*args, check=True, **kw):
 def finished(files):
     d, table, cfg = files
     out = d / "run"
-    train("--data", table, "--target", "label", "--group", "run", "--config", cfg, "--out", out)
+    train(*run_args(table, cfg), "--out", out)
     return out
 
 
@@ -127,7 +132,7 @@ def test_apply_keeps_selected_columns(finished, files, tmp_path):
 def test_resume_after_sigkill_matches_uninterrupted(files, finished):
     d, table, cfg = files
     out = d / "killed"
-    args = ["--data", table, "--target", "label", "--group", "run", "--config", cfg, "--out", out]
+    args = [*run_args(table, cfg), "--out", out]
     proc = subprocess.Popen(
         [sys.executable, "-m", "jaxsel.train", "--no-progress", *map(str, args)],
         stdout=subprocess.DEVNULL,
@@ -162,14 +167,7 @@ def test_corrupt_newest_checkpoint_falls_back(files, finished, tmp_path):
                 fh.write(b"\x00garbage")
     d, table, cfg = files
     res = train(
-        "--data",
-        table,
-        "--target",
-        "label",
-        "--group",
-        "run",
-        "--config",
-        cfg,
+        *run_args(table, cfg),
         "--out",
         out,
         "--resume",
@@ -184,7 +182,7 @@ def test_corrupt_newest_checkpoint_falls_back(files, finished, tmp_path):
 def test_same_seed_same_mask_json(files, finished, tmp_path):
     d, table, cfg = files
     out = tmp_path / "again"
-    train("--data", table, "--target", "label", "--group", "run", "--config", cfg, "--out", out)
+    train(*run_args(table, cfg), "--out", out)
     a = json.loads((finished / "mask.json").read_text())
     b = json.loads((out / "mask.json").read_text())
     a_prov, b_prov = a.pop("provenance"), b.pop("provenance")
@@ -216,14 +214,7 @@ def test_out_folder_of_another_run_is_refused(files, finished):
     d, table, cfg = files
     before = (finished / "mask.json").read_bytes()
     res = train(
-        "--data",
-        table,
-        "--target",
-        "label",
-        "--group",
-        "run",
-        "--config",
-        cfg,
+        *run_args(table, cfg),
         "--out",
         finished,
         "--seed",
