@@ -248,10 +248,18 @@ def dataset_from_signals(
     block_slices: int = 50,
     noise: bool = True,
     seed: int = 0,
+    test_salt_pepper: float = 0.0,
 ) -> Dataset:
-    """Magnitude → Butterworth low-pass → split → normalize (train) → slices → features."""
+    """Magnitude → Butterworth low-pass → split → normalize (train) → slices → features.
+
+    ``test_salt_pepper`` > 0 corrupts the raw test-side signal with that fraction of
+    salt-and-pepper samples (robustness experiments): the split, the normalization and the
+    noise-feature statistics stay those of the clean training signal.
+    """
     if split not in ("block", "run"):
         raise JaxselError(f"split must be 'block' or 'run', got '{split}'")
+    if not 0 <= test_salt_pepper < 1:
+        raise JaxselError(f"salt-and-pepper fraction must lie in [0, 1), got {test_salt_pepper}")
     fs = log.sample_rate_hz
     if not fs > 0:
         raise JaxselError(f"sample rate must be positive, got {fs}")
@@ -269,21 +277,16 @@ def dataset_from_signals(
             raise JaxselError(
                 f"recording {run} has {len(sig)} samples, fewer than one slice of {slice_len}"
             )
-        chans = []
-        for _, idx in groups:
-            s = (
-                np.linalg.norm(sig[:, idx], axis=1)
-                if len(idx) == 3
-                else sig[:, idx[0]].astype(float)
-            )
-            if sos is not None:
-                padlen = min(3 * (2 * len(sos) + 1), len(s) - 1)
-                s = sps.sosfiltfilt(sos, s, padlen=padlen)
-            chans.append(s)
+        chans = _preprocess(sig, groups, sos)
+        if test_salt_pepper > 0:
+            rng = np.random.default_rng([seed, 977, int(run)])
+            noisy = _preprocess(salt_and_pepper(sig, test_salt_pepper, rng), groups, sos)
+        else:
+            noisy = chans
         starts = feat.slice_starts(len(sig), slice_len, stride)
         win = make_label_windows(lab, starts, slice_len)
         keep = win >= 0  # slices that straddle a label change are dropped, as in §4.1
-        per_run.append((run, cond, chans, starts[keep], win[keep]))
+        per_run.append((run, cond, chans, starts[keep], win[keep], noisy))
     run_col = np.concatenate([np.full(len(p[3]), p[0]) for p in per_run])
     cond_col = np.concatenate([np.full(len(p[3]), p[1]) for p in per_run])
     y = np.concatenate([p[4] for p in per_run]).astype(np.int32)
@@ -297,7 +300,7 @@ def dataset_from_signals(
     sums = np.zeros(len(groups))
     sq = np.zeros(len(groups))
     count = 0
-    for _run, _, chans, starts, _ in per_run:
+    for _run, _, chans, starts, _, _ in per_run:
         train_starts = starts[~is_test[offset : offset + len(starts)]]
         offset += len(starts)
         for g, s in enumerate(chans):
@@ -311,9 +314,16 @@ def dataset_from_signals(
     for g in range(len(groups)):
         rows = [
             feat.slice_features(feat.make_slices((chans[g] - mu[g]) / sd[g], starts, slice_len), fs)
-            for _, _, chans, starts, _ in per_run
+            for _, _, chans, starts, _, _ in per_run
         ]
-        blocks_of_features.append(np.concatenate(rows))
+        clean = np.concatenate(rows)
+        if test_salt_pepper > 0:
+            rows = [
+                feat.slice_features(feat.make_slices((ns[g] - mu[g]) / sd[g], starts, slice_len), fs)
+                for _, _, _, starts, _, ns in per_run
+            ]
+            clean = np.where(is_test[:, None], np.concatenate(rows), clean)
+        blocks_of_features.append(clean)
     names: list[str] = []
     cols = []
     multi = len(groups) > 1
@@ -342,9 +352,34 @@ def dataset_from_signals(
             "cutoff_hz": cutoff_hz,
             "split": split,
             "signals": [g for g, _ in groups],
+            "test_salt_pepper": test_salt_pepper,
         },
     )
     return validate(ds)
+
+
+def _preprocess(sig, groups, sos) -> list:
+    """Per channel group: 3-axis magnitude (or the lone channel), then the zero-phase low-pass."""
+    chans = []
+    for _, idx in groups:
+        s = np.linalg.norm(sig[:, idx], axis=1) if len(idx) == 3 else sig[:, idx[0]].astype(float)
+        if sos is not None:
+            padlen = min(3 * (2 * len(sos) + 1), len(s) - 1)
+            s = sps.sosfiltfilt(sos, s, padlen=padlen)
+        chans.append(s)
+    return chans
+
+
+def salt_and_pepper(signal, fraction: float, rng) -> np.ndarray:
+    """Replace ``fraction`` of each channel's samples, half by its maximum (salt), half by its
+    minimum (pepper): the impulsive dropouts and spikes of the paper's §5.3 noise test."""
+    sig = np.array(signal, dtype=np.float64, copy=True)
+    n = len(sig)
+    for c in range(sig.shape[1]):
+        u = rng.random(n)
+        sig[u < fraction / 2, c] = sig[:, c].max()
+        sig[(u >= fraction / 2) & (u < fraction), c] = sig[:, c].min()
+    return sig
 
 
 def make_label_windows(labels, starts, length):

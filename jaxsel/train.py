@@ -430,12 +430,8 @@ def _progress(total, initial, enabled):
 # --------------------------------------------------------------------------- CLI
 
 
-def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(
-        prog="python -m jaxsel.train",
-        description=__doc__.split("\n\n")[0].split(": ", 1)[1],
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-    )
+def add_data_arguments(ap: argparse.ArgumentParser) -> None:
+    """The data options shared by train, classify and baselines (read by dataset_from_args)."""
     src = ap.add_argument_group("data")
     src.add_argument(
         "--data",
@@ -461,6 +457,15 @@ def build_parser() -> argparse.ArgumentParser:
         "--split", choices=["block", "run"], default="block", help="robot/signals split unit"
     )
     src.add_argument("--test-size", type=float, default=0.3, help="held-out fraction")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="python -m jaxsel.train",
+        description=__doc__.split("\n\n")[0].split(": ", 1)[1],
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    add_data_arguments(ap)
     run = ap.add_argument_group("run")
     run.add_argument("--out", default="runs/robot", help="output folder")
     run.add_argument(
