@@ -29,6 +29,7 @@ from jaxsel import select as S
 from jaxsel.errors import JaxselError, cli_main
 from jaxsel.export import mask_document, save_mask
 from jaxsel.reward import METRICS, Reward, RewardConfig
+from jaxsel.train import _jsonable, add_data_arguments, dataset_from_args
 
 METHODS = ("skb", "rfe", "rffi", "mrmr", "boruta", "sfs")
 MAX_ROWS = 6000  # training rows the slower selectors fit on (a random sample, fixed seed)
@@ -179,7 +180,12 @@ def mask_doc(method: str, dataset, reward: Reward, mask, k, seed: int, seconds: 
                 "corr_penalty": float(w.corr_penalty),
             },
         },
-        config={"selector": method, "k": None if k is None else int(k), "seed": seed},
+        config={
+            "selector": method,
+            "k": None if k is None else int(k),
+            "seed": seed,
+            "dataset_meta": _jsonable(dataset.meta),
+        },
         dataset=dataset.fingerprint(),
         provenance={
             "jaxsel_version": __version__,
@@ -194,8 +200,6 @@ def mask_doc(method: str, dataset, reward: Reward, mask, k, seed: int, seconds: 
 
 @cli_main
 def main(argv=None):
-    from jaxsel.train import add_data_arguments, dataset_from_args
-
     ap = argparse.ArgumentParser(
         prog="python -m jaxsel.baselines",
         description="Run a classic feature selector and write its mask.json.",

@@ -141,6 +141,11 @@ def _agent_means(metrics: dict) -> tuple[list[dict], dict]:
     summary["episode_return_per_agent"] = [
         float(x) for x in np.nanmean(m["episode_return"], axis=1)
     ]
+    if m["episode_return"].shape[0] > 1:  # a grid: each agent's own curves (paper Figs 4, 5)
+        summary["updates_per_agent"] = {
+            k: [[float(x) if np.isfinite(x) else None for x in row] for row in m[k]]
+            for k in CURVE_KEYS
+        }
     return curves, summary
 
 
@@ -272,6 +277,10 @@ def train_run(
             "update": (chunk + 1) * config.updates_per_chunk,
             "env_steps_per_agent": (chunk + 1) * steps_per_chunk,
             **summary,
+            "best_subset_per_agent": [
+                np.flatnonzero(row).tolist()
+                for row in bitmask.unpack_np(np.asarray(runner.best_words), dataset.n_features)
+            ],
             "train_seconds": train_s,
         }
         if config.calibrate_every and (chunk + 1) % config.calibrate_every == 0:

@@ -1,0 +1,213 @@
+"""Shared pieces of the paper experiments (Table 4, Figs 4-5 and 8-12).
+
+Datasets per load combination, the PPO and classic-selector masks (each a mask.json, cached
+under ``<results>/masks`` and reused while the data fingerprint matches), CNN-LSTM scores
+(cached by combination, features, seeds and config), and the header that says which command,
+date and machine produced a table.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime as dt
+import hashlib
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from jaxsel import baselines as B
+from jaxsel import data
+from jaxsel.atomic import write_json
+from jaxsel.config import Hyperparams, TrainConfig
+from jaxsel.export import load_mask, save_mask
+from jaxsel.models import ClassifierConfig, fit_classifiers
+from jaxsel.reward import Reward, RewardConfig, RewardWeights
+from jaxsel.select import heldout_metrics
+from jaxsel.train import RunSpec, train_run
+
+HERE = Path(__file__).resolve().parent
+COMBOS = {"1": (1.0,), "1+2": (1.0, 2.0), "1+2+3": (1.0, 2.0, 3.0), "1+2+3+5": (1.0, 2.0, 3.0, 5.0)}
+PAPER_METHODS = ("skb", "rfe", "rffi")
+
+
+@dataclasses.dataclass(frozen=True)
+class Mode:
+    """How big an experiment run is: ``quick`` for smoke tests, ``full`` for the results."""
+
+    name: str
+    ppo_steps: int
+    seeds: tuple
+    classifier: ClassifierConfig
+    combos: tuple
+    methods: tuple
+
+    @classmethod
+    def of(cls, quick: bool, combos=None, methods=None, seeds=None, epochs=None):
+        if quick:
+            mode = cls(
+                "quick",
+                ppo_steps=8192,
+                seeds=(0,),
+                classifier=ClassifierConfig(max_epochs=6, patience=3, train_stride=4),
+                combos=("1",),
+                methods=B.METHODS,
+            )
+        else:
+            mode = cls("full", 81_920, (0, 1, 2), ClassifierConfig(), tuple(COMBOS), B.METHODS)
+        if combos:
+            unknown = [c for c in combos if c not in COMBOS]
+            if unknown:
+                raise SystemExit(f"error: unknown combination(s) {unknown}; use {list(COMBOS)}")
+            mode = dataclasses.replace(mode, combos=tuple(combos))
+        if methods:
+            unknown = [m for m in methods if m not in B.METHODS]
+            if unknown:
+                raise SystemExit(f"error: unknown selector(s) {unknown}; use {list(B.METHODS)}")
+            mode = dataclasses.replace(mode, methods=tuple(methods))
+        if seeds:
+            mode = dataclasses.replace(mode, seeds=tuple(seeds))
+        if epochs:
+            cfg = dataclasses.replace(mode.classifier, max_epochs=epochs)
+            mode = dataclasses.replace(mode, classifier=cfg)
+        return mode
+
+
+def add_mode_arguments(ap) -> None:
+    ap.add_argument("--quick", action="store_true", help="small run (≤ 5 min on 2 cores)")
+    ap.add_argument("--results", help="output folder (default experiments/results[/quick])")
+    ap.add_argument("--combos", help="load combinations, e.g. 1,1+2 (default: the mode's)")
+    ap.add_argument("--methods", help="classic selectors, e.g. skb,rfe (default: all six)")
+    ap.add_argument("--seeds", help="classifier seeds, e.g. 0,1,2 (default: the mode's)")
+    ap.add_argument("--epochs", type=int, help="max CNN-LSTM epochs (default: the mode's)")
+
+
+def mode_from_args(args) -> tuple[Mode, Path]:
+    split = lambda s: [p.strip() for p in s.split(",") if p.strip()] if s else None  # noqa: E731
+    seeds = [int(s) for s in split(args.seeds)] if args.seeds else None
+    mode = Mode.of(args.quick, split(args.combos), split(args.methods), seeds, args.epochs)
+    results = Path(args.results) if args.results else HERE / "results" / (
+        "quick" if args.quick else ""
+    )
+    results.mkdir(parents=True, exist_ok=True)
+    return mode, results
+
+
+def header(argv=None) -> str:
+    """Command, date and machine, written above every table."""
+    import jax
+    import sklearn
+
+    cpu = platform.processor() or "unknown CPU"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    cmd = " ".join(["python", *(argv or sys.argv)])
+    return (
+        f"<!-- produced by `{cmd}` on {dt.date.today().isoformat()}; "
+        f"{cpu}, {os.cpu_count()} cores; jax {jax.__version__}, "
+        f"scikit-learn {sklearn.__version__}, python {platform.python_version()} -->"
+    )
+
+
+_DATASETS: dict = {}
+
+
+def dataset(combo: str, salt_pepper: float = 0.0) -> data.Dataset:
+    key = (combo, salt_pepper)
+    if key not in _DATASETS:
+        _DATASETS[key] = data.robot_dataset(COMBOS[combo], seed=0, test_salt_pepper=salt_pepper)
+    return _DATASETS[key]
+
+
+def _cached_mask(path: Path, fingerprint: dict):
+    if path.exists():
+        doc = load_mask(path)
+        if doc["dataset"]["sha256"] == fingerprint["sha256"]:
+            return doc
+    return None
+
+
+def ppo_mask(combo: str, mode: Mode, results: Path) -> dict:
+    """The PPO selector's mask.json for one combination (default training, seed 0)."""
+    ds = dataset(combo)
+    path = results / "masks" / combo / "ppo.json"
+    doc = _cached_mask(path, ds.fingerprint())
+    if doc is not None and doc["config"]["train"]["total_steps"] == mode.ppo_steps:
+        return doc
+    spec = RunSpec(
+        config=TrainConfig(total_steps=mode.ppo_steps),
+        base=Hyperparams(),
+        grid={},
+        seeds=[0],
+        weights=RewardWeights.default(),
+        reward_config=RewardConfig(seed=0),
+    )
+    doc = train_run(ds, spec, out=None, progress=False)
+    save_mask(path, doc)
+    return doc
+
+
+def selector_masks(combo: str, k: int, mode: Mode, results: Path) -> dict:
+    """label → mask.json of every classic selector, at the PPO size k and at its own best k."""
+    ds = dataset(combo)
+    fp = ds.fingerprint()
+    reward = Reward(ds, config=RewardConfig(seed=0))
+    out = {}
+    for method in mode.methods:
+        for size, tag in ((k, f"k={k}"), (None, "own k")):
+            path = results / "masks" / combo / f"{method}_{'own' if size is None else size}.json"
+            doc = _cached_mask(path, fp)
+            if doc is None:
+                t0 = time.perf_counter()
+                mask = B.selector_mask(method, ds, reward, size, seed=0)
+                doc = B.mask_doc(method, ds, reward, mask, size, 0, time.perf_counter() - t0)
+                save_mask(path, doc)
+            out[f"{method.upper()} ({tag})"] = doc
+    return out
+
+
+def rf_test_f1(combo: str, doc: dict) -> float:
+    ds = dataset(combo)
+    return heldout_metrics(ds, np.asarray(doc["mask"], dtype=bool), seed=0)["f1"]
+
+
+class ScoreCache:
+    """CNN-LSTM reports by (combination, noise, features, seeds, config), kept in a JSON file."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.rows = json.loads(path.read_text()) if path.exists() else {}
+
+    def key(self, combo, names, seeds, config, noise=()) -> str:
+        blob = json.dumps(
+            [combo, list(names), list(seeds), dataclasses.asdict(config), list(noise)]
+        )
+        return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+    def scores(self, combo: str, names, mode: Mode, noise=(0.0,)) -> list[dict]:
+        """Per seed, per noise level: the CNN-LSTM report (trained once on clean data)."""
+        k = self.key(combo, names, mode.seeds, mode.classifier, noise)
+        if k not in self.rows:
+            fitted = fit_classifiers(dataset(combo), names, mode.classifier, mode.seeds)
+            rows = []
+            for f in fitted:
+                for p in noise:
+                    rep = f.evaluate(dataset(combo, p))
+                    rows.append({"seed": f.config.seed, "noise": p, **rep})
+            self.rows[k] = rows
+            write_json(self.path, self.rows)
+        return self.rows[k]
+
+
+def mean_std(xs) -> tuple[float, float]:
+    xs = np.asarray(xs, dtype=float)
+    return float(xs.mean()), float(xs.std())
