@@ -90,8 +90,8 @@ def mode_from_args(args) -> tuple[Mode, Path]:
     split = lambda s: [p.strip() for p in s.split(",") if p.strip()] if s else None  # noqa: E731
     seeds = [int(s) for s in split(args.seeds)] if args.seeds else None
     mode = Mode.of(args.quick, split(args.combos), split(args.methods), seeds, args.epochs)
-    results = Path(args.results) if args.results else HERE / "results" / (
-        "quick" if args.quick else ""
+    results = (
+        Path(args.results) if args.results else HERE / "results" / ("quick" if args.quick else "")
     )
     results.mkdir(parents=True, exist_ok=True)
     return mode, results

@@ -75,9 +75,7 @@ def markdown(rows: list[dict], mode: C.Mode) -> str:
     )
     out.write("| method | " + " | ".join(f"{c} kg" for c in combos) + " |\n")
     out.write("|---|" + "---|" * len(combos) + "\n")
-    best = {
-        c: max(r["cnn_macro_f_mean"] for r in rows if r["combination"] == c) for c in combos
-    }
+    best = {c: max(r["cnn_macro_f_mean"] for r in rows if r["combination"] == c) for c in combos}
     for m in methods:
         cells = []
         for c in combos:

@@ -49,7 +49,6 @@ def _forest(seed: int, trees: int = 100) -> RandomForestClassifier:
 def ranking(method: str, train, seed: int = 0) -> np.ndarray:
     """Feature indices, best first, by the method's own criterion (train split only)."""
     X, y, _ = _rows(train, seed)
-    d = X.shape[1]
     if method == "skb":
         f, _ = f_classif(X, y)
         return np.argsort(-np.nan_to_num(f, nan=-np.inf), kind="stable")

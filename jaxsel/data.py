@@ -319,7 +319,9 @@ def dataset_from_signals(
         clean = np.concatenate(rows)
         if test_salt_pepper > 0:
             rows = [
-                feat.slice_features(feat.make_slices((ns[g] - mu[g]) / sd[g], starts, slice_len), fs)
+                feat.slice_features(
+                    feat.make_slices((ns[g] - mu[g]) / sd[g], starts, slice_len), fs
+                )
                 for _, _, _, starts, _, ns in per_run
             ]
             clean = np.where(is_test[:, None], np.concatenate(rows), clean)

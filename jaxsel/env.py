@@ -27,6 +27,10 @@ class EnvParams(struct.PyTreeNode):
     max_steps: int = struct.field(pytree_node=False, default=0)  # 0 → d + 1
     init_mode: str = struct.field(pytree_node=False, default="bernoulli")
     init_size: int = struct.field(pytree_node=False, default=0)  # for init_mode="fixed"
+    # Optional pool of scored initial subsets (``with_initial_pool``): reset draws from it
+    # instead of scoring a fresh subset, so an auto-resetting step costs one reward call.
+    pool_words: jnp.ndarray | None = None  # (P, W) uint32
+    pool_scores: jnp.ndarray | None = None  # (P,)
 
     @property
     def n_features(self) -> int:
@@ -69,10 +73,23 @@ def action_mask(state: EnvState, params: EnvParams):
     return jnp.concatenate([~chosen, jnp.ones(1, dtype=bool)])
 
 
+def with_initial_pool(key, params: EnvParams, size: int) -> EnvParams:
+    """``params`` with ``size`` initial subsets drawn and scored in one batch. Resets then
+    draw uniformly from the pool: the same initial-state distribution (up to the pool's
+    finite sample) at one reward call per ``size`` resets instead of one per env step."""
+    masks = jax.vmap(_initial_mask, in_axes=(0, None))(jax.random.split(key, size), params)
+    words = jax.vmap(bitmask.pack)(masks)
+    scores = jax.vmap(reward_of_words, in_axes=(None, 0))(params.reward, words)
+    return params.replace(pool_words=words, pool_scores=scores)
+
+
 def reset(key, params: EnvParams):
-    mask = _initial_mask(key, params)
-    words = bitmask.pack(mask)
-    score = reward_of_words(params.reward, words)
+    if params.pool_words is None:
+        words = bitmask.pack(_initial_mask(key, params))
+        score = reward_of_words(params.reward, words)
+    else:
+        i = jax.random.randint(key, (), 0, params.pool_words.shape[0])
+        words, score = params.pool_words[i], params.pool_scores[i]
     state = EnvState(
         words=words,
         initial_words=words,

@@ -241,9 +241,7 @@ def fit_classifiers(dataset: Dataset, feature_names, config: ClassifierConfig | 
         losses = []
         for b in range(n_batches):
             batch = jnp.asarray(order[:, b])
-            params, opt_state, loss = v_step(
-                params, opt_state, X, fit_idx_d[batch], y_fit[batch]
-            )
+            params, opt_state, loss = v_step(params, opt_state, X, fit_idx_d[batch], y_fit[batch])
             losses.append(loss)
         loss = np.asarray(jnp.stack(losses).mean(0))
         preds = _predict_many(v_predict, params, val_idx)

@@ -152,6 +152,10 @@ def make_train(config: TrainConfig):
         env_params, net = setup(env_params, hp)
         d = env_params.n_features
         tx = _optimizer(config, hp)
+        if config.reset_pool:
+            key, k_pool = jax.random.split(rs.key)
+            rs = rs.replace(key=key)
+            env_params = E.with_initial_pool(k_pool, env_params, max(config.num_envs, 64))
 
         def env_step(carry, _):
             rs = carry

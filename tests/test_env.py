@@ -143,3 +143,30 @@ def test_initial_subset_modes(params, mode, size):
     p = params.replace(init_mode=mode, init_size=size)
     _, s = E.reset(jax.random.PRNGKey(0), p)
     assert bitmask.unpack_np(np.asarray(s.words), p.n_features).sum() == size
+
+
+def test_reset_pool_draws_scored_subsets_from_the_pool(params):
+    pooled = E.with_initial_pool(jax.random.PRNGKey(3), params, 8)
+    pool = {bytes(np.asarray(w).tobytes()) for w in np.asarray(pooled.pool_words)}
+    for seed in range(6):
+        _, s = jax.jit(E.reset)(jax.random.PRNGKey(seed), pooled)
+        assert bytes(np.asarray(s.words).tobytes()) in pool
+        direct = R.evaluate_jit(
+            params.reward, bitmask.unpack_np(np.asarray(s.words), params.n_features)[None]
+        )["reward"][0]
+        np.testing.assert_allclose(float(s.score), float(direct), rtol=1e-5, atol=1e-6)
+
+
+def test_batched_reward_rule_equals_one_subset_program(params):
+    """reward_of_words' custom vmap rule (one batched evaluate) == the one-subset program,
+    also nested as in a grid (agents × envs)."""
+    d = params.n_features
+    masks = jnp.asarray(np.random.default_rng(2).random((3, 5, d)) < 0.4)
+    words = jax.vmap(jax.vmap(bitmask.pack))(masks)
+    inner = jax.vmap(R.reward_of_words, in_axes=(None, 0))
+    batched = jax.jit(jax.vmap(inner, in_axes=(None, 0)))(params.reward, words)
+    one = jax.jit(R._reward_one)
+    single = np.array(
+        [[float(one(params.reward, words[i, j])) for j in range(5)] for i in range(3)]
+    )
+    np.testing.assert_allclose(np.asarray(batched), single, rtol=1e-5, atol=1e-6)
