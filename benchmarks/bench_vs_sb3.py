@@ -32,14 +32,38 @@ from jaxsel.reward import Reward  # noqa: E402
 from jaxsel.train import compiled_train  # noqa: E402
 
 
-def sb3_rate(reward, n_envs, steps, seed=0):
+def machine_line() -> str:
+    """Date, CPU model, core count and library versions: the first line every benchmark prints."""
+    import flax
+    import sklearn
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    versions = (
+        f"jax {jax.__version__} · flax {flax.__version__} · scikit-learn {sklearn.__version__}"
+    )
+    try:
+        import stable_baselines3
+        import torch
+
+        versions += f" · SB3 {stable_baselines3.__version__} · torch {torch.__version__}"
+    except ImportError:
+        pass
+    return f"# {time.strftime('%Y-%m-%d %H:%M')} · {cpu} · {os.cpu_count()} CPUs · {versions}"
+
+
+def _sb3_model(venv, seed=0):
     import torch
     from stable_baselines3 import PPO
-    from stable_baselines3.common.env_util import make_vec_env
 
-    torch.set_num_threads(os.cpu_count() or 1)
-    venv = make_vec_env(lambda: FeatureSelectionEnv(reward), n_envs=n_envs, seed=seed)
-    model = PPO(
+    n_envs = venv.num_envs
+    return PPO(
         "MlpPolicy",
         venv,
         learning_rate=1e-3,
@@ -57,6 +81,15 @@ def sb3_rate(reward, n_envs, steps, seed=0):
         verbose=0,
         device="cpu",
     )
+
+
+def sb3_rate(reward, n_envs, steps, seed=0):
+    import torch
+    from stable_baselines3.common.env_util import make_vec_env
+
+    torch.set_num_threads(os.cpu_count() or 1)
+    venv = make_vec_env(lambda: FeatureSelectionEnv(reward), n_envs=n_envs, seed=seed)
+    model = _sb3_model(venv, seed)
     model.learn(16 * n_envs * 2)  # warm-up
     t0 = time.perf_counter()
     model.learn(steps, reset_num_timesteps=False)
@@ -87,6 +120,59 @@ def jaxsel_rate(reward, num_envs, chunks, updates_per_chunk=5):
     return steps / (time.perf_counter() - t0), compile_s
 
 
+def sb3_time_to_return(reward, target: float, cap_s: float, n_envs: int = 8, window: int = 100):
+    """Seconds until SB3's mean return over the last ``window`` episodes reaches ``target``
+    (None if ``cap_s`` ran out first), and the best such mean seen."""
+    import torch
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.env_util import make_vec_env
+
+    torch.set_num_threads(os.cpu_count() or 1)
+    venv = make_vec_env(lambda: FeatureSelectionEnv(reward), n_envs=n_envs, seed=0)
+    model = _sb3_model(venv)
+    state = {"t": None, "best": -float("inf")}
+    t0 = time.perf_counter()
+
+    class Watch(BaseCallback):
+        def _on_rollout_end(self) -> None:
+            buf = [e["r"] for e in self.model.ep_info_buffer][-window:]
+            if len(buf) >= window:
+                mean = sum(buf) / len(buf)
+                state["best"] = max(state["best"], mean)
+                if state["t"] is None and mean >= target:
+                    state["t"] = time.perf_counter() - t0
+
+        def _on_step(self) -> bool:
+            return state["t"] is None and time.perf_counter() - t0 < cap_s
+
+    model.learn(10**9, callback=Watch())
+    return state["t"], state["best"], time.perf_counter() - t0
+
+
+def jaxsel_time_to_return(reward, target: float, cap_s: float, num_envs: int = 64):
+    """Seconds (compile included, and without it) until jaxsel's per-update mean episode
+    return reaches ``target``; None if ``cap_s`` ran out first."""
+    config = TrainConfig(
+        num_envs=num_envs, num_steps=16, updates_per_chunk=1, total_steps=10**9, calibrate_every=0
+    )
+    hps, _, _ = expand_grid(Hyperparams(), {}, [0])
+    env_params = E.EnvParams(reward=reward.params, init_p=0.1)
+    init_v, chunk_v = compiled_train(config)
+    t0 = time.perf_counter()
+    rs = init_v(jax.numpy.stack([jax.random.PRNGKey(0)]), hps, env_params)
+    t_first = None
+    best = -float("inf")
+    while time.perf_counter() - t0 < cap_s:
+        rs, (metrics, _) = chunk_v(rs, hps, env_params)
+        ret = float(jax.numpy.nanmean(metrics["episode_return"]))
+        if t_first is None:
+            t_first = time.perf_counter() - t0  # the first update carries the compile
+        best = max(best, ret)
+        if ret >= target:
+            return time.perf_counter() - t0, t_first, best
+    return None, t_first, best
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="smaller budgets (a few minutes)")
@@ -95,14 +181,15 @@ def main():
         action="store_true",
         help="a tiny budget, for the test that keeps this script working",
     )
+    ap.add_argument(
+        "--target-return",
+        type=float,
+        default=0.12,
+        help="mean episode return both must reach for the time-to-target row",
+    )
     ap.add_argument("--json")
     args = ap.parse_args()
-    import stable_baselines3
-
-    print(
-        f"# jax {jax.__version__} · SB3 {stable_baselines3.__version__} · {platform.processor() or platform.machine()} · "
-        f"{os.cpu_count()} CPUs · {time.strftime('%Y-%m-%d')}"
-    )
+    print(machine_line())
     ds = data.robot_dataset(seed=0)
     reward = Reward(ds)
     records = []
@@ -121,8 +208,25 @@ def main():
         records.append({"system": "jaxsel", "envs": n, "steps_per_s": rate, "compile_s": comp})
         print(f"| jaxsel PPO | {n} | {rate:,.0f} | {comp:.1f} |", flush=True)
     summary = {"sb3_steps_per_s": sb3[8], "jaxsel_steps_per_s": best, "ratio": best / sb3[8]}
-    records.append(summary)
     print(f"\njaxsel best / SB3 (8 envs): {summary['ratio']:.1f}×")
+    cap = 20 if args.smoke else 120 if args.quick else 600
+    target = args.target_return
+    t_sb3, best_sb3, ran = sb3_time_to_return(reward, target, cap)
+    t_jx, t_first, best_jx = jaxsel_time_to_return(reward, target, cap)
+    fmt = lambda t: f"{t:.1f} s" if t is not None else f"not within {cap} s"  # noqa: E731
+    print(
+        f"\ntime to a mean episode return of {target}: SB3 (8 envs, last 100 episodes) "
+        f"{fmt(t_sb3)} (best {best_sb3:.3f}); jaxsel (64 envs, per update) {fmt(t_jx)} "
+        f"(first update with compile {t_first:.1f} s; best {best_jx:.3f})"
+    )
+    summary |= {
+        "target_return": target,
+        "sb3_seconds_to_target": t_sb3,
+        "jaxsel_seconds_to_target": t_jx,
+        "jaxsel_compile_s": t_first,
+        "time_cap_s": cap,
+    }
+    records.append(summary)
     if args.json:
         write_json(args.json, records)
 

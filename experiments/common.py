@@ -37,7 +37,7 @@ PAPER_METHODS = ("skb", "rfe", "rffi")
 
 @dataclasses.dataclass(frozen=True)
 class Mode:
-    """How big an experiment run is: ``quick`` for smoke tests, ``full`` for the results."""
+    """How big an experiment run is: ``full`` (the results), ``quick`` (≤ 5 min), ``smoke``."""
 
     name: str
     ppo_steps: int
@@ -47,8 +47,17 @@ class Mode:
     methods: tuple
 
     @classmethod
-    def of(cls, quick: bool, combos=None, methods=None, seeds=None, epochs=None):
-        if quick:
+    def of(cls, quick: bool, combos=None, methods=None, seeds=None, epochs=None, smoke=False):
+        if smoke:  # the test that keeps the scripts working: seconds of work, no meaning
+            mode = cls(
+                "smoke",
+                ppo_steps=2048,
+                seeds=(0,),
+                classifier=ClassifierConfig(max_epochs=1, patience=1, train_stride=8),
+                combos=("1",),
+                methods=("skb",),
+            )
+        elif quick:
             mode = cls(
                 "quick",
                 ppo_steps=8192,
@@ -84,15 +93,17 @@ def add_mode_arguments(ap) -> None:
     ap.add_argument("--methods", help="classic selectors, e.g. skb,rfe (default: all six)")
     ap.add_argument("--seeds", help="classifier seeds, e.g. 0,1,2 (default: the mode's)")
     ap.add_argument("--epochs", type=int, help="max CNN-LSTM epochs (default: the mode's)")
+    ap.add_argument("--smoke", action="store_true", help="a tiny run for the smoke test")
 
 
 def mode_from_args(args) -> tuple[Mode, Path]:
     split = lambda s: [p.strip() for p in s.split(",") if p.strip()] if s else None  # noqa: E731
     seeds = [int(s) for s in split(args.seeds)] if args.seeds else None
-    mode = Mode.of(args.quick, split(args.combos), split(args.methods), seeds, args.epochs)
-    results = (
-        Path(args.results) if args.results else HERE / "results" / ("quick" if args.quick else "")
+    mode = Mode.of(
+        args.quick, split(args.combos), split(args.methods), seeds, args.epochs, args.smoke
     )
+    sub = "smoke" if args.smoke else "quick" if args.quick else ""
+    results = Path(args.results) if args.results else HERE / "results" / sub
     results.mkdir(parents=True, exist_ok=True)
     return mode, results
 

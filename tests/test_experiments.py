@@ -1,0 +1,32 @@
+"""Each paper experiment script runs end to end (``--smoke``: a tiny budget) and writes its
+table and figures."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+EXPERIMENTS = Path(__file__).parent.parent / "experiments"
+sys.path.insert(0, str(EXPERIMENTS))
+
+
+def test_experiment_scripts_run_and_write_their_outputs(tmp_path):
+    import noise_robustness
+    import per_label
+    import table4
+    import training_dynamics
+
+    args = ["--smoke", "--results", str(tmp_path)]
+    table4.main(args)
+    table = (tmp_path / "table4.md").read_text()
+    assert "| PPO |" in table and "| SKB (own k) |" in table and "produced by" in table
+    assert (tmp_path / "table4.csv").read_text().startswith("combination,method,k,")
+    per_label.main(args)  # reuses table4's masks and CNN-LSTM scores (cached)
+    assert (tmp_path / "per_label.png").stat().st_size > 1000
+    noise_robustness.main(args)
+    noise = (tmp_path / "noise_robustness.md").read_text()
+    assert "| PPO |" in noise and "10%" in noise
+    training_dynamics.main(args)
+    for name in ("lr_sweep.png", "clip_sweep.png", "dynamics_heatmaps.png"):
+        assert (tmp_path / name).stat().st_size > 1000
+    assert (tmp_path / "training_dynamics.md").read_text().count("\n| 0.0") == 9
