@@ -25,8 +25,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from bench_vs_sb3 import _sb3_model, machine_line  # noqa: E402
+from bench_vs_sb3 import _sb3_model  # noqa: E402
 from gym_env import FeatureSelectionEnv  # noqa: E402
+from machine import machine_line  # noqa: E402
 
 from jaxsel import bitmask, data  # noqa: E402
 from jaxsel.atomic import write_json  # noqa: E402

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -23,6 +22,7 @@ import jax
 sys.path.insert(0, str(Path(__file__).parent))
 
 from gym_env import FeatureSelectionEnv  # noqa: E402
+from machine import machine_line  # noqa: E402
 
 from jaxsel import data  # noqa: E402
 from jaxsel import env as E  # noqa: E402
@@ -30,32 +30,6 @@ from jaxsel.atomic import write_json  # noqa: E402
 from jaxsel.config import Hyperparams, TrainConfig, expand_grid  # noqa: E402
 from jaxsel.reward import Reward  # noqa: E402
 from jaxsel.train import compiled_train  # noqa: E402
-
-
-def machine_line() -> str:
-    """Date, CPU model, core count and library versions: the first line every benchmark prints."""
-    import flax
-    import sklearn
-
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    versions = (
-        f"jax {jax.__version__} · flax {flax.__version__} · scikit-learn {sklearn.__version__}"
-    )
-    try:
-        import stable_baselines3
-        import torch
-
-        versions += f" · SB3 {stable_baselines3.__version__} · torch {torch.__version__}"
-    except ImportError:
-        pass
-    return f"# {time.strftime('%Y-%m-%d %H:%M')} · {cpu} · {os.cpu_count()} CPUs · {versions}"
 
 
 def _sb3_model(venv, seed=0):

@@ -82,3 +82,38 @@ def test_bench_vs_sb3_quick(tmp_path):
     assert res.returncode == 0, res.stderr[-2000:]
     summary = json.loads(out.read_text())[-1]
     assert {"sb3_steps_per_s", "jaxsel_steps_per_s", "ratio"} <= set(summary)
+
+
+def _run(script, *args, timeout=900):
+    res = subprocess.run(
+        [sys.executable, str(BENCH / script), "--smoke", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+    assert res.returncode == 0, res.stderr[-2000:]
+    return res.stdout
+
+
+def test_bench_grid_smoke(tmp_path):
+    out = tmp_path / "g.json"
+    stdout = _run("bench_grid.py", "--json", out)
+    summary = json.loads(out.read_text())[-1]
+    assert summary["agents"] == 27 and summary["grid_steps_per_s"] > 0
+    assert "| jaxsel sequential (one process) |" in stdout
+
+
+def test_bench_scaling_smoke(tmp_path):
+    out, png = tmp_path / "s.json", tmp_path / "s.png"
+    _run("bench_scaling.py", "--json", out, "--png", png)
+    recs = json.loads(out.read_text())
+    assert {r["axis"] for r in recs} == {"envs", "features", "agents"}
+    assert all(r["steps_per_s"] > 0 for r in recs) and png.stat().st_size > 1000
+
+
+def test_bench_end_to_end_smoke(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    out = tmp_path / "e.json"
+    _run("bench_end_to_end.py", "--json", out)
+    rows = json.loads(out.read_text())
+    assert {r["target"] for r in rows[1:]} == {"macro-F1", "reward"}

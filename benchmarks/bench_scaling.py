@@ -1,0 +1,181 @@
+"""How jaxsel's training throughput grows with envs, features, agents and CPU devices.
+
+    python benchmarks/bench_scaling.py [--quick] [--json OUT.json] [--png OUT.png]
+
+Steady-state env-steps/s of the compiled PPO (uncalibrated proxy reward; compile timed apart
+and excluded) as one quantity varies: envs per agent 1 → 4096 (robot data, d = 23); features
+d = 23 → 1024 (synthetic wide data: 3 classes, 2 000 rows, a few informative columns); agents in
+a grid 1 → 64 (64 envs each); CPU devices 1 and 2 (16 agents sharded over
+``--xla_force_host_platform_device_count`` devices, in a subprocess each). A point whose
+predicted time (from the previous point's rate) exceeds the per-point budget is not run and
+is reported as skipped with the prediction. Writes a log-log PNG and prints a table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+
+from machine import machine_line  # noqa: E402
+
+from jaxsel import data  # noqa: E402
+from jaxsel import env as E  # noqa: E402
+from jaxsel.atomic import atomic_path, write_json  # noqa: E402
+from jaxsel.config import Hyperparams, TrainConfig, expand_grid  # noqa: E402
+from jaxsel.reward import Reward  # noqa: E402
+from jaxsel.train import _agent_sharding, compiled_train  # noqa: E402
+
+
+def rate(reward, num_envs, num_steps=16, updates=2, chunks=2, agents=1, devices=1):
+    """(steady env-steps/s over all agents, compile + first chunk seconds)."""
+    config = TrainConfig(
+        num_envs=num_envs,
+        num_steps=num_steps,
+        num_minibatches=1 if num_envs * num_steps < 4 else 4,
+        updates_per_chunk=updates,
+        total_steps=num_envs * num_steps * updates * (chunks + 1),
+        calibrate_every=0,
+        checkpoint_every=0,
+    )
+    hps, seeds, _ = expand_grid(Hyperparams(), {}, list(range(agents)))
+    env_params = E.EnvParams(reward=reward.params, init_p=0.1)
+    init_v, chunk_v = compiled_train(config)
+    keys = jnp.stack([jax.random.PRNGKey(s) for s in seeds])
+    t0 = time.perf_counter()
+    rs = init_v(keys, hps, env_params)
+    sharding = _agent_sharding(devices, agents)
+    if sharding is not None:
+        rs, hps = jax.device_put((rs, hps), sharding)
+    rs, out = chunk_v(rs, hps, env_params)
+    jax.block_until_ready(out)
+    first = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    for _ in range(chunks):
+        rs, out = chunk_v(rs, hps, env_params)
+    jax.block_until_ready(out)
+    steps = agents * num_envs * num_steps * updates * chunks
+    return steps / (time.perf_counter() - t0), first
+
+
+def wide_reward(d: int, n: int = 2000, seed: int = 0) -> Reward:
+    rng = np.random.default_rng(seed)
+    y = rng.integers(0, 3, n)
+    X = rng.standard_normal((n, d)).astype(np.float32)
+    X[:, : min(d, 8)] += 0.7 * y[:, None]
+    return Reward(data.from_arrays(X, y, block_rows=20))
+
+
+def _worker(devices: int) -> None:
+    """Run in a subprocess whose XLA_FLAGS give ``devices`` CPU devices; print one JSON line."""
+    reward = Reward(data.robot_dataset(seed=0))
+    r, first = rate(reward, 64, agents=16, devices=devices)
+    print(json.dumps({"devices": devices, "steps_per_s": r, "compile_s": first}))
+
+
+def device_point(devices: int) -> dict:
+    env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={devices}")
+    res = subprocess.run(
+        [sys.executable, __file__, "--worker-devices", str(devices)],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=1800,
+    )
+    if res.returncode:
+        raise SystemExit(f"device worker failed: {res.stderr.strip().splitlines()[-1:]}")
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fewer points, 60 s budget per point")
+    ap.add_argument("--smoke", action="store_true", help="tiny, for the smoke test")
+    ap.add_argument("--json")
+    ap.add_argument("--png", default=str(Path(__file__).parent / "scaling.png"))
+    ap.add_argument("--worker-devices", type=int, help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.worker_devices:
+        return _worker(args.worker_devices)
+    print(machine_line())
+    budget = 10 if args.smoke else 60 if args.quick else 300
+    robot = Reward(data.robot_dataset(seed=0))
+    records = []
+
+    def record(axis, value, r, first, note=""):
+        records.append(
+            {"axis": axis, "value": value, "steps_per_s": r, "compile_s": first, "note": note}
+        )
+        shown = f"{r:,.1f}" if r is not None else "skipped"
+        comp = f"{first:.1f}" if first is not None else "–"
+        print(f"| {axis} | {value} | {shown} | {comp} | {note} |", flush=True)
+
+    print("\n| axis | value | env-steps/s | compile s | note |\n|---|---|---|---|---|")
+    envs = (1, 64) if args.smoke else (1, 16, 64, 256, 1024, 4096)
+    for n in envs:
+        r, first = rate(robot, n)
+        record("envs", n, r, first)
+    dims = (23, 64) if args.smoke else (23, 64, 128, 256, 512, 1024)
+    prev = None
+    for d in dims:
+        reward = robot if d == 23 else wide_reward(d)
+        num_envs, num_steps = (64, 16) if d <= 128 else (8, 4)
+        work = max(num_envs, 64) + num_envs * num_steps  # reward calls per update (pool + steps)
+        if prev is not None:
+            pd, pr = prev  # reward calls/s at the previous d, cost ∝ d³ (measured)
+            predicted = 2 * work / (pr * (d / pd) ** 3)
+            if predicted > budget:
+                record(
+                    "features", d, None, None, f"predicted {predicted:,.0f} s > {budget} s budget"
+                )
+                continue
+        r, first = rate(reward, num_envs, num_steps=num_steps, updates=1, chunks=1)
+        calls_per_s = r * work / (num_envs * num_steps)
+        prev = (d, calls_per_s)
+        record("features", d, r, first, f"{num_envs} envs × {num_steps} steps")
+    agents = (1, 4) if args.smoke else (1, 4, 16, 64)
+    for a in agents:
+        r, first = rate(robot, 64, agents=a)
+        record("agents", a, r, first, "64 envs each; total over agents")
+    if not args.smoke:
+        for dev in (1, 2):
+            p = device_point(dev)
+            record("devices", dev, p["steps_per_s"], p["compile_s"], "16 agents × 64 envs")
+    _plot(records, args.png)
+    print(f"\nwrote {args.png}")
+    if args.json:
+        write_json(args.json, records)
+
+
+def _plot(records, path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    axes = [
+        a for a in ("envs", "features", "agents", "devices") if any(r["axis"] == a for r in records)
+    ]
+    fig, ax = plt.subplots(1, len(axes), figsize=(4 * len(axes), 3.4))
+    for a, axis in zip(np.atleast_1d(ax), axes, strict=True):
+        pts = [r for r in records if r["axis"] == axis and r["steps_per_s"]]
+        a.loglog([r["value"] for r in pts], [r["steps_per_s"] for r in pts], "o-")
+        a.set(xlabel=axis, ylabel="env-steps/s", title=f"throughput vs {axis}")
+        a.grid(True, which="both", alpha=0.3)
+    with atomic_path(path, suffix=".png") as tmp:
+        fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png")
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    main()

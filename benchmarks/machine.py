@@ -1,0 +1,36 @@
+"""The machine line every benchmark prints first: date, CPU model, cores, library versions."""
+
+from __future__ import annotations
+
+import os
+import platform
+import time
+from pathlib import Path
+
+import jax
+
+
+def machine_line() -> str:
+    """Date, CPU model, core count and library versions: the first line every benchmark prints."""
+    import flax
+    import sklearn
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    versions = (
+        f"jax {jax.__version__} · flax {flax.__version__} · scikit-learn {sklearn.__version__}"
+    )
+    try:
+        import stable_baselines3
+        import torch
+
+        versions += f" · SB3 {stable_baselines3.__version__} · torch {torch.__version__}"
+    except ImportError:
+        pass
+    return f"# {time.strftime('%Y-%m-%d %H:%M')} · {cpu} · {os.cpu_count()} CPUs · {versions}"
