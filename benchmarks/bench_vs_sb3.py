@@ -6,7 +6,10 @@ SB3 PPO (MlpPolicy, tanh 64×64, lr 1e-3, clip 0.2, γ 0.95, GAE 0.95, 4 epochs,
 ``benchmarks/gym_env.py`` with 1 and 8 DummyVecEnv envs, vs jaxsel's compiled PPO with 64 …
 4096 envs, both on the robot dataset (all loads) with the uncalibrated proxy reward. Rates are
 steady-state env-steps/s: jaxsel's first chunk (compile) is timed separately and excluded; SB3
-gets a warm-up ``learn`` first. Needs the ``bench`` extra: ``pip install -e ".[bench]"``.
+gets a warm-up ``learn`` first. Then where jaxsel's step time goes (the batch proxy timed
+alone), and the wall-clock for each to reach a mean episode return (``--target-return``; SB3
+over its last 100 episodes, jaxsel per update of 64 envs; both capped). Needs the ``bench``
+extra: ``pip install -e ".[bench]"``.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ import time
 from pathlib import Path
 
 import jax
+import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 
@@ -92,6 +96,18 @@ def jaxsel_rate(reward, num_envs, chunks, updates_per_chunk=5):
     jax.block_until_ready(out)
     steps = chunks * num_envs * 16 * updates_per_chunk
     return steps / (time.perf_counter() - t0), compile_s
+
+
+def proxy_rate(reward, batch: int, repeats: int = 5) -> float:
+    """Subsets/s of the batch proxy alone (``reward.evaluate``) on random Bernoulli(0.3) masks."""
+    from jaxsel.reward import evaluate_jit
+
+    masks = jax.numpy.asarray(np.random.default_rng(0).random((batch, reward.n_features)) < 0.3)
+    jax.block_until_ready(evaluate_jit(reward.params, masks))
+    t0 = time.perf_counter()
+    for _ in range(repeats):
+        jax.block_until_ready(evaluate_jit(reward.params, masks))
+    return batch * repeats / (time.perf_counter() - t0)
 
 
 def sb3_time_to_return(reward, target: float, cap_s: float, n_envs: int = 8, window: int = 100):
@@ -183,6 +199,15 @@ def main():
         print(f"| jaxsel PPO | {n} | {rate:,.0f} | {comp:.1f} |", flush=True)
     summary = {"sb3_steps_per_s": sb3[8], "jaxsel_steps_per_s": best, "ratio": best / sb3[8]}
     print(f"\njaxsel best / SB3 (8 envs): {summary['ratio']:.1f}×")
+    print("\nwhere jaxsel's step goes (reward: the batch proxy timed alone on random masks)")
+    print("\n| envs | µs per env-step | of which reward µs | reward share |\n|---|---|---|---|")
+    for r in [x for x in records if x["system"] == "jaxsel"]:
+        n = r["envs"]
+        per_step = 1e6 / r["steps_per_s"]
+        calls = 1 + max(n, 64) / (16 * n)  # step evaluation + the reset pool's share
+        rew = calls * 1e6 / proxy_rate(reward, n)
+        r["reward_share"] = rew / per_step
+        print(f"| {n} | {per_step:.1f} | {rew:.1f} | {rew / per_step:.0%} |")
     cap = 20 if args.smoke else 120 if args.quick else 600
     target = args.target_return
     t_sb3, best_sb3, ran = sb3_time_to_return(reward, target, cap)

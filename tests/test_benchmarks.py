@@ -95,6 +95,7 @@ def _run(script, *args, timeout=900):
     return res.stdout
 
 
+@pytest.mark.slow  # ~35 s of compiles on 2 cores; run with -m slow
 def test_bench_grid_smoke(tmp_path):
     out = tmp_path / "g.json"
     stdout = _run("bench_grid.py", "--json", out)
@@ -103,6 +104,7 @@ def test_bench_grid_smoke(tmp_path):
     assert "| jaxsel sequential (one process) |" in stdout
 
 
+@pytest.mark.slow  # ~60 s of compiles on 2 cores; run with -m slow
 def test_bench_scaling_smoke(tmp_path):
     out, png = tmp_path / "s.json", tmp_path / "s.png"
     _run("bench_scaling.py", "--json", out, "--png", png)
