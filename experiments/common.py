@@ -45,6 +45,12 @@ class Mode:
     classifier: ClassifierConfig
     combos: tuple
     methods: tuple
+    updates_per_chunk: int = TrainConfig.updates_per_chunk
+
+    def train_config(self, **kw) -> TrainConfig:
+        return TrainConfig(
+            total_steps=self.ppo_steps, updates_per_chunk=self.updates_per_chunk, **kw
+        )
 
     @classmethod
     def of(cls, quick: bool, combos=None, methods=None, seeds=None, epochs=None, smoke=False):
@@ -56,6 +62,7 @@ class Mode:
                 classifier=ClassifierConfig(max_epochs=1, patience=1, train_stride=8),
                 combos=("1",),
                 methods=("skb",),
+                updates_per_chunk=1,
             )
         elif quick:
             mode = cls(
@@ -155,7 +162,7 @@ def ppo_mask(combo: str, mode: Mode, results: Path) -> dict:
     if doc is not None and doc["config"]["train"]["total_steps"] == mode.ppo_steps:
         return doc
     spec = RunSpec(
-        config=TrainConfig(total_steps=mode.ppo_steps),
+        config=mode.train_config(),
         base=Hyperparams(),
         grid={},
         seeds=[0],
@@ -174,7 +181,7 @@ def selector_masks(combo: str, k: int, mode: Mode, results: Path) -> dict:
     reward = Reward(ds, config=RewardConfig(seed=0))
     out = {}
     for method in mode.methods:
-        for size, tag in ((k, f"k={k}"), (None, "own k")):
+        for size, tag in ((k, "PPO's k"), (None, "own k")):
             path = results / "masks" / combo / f"{method}_{'own' if size is None else size}.json"
             doc = _cached_mask(path, fp)
             if doc is None:

@@ -52,7 +52,7 @@ def main(argv=None):
     docs = {"PPO": ppo} | {
         label: doc
         for label, doc in C.selector_masks(combo, k, mode, results).items()
-        if "(k=" in label
+        if "(PPO's k)" in label
     }
     cache = C.ScoreCache(results / "cnn_scores.json")
     rows = []

@@ -40,7 +40,7 @@ def main(argv=None):
         raise SystemExit(f"error: unknown combination '{combo}'; use {list(C.COMBOS)}")
     cache = C.ScoreCache(results / "cnn_scores.json")
     rows = rows_for(combo, mode, results, cache)
-    tag = "(own k)" if args.own_k else "(k="
+    tag = "(own k)" if args.own_k else "(PPO's k)"
     rows = [r for r in rows if r["method"] == "PPO" or tag in r["method"]]
     labels = list(rows[0]["reports"][0]["per_label_f"])
     fig, ax = plt.subplots(figsize=(9, 4))

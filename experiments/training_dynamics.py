@@ -32,7 +32,7 @@ import numpy as np  # noqa: E402
 
 from jaxsel import plots  # noqa: E402
 from jaxsel.atomic import atomic_path, write_text  # noqa: E402
-from jaxsel.config import Hyperparams, TrainConfig  # noqa: E402
+from jaxsel.config import Hyperparams  # noqa: E402
 from jaxsel.reward import RewardConfig, RewardWeights  # noqa: E402
 from jaxsel.train import RunSpec, train_run  # noqa: E402
 
@@ -71,7 +71,7 @@ def main(argv=None):
         raise SystemExit(f"error: unknown combination '{combo}'; use {list(C.COMBOS)}")
     ds = C.dataset(combo)
     spec = RunSpec(
-        config=TrainConfig(total_steps=mode.ppo_steps, checkpoint_every=0),
+        config=mode.train_config(checkpoint_every=0),
         base=Hyperparams(),
         grid={"lr": list(LRS), "clip_eps": list(CLIPS)},
         seeds=[0],
