@@ -133,7 +133,7 @@ def main(argv=None):
         work = max(num_envs, 64) + num_envs * num_steps  # reward calls per update (pool + steps)
         if prev is not None:
             pd, pr = prev  # reward calls/s at the previous d, cost ∝ d³ (measured)
-            predicted = 2 * work / (pr * (d / pd) ** 3)
+            predicted = 2 * work * (d / pd) ** 3 / pr  # first chunk + one timed chunk
             if predicted > budget:
                 record(
                     "features", d, None, None, f"predicted {predicted:,.0f} s > {budget} s budget"
