@@ -27,9 +27,8 @@ class TrainConfig:
     max_steps: int = 0  # episode step budget; 0 → d + 1
     init_mode: str = "bernoulli"
     init_size: int = 0
-    reset_pool: bool = (
-        True  # auto-resets draw from a per-update pool of max(num_envs, 64) scored subsets
-    )
+    # Auto-resets draw from a per-update pool of max(num_envs, 64) scored initial subsets.
+    reset_pool: bool = True
     calibrate_every: int = 3  # chunks between RF calibrations; 0 disables
     calibration_subsets: int = 5  # new distinct visited subsets RF-scored per calibration
     keep_checkpoints: int = 3

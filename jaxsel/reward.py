@@ -258,8 +258,8 @@ def reward_of_words(params: RewardParams, words):
     """Calibrated reward of one packed subset: the env's per-step call.
 
     Under ``vmap`` over subsets (the env batch) it scores the whole batch with one chunked
-    ``evaluate`` call (cache-sized chunks, batch-last sweeps), measured 1.4× the throughput
-    of vmapping the one-subset program at 1024 envs."""
+    ``evaluate`` call (cache-sized chunks, batch-last sweeps): measured once at 1024 subsets,
+    30.6k subsets/s against 21.3k for the vmapped one-subset program."""
     return _reward_one(params, words)
 
 

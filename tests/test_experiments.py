@@ -6,6 +6,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+import pytest
+
 EXPERIMENTS = Path(__file__).parent.parent / "experiments"
 sys.path.insert(0, str(EXPERIMENTS))
 
@@ -14,7 +16,6 @@ def test_experiment_scripts_run_and_write_their_outputs(tmp_path):
     import noise_robustness
     import per_label
     import table4
-    import training_dynamics
 
     args = ["--smoke", "--results", str(tmp_path)]
     table4.main(args)
@@ -26,6 +27,13 @@ def test_experiment_scripts_run_and_write_their_outputs(tmp_path):
     noise_robustness.main(args)
     noise = (tmp_path / "noise_robustness.md").read_text()
     assert "| PPO |" in noise and "10%" in noise
+
+
+@pytest.mark.slow  # a 9-agent grid compile (~30 s on 2 cores); run with -m slow
+def test_training_dynamics_script(tmp_path):
+    import training_dynamics
+
+    args = ["--smoke", "--results", str(tmp_path)]
     training_dynamics.main(args)
     for name in ("lr_sweep.png", "clip_sweep.png", "dynamics_heatmaps.png"):
         assert (tmp_path / name).stat().st_size > 1000
