@@ -24,6 +24,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
 
     Rows are taken to be in time order: the held-out split uses consecutive blocks of
     ``block_rows`` rows (or the ``groups`` passed to ``fit``), never shuffled rows.
+    ``rf_trees`` sizes the random-forest judge (calibration, verification, held-out scores).
     """
 
     def __init__(
@@ -43,6 +44,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         block_rows: int | None = None,
         selection_starts: int = 16,
         verify_top: int = 6,
+        rf_trees: int = 100,
         random_state: int = 0,
     ):
         self.total_steps = total_steps
@@ -60,6 +62,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         self.block_rows = block_rows
         self.selection_starts = selection_starts
         self.verify_top = verify_top
+        self.rf_trees = rf_trees
         self.random_state = random_state
 
     def _spec(self):
@@ -85,7 +88,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
             weights=RewardWeights.default(
                 count_penalty=self.count_penalty, corr_penalty=self.corr_penalty
             ),
-            reward_config=RewardConfig(seed=int(self.random_state)),
+            reward_config=RewardConfig(seed=int(self.random_state), rf_trees=int(self.rf_trees)),
             selection_starts=int(self.selection_starts),
             verify_top=int(self.verify_top),
         )

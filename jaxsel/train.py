@@ -318,9 +318,10 @@ def train_run(
         n_random=spec.selection_starts,
         verify_top=spec.verify_top,
     )
-    test = S.heldout_metrics(dataset, sel.mask, seed=spec.reward_config.seed)
+    rc = spec.reward_config
+    test = S.heldout_metrics(dataset, sel.mask, seed=rc.seed, trees=rc.rf_trees)
     test_all = S.heldout_metrics(
-        dataset, np.ones(dataset.n_features, bool), seed=spec.reward_config.seed
+        dataset, np.ones(dataset.n_features, bool), seed=rc.seed, trees=rc.rf_trees
     )
     doc = mask_document(
         dataset.feature_names,

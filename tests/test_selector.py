@@ -21,6 +21,7 @@ FAST = dict(
     calibrate_every=0,
     selection_starts=3,
     verify_top=2,
+    rf_trees=10,  # the RF judge's forest: small keeps the ~45 estimator checks quick
 )
 
 # Checks expected to fail, with the reason: none at present (every check passes).
@@ -42,7 +43,7 @@ def test_sklearn_estimator_checks(estimator, check):
 
 def test_selects_the_xor_pair_in_a_pipeline():
     X, y = xor_data()
-    sel = PPOSelector(**{**FAST, "total_steps": 8 * 4 * 5 * 12})
+    sel = PPOSelector(**{**FAST, "total_steps": 8 * 4 * 5 * 12, "rf_trees": 100})
     pipe = make_pipeline(sel, RandomForestClassifier(n_estimators=30, random_state=0)).fit(X, y)
     support = pipe[0].get_support()
     assert support[:2].all() and support.sum() <= 3
