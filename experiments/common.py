@@ -103,6 +103,17 @@ def add_mode_arguments(ap) -> None:
     ap.add_argument("--smoke", action="store_true", help="a tiny run for the smoke test")
 
 
+def add_combo_argument(ap) -> None:
+    ap.add_argument("--combo", help="one load combination (default: the mode's largest)")
+
+
+def combo_from_args(args, mode: Mode) -> str:
+    combo = args.combo or mode.combos[-1]
+    if combo not in COMBOS:
+        raise SystemExit(f"error: unknown combination '{combo}'; use {list(COMBOS)}")
+    return combo
+
+
 def mode_from_args(args) -> tuple[Mode, Path]:
     split = lambda s: [p.strip() for p in s.split(",") if p.strip()] if s else None  # noqa: E731
     seeds = [int(s) for s in split(args.seeds)] if args.seeds else None

@@ -35,12 +35,10 @@ LEVELS = (0.0, 0.02, 0.06, 0.10)
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     C.add_mode_arguments(ap)
-    ap.add_argument("--combo", help="load combination (default: the mode's largest)")
+    C.add_combo_argument(ap)
     args = ap.parse_args(argv)
     mode, results = C.mode_from_args(args)
-    combo = args.combo or mode.combos[-1]
-    if combo not in C.COMBOS:
-        raise SystemExit(f"error: unknown combination '{combo}'; use {list(C.COMBOS)}")
+    combo = C.combo_from_args(args, mode)
     clean = C.dataset(combo)
     for p in LEVELS[1:]:
         noisy = C.dataset(combo, p)

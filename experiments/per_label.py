@@ -31,13 +31,11 @@ from jaxsel.atomic import atomic_path, write_text  # noqa: E402
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     C.add_mode_arguments(ap)
-    ap.add_argument("--combo", help="load combination (default: the mode's largest)")
+    C.add_combo_argument(ap)
     ap.add_argument("--own-k", action="store_true", help="selectors at their own best size")
     args = ap.parse_args(argv)
     mode, results = C.mode_from_args(args)
-    combo = args.combo or mode.combos[-1]
-    if combo not in C.COMBOS:
-        raise SystemExit(f"error: unknown combination '{combo}'; use {list(C.COMBOS)}")
+    combo = C.combo_from_args(args, mode)
     cache = C.ScoreCache(results / "cnn_scores.json")
     rows = rows_for(combo, mode, results, cache)
     tag = "(own k)" if args.own_k else "(PPO's k)"

@@ -63,12 +63,10 @@ def _sweep_plot(curves, agents, label_of, title, path):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     C.add_mode_arguments(ap)
-    ap.add_argument("--combo", help="load combination (default: the mode's largest)")
+    C.add_combo_argument(ap)
     args = ap.parse_args(argv)
     mode, results = C.mode_from_args(args)
-    combo = args.combo or mode.combos[-1]
-    if combo not in C.COMBOS:
-        raise SystemExit(f"error: unknown combination '{combo}'; use {list(C.COMBOS)}")
+    combo = C.combo_from_args(args, mode)
     ds = C.dataset(combo)
     spec = RunSpec(
         config=mode.train_config(checkpoint_every=0),
