@@ -16,22 +16,19 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 
 import jax
-import jax.numpy as jnp
 
 sys.path.insert(0, str(Path(__file__).parent))
 
 from machine import machine_line  # noqa: E402
+from program_timing import time_chunks  # noqa: E402
 
 from jaxsel import data  # noqa: E402
-from jaxsel import env as E  # noqa: E402
 from jaxsel.atomic import write_json  # noqa: E402
 from jaxsel.config import Hyperparams, TrainConfig, expand_grid  # noqa: E402
 from jaxsel.reward import Reward  # noqa: E402
-from jaxsel.train import compiled_train  # noqa: E402
 
 GRID = {"lr": [1e-4, 1e-3, 1e-2], "clip_eps": [0.2, 0.3, 0.4]}
 SEEDS = [0, 1, 2]
@@ -39,19 +36,7 @@ SEEDS = [0, 1, 2]
 
 def run_program(reward, config: TrainConfig, hps, seeds) -> tuple[float, float]:
     """(compile + first chunk seconds, seconds for the remaining chunks)."""
-    env_params = E.EnvParams(reward=reward.params, init_p=0.1)
-    init_v, chunk_v = compiled_train(config)
-    keys = jnp.stack([jax.random.PRNGKey(int(s)) for s in seeds])
-    t0 = time.perf_counter()
-    rs = init_v(keys, hps, env_params)
-    rs, out = chunk_v(rs, hps, env_params)
-    jax.block_until_ready(out)
-    first = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    for _ in range(config.num_chunks - 1):
-        rs, out = chunk_v(rs, hps, env_params)
-    jax.block_until_ready(out)
-    return first, time.perf_counter() - t0
+    return time_chunks(reward, config, hps, seeds, config.num_chunks - 1)
 
 
 def main(argv=None):

@@ -18,23 +18,19 @@ import json
 import os
 import subprocess
 import sys
-import time
 from pathlib import Path
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 
 from machine import machine_line  # noqa: E402
+from program_timing import time_chunks  # noqa: E402
 
 from jaxsel import data  # noqa: E402
-from jaxsel import env as E  # noqa: E402
 from jaxsel.atomic import atomic_path, write_json  # noqa: E402
 from jaxsel.config import Hyperparams, TrainConfig, expand_grid  # noqa: E402
 from jaxsel.reward import Reward  # noqa: E402
-from jaxsel.train import _agent_sharding, compiled_train  # noqa: E402
 
 
 def rate(reward, num_envs, num_steps=16, updates=2, chunks=2, agents=1, devices=1):
@@ -49,23 +45,9 @@ def rate(reward, num_envs, num_steps=16, updates=2, chunks=2, agents=1, devices=
         checkpoint_every=0,
     )
     hps, seeds, _ = expand_grid(Hyperparams(), {}, list(range(agents)))
-    env_params = E.EnvParams(reward=reward.params, init_p=0.1)
-    init_v, chunk_v = compiled_train(config)
-    keys = jnp.stack([jax.random.PRNGKey(s) for s in seeds])
-    t0 = time.perf_counter()
-    rs = init_v(keys, hps, env_params)
-    sharding = _agent_sharding(devices, agents)
-    if sharding is not None:
-        rs, hps = jax.device_put((rs, hps), sharding)
-    rs, out = chunk_v(rs, hps, env_params)
-    jax.block_until_ready(out)
-    first = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    for _ in range(chunks):
-        rs, out = chunk_v(rs, hps, env_params)
-    jax.block_until_ready(out)
+    first, timed = time_chunks(reward, config, hps, seeds, chunks, devices)
     steps = agents * num_envs * num_steps * updates * chunks
-    return steps / (time.perf_counter() - t0), first
+    return steps / timed, first
 
 
 def wide_reward(d: int, n: int = 2000, seed: int = 0) -> Reward:

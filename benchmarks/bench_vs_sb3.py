@@ -27,6 +27,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 
 from gym_env import FeatureSelectionEnv  # noqa: E402
 from machine import machine_line  # noqa: E402
+from program_timing import time_chunks  # noqa: E402
 
 from jaxsel import data  # noqa: E402
 from jaxsel import env as E  # noqa: E402
@@ -83,19 +84,9 @@ def jaxsel_rate(reward, num_envs, chunks, updates_per_chunk=5):
         calibrate_every=0,
     )
     hps, seeds, _ = expand_grid(Hyperparams(), {}, [0])
-    env_params = E.EnvParams(reward=reward.params, init_p=0.1)
-    init_v, chunk_v = compiled_train(config)
-    t0 = time.perf_counter()
-    rs = init_v(jax.numpy.stack([jax.random.PRNGKey(0)]), hps, env_params)
-    rs, out = chunk_v(rs, hps, env_params)
-    jax.block_until_ready(out)
-    compile_s = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    for _ in range(chunks):
-        rs, out = chunk_v(rs, hps, env_params)
-    jax.block_until_ready(out)
+    compile_s, timed = time_chunks(reward, config, hps, seeds, chunks)
     steps = chunks * num_envs * 16 * updates_per_chunk
-    return steps / (time.perf_counter() - t0), compile_s
+    return steps / timed, compile_s
 
 
 def proxy_rate(reward, batch: int, repeats: int = 5) -> float:

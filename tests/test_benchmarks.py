@@ -58,13 +58,7 @@ def test_gym_env_matches_jax_env():
 
 def test_bench_reward_quick(tmp_path):
     out = tmp_path / "b.json"
-    res = subprocess.run(
-        [sys.executable, str(BENCH / "bench_reward.py"), "--smoke", "--json", str(out)],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert res.returncode == 0, res.stderr[-2000:]
+    _run("bench_reward.py", "--json", out)
     recs = json.loads(out.read_text())
     assert any("subsets_per_s" in r for r in recs) and any("spearman_after" in r for r in recs)
     assert any("rf_s_per_subset" in r and len(r) == 1 for r in recs)
@@ -73,13 +67,7 @@ def test_bench_reward_quick(tmp_path):
 def test_bench_vs_sb3_quick(tmp_path):
     pytest.importorskip("stable_baselines3")
     out = tmp_path / "s.json"
-    res = subprocess.run(
-        [sys.executable, str(BENCH / "bench_vs_sb3.py"), "--smoke", "--json", str(out)],
-        capture_output=True,
-        text=True,
-        timeout=900,
-    )
-    assert res.returncode == 0, res.stderr[-2000:]
+    _run("bench_vs_sb3.py", "--json", out)
     summary = json.loads(out.read_text())[-1]
     assert {"sb3_steps_per_s", "jaxsel_steps_per_s", "ratio"} <= set(summary)
 
