@@ -2,8 +2,9 @@
 
     python benchmarks/bench_reward.py [--quick] [--json OUT.json]
 
-Prints a table and machine info; ``--json`` writes a list of records: ``{d, batch,
-subsets_per_s}`` per throughput cell, ``{rf_s_per_subset}``, and ``{dataset,
+Prints a table and machine info; ``--json`` writes a list of records: ``{path, d, batch,
+subsets_per_s}`` per throughput cell (path ``batch``: any subsets, a fresh masked inverse each;
+``rank1``: the env's step, a parent subset's cache plus one feature), ``{rf_s_per_subset}``, and ``{dataset,
 spearman_before, spearman_after, ...}`` per dataset. Agreement is measured on random subsets
 of any size that the calibration never saw (the map is fitted on a separate random set).
 """
@@ -20,6 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxsel import data
+from jaxsel import incremental as inc
 from jaxsel import reward as R
 from jaxsel.atomic import write_json
 
@@ -47,6 +49,35 @@ def throughput(reward, batch, min_seconds):
         if time.perf_counter() - t0 >= min_seconds:
             break
     return batch * n / (time.perf_counter() - t0)
+
+
+def rank1_throughput(reward, batch, min_seconds):
+    """Subsets/s scored by the env's step: a parent subset's cache plus one unchosen feature
+    (``incremental.add_feature`` + ``score``), vmapped over a batch of parents."""
+    d = reward.n_features
+    rng = np.random.default_rng(batch)
+    parents = rng.random((batch, d)) < 0.3
+    parents[:, 0] = False
+    caches = jax.jit(inc.caches_of_masks)(reward.params, jnp.asarray(parents))
+    added = np.array([rng.choice(np.flatnonzero(~m)) for m in parents], np.int32)
+    children = parents.copy()
+    children[np.arange(batch), added] = True
+
+    def one(params, cache, j, child):
+        return inc.score(params, inc.add_feature(params, cache, j), child)
+
+    f = jax.jit(jax.vmap(one, in_axes=(None, 0, 0, 0)))
+    args = (reward.params, caches, jnp.asarray(added), jnp.asarray(children))
+    got = f(*args).block_until_ready()  # compile; and check it is the batch proxy's score
+    want = reward.proxy(children)["reward"]
+    agree = float(np.mean(np.abs(np.asarray(got) - want) < 1e-5))
+    n, t0 = 0, time.perf_counter()
+    while True:
+        f(*args).block_until_ready()
+        n += 1
+        if time.perf_counter() - t0 >= min_seconds:
+            break
+    return batch * n / (time.perf_counter() - t0), agree
 
 
 def random_masks(rng, n, d):
@@ -98,7 +129,12 @@ def main():
     )
     records = []
     dims = (23,) if args.smoke else (23, 128, 512) if args.quick else (23, 128, 512, 1024)
-    print("\n| d | batch | subsets/s | µs/subset |\n|---|---|---|---|")
+    min_s = 0.2 if args.smoke else 0.5 if args.quick else 2.0
+    print(
+        "\nbatch: a fresh masked inverse per subset (any subsets); rank-1: the env's step, a"
+        " parent's cache plus one feature (agree: share within 1e-5 of the batch score)"
+    )
+    print("\n| path | d | batch | subsets/s | µs/subset | agree |\n|---|---|---|---|---|---|")
     for d in dims:
         ds = data.robot_dataset(seed=0) if d == 23 else synthetic(d)
         rw = R.Reward(ds)
@@ -108,9 +144,18 @@ def main():
         if args.smoke:
             batches = (64,)
         for b in batches:
-            sps = throughput(rw, b, 0.2 if args.smoke else 0.5 if args.quick else 2.0)
-            records.append({"d": d, "batch": b, "subsets_per_s": sps})
-            print(f"| {d} | {b} | {sps:,.0f} | {1e6 / sps:,.1f} |", flush=True)
+            sps = throughput(rw, b, min_s)
+            records.append({"path": "batch", "d": d, "batch": b, "subsets_per_s": sps})
+            print(f"| batch | {d} | {b} | {sps:,.0f} | {1e6 / sps:,.1f} | – |", flush=True)
+        # rank-1 caches hold G·d² floats per subset: at most 64 of them for d ≥ 512
+        for b in batches if d <= 128 else (64,):
+            sps, agree = rank1_throughput(rw, b, min_s)
+            records.append(
+                {"path": "rank1", "d": d, "batch": b, "subsets_per_s": sps, "agree": agree}
+            )
+            print(
+                f"| rank-1 | {d} | {b} | {sps:,.0f} | {1e6 / sps:,.1f} | {agree:.3f} |", flush=True
+            )
     n_eval, n_fit = (12, 8) if args.smoke else (60, 40) if args.quick else (500, 150)
     from sklearn.datasets import load_breast_cancer, load_digits
 

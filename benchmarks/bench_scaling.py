@@ -6,7 +6,9 @@ Steady-state env-steps/s of the compiled PPO (uncalibrated proxy reward; compile
 and excluded) as one quantity varies: envs per agent 1 → 4096 (robot data, d = 23); features
 d = 23 → 1024 (synthetic wide data: 3 classes, 2 000 rows, a few informative columns); agents in
 a grid 1 → 64 (64 envs each); CPU devices 1 and 2 (16 agents sharded over
-``--xla_force_host_platform_device_count`` devices, in a subprocess each). A point whose
+``--xla_force_host_platform_device_count`` devices, in a subprocess each). On the features
+axis episodes start from the empty set: a Bernoulli start costs a fresh masked inverse per
+initial subset, O(d³), where a step is a rank-1 update, O(d²). A point whose
 predicted time (from the previous point's rate) exceeds the per-point budget is not run and
 is reported as skipped with the prediction. Writes a log-log PNG and prints a table.
 """
@@ -33,7 +35,9 @@ from jaxsel.config import Hyperparams, TrainConfig, expand_grid  # noqa: E402
 from jaxsel.reward import Reward  # noqa: E402
 
 
-def rate(reward, num_envs, num_steps=16, updates=2, chunks=2, agents=1, devices=1):
+def rate(
+    reward, num_envs, num_steps=16, updates=2, chunks=2, agents=1, devices=1, init_mode="bernoulli"
+):
     """(steady env-steps/s over all agents, compile + first chunk seconds)."""
     config = TrainConfig(
         num_envs=num_envs,
@@ -45,7 +49,7 @@ def rate(reward, num_envs, num_steps=16, updates=2, chunks=2, agents=1, devices=
         checkpoint_every=0,
     )
     hps, seeds, _ = expand_grid(Hyperparams(), {}, list(range(agents)))
-    first, timed = time_chunks(reward, config, hps, seeds, chunks, devices)
+    first, timed = time_chunks(reward, config, hps, seeds, chunks, devices, init_mode)
     steps = agents * num_envs * num_steps * updates * chunks
     return steps / timed, first
 
@@ -111,20 +115,18 @@ def main(argv=None):
     prev = None
     for d in dims:
         reward = robot if d == 23 else wide_reward(d)
-        num_envs, num_steps = (64, 16) if d <= 128 else (8, 4)
-        work = max(num_envs, 64) + num_envs * num_steps  # reward calls per update (pool + steps)
+        steps = 64 * 16 * 2  # per chunk
         if prev is not None:
-            pd, pr = prev  # reward calls/s at the previous d, cost ∝ d³ (measured)
-            predicted = 2 * work * (d / pd) ** 3 / pr  # first chunk + one timed chunk
+            pd, pr = prev  # env-steps/s at the previous d; a step costs ∝ d² (rank-1 update)
+            predicted = 2 * steps * (d / pd) ** 2 / pr  # first chunk + one timed chunk
             if predicted > budget:
                 record(
                     "features", d, None, None, f"predicted {predicted:,.0f} s > {budget} s budget"
                 )
                 continue
-        r, first = rate(reward, num_envs, num_steps=num_steps, updates=1, chunks=1)
-        calls_per_s = r * work / (num_envs * num_steps)
-        prev = (d, calls_per_s)
-        record("features", d, r, first, f"{num_envs} envs × {num_steps} steps")
+        r, first = rate(reward, 64, chunks=1, init_mode="empty")
+        prev = (d, r)
+        record("features", d, r, first, "64 envs × 16 steps, episodes from the empty set")
     agents = (1, 4) if args.smoke else (1, 4, 16, 64)
     for a in agents:
         r, first = rate(robot, 64, agents=a)

@@ -21,7 +21,6 @@ import time
 from pathlib import Path
 
 import jax
-import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 
@@ -29,7 +28,7 @@ from gym_env import FeatureSelectionEnv  # noqa: E402
 from machine import machine_line  # noqa: E402
 from program_timing import time_chunks  # noqa: E402
 
-from jaxsel import data  # noqa: E402
+from jaxsel import bitmask, data  # noqa: E402
 from jaxsel import env as E  # noqa: E402
 from jaxsel.atomic import write_json  # noqa: E402
 from jaxsel.config import Hyperparams, TrainConfig, expand_grid  # noqa: E402
@@ -89,16 +88,37 @@ def jaxsel_rate(reward, num_envs, chunks, updates_per_chunk=5):
     return steps / timed, compile_s
 
 
-def proxy_rate(reward, batch: int, repeats: int = 5) -> float:
-    """Subsets/s of the batch proxy alone (``reward.evaluate``) on random Bernoulli(0.3) masks."""
-    from jaxsel.reward import evaluate_jit
-
-    masks = jax.numpy.asarray(np.random.default_rng(0).random((batch, reward.n_features)) < 0.3)
-    jax.block_until_ready(evaluate_jit(reward.params, masks))
+def _per_call_us(f, args, per: int, repeats: int = 10) -> float:
+    jax.block_until_ready(f(*args))  # compile
     t0 = time.perf_counter()
     for _ in range(repeats):
-        jax.block_until_ready(evaluate_jit(reward.params, masks))
-    return batch * repeats / (time.perf_counter() - t0)
+        out = f(*args)
+    jax.block_until_ready(out)
+    return (time.perf_counter() - t0) / repeats / per * 1e6
+
+
+def step_profile(reward, num_envs: int) -> dict:
+    """µs per env of the vmapped env step alone, of its rank-1 reward (add a feature and
+    score), and the reset pool's batch evaluation spread over an update's steps."""
+    from jaxsel import incremental as inc
+
+    params = E.EnvParams(reward=reward.params, init_p=0.1)
+    pooled = E.with_initial_pool(jax.random.PRNGKey(0), params, max(num_envs, 64))
+    keys = jax.random.split(jax.random.PRNGKey(1), num_envs)
+    _, states = jax.vmap(E.reset, in_axes=(0, None))(keys, pooled)
+    actions = jax.random.randint(jax.random.PRNGKey(2), (num_envs,), 0, reward.n_features)
+    step = jax.jit(jax.vmap(E.step, in_axes=(0, 0, 0, None)))
+    env_us = _per_call_us(step, (keys, states, actions, pooled), num_envs)
+    masks = jax.vmap(bitmask.unpack, in_axes=(0, None))(states.words, reward.n_features)
+
+    def rank1(p, cache, j, m):
+        return inc.score(p, inc.add_feature(p, cache, j), m)
+
+    r1 = jax.jit(jax.vmap(rank1, in_axes=(None, 0, 0, 0)))
+    reward_us = _per_call_us(r1, (reward.params, states.cache, actions, masks), num_envs)
+    pool = jax.jit(E.with_initial_pool, static_argnums=2)
+    pool_us = _per_call_us(pool, (jax.random.PRNGKey(3), params, max(num_envs, 64)), 16 * num_envs)
+    return {"env_step_us": env_us, "reward_us": reward_us, "pool_us": pool_us}
 
 
 def sb3_time_to_return(reward, target: float, cap_s: float, n_envs: int = 8, window: int = 100):
@@ -190,15 +210,25 @@ def main():
         print(f"| jaxsel PPO | {n} | {rate:,.0f} | {comp:.1f} |", flush=True)
     summary = {"sb3_steps_per_s": sb3[8], "jaxsel_steps_per_s": best, "ratio": best / sb3[8]}
     print(f"\njaxsel best / SB3 (8 envs): {summary['ratio']:.1f}×")
-    print("\nwhere jaxsel's step goes (reward: the batch proxy timed alone on random masks)")
-    print("\n| envs | µs per env-step | of which reward µs | reward share |\n|---|---|---|---|")
+    print(
+        "\nwhere jaxsel's step goes (the vmapped env step, its rank-1 reward and the reset"
+        " pool's batch evaluation, each timed alone; PPO = the rest: policy, GAE, updates)"
+    )
+    print(
+        "\n| envs | µs per env-step | env step µs | of which reward µs | pool µs | PPO µs |"
+        "\n|---|---|---|---|---|---|"
+    )
     for r in [x for x in records if x["system"] == "jaxsel"]:
         n = r["envs"]
         per_step = 1e6 / r["steps_per_s"]
-        calls = 1 + max(n, 64) / (16 * n)  # step evaluation + the reset pool's share
-        rew = calls * 1e6 / proxy_rate(reward, n)
-        r["reward_share"] = rew / per_step
-        print(f"| {n} | {per_step:.1f} | {rew:.1f} | {rew / per_step:.0%} |")
+        prof = step_profile(reward, n)
+        r |= prof
+        rest = per_step - prof["env_step_us"] - prof["pool_us"]
+        print(
+            f"| {n} | {per_step:.1f} | {prof['env_step_us']:.1f} | {prof['reward_us']:.1f} | "
+            f"{prof['pool_us']:.1f} | {rest:.1f} |",
+            flush=True,
+        )
     cap = 20 if args.smoke else 120 if args.quick else 600
     target = args.target_return
     t_sb3, best_sb3, ran = sb3_time_to_return(reward, target, cap)

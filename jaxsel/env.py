@@ -4,7 +4,9 @@ State: the chosen subset as packed uint32 words, the step count and the current 
 Actions 0..d-1 add that feature; action d stops. Chosen features are masked invalid; taking
 one anyway is a defined no-op: the subset is unchanged, the reward is 0, and the step still
 counts (so an episode always ends within ``max_steps``). The step reward is R(F′) − R(F), so
-an episode's return telescopes to R(final) − R(initial). Episodes end on stop, when every
+an episode's return telescopes to R(final) − R(initial). The state carries the proxy's cache of
+the current subset (``jaxsel.incremental``), so a step's reward is a rank-1 update, O(d²), not
+a fresh masked inverse, O(d³). Episodes end on stop, when every
 feature is chosen, or at ``max_steps``, and reset automatically; ``info`` carries the
 finished episode's subset and score.
 """
@@ -16,7 +18,8 @@ import jax.numpy as jnp
 from flax import struct
 
 from jaxsel import bitmask
-from jaxsel.reward import RewardParams, reward_of_words
+from jaxsel import incremental as inc
+from jaxsel.reward import RewardParams
 
 INIT_MODES = ("empty", "fixed", "bernoulli")
 
@@ -31,6 +34,7 @@ class EnvParams(struct.PyTreeNode):
     # instead of scoring a fresh subset, so an auto-resetting step costs one reward call.
     pool_words: jnp.ndarray | None = None  # (P, W) uint32
     pool_scores: jnp.ndarray | None = None  # (P,)
+    pool_cache: inc.ProxyCache | None = None  # leading P axis
 
     @property
     def n_features(self) -> int:
@@ -48,6 +52,7 @@ class EnvState(struct.PyTreeNode):
     initial_score: jnp.ndarray  # ()
     steps: jnp.ndarray  # () int32
     episode_return: jnp.ndarray  # ()
+    cache: inc.ProxyCache  # the proxy's state of the current subset
 
 
 def _initial_mask(key, params: EnvParams):
@@ -76,28 +81,45 @@ def action_mask(state: EnvState, params: EnvParams):
 def with_initial_pool(key, params: EnvParams, size: int) -> EnvParams:
     """``params`` with ``size`` initial subsets drawn and scored in one batch. Resets then
     draw uniformly from the pool: the same initial-state distribution (up to the pool's
-    finite sample) at one reward call per ``size`` resets instead of one per env step."""
+    finite sample) at one batch evaluation per ``size`` resets instead of one per env step."""
     masks = jax.vmap(_initial_mask, in_axes=(0, None))(jax.random.split(key, size), params)
-    words = jax.vmap(bitmask.pack)(masks)
-    scores = jax.vmap(reward_of_words, in_axes=(None, 0))(params.reward, words)
-    return params.replace(pool_words=words, pool_scores=scores)
+    cache = inc.caches_of_masks(params.reward, masks)
+    scores = jax.vmap(inc.score, in_axes=(None, 0, 0))(params.reward, cache, masks)
+    return params.replace(
+        pool_words=jax.vmap(bitmask.pack)(masks), pool_scores=scores, pool_cache=cache
+    )
 
 
-def reset(key, params: EnvParams):
-    if params.pool_words is None:
-        words = bitmask.pack(_initial_mask(key, params))
-        score = reward_of_words(params.reward, words)
-    else:
-        i = jax.random.randint(key, (), 0, params.pool_words.shape[0])
-        words, score = params.pool_words[i], params.pool_scores[i]
-    state = EnvState(
+def state_of_mask(mask, params: EnvParams) -> EnvState:
+    """A fresh episode's state at the (d,) bool ``mask``, scored by the batch proxy."""
+    cache = inc.caches_of_masks(params.reward, mask[None])
+    cache = jax.tree_util.tree_map(lambda a: a[0], cache)
+    return _fresh_state(bitmask.pack(mask), inc.score(params.reward, cache, mask), cache)
+
+
+def _fresh_state(words, score, cache) -> EnvState:
+    return EnvState(
         words=words,
         initial_words=words,
         score=score,
         initial_score=score,
         steps=jnp.zeros((), jnp.int32),
         episode_return=jnp.zeros((), jnp.float32),
+        cache=cache,
     )
+
+
+def reset(key, params: EnvParams):
+    if params.pool_words is not None:
+        i = jax.random.randint(key, (), 0, params.pool_words.shape[0])
+        cache = jax.tree_util.tree_map(lambda a: a[i], params.pool_cache)
+        state = _fresh_state(params.pool_words[i], params.pool_scores[i], cache)
+    elif params.init_mode == "empty":  # no batch evaluation needed: R(∅) from the empty cache
+        mask = jnp.zeros(params.n_features, bool)
+        cache = inc.empty_cache(params.reward)
+        state = _fresh_state(bitmask.pack(mask), inc.score(params.reward, cache, mask), cache)
+    else:
+        state = state_of_mask(_initial_mask(key, params), params)
     return observation(state, params), state
 
 
@@ -107,16 +129,21 @@ def step_env(key, state: EnvState, action, params: EnvParams):
     d = params.n_features
     chosen = bitmask.unpack(state.words, d)
     is_stop = action == d
-    already = jnp.where(is_stop, False, chosen[jnp.clip(action, 0, d - 1)])
+    j = jnp.clip(action, 0, d - 1)
+    already = jnp.where(is_stop, False, chosen[j])
     adds = ~is_stop & ~already
     new_mask = chosen | (jax.nn.one_hot(action, d, dtype=bool) & adds)
-    words = bitmask.pack(new_mask)
-    new_score = jnp.where(adds, reward_of_words(params.reward, words), state.score)
+    cache = inc.add_feature(params.reward, state.cache, j, active=adds)
+    new_score = jnp.where(adds, inc.score(params.reward, cache, new_mask), state.score)
     reward = new_score - state.score
     steps = state.steps + 1
     done = is_stop | new_mask.all() | (steps >= params.horizon)
     new_state = state.replace(
-        words=words, score=new_score, steps=steps, episode_return=state.episode_return + reward
+        words=bitmask.pack(new_mask),
+        score=new_score,
+        steps=steps,
+        episode_return=state.episode_return + reward,
+        cache=cache,
     )
     return new_state, reward, done
 

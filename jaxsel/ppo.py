@@ -152,7 +152,7 @@ def make_train(config: TrainConfig):
         env_params, net = setup(env_params, hp)
         d = env_params.n_features
         tx = _optimizer(config, hp)
-        if config.reset_pool:
+        if config.reset_pool and env_params.init_mode != "empty":  # empty resets cost nothing
             key, k_pool = jax.random.split(rs.key)
             rs = rs.replace(key=key)
             env_params = E.with_initial_pool(k_pool, env_params, max(config.num_envs, 64))
@@ -301,15 +301,7 @@ def greedy_rollout(params, net_hidden, env_params: E.EnvParams, start_words):
     per-step (action, reward) trace. Pure; vmap over starts."""
     d = env_params.n_features
     net = ActorCritic(d + 1, tuple(net_hidden))
-    state = E.EnvState(
-        words=start_words,
-        initial_words=start_words,
-        score=E.reward_of_words(env_params.reward, start_words),
-        initial_score=jnp.zeros((), jnp.float32),
-        steps=jnp.zeros((), jnp.int32),
-        episode_return=jnp.zeros((), jnp.float32),
-    )
-    state = state.replace(initial_score=state.score)
+    state = E.state_of_mask(bitmask.unpack(start_words, d), env_params)
 
     def body(carry, _):
         state, done = carry

@@ -102,15 +102,21 @@ class RewardParams(struct.PyTreeNode):
 
 def classification_metrics(y_true, y_pred, n_classes: int):
     """accuracy and macro precision / recall / F1 (zero_division=0), as scikit-learn computes
-    them when every class occurs in ``y_true``. Works on any leading batch axes of ``y_pred``;
-    rows whose true label is −1 are padding and count nowhere."""
-    valid = (y_true >= 0).astype(jnp.float32)  # label −1 marks padding rows
-    true_1h = jax.nn.one_hot(y_true, n_classes)
-    pred_1h = jax.nn.one_hot(y_pred, n_classes) * valid[..., None]
-    tp = (true_1h * pred_1h).sum(axis=-2)
-    n_pred = pred_1h.sum(axis=-2)
-    n_true = true_1h.sum(axis=-2)
-    acc = tp.sum(axis=-1) / jnp.maximum(valid.sum(axis=-1), 1.0)
+    them when every class occurs in ``y_true``. ``y_true`` is (n,); ``y_pred`` may carry
+    leading batch axes. Rows whose true label is −1 are padding and count nowhere. The counts
+    are one small matrix product per predicted class (measured ~8× faster than a one-hot
+    (…, n, C) reduction inside the vmapped env step)."""
+    true_1h = jax.nn.one_hot(y_true, n_classes)  # padding rows (label −1) are all zero
+    valid = (y_true >= 0).astype(jnp.float32)
+    counts_of = jnp.concatenate([true_1h, valid[:, None]], axis=1)  # (n, C + 1)
+    counts = [
+        jnp.einsum("...n,nk->...k", (y_pred == c).astype(jnp.float32), counts_of)
+        for c in range(n_classes)
+    ]
+    tp = jnp.stack([k[..., c] for c, k in enumerate(counts)], axis=-1)
+    n_pred = jnp.stack([k[..., n_classes] for k in counts], axis=-1)
+    n_true = true_1h.sum(axis=0)
+    acc = tp.sum(axis=-1) / jnp.maximum(valid.sum(), 1.0)
     prec = jnp.where(n_pred > 0, tp / jnp.maximum(n_pred, 1), 0.0).mean(axis=-1)
     rec = jnp.where(n_true > 0, tp / jnp.maximum(n_true, 1), 0.0).mean(axis=-1)
     denom = n_pred + n_true
@@ -161,14 +167,16 @@ def sweep_inverse(a):
     return -swept, logdet
 
 
-def _chunk_size(d: int, n_components: int) -> int:
+def chunk_size(d: int, n_components: int) -> int:
     """Masks per chunk: small d keeps a chunk's matrices (~1 MiB) in cache through the sweep;
     large d takes at least 8 masks per chunk so loop overhead does not dominate."""
     return int(max(min(8, 2**18 // d), min(128, 2**18 // (n_components * d * d)), 1))
 
 
-def _proxy_scores(proxy: ProxyModel, m):
-    """(b, d) float masks → (G, b, n_val) component log-densities (+ log weight) of the masked RDA."""
+def proxy_parts(proxy: ProxyModel, m):
+    """(b, d) float masks → the masked RDA's sufficient pieces per component g and mask b:
+    precision of the chosen block (zero elsewhere) (d, d, G, b), log-determinant (G, b) and the
+    validation rows' quadratic forms (G, b, n_val)."""
     d = m.shape[-1]
     G = proxy.covs.shape[0]
     b = m.shape[0]
@@ -186,22 +194,39 @@ def _proxy_scores(proxy: ProxyModel, m):
         quad = jnp.einsum("tcb,cnt->cbn", prec[iu0, iu1], proxy.z_outer)
     else:
         quad = jnp.einsum("cni,ijcb,cnj->cbn", proxy.z_val, prec, proxy.z_val)
-    logdet = logdet.reshape(G, b)
-    return proxy.log_prior[:, None, None] - 0.5 * logdet[..., None] - 0.5 * quad
+    return prec, logdet.reshape(G, b), quad
+
+
+def component_scores(proxy: ProxyModel, logdet, quad):
+    """Component log-densities (+ log weight), (G, ..., n_val), from ``proxy_parts`` pieces."""
+    shape = (-1,) + (1,) * (quad.ndim - 1)
+    return proxy.log_prior.reshape(shape) - 0.5 * jnp.expand_dims(logdet, -1) - 0.5 * quad
+
+
+def predict_classes(proxy: ProxyModel, g):
+    """(G, ..., n_val) component scores → (..., n_val) predicted classes."""
+    C = proxy.n_classes
+    if g.shape[0] == C:  # one component per class: nothing to pool
+        return jnp.argmax(g, axis=0)
+    per_class = jax.nn.logsumexp(g.reshape(C, -1, *g.shape[1:]), axis=1)
+    return jnp.argmax(per_class, axis=0)
+
+
+def _proxy_scores(proxy: ProxyModel, m):
+    """(b, d) float masks → (G, b, n_val) component log-densities (+ log weight) of the masked RDA."""
+    _, logdet, quad = proxy_parts(proxy, m)
+    return component_scores(proxy, logdet, quad)
 
 
 def _proxy_predict(proxy: ProxyModel, m):
     """(B, d) float masks → (B, n_val) predicted classes, in cache-sized chunks."""
     B, d = m.shape
-    chunk = min(B, _chunk_size(d, proxy.covs.shape[0]))
+    chunk = min(B, chunk_size(d, proxy.covs.shape[0]))
     pad = (-B) % chunk
     mp = jnp.concatenate([m, jnp.zeros((pad, d), m.dtype)]) if pad else m
-    C = proxy.n_classes
 
     def classes(x):
-        g = _proxy_scores(proxy, x)  # (G, b, n)
-        per_class = jax.nn.logsumexp(g.reshape(C, -1, *g.shape[1:]), axis=1)
-        return jnp.argmax(per_class, axis=0)
+        return predict_classes(proxy, _proxy_scores(proxy, x))
 
     pred = jax.lax.map(classes, mp.reshape(-1, chunk, d))
     return pred.reshape(B + pad, -1)[:B]
@@ -228,9 +253,12 @@ def calibrate_score(cal: Calibration, raw_cls, m):
 def evaluate(params: RewardParams, masks):
     """Score a batch of (B, d) masks (bool or float). Returns a dict of (B,) arrays."""
     m = jnp.asarray(masks, dtype=jnp.float32)
-    n_classes = params.proxy.n_classes
-    pred = _proxy_predict(params.proxy, m)
-    metrics = classification_metrics(params.proxy.y_val, pred, n_classes)  # (B, 4)
+    return score_predictions(params, _proxy_predict(params.proxy, m), m)
+
+
+def score_predictions(params: RewardParams, pred, m):
+    """The composite reward of (B, n_val) proxy predictions for the (B, d) float masks ``m``."""
+    metrics = classification_metrics(params.proxy.y_val, pred, params.proxy.n_classes)  # (B, 4)
     raw_cls = metrics @ params.weights.metric_weights
     cls = calibrate_score(params.calibration, raw_cls, m)
     n = m.sum(-1)

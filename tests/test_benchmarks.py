@@ -62,6 +62,8 @@ def test_bench_reward_quick(tmp_path):
     recs = json.loads(out.read_text())
     assert any("subsets_per_s" in r for r in recs) and any("spearman_after" in r for r in recs)
     assert any("rf_s_per_subset" in r and len(r) == 1 for r in recs)
+    rank1 = [r for r in recs if r.get("path") == "rank1"]
+    assert rank1 and all(r["agree"] >= 0.99 for r in rank1)  # the env's step = batch proxy
 
 
 def test_bench_vs_sb3_quick(tmp_path):

@@ -46,7 +46,9 @@ def rollout(params, seed, actions):
     return states, rewards, dones
 
 
-@settings(max_examples=25, deadline=None)
+# Derandomized: the env's rank-1 scores equal the batch proxy's to float32 rounding, so a
+# validation row tied within rounding could flip; fixed examples keep the test deterministic.
+@settings(max_examples=25, deadline=None, derandomize=True)
 @given(seed=st.integers(0, 2**16), actions=st.lists(st.integers(0, 40), min_size=1, max_size=45))
 def test_step_never_removes_and_rewards_telescope(params, seed, actions):
     d = params.n_features

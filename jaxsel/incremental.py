@@ -1,0 +1,86 @@
+"""The proxy's state of one subset, grown one feature at a time: the env's per-step reward.
+
+The environment only ever adds one feature, so instead of re-inverting every component
+covariance (O(G·d³) per step, plus O(G·n·d²) for the validation rows' quadratic forms) it
+carries, per component g, the precision of the chosen block ``prec`` (zero elsewhere), its
+log-determinant and the validation rows' quadratic forms. Adding feature j is a rank-1
+(Schur complement) update:
+
+    u = P Σ_{·j},  s = Σ_jj − Σ_{j·} u,  v = u − e_j
+    P ← P + v vᵀ / s,  logdet ← logdet + log s,  quad_n ← quad_n + (z_n · v)² / s
+
+which is O(G·(d² + n·d)) per step. A cache built from a mask (``caches_of_masks``) uses the
+batch proxy's own sweep inverses, so reset states agree with ``reward.evaluate`` exactly; after
+rank-1 steps they agree to float32 rounding (a validation row whose class scores tie within
+rounding can flip its prediction: measured in ``tests/test_incremental.py``).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from jaxsel import reward as R
+
+
+class ProxyCache(struct.PyTreeNode):
+    prec: jnp.ndarray  # (G, d, d) inverse of the chosen block's covariance, zero elsewhere
+    logdet: jnp.ndarray  # (G,)
+    quad: jnp.ndarray  # (G, n_val) z_nᵀ P z_n of the centred validation rows
+
+
+def empty_cache(params: R.RewardParams) -> ProxyCache:
+    G, n, d = params.proxy.z_val.shape
+    return ProxyCache(
+        prec=jnp.zeros((G, d, d), jnp.float32),
+        logdet=jnp.zeros(G, jnp.float32),
+        quad=jnp.zeros((G, n), jnp.float32),
+    )
+
+
+def caches_of_masks(params: R.RewardParams, masks) -> ProxyCache:
+    """Caches of (B, d) masks (leading B axis) from the batch proxy's sweep inverses, in
+    cache-sized chunks."""
+    m = jnp.asarray(masks, jnp.float32)
+    B, d = m.shape
+    chunk = min(B, R.chunk_size(d, params.proxy.covs.shape[0]))
+    pad = (-B) % chunk
+    mp = jnp.concatenate([m, jnp.zeros((pad, d), m.dtype)]) if pad else m
+
+    def parts(x):
+        prec, logdet, quad = R.proxy_parts(params.proxy, x)
+        return ProxyCache(
+            prec=jnp.transpose(prec, (3, 2, 0, 1)),
+            logdet=logdet.T,
+            quad=jnp.transpose(quad, (1, 0, 2)),
+        )
+
+    out = jax.lax.map(parts, mp.reshape(-1, chunk, d))
+    return jax.tree_util.tree_map(lambda a: a.reshape(-1, *a.shape[2:])[:B], out)
+
+
+def add_feature(params: R.RewardParams, cache: ProxyCache, j, active=True) -> ProxyCache:
+    """The cache after adding feature ``j`` (not chosen yet); unchanged where ``active`` is
+    False (a scaled update rather than a select, so XLA fuses it into one pass over ``prec``)."""
+    p = params.proxy
+    d = p.covs.shape[-1]
+    col = p.covs[:, :, j]  # (G, d)
+    u = jnp.einsum("gab,gb->ga", cache.prec, col)  # zero outside the chosen block
+    s = p.covs[:, j, j] - jnp.einsum("ga,ga->g", col, u)
+    s = jnp.where(active, jnp.maximum(s, 1e-12), 1.0)  # a chosen j (a no-op) gives s = 0
+    inv_s = jnp.where(active, 1.0 / s, 0.0)
+    v = u - jax.nn.one_hot(j, d, dtype=u.dtype)[None]
+    r = jnp.einsum("gd,gnd->gn", v, p.z_val)  # this operand order: 6× faster under vmap
+    return ProxyCache(
+        prec=cache.prec + v[:, :, None] * (v * inv_s[:, None])[:, None, :],
+        logdet=cache.logdet + jnp.log(s),
+        quad=cache.quad + r * r * inv_s[:, None],
+    )
+
+
+def score(params: R.RewardParams, cache: ProxyCache, mask):
+    """Calibrated composite reward of the (d,) bool ``mask`` whose cache this is."""
+    g = R.component_scores(params.proxy, cache.logdet, cache.quad)  # (G, n)
+    pred = R.predict_classes(params.proxy, g)
+    return R.score_predictions(params, pred[None], mask.astype(jnp.float32)[None])["reward"][0]
