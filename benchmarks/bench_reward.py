@@ -122,6 +122,11 @@ def main():
         action="store_true",
         help="a tiny budget, for the test that keeps this script working",
     )
+    ap.add_argument(
+        "--only",
+        choices=("throughput", "agreement"),
+        help="run one part (e.g. the long RF agreement apart from the timed throughput)",
+    )
     ap.add_argument("--json", help="write the records here")
     args = ap.parse_args()
     print(
@@ -129,12 +134,15 @@ def main():
     )
     records = []
     dims = (23,) if args.smoke else (23, 128, 512) if args.quick else (23, 128, 512, 1024)
+    if args.only == "agreement":
+        dims = ()
     min_s = 0.2 if args.smoke else 0.5 if args.quick else 2.0
-    print(
-        "\nbatch: a fresh masked inverse per subset (any subsets); rank-1: the env's step, a"
-        " parent's cache plus one feature (agree: share within 1e-5 of the batch score)"
-    )
-    print("\n| path | d | batch | subsets/s | µs/subset | agree |\n|---|---|---|---|---|---|")
+    if dims:
+        print(
+            "\nbatch: a fresh masked inverse per subset (any subsets); rank-1: the env's step, a"
+            " parent's cache plus one feature (agree: share within 1e-5 of the batch score)"
+        )
+        print("\n| path | d | batch | subsets/s | µs/subset | agree |\n|---|---|---|---|---|---|")
     for d in dims:
         ds = data.robot_dataset(seed=0) if d == 23 else synthetic(d)
         rw = R.Reward(ds)
@@ -159,9 +167,11 @@ def main():
     n_eval, n_fit = (12, 8) if args.smoke else (60, 40) if args.quick else (500, 150)
     from sklearn.datasets import load_breast_cancer, load_digits
 
-    sets = [("robot", data.robot_dataset(seed=0))]
+    sets = [] if args.only == "throughput" else [("robot", data.robot_dataset(seed=0))]
     for name, loader in (
-        () if args.smoke else (("breast_cancer", load_breast_cancer), ("digits", load_digits))
+        ()
+        if args.smoke or args.only == "throughput"
+        else (("breast_cancer", load_breast_cancer), ("digits", load_digits))
     ):
         X, y = loader(return_X_y=True)
         order = np.random.default_rng(0).permutation(len(y))  # the bundled tables are sorted
@@ -179,8 +189,9 @@ def main():
             f"{rec['mae_before']:.4f} | {rec['mae_after']:.4f} | {rec['rf_s_per_subset']:.3f} |",
             flush=True,
         )
-    records.append({"rf_s_per_subset": float(np.mean(rf_times))})
-    print(f"\nRF(100) judge: {np.mean(rf_times):.3f} s per subset (mean over datasets)")
+    if rf_times:
+        records.append({"rf_s_per_subset": float(np.mean(rf_times))})
+        print(f"\nRF(100) judge: {np.mean(rf_times):.3f} s per subset (mean over datasets)")
     if args.json:
         write_json(args.json, records)
 

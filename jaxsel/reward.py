@@ -465,6 +465,10 @@ class Reward:
         out = evaluate_jit(params or self.params, jnp.asarray(padded))
         return {k: np.asarray(v)[:n] for k, v in out.items()}
 
+    def rf_cached(self, mask) -> bool:
+        """Whether the RF judge has already scored this (d,) bool subset."""
+        return bitmask.key_of(bitmask.pack_np(np.asarray(mask, bool))) in self.rf_cache
+
     def rf_metrics(self, masks) -> np.ndarray:
         """(S, 4) RandomForest(100) metrics on the held-out reward rows, cached by bitmask."""
         masks = _check_masks(masks, self.n_features)

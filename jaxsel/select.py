@@ -5,7 +5,9 @@ candidate subsets, each also polished by a hill climb of single-feature flips on
 proxy (cheap: one batched call per round); the per-feature score is the mean step reward when the policy added that
 feature (the paper's feature score). The best candidates by proxy reward, with each agent's
 best-seen subset, are re-scored by the RandomForest judge on the reward's held-out rows; the
-best by RF reward wins. The winner and the all-features baseline are then measured once on
+best by RF reward wins, and a short RF-verified local search of single-feature flips (tried in
+the proxy's order, a fixed budget of RF fits) polishes it. The winner and the all-features
+baseline are then measured once on
 the dataset's test split (RF fitted on the train split), which selection never looked at.
 """
 
@@ -34,6 +36,7 @@ class Selection:
     proxy: dict  # calibrated proxy on the same rows
     agents: list  # per agent: best RF-verified reward, its subset, n candidates
     candidates: int
+    polish: dict  # the RF-verified local search from the winner: fits spent, reward before/after
 
 
 def feature_scores(reward_sum, count) -> np.ndarray:
@@ -84,6 +87,40 @@ def hill_climb(reward: Reward, masks, max_rounds: int | None = None) -> np.ndarr
     return masks
 
 
+def rf_polish(reward: Reward, mask, max_fits: int, per_round: int = 4) -> tuple[np.ndarray, int]:
+    """RF-verified local search from ``mask`` over single-feature flips (add or drop).
+
+    Flips the judge has already scored are free and taken first when they beat the current RF
+    reward; otherwise unscored flips are RF-scored ``per_round`` at a time, drops before adds
+    (the count penalty favours them; measured on the robot data, a third of the drops of a
+    PPO subset gained against a seventh of the adds), each in the calibrated proxy's order, moving to the best of a round when it beats the current subset, until
+    ``max_fits`` new RF fits are spent or every flip has been judged. Returns (subset, fits).
+    The proxy ranks, the judge decides: their optima differ (rank agreement ~0.8 on the robot
+    data), and a few judged flips recover part of that gap at ~0.5 s per fit."""
+    mask = np.array(mask, dtype=bool)
+    d = len(mask)
+    current = float(reward.rf_reward(mask[None])["reward"][0])
+    flips = np.eye(d, dtype=bool)
+    spent = 0
+    while True:
+        neigh = mask[None] ^ flips
+        known = np.array([reward.rf_cached(m) for m in neigh])
+        if known.any():
+            judged = reward.rf_reward(neigh[known])["reward"]
+            b = int(np.argmax(judged))
+            if judged[b] > current + 1e-9:
+                mask, current = neigh[known][b], float(judged[b])
+                continue
+        if spent >= max_fits or known.all():
+            return mask, spent
+        fresh = np.flatnonzero(~known)
+        rank = np.lexsort((-reward.proxy(neigh[fresh])["reward"], ~mask[fresh]))
+        order = fresh[rank]  # drops first (backward elimination), each side in proxy order
+        pick = order[: min(per_round, max_fits - spent)]
+        reward.rf_reward(neigh[pick])  # judged and cached; the next pass moves if one is better
+        spent += len(pick)
+
+
 def select(
     reward: Reward,
     runner,
@@ -92,6 +129,7 @@ def select(
     seeds,
     n_random: int = 16,
     verify_top: int = 6,
+    polish_fits: int = 12,
 ) -> Selection:
     """Pick the subset from a (stacked, leading agent axis) runner state."""
     d = reward.n_features
@@ -122,7 +160,8 @@ def select(
         )
         if winner is None or rf["reward"][i] > winner[0]:
             winner = (float(rf["reward"][i]), a, top[i])
-    _, agent, mask = winner
+    before, agent, mask = winner
+    mask, fits = rf_polish(reward, mask, polish_fits)
     rf = reward.rf_reward(mask[None])
     proxy = reward.proxy(mask[None])
     scores = feature_scores(runner.feature_reward_sum[agent], runner.feature_count[agent])
@@ -134,6 +173,11 @@ def select(
         proxy={k: np.asarray(v)[0] for k, v in proxy.items()},
         agents=agents,
         candidates=sum(x["candidates"] for x in agents),
+        polish={
+            "rf_fits": fits,
+            "rf_reward_before": before,
+            "rf_reward_after": float(rf["reward"][0]),
+        },
     )
 
 

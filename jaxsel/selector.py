@@ -44,6 +44,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         block_rows: int | None = None,
         selection_starts: int = 16,
         verify_top: int = 6,
+        polish_fits: int = 12,
         rf_trees: int = 100,
         random_state: int = 0,
     ):
@@ -62,6 +63,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         self.block_rows = block_rows
         self.selection_starts = selection_starts
         self.verify_top = verify_top
+        self.polish_fits = polish_fits
         self.rf_trees = rf_trees
         self.random_state = random_state
 
@@ -91,6 +93,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
             reward_config=RewardConfig(seed=int(self.random_state), rf_trees=int(self.rf_trees)),
             selection_starts=int(self.selection_starts),
             verify_top=int(self.verify_top),
+            polish_fits=int(self.polish_fits),
         )
 
     def fit(self, X, y, groups=None):

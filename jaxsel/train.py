@@ -53,6 +53,7 @@ class RunSpec:
     devices: int = 1
     selection_starts: int = 16  # random starts for the greedy rollouts (plus the empty set)
     verify_top: int = 6  # candidates per agent re-scored by the RF judge
+    polish_fits: int = 12  # RF fits of the local search that polishes the winner
 
     def resolved(self) -> dict:
         w = self.weights
@@ -75,6 +76,11 @@ class RunSpec:
                 },
             },
             "reward_rows": dataclasses.asdict(self.reward_config),
+            "selection": {
+                "starts": self.selection_starts,
+                "verify_top": self.verify_top,
+                "polish_fits": self.polish_fits,
+            },
         }
 
     def identity(self, fingerprint: dict) -> str:
@@ -317,6 +323,7 @@ def train_run(
         seeds,
         n_random=spec.selection_starts,
         verify_top=spec.verify_top,
+        polish_fits=spec.polish_fits,
     )
     rc = spec.reward_config
     test = S.heldout_metrics(dataset, sel.mask, seed=rc.seed, trees=rc.rf_trees)
@@ -337,6 +344,7 @@ def train_run(
             "rf": _reward_parts(sel.rf),
             "proxy": _reward_parts(sel.proxy),
             "weights": spec.resolved()["reward"],
+            "polish": sel.polish,
         },
         config=spec.resolved() | {"run_id": identity, "dataset_meta": _jsonable(dataset.meta)},
         dataset=fingerprint,
@@ -497,6 +505,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--resume", action="store_true", help="continue from the newest good checkpoint in --out"
     )
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    run.add_argument(
+        "--polish-fits",
+        type=int,
+        default=RunSpec.polish_fits,
+        help="RF fits (~0.5 s each) for the local search that polishes the selected subset; 0: off"
+        f" (default {RunSpec.polish_fits})",
+    )
     hp = ap.add_argument_group("training (defaults from TrainConfig / Hyperparams)")
     hp.add_argument(
         "--total-steps", type=int, help=f"env steps per agent (default {TrainConfig.total_steps})"
@@ -526,6 +541,8 @@ def spec_from_args(args) -> RunSpec:
     except TypeError as exc:
         raise JaxselError(f"bad [train] config: {exc}") from None
     config.validate()
+    if args.polish_fits < 0:
+        raise JaxselError(f"--polish-fits must be at least 0, got {args.polish_fits}")
     ppo_kw = dict(doc.get("ppo", {}))
     for flag, field in (("lr", "lr"), ("clip", "clip_eps"), ("ent_coef", "ent_coef")):
         if getattr(args, flag) is not None:
@@ -551,6 +568,7 @@ def spec_from_args(args) -> RunSpec:
         weights=weights,
         reward_config=RewardConfig(seed=args.seed),
         devices=args.devices,
+        polish_fits=args.polish_fits,
     )
 
 

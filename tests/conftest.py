@@ -1,13 +1,27 @@
-"""Shared fixtures: small simulated robot datasets, built once per test session."""
+"""Shared fixtures: small simulated robot datasets, built once per test session.
+
+The session shares one XLA compilation cache (a fresh temporary folder, removed at exit) with
+every CLI subprocess it starts: the many small runs of identical programs compile once.
+"""
 
 from __future__ import annotations
 
+import atexit
 import dataclasses
+import os
+import shutil
+import tempfile
 
-import numpy as np
-import pytest
+if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
+    _cache = tempfile.mkdtemp(prefix="jaxsel-test-xla-")
+    atexit.register(shutil.rmtree, _cache, ignore_errors=True)
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = _cache
+    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.2")
 
-from jaxsel import data, sim
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from jaxsel import data, sim  # noqa: E402
 
 SMALL = dataclasses.replace(sim.RobotParams(), samples_per_run=12_000, repeats=2)
 

@@ -21,6 +21,7 @@ FAST = dict(
     calibrate_every=0,
     selection_starts=3,
     verify_top=2,
+    polish_fits=2,
     rf_trees=10,  # the RF judge's forest: small keeps the ~45 estimator checks quick
 )
 
