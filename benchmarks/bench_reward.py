@@ -12,6 +12,8 @@ of any size that the calibration never saw (the map is fitted on a separate rand
 from __future__ import annotations
 
 import argparse
+import copy
+import dataclasses
 import os
 import platform
 import time
@@ -88,7 +90,16 @@ def random_masks(rng, n, d):
     return out
 
 
-def agreement(name, ds, n_eval, n_fit):
+def judge_self_agreement(rw, masks, rf_reward):
+    """Spearman between the RF judge and the same judge with another forest seed on the same
+    rows and subsets: the ceiling any proxy's agreement with one forest can expect."""
+    other = copy.copy(rw)
+    other.config = dataclasses.replace(rw.config, seed=rw.config.seed + 1)  # forest seed only:
+    other.rf_cache = {}  # the rows were drawn at construction and stay the same
+    return R.agreement(other.rf_reward(masks)["reward"], rf_reward)["spearman"]
+
+
+def agreement(name, ds, n_eval, n_fit, judge_noise=False):
     rw = R.Reward(ds)
     rng = np.random.default_rng(0)
     eval_m, fit_m = (
@@ -101,7 +112,8 @@ def agreement(name, ds, n_eval, n_fit):
     before = R.agreement(rw.proxy(eval_m)["reward"], rf_eval)
     params, _ = rw.fit_calibration(fit_m)
     after = R.agreement(rw.proxy(eval_m, params)["reward"], rf_eval)
-    return {
+    extra = {"rf_self_spearman": judge_self_agreement(rw, eval_m, rf_eval)} if judge_noise else {}
+    return extra | {
         "dataset": name,
         "d": ds.n_features,
         "n_eval_subsets": n_eval,
@@ -127,6 +139,12 @@ def main():
         choices=("throughput", "agreement"),
         help="run one part (e.g. the long RF agreement apart from the timed throughput)",
     )
+    ap.add_argument(
+        "--judge-noise",
+        action="store_true",
+        help="also score the subsets with a second forest seed (the judge's own agreement)",
+    )
+    ap.add_argument("--datasets", help="comma-separated subset of robot,breast_cancer,digits")
     ap.add_argument("--json", help="write the records here")
     args = ap.parse_args()
     print(
@@ -180,8 +198,10 @@ def main():
         "\n| dataset | d | Spearman before | after | MAE before | after | RF s/subset |\n|---|---|---|---|---|---|---|"
     )
     rf_times = []
+    if args.datasets:
+        sets = [(n, ds) for n, ds in sets if n in args.datasets.split(",")]
     for name, ds in sets:
-        rec = agreement(name, ds, n_eval, n_fit)
+        rec = agreement(name, ds, n_eval, n_fit, args.judge_noise)
         records.append(rec)
         rf_times.append(rec["rf_s_per_subset"])
         print(
@@ -189,6 +209,8 @@ def main():
             f"{rec['mae_before']:.4f} | {rec['mae_after']:.4f} | {rec['rf_s_per_subset']:.3f} |",
             flush=True,
         )
+        if "rf_self_spearman" in rec:
+            print(f"  judge vs itself (forest seed +1): Spearman {rec['rf_self_spearman']:.3f}")
     if rf_times:
         records.append({"rf_s_per_subset": float(np.mean(rf_times))})
         print(f"\nRF(100) judge: {np.mean(rf_times):.3f} s per subset (mean over datasets)")

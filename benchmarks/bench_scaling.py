@@ -62,17 +62,20 @@ def wide_reward(d: int, n: int = 2000, seed: int = 0) -> Reward:
     return Reward(data.from_arrays(X, y, block_rows=20))
 
 
-def _worker(devices: int) -> None:
-    """Run in a subprocess whose XLA_FLAGS give ``devices`` CPU devices; print one JSON line."""
-    reward = Reward(data.robot_dataset(seed=0))
-    r, first = rate(reward, 64, agents=16, devices=devices)
+def _worker(devices: int, d: int) -> None:
+    """Run in a subprocess whose XLA_FLAGS give ``devices`` CPU devices; print one JSON line.
+    d = 23: 16 agents on the robot data; wider: 2 agents on synthetic data from the empty set."""
+    if d == 23:
+        r, first = rate(Reward(data.robot_dataset(seed=0)), 64, agents=16, devices=devices)
+    else:
+        r, first = rate(wide_reward(d), 64, chunks=1, agents=2, devices=devices, init_mode="empty")
     print(json.dumps({"devices": devices, "steps_per_s": r, "compile_s": first}))
 
 
-def device_point(devices: int) -> dict:
+def device_point(devices: int, d: int = 23) -> dict:
     env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={devices}")
     res = subprocess.run(
-        [sys.executable, __file__, "--worker-devices", str(devices)],
+        [sys.executable, __file__, "--worker-devices", str(devices), "--worker-d", str(d)],
         capture_output=True,
         text=True,
         env=env,
@@ -90,9 +93,10 @@ def main(argv=None):
     ap.add_argument("--json")
     ap.add_argument("--png", default=str(Path(__file__).parent / "scaling.png"))
     ap.add_argument("--worker-devices", type=int, help=argparse.SUPPRESS)
+    ap.add_argument("--worker-d", type=int, default=23, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.worker_devices:
-        return _worker(args.worker_devices)
+        return _worker(args.worker_devices, args.worker_d)
     print(machine_line())
     budget = 10 if args.smoke else 60 if args.quick else 300
     robot = Reward(data.robot_dataset(seed=0))
@@ -135,6 +139,15 @@ def main(argv=None):
         for dev in (1, 2):
             p = device_point(dev)
             record("devices", dev, p["steps_per_s"], p["compile_s"], "16 agents × 64 envs")
+        for dev in (1, 2):
+            p = device_point(dev, d=1024)
+            record(
+                "devices_d1024",
+                dev,
+                p["steps_per_s"],
+                p["compile_s"],
+                "d = 1024: 2 agents × 64 envs from the empty set, total",
+            )
     _plot(records, args.png)
     print(f"\nwrote {args.png}")
     if args.json:
@@ -148,7 +161,9 @@ def _plot(records, path) -> None:
     import matplotlib.pyplot as plt
 
     axes = [
-        a for a in ("envs", "features", "agents", "devices") if any(r["axis"] == a for r in records)
+        a
+        for a in ("envs", "features", "agents", "devices", "devices_d1024")
+        if any(r["axis"] == a for r in records)
     ]
     fig, ax = plt.subplots(1, len(axes), figsize=(4 * len(axes), 3.4))
     for a, axis in zip(np.atleast_1d(ax), axes, strict=True):

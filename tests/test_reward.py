@@ -185,3 +185,16 @@ def test_numpy_metrics_twin_equals_jax():
         np.asarray(R.classification_metrics(jnp.asarray(y_true), jnp.asarray(y_pred), 4)),
         atol=1e-6,
     )
+
+
+def test_rf_polish_drops_a_noise_column_within_its_budget():
+    from jaxsel.select import rf_polish
+
+    X, y = xor_table(600)
+    rw = R.Reward(table(X, y), config=R.RewardConfig(rf_trees=10))
+    start = np.array([True, True, True, False])  # the XOR pair plus a noise column
+    before = rw.rf_reward(start[None])["reward"][0]
+    mask, fits = rf_polish(rw, start, max_fits=4)
+    assert fits <= 4
+    assert rw.rf_reward(mask[None])["reward"][0] >= before
+    assert mask.tolist() == [True, True, False, False]
