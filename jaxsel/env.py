@@ -30,8 +30,8 @@ class EnvParams(struct.PyTreeNode):
     max_steps: int = struct.field(pytree_node=False, default=0)  # 0 → d + 1
     init_mode: str = struct.field(pytree_node=False, default="bernoulli")
     init_size: int = struct.field(pytree_node=False, default=0)  # for init_mode="fixed"
-    # Optional pool of scored initial subsets (``with_initial_pool``): reset draws from it
-    # instead of scoring a fresh subset, so an auto-resetting step costs one reward call.
+    # Optional pool of scored initial subsets with their proxy caches (``with_initial_pool``):
+    # reset draws from it instead of building a fresh subset's cache by the batch proxy.
     pool_words: jnp.ndarray | None = None  # (P, W) uint32
     pool_scores: jnp.ndarray | None = None  # (P,)
     pool_cache: inc.ProxyCache | None = None  # leading P axis

@@ -283,11 +283,12 @@ def _reward_one(params: RewardParams, words):
 
 @jax.custom_batching.custom_vmap
 def reward_of_words(params: RewardParams, words):
-    """Calibrated reward of one packed subset: the env's per-step call.
+    """Calibrated reward of one packed subset by the batch proxy (the env's steps use the
+    rank-1 path of ``jaxsel.incremental`` instead; this is for subsets without a parent).
 
-    Under ``vmap`` over subsets (the env batch) it scores the whole batch with one chunked
-    ``evaluate`` call (cache-sized chunks, batch-last sweeps): measured once at 1024 subsets,
-    30.6k subsets/s against 21.3k for the vmapped one-subset program."""
+    Under ``vmap`` over subsets it scores the whole batch with one chunked ``evaluate`` call
+    (cache-sized chunks, batch-last sweeps): measured once at 1024 subsets, 30.6k subsets/s
+    against 21.3k for the vmapped one-subset program."""
     return _reward_one(params, words)
 
 

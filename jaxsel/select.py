@@ -92,11 +92,12 @@ def rf_polish(reward: Reward, mask, max_fits: int, per_round: int = 4) -> tuple[
 
     Flips the judge has already scored are free and taken first when they beat the current RF
     reward; otherwise unscored flips are RF-scored ``per_round`` at a time, drops before adds
-    (the count penalty favours them; measured on the robot data, a third of the drops of a
-    PPO subset gained against a seventh of the adds), each in the calibrated proxy's order, moving to the best of a round when it beats the current subset, until
-    ``max_fits`` new RF fits are spent or every flip has been judged. Returns (subset, fits).
-    The proxy ranks, the judge decides: their optima differ (rank agreement ~0.8 on the robot
-    data), and a few judged flips recover part of that gap at ~0.5 s per fit."""
+    (the count penalty favours them: on a PPO subset of the robot data a third of the drops
+    gained, a seventh of the adds), each side in the calibrated proxy's order; the search moves
+    to the best of a round when it beats the current subset, until ``max_fits`` new RF fits are
+    spent or every flip has been judged. Returns (subset, fits spent). The proxy ranks, the
+    judge decides: their optima differ (Spearman 0.62 over 500 random robot subsets), and a few
+    judged flips recover part of that gap at ~0.5 s per fit."""
     mask = np.array(mask, dtype=bool)
     d = len(mask)
     current = float(reward.rf_reward(mask[None])["reward"][0])
