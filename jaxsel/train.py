@@ -509,8 +509,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--polish-fits",
         type=int,
         default=RunSpec.polish_fits,
-        help="RF fits (~0.5 s each) for the local search that polishes the selected subset; 0: off"
-        f" (default {RunSpec.polish_fits})",
+        help="RF fits (~0.5 s each) for the local search that polishes the selected subset; 0: off",
     )
     hp = ap.add_argument_group("training (defaults from TrainConfig / Hyperparams)")
     hp.add_argument(

@@ -77,6 +77,7 @@ def test_bad_table_cli(case, tmp_path, capsys):
         (["--grid", "momentum=0.9"], "unknown grid parameter"),
         (["--test-size", "1.5"], "--test-size"),
         (["--num-envs", "0"], "num_envs"),
+        (["--polish-fits", "-1"], "--polish-fits must be at least 0"),
         (["--resume"], "no checkpoint"),
         (["--conditions", "1+2"], "--conditions applies only"),
     ],
