@@ -36,7 +36,15 @@ from jaxsel.reward import Reward  # noqa: E402
 
 
 def rate(
-    reward, num_envs, num_steps=16, updates=2, chunks=2, agents=1, devices=1, init_mode="bernoulli"
+    reward,
+    num_envs,
+    num_steps=16,
+    updates=2,
+    chunks=2,
+    agents=1,
+    devices=1,
+    init_mode="bernoulli",
+    max_steps=0,
 ):
     """(steady env-steps/s over all agents, compile + first chunk seconds)."""
     config = TrainConfig(
@@ -47,6 +55,7 @@ def rate(
         total_steps=num_envs * num_steps * updates * (chunks + 1),
         calibrate_every=0,
         checkpoint_every=0,
+        max_steps=max_steps,
     )
     hps, seeds, _ = expand_grid(Hyperparams(), {}, list(range(agents)))
     first, timed = time_chunks(reward, config, hps, seeds, chunks, devices, init_mode)
@@ -131,6 +140,9 @@ def main(argv=None):
         r, first = rate(reward, 64, chunks=1, init_mode="empty")
         prev = (d, r)
         record("features", d, r, first, "64 envs × 16 steps, episodes from the empty set")
+        if d >= 256:  # a step budget of d/8 features: the factored cache (K·d, not d²)
+            r, first = rate(reward, 64, chunks=1, init_mode="empty", max_steps=d // 8)
+            record("features_factored", d, r, first, f"max_steps = {d // 8}, from the empty set")
     agents = (1, 4) if args.smoke else (1, 4, 16, 64)
     for a in agents:
         r, first = rate(robot, 64, agents=a)
@@ -162,7 +174,7 @@ def _plot(records, path) -> None:
 
     axes = [
         a
-        for a in ("envs", "features", "agents", "devices", "devices_d1024")
+        for a in ("envs", "features", "features_factored", "agents", "devices", "devices_d1024")
         if any(r["axis"] == a for r in records)
     ]
     fig, ax = plt.subplots(1, len(axes), figsize=(4 * len(axes), 3.4))

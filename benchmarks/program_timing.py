@@ -25,7 +25,9 @@ def time_chunks(
     """(compile + first chunk seconds, seconds for ``chunks`` further chunks) for the agents
     ``hps``/``seeds`` (leading agent axis) on the uncalibrated ``reward``; episodes start from
     Bernoulli(0.1) subsets or, with ``init_mode="empty"``, from the empty set."""
-    env_params = E.EnvParams(reward=reward.params, init_p=0.1, init_mode=init_mode)
+    env_params = E.EnvParams(
+        reward=reward.params, init_p=0.1, init_mode=init_mode, max_steps=config.max_steps
+    )
     init_v, chunk_v = compiled_train(config)
     keys = jnp.stack([jax.random.PRNGKey(int(s)) for s in seeds])
     t0 = time.perf_counter()

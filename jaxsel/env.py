@@ -44,6 +44,14 @@ class EnvParams(struct.PyTreeNode):
     def horizon(self) -> int:
         return self.max_steps or self.n_features + 1
 
+    @property
+    def cache_kind(self) -> str:
+        """``factor`` when episodes grow the empty set by at most half of d features (the
+        precision as K = max_steps rank-1 rows, K·d floats instead of d²), else ``dense``."""
+        d = self.n_features
+        short = 0 < self.max_steps <= d // 2
+        return "factor" if self.init_mode == "empty" and short else "dense"
+
 
 class EnvState(struct.PyTreeNode):
     words: jnp.ndarray  # (W,) uint32
@@ -52,7 +60,7 @@ class EnvState(struct.PyTreeNode):
     initial_score: jnp.ndarray  # ()
     steps: jnp.ndarray  # () int32
     episode_return: jnp.ndarray  # ()
-    cache: inc.ProxyCache  # the proxy's state of the current subset
+    cache: inc.ProxyCache | inc.FactorCache  # the proxy's state of the current subset
 
 
 def _initial_mask(key, params: EnvParams):
@@ -116,7 +124,10 @@ def reset(key, params: EnvParams):
         state = _fresh_state(params.pool_words[i], params.pool_scores[i], cache)
     elif params.init_mode == "empty":  # no batch evaluation needed: R(∅) from the empty cache
         mask = jnp.zeros(params.n_features, bool)
-        cache = inc.empty_cache(params.reward)
+        if params.cache_kind == "factor":
+            cache = inc.empty_factor_cache(params.reward, params.horizon)
+        else:
+            cache = inc.empty_cache(params.reward)
         state = _fresh_state(bitmask.pack(mask), inc.score(params.reward, cache, mask), cache)
     else:
         state = state_of_mask(_initial_mask(key, params), params)
@@ -133,7 +144,8 @@ def step_env(key, state: EnvState, action, params: EnvParams):
     already = jnp.where(is_stop, False, chosen[j])
     adds = ~is_stop & ~already
     new_mask = chosen | (jax.nn.one_hot(action, d, dtype=bool) & adds)
-    cache = inc.add_feature(params.reward, state.cache, j, active=adds)
+    grow = inc.add_feature_factored if isinstance(state.cache, inc.FactorCache) else inc.add_feature
+    cache = grow(params.reward, state.cache, j, active=adds)
     new_score = jnp.where(adds, inc.score(params.reward, cache, new_mask), state.score)
     reward = new_score - state.score
     steps = state.steps + 1

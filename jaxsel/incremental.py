@@ -79,7 +79,56 @@ def add_feature(params: R.RewardParams, cache: ProxyCache, j, active=True) -> Pr
     )
 
 
-def score(params: R.RewardParams, cache: ProxyCache, mask):
+class FactorCache(struct.PyTreeNode):
+    """The same state with the precision kept as its rank-1 terms, P = Σ_t v_t v_tᵀ / s_t:
+    K·d floats per component instead of d², for episodes that add at most K features to the
+    empty set (``EnvParams.cache_kind``). Unused rows are zero and count nowhere."""
+
+    v: jnp.ndarray  # (G, K, d)
+    inv_s: jnp.ndarray  # (G, K) 1/s_t, zero for unused rows
+    count: jnp.ndarray  # () int32, rows in use
+    logdet: jnp.ndarray  # (G,)
+    quad: jnp.ndarray  # (G, n_val)
+
+
+def empty_factor_cache(params: R.RewardParams, capacity: int) -> FactorCache:
+    G, n, d = params.proxy.z_val.shape
+    return FactorCache(
+        v=jnp.zeros((G, capacity, d), jnp.float32),
+        inv_s=jnp.zeros((G, capacity), jnp.float32),
+        count=jnp.zeros((), jnp.int32),
+        logdet=jnp.zeros(G, jnp.float32),
+        quad=jnp.zeros((G, n), jnp.float32),
+    )
+
+
+def add_feature_factored(params: R.RewardParams, cache: FactorCache, j, active=True):
+    """``add_feature`` on a ``FactorCache``: u = Σ_t v_t (v_t·Σ_·j) / s_t, then a new row."""
+    p = params.proxy
+    d = p.covs.shape[-1]
+    col = p.covs[:, :, j]  # (G, d)
+    w = jnp.einsum("gkd,gd->gk", cache.v, col) * cache.inv_s
+    u = jnp.einsum("gk,gkd->gd", w, cache.v)
+    s = p.covs[:, j, j] - jnp.einsum("ga,ga->g", col, u)
+    active = active & (cache.count < cache.v.shape[1])  # full: a defined no-op
+    s = jnp.where(active, jnp.maximum(s, 1e-12), 1.0)
+    inv_s = jnp.where(active, 1.0 / s, 0.0)
+    v = u - jax.nn.one_hot(j, d, dtype=u.dtype)[None]
+    r = jnp.einsum("gd,gnd->gn", v, p.z_val)
+    k = jnp.minimum(cache.count, cache.v.shape[1] - 1)
+    row = jnp.where(active, v, cache.v[:, k])
+    return FactorCache(
+        v=jax.lax.dynamic_update_slice_in_dim(cache.v, row[:, None], k, axis=1),
+        inv_s=jax.lax.dynamic_update_slice_in_dim(
+            cache.inv_s, jnp.where(active, inv_s, cache.inv_s[:, k])[:, None], k, axis=1
+        ),
+        count=cache.count + active.astype(jnp.int32),
+        logdet=cache.logdet + jnp.log(s),
+        quad=cache.quad + r * r * inv_s[:, None],
+    )
+
+
+def score(params: R.RewardParams, cache: ProxyCache | FactorCache, mask):
     """Calibrated composite reward of the (d,) bool ``mask`` whose cache this is."""
     g = R.component_scores(params.proxy, cache.logdet, cache.quad)  # (G, n)
     pred = R.predict_classes(params.proxy, g)

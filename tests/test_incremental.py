@@ -69,3 +69,41 @@ def test_rank1_growth_matches_the_batch_cache(params):
         ]
         flipped += int((pred[0] != pred[1]).sum())
     assert flipped <= 1  # a row whose class scores tie within rounding may flip; measured 0
+
+
+def test_factored_cache_equals_the_dense_one(params):
+    """The K-row factored precision reaches the dense cache's scores, no-ops included."""
+    d = params.n_features
+    rng = np.random.default_rng(4)
+    order = rng.permutation(d)[:8]
+    dense, fact = inc.empty_cache(params), inc.empty_factor_cache(params, 8)
+    grow = jax.jit(inc.add_feature_factored)
+    for t, j in enumerate(order):
+        active = jnp.asarray(t % 3 != 2)  # every third add is a no-op
+        dense = add_jit(params, dense, jnp.int32(j), active)
+        fact = grow(params, fact, jnp.int32(j), active)
+    assert int(fact.count) == sum(t % 3 != 2 for t in range(8))
+    for name in ("logdet", "quad"):
+        np.testing.assert_allclose(
+            np.asarray(getattr(fact, name)), np.asarray(getattr(dense, name)), rtol=1e-4, atol=1e-4
+        )
+    prec = jnp.einsum("gkd,gk,gke->gde", fact.v, fact.inv_s, fact.v)
+    np.testing.assert_allclose(np.asarray(prec), np.asarray(dense.prec), rtol=1e-4, atol=1e-4)
+
+
+def test_env_with_a_short_budget_from_the_empty_set_uses_the_factored_cache(params):
+    from jaxsel import bitmask
+    from jaxsel import env as E
+
+    p = E.EnvParams(reward=params, init_mode="empty", max_steps=6)
+    assert p.cache_kind == "factor"
+    assert E.EnvParams(reward=params, init_mode="bernoulli", max_steps=6).cache_kind == "dense"
+    _, s = E.reset(jax.random.PRNGKey(0), p)
+    step = jax.jit(E.step_env)
+    for a in (3, 0, 0, 7, 11):  # one no-op (a repeated feature)
+        s, _, done = step(jax.random.PRNGKey(0), s, jnp.int32(a), p)
+    assert isinstance(s.cache, inc.FactorCache) and not bool(done)
+    mask = bitmask.unpack_np(np.asarray(s.words), p.n_features)
+    assert mask.sum() == 4
+    want = float(R.evaluate_jit(params, mask[None])["reward"][0])
+    assert float(s.score) == pytest.approx(want, abs=1e-5)
