@@ -101,6 +101,11 @@ def main(argv=None):
     ap.add_argument("--smoke", action="store_true", help="tiny, for the smoke test")
     ap.add_argument("--json")
     ap.add_argument("--png", default=str(Path(__file__).parent / "scaling.png"))
+    ap.add_argument(
+        "--axes",
+        default="envs,features,agents,devices",
+        help="comma-separated axes to run (default all: envs,features,agents,devices)",
+    )
     ap.add_argument("--worker-devices", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--worker-d", type=int, default=23, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -120,11 +125,14 @@ def main(argv=None):
         print(f"| {axis} | {value} | {shown} | {comp} | {note} |", flush=True)
 
     print("\n| axis | value | env-steps/s | compile s | note |\n|---|---|---|---|---|")
+    axes = set(args.axes.split(","))
     envs = (1, 64) if args.smoke else (1, 16, 64, 256, 1024, 4096)
+    envs = envs if "envs" in axes else ()
     for n in envs:
         r, first = rate(robot, n)
         record("envs", n, r, first)
     dims = (23, 64) if args.smoke else (23, 64, 128, 256, 512, 1024)
+    dims = dims if "features" in axes else ()
     prev = None
     for d in dims:
         reward = robot if d == 23 else wide_reward(d)
@@ -144,10 +152,11 @@ def main(argv=None):
             r, first = rate(reward, 64, chunks=1, init_mode="empty", max_steps=d // 8)
             record("features_factored", d, r, first, f"max_steps = {d // 8}, from the empty set")
     agents = (1, 4) if args.smoke else (1, 4, 16, 64)
+    agents = agents if "agents" in axes else ()
     for a in agents:
         r, first = rate(robot, 64, agents=a)
         record("agents", a, r, first, "64 envs each; total over agents")
-    if not args.smoke:
+    if not args.smoke and "devices" in axes:
         for dev in (1, 2):
             p = device_point(dev)
             record("devices", dev, p["steps_per_s"], p["compile_s"], "16 agents × 64 envs")
