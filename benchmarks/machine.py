@@ -10,19 +10,23 @@ from pathlib import Path
 import jax
 
 
+def cpu_model() -> str:
+    """The CPU's model name from /proc/cpuinfo (``platform`` as a fallback)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine() or "unknown CPU"
+
+
 def machine_line() -> str:
     """Date, CPU model, core count and library versions: the first line every benchmark prints."""
     import flax
     import sklearn
 
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    cpu = cpu_model()
     versions = (
         f"jax {jax.__version__} · flax {flax.__version__} · scikit-learn {sklearn.__version__}"
     )

@@ -20,6 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).parent.parent / "benchmarks"))
+
+from machine import cpu_model  # noqa: E402
+
 from jaxsel import baselines as B
 from jaxsel import data
 from jaxsel.atomic import write_json
@@ -131,14 +135,7 @@ def header(argv=None) -> str:
     import jax
     import sklearn
 
-    cpu = platform.processor() or "unknown CPU"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    cpu = cpu_model()
     cmd = " ".join(["python", *(argv or sys.argv)])
     return (
         f"<!-- produced by `{cmd}` on {dt.date.today().isoformat()}; "
