@@ -60,21 +60,27 @@ def caches_of_masks(params: R.RewardParams, masks) -> ProxyCache:
     return jax.tree_util.tree_map(lambda a: a.reshape(-1, *a.shape[2:])[:B], out)
 
 
-def add_feature(params: R.RewardParams, cache: ProxyCache, j, active=True) -> ProxyCache:
-    """The cache after adding feature ``j`` (not chosen yet); unchanged where ``active`` is
-    False (a scaled update rather than a select, so XLA fuses it into one pass over ``prec``)."""
+def _schur_step(params: R.RewardParams, u, j, active):
+    """Given u = P·Σ_·j, the new precision direction v, log s and 1/s (0 where inactive), and
+    the validation rows' projections r = z·v: the part both cache layouts share."""
     p = params.proxy
     d = p.covs.shape[-1]
-    col = p.covs[:, :, j]  # (G, d)
-    u = jnp.einsum("gab,gb->ga", cache.prec, col)  # zero outside the chosen block
-    s = p.covs[:, j, j] - jnp.einsum("ga,ga->g", col, u)
+    s = p.covs[:, j, j] - jnp.einsum("ga,ga->g", p.covs[:, :, j], u)
     s = jnp.where(active, jnp.maximum(s, 1e-12), 1.0)  # a chosen j (a no-op) gives s = 0
     inv_s = jnp.where(active, 1.0 / s, 0.0)
     v = u - jax.nn.one_hot(j, d, dtype=u.dtype)[None]
     r = jnp.einsum("gd,gnd->gn", v, p.z_val)  # this operand order: 6× faster under vmap
+    return v, jnp.log(s), inv_s, r
+
+
+def add_feature(params: R.RewardParams, cache: ProxyCache, j, active=True) -> ProxyCache:
+    """The cache after adding feature ``j`` (not chosen yet); unchanged where ``active`` is
+    False (a scaled update rather than a select, so XLA fuses it into one pass over ``prec``)."""
+    u = jnp.einsum("gab,gb->ga", cache.prec, params.proxy.covs[:, :, j])  # zero off the block
+    v, log_s, inv_s, r = _schur_step(params, u, j, active)
     return ProxyCache(
         prec=cache.prec + v[:, :, None] * (v * inv_s[:, None])[:, None, :],
-        logdet=cache.logdet + jnp.log(s),
+        logdet=cache.logdet + log_s,
         quad=cache.quad + r * r * inv_s[:, None],
     )
 
@@ -104,17 +110,11 @@ def empty_factor_cache(params: R.RewardParams, capacity: int) -> FactorCache:
 
 def add_feature_factored(params: R.RewardParams, cache: FactorCache, j, active=True):
     """``add_feature`` on a ``FactorCache``: u = Σ_t v_t (v_t·Σ_·j) / s_t, then a new row."""
-    p = params.proxy
-    d = p.covs.shape[-1]
-    col = p.covs[:, :, j]  # (G, d)
+    col = params.proxy.covs[:, :, j]  # (G, d)
     w = jnp.einsum("gkd,gd->gk", cache.v, col) * cache.inv_s
     u = jnp.einsum("gk,gkd->gd", w, cache.v)
-    s = p.covs[:, j, j] - jnp.einsum("ga,ga->g", col, u)
     active = active & (cache.count < cache.v.shape[1])  # full: a defined no-op
-    s = jnp.where(active, jnp.maximum(s, 1e-12), 1.0)
-    inv_s = jnp.where(active, 1.0 / s, 0.0)
-    v = u - jax.nn.one_hot(j, d, dtype=u.dtype)[None]
-    r = jnp.einsum("gd,gnd->gn", v, p.z_val)
+    v, log_s, inv_s, r = _schur_step(params, u, j, active)
     k = jnp.minimum(cache.count, cache.v.shape[1] - 1)
     row = jnp.where(active, v, cache.v[:, k])
     return FactorCache(
@@ -123,7 +123,7 @@ def add_feature_factored(params: R.RewardParams, cache: FactorCache, j, active=T
             cache.inv_s, jnp.where(active, inv_s, cache.inv_s[:, k])[:, None], k, axis=1
         ),
         count=cache.count + active.astype(jnp.int32),
-        logdet=cache.logdet + jnp.log(s),
+        logdet=cache.logdet + log_s,
         quad=cache.quad + r * r * inv_s[:, None],
     )
 
