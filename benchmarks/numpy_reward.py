@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from jaxsel import calibration
 from jaxsel.reward import classification_metrics_np
 
 
@@ -21,9 +22,7 @@ class NumpyProxy:
         self.valid = self.y >= 0
         self.n_classes = p.n_classes
         self.abs_corr = np.asarray(p.abs_corr, np.float64)
-        cal = params.calibration
-        self.kx, self.ky = np.asarray(cal.knots_x, np.float64), np.asarray(cal.knots_y, np.float64)
-        self.beta, self.bias = np.asarray(cal.beta, np.float64), float(cal.bias)
+        self.calibration = params.calibration
         w = params.weights
         self.metric_w = np.asarray(w.metric_weights, np.float64)
         self.lam = (
@@ -51,7 +50,7 @@ class NumpyProxy:
         metrics = classification_metrics_np(self.y[self.valid], pred[self.valid], self.n_classes)
         raw = float(metrics @ self.metric_w)
         m = mask.astype(np.float64)
-        cls = float(np.interp(raw, self.kx, self.ky) + m @ self.beta + self.bias)
+        cls = float(calibration.apply_np(self.calibration, raw, m))
         n = m.sum()
         corr = (m @ self.abs_corr @ m - n) / (n * (n - 1)) if n >= 2 else 0.0
         return self.lam[0] * cls - self.lam[1] * n - self.lam[2] * corr

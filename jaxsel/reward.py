@@ -13,9 +13,10 @@ is the composite score of the majority-class predictor (count and correlation te
 The proxy reproduces this exactly (all quadratic forms vanish), and so does the RF judge.
 
 Calibration: every K updates the trainer scores visited subsets with the RandomForest judge
-and fits a monotone map (isotonic, on fixed knots) plus a per-feature linear correction from
-the proxy's classification score to the RF's; the map lives in ``RewardParams`` as arrays of
-fixed shape, so swapping it in does not recompile.
+and refits the map from the proxy's classification score to the RF's (``jaxsel.calibration``:
+isotonic in the score and in the subset size, plus a Gaussian-process residual over the scored
+masks); the map lives in ``RewardParams`` as arrays of fixed shape, so swapping it in does not
+recompile.
 """
 
 from __future__ import annotations
@@ -30,15 +31,13 @@ from flax import struct
 from scipy import stats
 from sklearn.cluster import KMeans
 from sklearn.ensemble import RandomForestClassifier
-from sklearn.isotonic import IsotonicRegression
-from sklearn.linear_model import Ridge
 from sklearn.preprocessing import QuantileTransformer
 
-from jaxsel import bitmask
+from jaxsel import bitmask, calibration
+from jaxsel.calibration import Calibration
 from jaxsel.data import Dataset, block_split
 from jaxsel.errors import JaxselError
 
-N_KNOTS = 16
 METRICS = ("accuracy", "precision", "recall", "f1")
 
 
@@ -69,22 +68,6 @@ class ProxyModel(struct.PyTreeNode):
     y_val: jnp.ndarray  # (n_val,) int32
     abs_corr: jnp.ndarray  # (d, d) |Pearson| on the fit rows, 1 on the diagonal
     n_classes: int = struct.field(pytree_node=False, default=2)
-
-
-class Calibration(struct.PyTreeNode):
-    """Proxy→RF map for the classification score: interp on knots, + β·m + b."""
-
-    knots_x: jnp.ndarray  # (N_KNOTS,)
-    knots_y: jnp.ndarray  # (N_KNOTS,)
-    beta: jnp.ndarray  # (d,)
-    bias: jnp.ndarray  # ()
-
-    @classmethod
-    def identity(cls, d):
-        k = jnp.linspace(0.0, 1.0, N_KNOTS, dtype=jnp.float32)
-        return cls(
-            knots_x=k, knots_y=k, beta=jnp.zeros(d, jnp.float32), bias=jnp.zeros((), jnp.float32)
-        )
 
 
 class RewardParams(struct.PyTreeNode):
@@ -246,10 +229,6 @@ def compose(weights: RewardWeights, cls_score, n, corr):
     )
 
 
-def calibrate_score(cal: Calibration, raw_cls, m):
-    return jnp.interp(raw_cls, cal.knots_x, cal.knots_y) + m @ cal.beta + cal.bias
-
-
 def evaluate(params: RewardParams, masks):
     """Score a batch of (B, d) masks (bool or float). Returns a dict of (B,) arrays."""
     m = jnp.asarray(masks, dtype=jnp.float32)
@@ -260,7 +239,7 @@ def score_predictions(params: RewardParams, pred, m):
     """The composite reward of (B, n_val) proxy predictions for the (B, d) float masks ``m``."""
     metrics = classification_metrics(params.proxy.y_val, pred, params.proxy.n_classes)  # (B, 4)
     raw_cls = metrics @ params.weights.metric_weights
-    cls = calibrate_score(params.calibration, raw_cls, m)
+    cls = calibration.apply(params.calibration, raw_cls, m)
     n = m.sum(-1)
     corr = _corr_term(params.proxy.abs_corr, m)
     return {
@@ -321,6 +300,7 @@ class RewardConfig:
     shrinkage: float = 0.3  # blend toward the identity (measured: best RF rank agreement)
     rf_trees: int = 100
     rf_max_fit_rows: int = 4000
+    calibration_capacity: int = calibration.CAPACITY  # RF-scored masks the map's GP term keeps
     seed: int = 0
 
 
@@ -383,7 +363,7 @@ class Reward:
         self.params = RewardParams(
             weights=self.weights,
             proxy=self._fit_proxy(),
-            calibration=Calibration.identity(self.n_features),
+            calibration=Calibration.identity(self.n_features, cfg.calibration_capacity),
         )
         self.rf_cache: dict[bytes, np.ndarray] = {}  # packed subset → RF metrics (4,)
         self.rf_seconds = 0.0
@@ -534,72 +514,22 @@ class Reward:
         masks = _check_masks(masks, self.n_features)
         rf = self.rf_reward(masks)
         before = self.proxy(masks, params)
-        raw = before["raw_classification"].astype(np.float64)
-        target = rf["classification"]
-        alpha, cv = _choose_ridge_alpha(raw, masks, target, self.config.seed)
-        cal = _fit_map(raw, masks, target, alpha)
+        cal, fit_info = calibration.fit(
+            before["raw_classification"],
+            masks,
+            rf["classification"],
+            capacity=self.config.calibration_capacity,
+            seed=self.config.seed,
+        )
         new_params = params.replace(calibration=cal)
         after = self.proxy(masks, new_params)
         stats_ = {
             "n_subsets": int(len(masks)),
-            "ridge_alpha": None if alpha is None else float(alpha),
-            "cv_spearman": cv,
+            **fit_info,
             **{f"before_{k}": v for k, v in agreement(before["reward"], rf["reward"]).items()},
             **{f"after_{k}": v for k, v in agreement(after["reward"], rf["reward"]).items()},
         }
         return new_params, stats_
-
-
-def _fit_map(raw, masks, target, alpha) -> Calibration:
-    """Isotonic map of the raw proxy score, plus (if ``alpha``) a ridge per-feature correction
-    of its residual."""
-    iso = IsotonicRegression(out_of_bounds="clip", increasing=True).fit(raw, target)
-    lo, hi = float(raw.min()), float(raw.max())
-    knots_x = np.linspace(lo, hi if hi > lo else lo + 1e-6, N_KNOTS)
-    d = masks.shape[1]
-    beta, bias = np.zeros(d), 0.0
-    if alpha is not None:
-        ridge = Ridge(alpha=alpha).fit(masks.astype(np.float64), target - iso.predict(raw))
-        beta, bias = ridge.coef_, float(ridge.intercept_)
-    return Calibration(
-        knots_x=jnp.asarray(knots_x, jnp.float32),
-        knots_y=jnp.asarray(iso.predict(knots_x), jnp.float32),
-        beta=jnp.asarray(beta, jnp.float32),
-        bias=jnp.asarray(bias, jnp.float32),
-    )
-
-
-def _apply_map(cal: Calibration, raw, masks):
-    return (
-        np.interp(raw, np.asarray(cal.knots_x), np.asarray(cal.knots_y))
-        + masks @ np.asarray(cal.beta)
-        + float(cal.bias)
-    )
-
-
-def _choose_ridge_alpha(raw, masks, target, seed, alphas=(None, 30.0, 10.0, 3.0, 1.0)):
-    """Pick the residual-ridge strength (None: isotonic only) by 5-fold CV Spearman, so a few
-    calibration subsets do not buy an overfitted per-feature correction."""
-    n = len(raw)
-    if n < 10:
-        return None, None
-    from sklearn.model_selection import KFold
-
-    folds = list(KFold(5, shuffle=True, random_state=seed).split(raw))
-    best = (None, -np.inf)
-    for alpha in alphas:
-        pred = np.empty(n)
-        for tr, te in folds:
-            pred[te] = _apply_map(
-                _fit_map(raw[tr], masks[tr], target[tr], alpha),
-                raw[te],
-                masks[te].astype(np.float64),
-            )
-        rho = agreement(pred, target)["spearman"]
-        rho = -np.inf if np.isnan(rho) else rho
-        if rho > best[1] + 1e-9:
-            best = (alpha, rho)
-    return best[0], (None if not np.isfinite(best[1]) else float(best[1]))
 
 
 def agreement(proxy_reward, rf_reward) -> dict:

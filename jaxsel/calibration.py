@@ -1,0 +1,198 @@
+"""The proxy→RF map of the classification score, refitted between training chunks.
+
+    cls ≈ f(raw) + g(n) + GP(m)
+
+``f`` is isotonic in the proxy's raw score, ``g`` isotonic in the subset size (fitted jointly by
+backfitting), and a Gaussian-process residual over the RF-scored masks (rational-quadratic
+kernel of the Hamming distance, hyperparameters by marginal likelihood) corrects what neither sees: which features a
+forest can use that the Gaussian proxy undervalues, and the reverse. Far from every scored mask
+the GP term decays to zero, so the map extrapolates like the two additive curves.
+
+Why the size curve: on random subsets the forest's score saturates with the subset size (robot
+data: 0.60 at 6 features, 0.69 at 23) while the proxy's keeps rising, so a single map of the raw
+score ranks large subsets wrongly once the count penalty is added. Measured on 500 random robot
+subsets, 150 calibration subsets: Spearman 0.57 (isotonic alone), 0.74 (+ size), 0.82 (+ GP)
+(``benchmarks/bench_reward.py --only agreement``).
+
+Everything lives in fixed-shape arrays (knots, and ``capacity`` GP rows padded with zero
+weights), so a refitted map swaps into the jitted reward without recompiling.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+from sklearn.exceptions import ConvergenceWarning
+from sklearn.gaussian_process import GaussianProcessRegressor
+from sklearn.gaussian_process.kernels import ConstantKernel, RationalQuadratic, WhiteKernel
+from sklearn.isotonic import IsotonicRegression
+
+N_KNOTS = 16  # knots of the raw-score curve
+MAX_COUNT_KNOTS = 64  # knots of the size curve (every size when d < 64)
+CAPACITY = 512  # GP rows: RF-scored masks the residual remembers
+BACKFIT_ROUNDS = 10
+
+
+class Calibration(struct.PyTreeNode):
+    """f(raw) + g(n) + GP(m) + bias; see the module docstring."""
+
+    knots_x: jnp.ndarray  # (N_KNOTS,)
+    knots_y: jnp.ndarray  # (N_KNOTS,)
+    count_x: jnp.ndarray  # (K,) subset sizes 0..d
+    count_y: jnp.ndarray  # (K,)
+    gp_masks: jnp.ndarray  # (capacity, d) float 0/1
+    gp_sq_norms: jnp.ndarray  # (capacity,) |m|²
+    gp_weights: jnp.ndarray  # (capacity,) 0 on padding rows
+    gp_inv_scale: jnp.ndarray  # () 1 / (2 a ℓ²) of the rational-quadratic kernel
+    gp_power: jnp.ndarray  # () a
+    bias: jnp.ndarray  # ()
+
+    @classmethod
+    def identity(cls, d: int, capacity: int = CAPACITY):
+        k = np.linspace(0.0, 1.0, N_KNOTS)
+        count_x = _count_knots(d)
+        return _as_calibration(
+            k,
+            k,
+            count_x,
+            np.zeros_like(count_x),
+            np.zeros((capacity, d)),
+            np.zeros(capacity),
+            inv_scale=0.0,
+            power=1.0,
+            bias=0.0,
+        )
+
+
+def apply(cal: Calibration, raw_cls, m):
+    """Calibrated classification score of raw scores (...,) for float masks (..., d)."""
+    n = m.sum(-1)
+    dot = jnp.einsum("...d,sd->...s", m, cal.gp_masks)
+    dist2 = n[..., None] + cal.gp_sq_norms - 2.0 * dot
+    gp = (1.0 + cal.gp_inv_scale * dist2) ** -cal.gp_power @ cal.gp_weights
+    return (
+        jnp.interp(raw_cls, cal.knots_x, cal.knots_y)
+        + jnp.interp(n, cal.count_x, cal.count_y)
+        + gp
+        + cal.bias
+    )
+
+
+def apply_np(cal: Calibration, raw_cls, masks) -> np.ndarray:
+    """Host (float64) twin of :func:`apply`, for numpy reward implementations."""
+    m = np.asarray(masks, np.float64)
+    n = m.sum(-1)
+    gm = np.asarray(cal.gp_masks, np.float64)
+    dist2 = n[..., None] + np.asarray(cal.gp_sq_norms, np.float64) - 2.0 * m @ gm.T
+    kernel = (1.0 + float(cal.gp_inv_scale) * dist2) ** -float(cal.gp_power)
+    gp = kernel @ np.asarray(cal.gp_weights, np.float64)
+    return (
+        np.interp(raw_cls, np.asarray(cal.knots_x), np.asarray(cal.knots_y))
+        + np.interp(n, np.asarray(cal.count_x), np.asarray(cal.count_y))
+        + gp
+        + float(cal.bias)
+    )
+
+
+def fit(raw, masks, target, capacity: int = CAPACITY, seed: int = 0) -> tuple[Calibration, dict]:
+    """Fit the map from the proxy's raw scores (S,) of bool ``masks`` (S, d) to the RF's
+    classification scores ``target`` (S,). Returns the map and a few facts about the fit."""
+    raw = np.asarray(raw, np.float64)
+    target = np.asarray(target, np.float64)
+    masks = np.asarray(masks, bool)
+    d = masks.shape[1]
+    n = masks.sum(1).astype(np.float64)
+    iso_raw, iso_n = backfit(raw, n, target)
+    f_raw, f_n = iso_raw.predict(raw), iso_n.predict(n)
+    lo, hi = float(raw.min()), float(raw.max())
+    knots_x = np.linspace(lo, hi if hi > lo else lo + 1e-6, N_KNOTS)
+    count_x = _count_knots(d)
+    residual = target - f_raw - f_n
+    rows = _gp_rows(target, capacity, seed)
+    gp_masks, weights = np.zeros((capacity, d)), np.zeros(capacity)
+    inv_scale, power, bias, info = 0.0, 1.0, 0.0, {"gp_rows": 0}
+    if len(rows) >= 8 and residual[rows].std() > 1e-9:
+        kernel = ConstantKernel(1.0, (1e-3, 1e3)) * RationalQuadratic(
+            2.0, 1.0, (0.1, 1e3), (1e-3, 1e3)
+        ) + WhiteKernel(0.1, (1e-6, 1e1))
+        gp = GaussianProcessRegressor(kernel, normalize_y=True)
+        with warnings.catch_warnings():  # a bound reached is an answer here, not a failure
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            gp.fit(masks[rows].astype(np.float64), residual[rows])
+        scale = gp.kernel_.k1.k1.constant_value
+        length = float(gp.kernel_.k1.k2.length_scale)
+        power = float(gp.kernel_.k1.k2.alpha)
+        gp_masks[: len(rows)] = masks[rows]
+        weights[: len(rows)] = gp.alpha_ * gp._y_train_std * scale
+        inv_scale, bias = 0.5 / (power * length**2), float(gp._y_train_mean)
+        info = {
+            "gp_rows": int(len(rows)),
+            "gp_amplitude": float(scale),
+            "gp_length_scale": length,
+            "gp_power": power,
+            "gp_noise": float(gp.kernel_.k2.noise_level),
+        }
+    cal = _as_calibration(
+        knots_x,
+        iso_raw.predict(knots_x),
+        count_x,
+        iso_n.predict(count_x),
+        gp_masks,
+        weights,
+        inv_scale=inv_scale,
+        power=power,
+        bias=bias,
+    )
+    return cal, info
+
+
+def backfit(raw, n, target):
+    """The additive isotonic curves f(raw) + g(n) ≈ target, by backfitting."""
+    direction = "auto" if np.std(n) > 0 else True  # "auto" asks Spearman: undefined for one size
+    f_n = np.zeros_like(target)
+    for _ in range(BACKFIT_ROUNDS):
+        iso_raw = IsotonicRegression(out_of_bounds="clip").fit(raw, target - f_n)
+        f_raw = iso_raw.predict(raw)
+        with warnings.catch_warnings():  # "auto" on few sizes warns its guess may be wrong
+            warnings.simplefilter("ignore", UserWarning)
+            iso_n = IsotonicRegression(out_of_bounds="clip", increasing=direction).fit(
+                n, target - f_raw
+            )
+        f_n = iso_n.predict(n)
+    return iso_raw, iso_n
+
+
+def _count_knots(d: int) -> np.ndarray:
+    return np.linspace(0.0, float(d), min(d + 1, MAX_COUNT_KNOTS))
+
+
+def _gp_rows(target, capacity: int, seed: int) -> np.ndarray:
+    """All rows if they fit; else the best half by RF score (where selection looks) and a
+    seeded random half of the rest."""
+    s = len(target)
+    if s <= capacity:
+        return np.arange(s)
+    order = np.argsort(-target, kind="stable")
+    top, rest = order[: capacity // 2], order[capacity // 2 :]
+    rng = np.random.default_rng([seed, 29])
+    return np.sort(np.concatenate([top, rng.choice(rest, capacity - len(top), replace=False)]))
+
+
+def _as_calibration(knots_x, knots_y, count_x, count_y, gp_masks, weights, inv_scale, power, bias):
+    f32 = lambda a: jnp.asarray(a, dtype=jnp.float32)  # noqa: E731
+    gp_masks = np.asarray(gp_masks, np.float64)
+    return Calibration(
+        knots_x=f32(knots_x),
+        knots_y=f32(knots_y),
+        count_x=f32(count_x),
+        count_y=f32(count_y),
+        gp_masks=f32(gp_masks),
+        gp_sq_norms=f32(gp_masks.sum(1)),
+        gp_weights=f32(weights),
+        gp_inv_scale=f32(inv_scale),
+        gp_power=f32(power),
+        bias=f32(bias),
+    )

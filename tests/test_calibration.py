@@ -1,0 +1,89 @@
+"""The proxy→RF calibration map: against scikit-learn's isotonic and GP references, its jitted
+and host forms, and its fixed shapes."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from sklearn.gaussian_process import GaussianProcessRegressor
+from sklearn.gaussian_process.kernels import ConstantKernel, RationalQuadratic, WhiteKernel
+
+from jaxsel import calibration as C
+
+
+def synthetic(s=120, d=12, seed=0):
+    """RF-like targets: a monotone function of the raw score, a saturating size curve, and
+    an effect of two features the raw score does not see."""
+    rng = np.random.default_rng(seed)
+    masks = rng.random((s, d)) < rng.uniform(0.1, 0.9, (s, 1))
+    raw = rng.uniform(0.3, 0.6, s)
+    n = masks.sum(1)
+    target = 0.8 * raw + 0.3 * (1 - np.exp(-n / 3)) + 0.05 * (masks[:, 0] & masks[:, 1])
+    return raw, masks, target
+
+
+def test_identity_returns_the_raw_score():
+    cal = C.Calibration.identity(7, capacity=16)
+    raw = jnp.linspace(0.0, 1.0, 5)
+    m = jnp.zeros((5, 7)).at[:, :3].set(1.0)
+    np.testing.assert_allclose(C.apply(cal, raw, m), raw, atol=1e-6)
+
+
+def test_fit_matches_the_sklearn_gp_on_the_backfit_residual():
+    raw, masks, target = synthetic()
+    cal, info = C.fit(raw, masks, target, capacity=128)
+    iso_raw, iso_n = C.backfit(raw, masks.sum(1), target)
+    residual = target - iso_raw.predict(raw) - iso_n.predict(masks.sum(1))
+    kernel = ConstantKernel(info["gp_amplitude"], "fixed") * RationalQuadratic(
+        info["gp_length_scale"], info["gp_power"], "fixed", "fixed"
+    ) + WhiteKernel(info["gp_noise"], "fixed")
+    gp = GaussianProcessRegressor(kernel, normalize_y=True, optimizer=None)
+    gp.fit(masks.astype(float), residual)
+    new = np.random.default_rng(9).random((40, masks.shape[1])) < 0.5
+    no_curves = cal.replace(
+        knots_y=jnp.zeros_like(cal.knots_y), count_y=jnp.zeros_like(cal.count_y)
+    )
+    ours = C.apply(no_curves, jnp.zeros(40), jnp.asarray(new, jnp.float32))
+    np.testing.assert_allclose(ours, gp.predict(new.astype(float)), atol=2e-4)
+    np.testing.assert_allclose(
+        np.asarray(cal.count_y), iso_n.predict(np.asarray(cal.count_x)), atol=1e-6
+    )
+
+
+def test_fitted_map_tracks_the_target_and_jax_equals_numpy():
+    raw, masks, target = synthetic()
+    cal, _ = C.fit(raw, masks, target, capacity=128)
+    m = jnp.asarray(masks, jnp.float32)
+    ours = np.asarray(C.apply(cal, jnp.asarray(raw, jnp.float32), m))
+    np.testing.assert_allclose(ours, C.apply_np(cal, raw, masks), atol=1e-4)
+    assert np.abs(ours - target).mean() < 0.25 * np.abs(raw - target).mean()
+    # the pair effect the raw score cannot see is recovered on fresh masks
+    raw2, masks2, target2 = synthetic(seed=1)
+    pred = C.apply_np(cal, raw2, masks2)
+    both = masks2[:, 0] & masks2[:, 1]
+    excess = pred - (target2 - 0.05 * both)  # over the target without the pair effect
+    gap = excess[both].mean() - excess[~both].mean()  # 0.05 if fully learned
+    assert gap > 0.02
+
+
+def test_refits_keep_shapes_so_a_jitted_reward_does_not_recompile():
+    raw, masks, target = synthetic()
+    f = jax.jit(lambda cal, r, m: C.apply(cal, r, m))
+    m = jnp.asarray(masks, jnp.float32)
+    r = jnp.asarray(raw, jnp.float32)
+    f(C.Calibration.identity(masks.shape[1], 128), r, m)
+    for s in (12, 60, 120):
+        f(C.fit(raw[:s], masks[:s], target[:s], capacity=128)[0], r, m)
+    assert f._cache_size() == 1
+
+
+def test_over_capacity_keeps_the_best_half_and_is_seeded():
+    raw, masks, target = synthetic(s=200)
+    a, info = C.fit(raw, masks, target, capacity=64, seed=3)
+    b, _ = C.fit(raw, masks, target, capacity=64, seed=3)
+    assert info["gp_rows"] == 64
+    np.testing.assert_array_equal(np.asarray(a.gp_masks), np.asarray(b.gp_masks))
+    top = masks[np.argsort(-target)[:32]]
+    kept = {row.tobytes() for row in np.asarray(a.gp_masks, bool)}
+    assert all(row.tobytes() in kept for row in top)
