@@ -29,11 +29,13 @@ from sklearn.exceptions import ConvergenceWarning
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import ConstantKernel, RationalQuadratic, WhiteKernel
 from sklearn.isotonic import IsotonicRegression
+from sklearn.model_selection import KFold
 
 N_KNOTS = 16  # knots of the raw-score curve
 MAX_COUNT_KNOTS = 64  # knots of the size curve (every size when d < 64)
 CAPACITY = 512  # GP rows: RF-scored masks the residual remembers
 BACKFIT_ROUNDS = 10
+MIN_SIZE_CURVE_ROWS = 20
 
 
 class Calibration(struct.PyTreeNode):
@@ -105,15 +107,17 @@ def fit(raw, masks, target, capacity: int = CAPACITY, seed: int = 0) -> tuple[Ca
     masks = np.asarray(masks, bool)
     d = masks.shape[1]
     n = masks.sum(1).astype(np.float64)
-    iso_raw, iso_n = backfit(raw, n, target)
-    f_raw, f_n = iso_raw.predict(raw), iso_n.predict(n)
-    lo, hi = float(raw.min()), float(raw.max())
-    knots_x = np.linspace(lo, hi if hi > lo else lo + 1e-6, N_KNOTS)
+    with_size = _size_curve_helps(raw, n, target, seed)
+    iso_raw, iso_n = backfit(raw, n, target, with_size)
+    f_raw = iso_raw.predict(raw)
+    f_n = iso_n.predict(n) if with_size else np.zeros_like(raw)
+    knots_x, knots_y = _raw_curve_knots(iso_raw, raw)
     count_x = _count_knots(d)
     residual = target - f_raw - f_n
     rows = _gp_rows(target, capacity, seed)
     gp_masks, weights = np.zeros((capacity, d)), np.zeros(capacity)
-    inv_scale, power, bias, info = 0.0, 1.0, 0.0, {"gp_rows": 0}
+    inv_scale, power, bias = 0.0, 1.0, 0.0
+    info = {"size_curve": with_size, "gp_rows": 0}
     if len(rows) >= 8 and residual[rows].std() > 1e-9:
         kernel = ConstantKernel(1.0, (1e-3, 1e3)) * RationalQuadratic(
             2.0, 1.0, (0.1, 1e3), (1e-3, 1e3)
@@ -128,7 +132,7 @@ def fit(raw, masks, target, capacity: int = CAPACITY, seed: int = 0) -> tuple[Ca
         gp_masks[: len(rows)] = masks[rows]
         weights[: len(rows)] = gp.alpha_ * gp._y_train_std * scale
         inv_scale, bias = 0.5 / (power * length**2), float(gp._y_train_mean)
-        info = {
+        info |= {
             "gp_rows": int(len(rows)),
             "gp_amplitude": float(scale),
             "gp_length_scale": length,
@@ -137,9 +141,9 @@ def fit(raw, masks, target, capacity: int = CAPACITY, seed: int = 0) -> tuple[Ca
         }
     cal = _as_calibration(
         knots_x,
-        iso_raw.predict(knots_x),
+        knots_y,
         count_x,
-        iso_n.predict(count_x),
+        iso_n.predict(count_x) if with_size else np.zeros_like(count_x),
         gp_masks,
         weights,
         inv_scale=inv_scale,
@@ -149,20 +153,46 @@ def fit(raw, masks, target, capacity: int = CAPACITY, seed: int = 0) -> tuple[Ca
     return cal, info
 
 
-def backfit(raw, n, target):
-    """The additive isotonic curves f(raw) + g(n) ≈ target, by backfitting."""
-    direction = "auto" if np.std(n) > 0 else True  # "auto" asks Spearman: undefined for one size
+def backfit(raw, n, target, with_size: bool = True):
+    """The additive isotonic curves f(raw) + g(n) ≈ target, by backfitting; ``(f, None)``
+    without the size curve. Both increase: a map fitted on a few visited subsets must not
+    teach the policy that a better proxy score or one more feature is worse in itself."""
     f_n = np.zeros_like(target)
-    for _ in range(BACKFIT_ROUNDS):
+    iso_raw = iso_n = None
+    for _ in range(BACKFIT_ROUNDS if with_size else 1):
         iso_raw = IsotonicRegression(out_of_bounds="clip").fit(raw, target - f_n)
-        f_raw = iso_raw.predict(raw)
-        with warnings.catch_warnings():  # "auto" on few sizes warns its guess may be wrong
-            warnings.simplefilter("ignore", UserWarning)
-            iso_n = IsotonicRegression(out_of_bounds="clip", increasing=direction).fit(
-                n, target - f_raw
-            )
-        f_n = iso_n.predict(n)
+        if with_size:
+            iso_n = IsotonicRegression(out_of_bounds="clip").fit(n, target - iso_raw.predict(raw))
+            f_n = iso_n.predict(n)
     return iso_raw, iso_n
+
+
+def _size_curve_helps(raw, n, target, seed: int) -> bool:
+    """Whether adding the size curve lowers the 5-fold cross-validated squared error (it
+    needs a spread of sizes; subsets visited late in training are often all one size)."""
+    if len(raw) < MIN_SIZE_CURVE_ROWS or len(np.unique(n)) < 3:
+        return False
+    folds = KFold(5, shuffle=True, random_state=seed).split(raw)
+    err = np.zeros(2)
+    for tr, te in folds:
+        for k, with_size in enumerate((False, True)):
+            f, g = backfit(raw[tr], n[tr], target[tr], with_size)
+            pred = f.predict(raw[te]) + (g.predict(n[te]) if with_size else 0.0)
+            err[k] += ((pred - target[te]) ** 2).sum()
+    return bool(err[1] < err[0])
+
+
+def _raw_curve_knots(iso_raw, raw):
+    """Knots of f: the isotonic curve on the scores seen, continued with slope 1 out to the
+    score's range [0, 1]. Clamping there instead made every subset scored below the ones
+    visited so far equal, and the policy, seeing no gain in features, collapsed to 2–3."""
+    lo, hi = float(raw.min()), float(raw.max())
+    hi = hi if hi > lo else lo + 1e-6
+    inner = np.linspace(lo, hi, N_KNOTS - 2)
+    y = iso_raw.predict(inner)
+    x = np.concatenate([[min(0.0, lo - 1.0)], inner, [max(1.0, hi + 1.0)]])
+    y = np.concatenate([[y[0] - (lo - x[0])], y, [y[-1] + (x[-1] - hi)]])
+    return x, y
 
 
 def _count_knots(d: int) -> np.ndarray:
