@@ -450,6 +450,12 @@ class Reward:
         """Whether the RF judge has already scored this (d,) bool subset."""
         return bitmask.key_of(bitmask.pack_np(np.asarray(mask, bool))) in self.rf_cache
 
+    def rf_scored_masks(self) -> np.ndarray:
+        """(S, d) bool: every subset the RF judge has scored so far, in scoring order."""
+        d = self.n_features
+        rows = [bitmask.unpack_np(np.frombuffer(k, np.uint32), d) for k in self.rf_cache]
+        return np.array(rows, dtype=bool).reshape(len(rows), d)
+
     def rf_metrics(self, masks) -> np.ndarray:
         """(S, 4) RandomForest(100) metrics on the held-out reward rows, cached by bitmask."""
         masks = _check_masks(masks, self.n_features)

@@ -173,10 +173,9 @@ def _calibrate(reward: Reward, visited, best_words, count: int, rng) -> dict:
         info.update({f"holdout_{k}": v for k, v in ag.items()})
     if not new and not reward.rf_cache:
         return info
-    cached = np.array(
-        [bitmask.unpack_np(np.frombuffer(k, np.uint32), d) for k in reward.rf_cache] + new
+    cached = np.unique(
+        np.concatenate([reward.rf_scored_masks(), np.array(new, bool).reshape(-1, d)]), axis=0
     )
-    cached = np.unique(cached, axis=0)
     if len(cached) < 4:
         reward.rf_reward(cached)
         return info

@@ -87,3 +87,15 @@ def test_over_capacity_keeps_the_best_half_and_is_seeded():
     top = masks[np.argsort(-target)[:32]]
     kept = {row.tobytes() for row in np.asarray(a.gp_masks, bool)}
     assert all(row.tobytes() in kept for row in top)
+
+
+def test_scores_outside_the_fitted_range_keep_their_order():
+    """Fitted on a narrow band of visited scores, the map must still rank the rest (a clamp
+    made them all equal and training collapsed onto 2–3 features)."""
+    rng = np.random.default_rng(4)
+    masks = rng.random((6, 10)) < 0.5
+    raw = np.linspace(0.50, 0.55, 6)
+    cal, _ = C.fit(raw, masks, raw + 0.1)
+    out = C.apply_np(cal, np.array([0.2, 0.3, 0.4, 0.7, 0.8]), np.zeros((5, 10), bool))
+    np.testing.assert_allclose(np.diff(out)[[0, 1, 3]], 0.1, atol=1e-4)  # slope 1 outside
+    assert out[2] < out[3]
