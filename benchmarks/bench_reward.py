@@ -145,6 +145,11 @@ def main():
         help="also score the subsets with a second forest seed (the judge's own agreement)",
     )
     ap.add_argument("--datasets", help="comma-separated subset of robot,breast_cancer,digits")
+    ap.add_argument(
+        "--calibration",
+        type=int,
+        help="random subsets the map is fitted on (default 150; --quick 40); each is one RF fit",
+    )
     ap.add_argument("--json", help="write the records here")
     args = ap.parse_args()
     print(
@@ -183,6 +188,7 @@ def main():
                 f"| rank-1 | {d} | {b} | {sps:,.0f} | {1e6 / sps:,.1f} | {agree:.3f} |", flush=True
             )
     n_eval, n_fit = (12, 8) if args.smoke else (60, 40) if args.quick else (500, 150)
+    n_fit = args.calibration or n_fit
     from sklearn.datasets import load_breast_cancer, load_digits
 
     sets = [] if args.only == "throughput" else [("robot", data.robot_dataset(seed=0))]
