@@ -48,8 +48,8 @@ class Calibration(struct.PyTreeNode):
     gp_masks: jnp.ndarray  # (capacity, d) float 0/1
     gp_sq_norms: jnp.ndarray  # (capacity,) |m|²
     gp_weights: jnp.ndarray  # (capacity,) 0 on padding rows
-    gp_inv_scale: jnp.ndarray  # () 1 / (2 a ℓ²) of the rational-quadratic kernel
-    gp_power: jnp.ndarray  # () a
+    gp_kernel: jnp.ndarray  # (d + 1,) the kernel at Hamming distance 0..d (a table: exact,
+    # and a gather is cheaper per env step than a power per GP row)
     bias: jnp.ndarray  # ()
 
     @classmethod
@@ -63,8 +63,7 @@ class Calibration(struct.PyTreeNode):
             np.zeros_like(count_x),
             np.zeros((capacity, d)),
             np.zeros(capacity),
-            inv_scale=0.0,
-            power=1.0,
+            kernel=np.zeros(d + 1),
             bias=0.0,
         )
 
@@ -73,8 +72,8 @@ def apply(cal: Calibration, raw_cls, m):
     """Calibrated classification score of raw scores (...,) for float masks (..., d)."""
     n = m.sum(-1)
     dot = jnp.einsum("...d,sd->...s", m, cal.gp_masks)
-    dist2 = n[..., None] + cal.gp_sq_norms - 2.0 * dot
-    gp = (1.0 + cal.gp_inv_scale * dist2) ** -cal.gp_power @ cal.gp_weights
+    hamming = jnp.round(n[..., None] + cal.gp_sq_norms - 2.0 * dot).astype(jnp.int32)
+    gp = cal.gp_kernel[jnp.clip(hamming, 0, cal.gp_kernel.shape[0] - 1)] @ cal.gp_weights
     return (
         jnp.interp(raw_cls, cal.knots_x, cal.knots_y)
         + jnp.interp(n, cal.count_x, cal.count_y)
@@ -88,9 +87,11 @@ def apply_np(cal: Calibration, raw_cls, masks) -> np.ndarray:
     m = np.asarray(masks, np.float64)
     n = m.sum(-1)
     gm = np.asarray(cal.gp_masks, np.float64)
-    dist2 = n[..., None] + np.asarray(cal.gp_sq_norms, np.float64) - 2.0 * m @ gm.T
-    kernel = (1.0 + float(cal.gp_inv_scale) * dist2) ** -float(cal.gp_power)
-    gp = kernel @ np.asarray(cal.gp_weights, np.float64)
+    hamming = np.rint(n[..., None] + np.asarray(cal.gp_sq_norms, np.float64) - 2.0 * m @ gm.T)
+    table = np.asarray(cal.gp_kernel, np.float64)
+    gp = table[np.clip(hamming.astype(int), 0, len(table) - 1)] @ np.asarray(
+        cal.gp_weights, np.float64
+    )
     return (
         np.interp(raw_cls, np.asarray(cal.knots_x), np.asarray(cal.knots_y))
         + np.interp(n, np.asarray(cal.count_x), np.asarray(cal.count_y))
@@ -116,7 +117,7 @@ def fit(raw, masks, target, capacity: int = CAPACITY, seed: int = 0) -> tuple[Ca
     residual = target - f_raw - f_n
     rows = _gp_rows(target, capacity, seed)
     gp_masks, weights = np.zeros((capacity, d)), np.zeros(capacity)
-    inv_scale, power, bias = 0.0, 1.0, 0.0
+    kernel_table, bias = np.zeros(d + 1), 0.0
     info = {"size_curve": with_size, "gp_rows": 0}
     if len(rows) >= 8 and residual[rows].std() > 1e-9:
         kernel = ConstantKernel(1.0, (1e-3, 1e3)) * RationalQuadratic(
@@ -131,7 +132,9 @@ def fit(raw, masks, target, capacity: int = CAPACITY, seed: int = 0) -> tuple[Ca
         power = float(gp.kernel_.k1.k2.alpha)
         gp_masks[: len(rows)] = masks[rows]
         weights[: len(rows)] = gp.alpha_ * gp._y_train_std * scale
-        inv_scale, bias = 0.5 / (power * length**2), float(gp._y_train_mean)
+        hamming = np.arange(d + 1, dtype=np.float64)
+        kernel_table = (1.0 + hamming / (2.0 * power * length**2)) ** -power  # |a - b|² = Hamming
+        bias = float(gp._y_train_mean)
         info |= {
             "gp_rows": int(len(rows)),
             "gp_amplitude": float(scale),
@@ -146,8 +149,7 @@ def fit(raw, masks, target, capacity: int = CAPACITY, seed: int = 0) -> tuple[Ca
         iso_n.predict(count_x) if with_size else np.zeros_like(count_x),
         gp_masks,
         weights,
-        inv_scale=inv_scale,
-        power=power,
+        kernel=kernel_table,
         bias=bias,
     )
     return cal, info
@@ -211,7 +213,7 @@ def _gp_rows(target, capacity: int, seed: int) -> np.ndarray:
     return np.sort(np.concatenate([top, rng.choice(rest, capacity - len(top), replace=False)]))
 
 
-def _as_calibration(knots_x, knots_y, count_x, count_y, gp_masks, weights, inv_scale, power, bias):
+def _as_calibration(knots_x, knots_y, count_x, count_y, gp_masks, weights, kernel, bias):
     f32 = lambda a: jnp.asarray(a, dtype=jnp.float32)  # noqa: E731
     gp_masks = np.asarray(gp_masks, np.float64)
     return Calibration(
@@ -222,7 +224,6 @@ def _as_calibration(knots_x, knots_y, count_x, count_y, gp_masks, weights, inv_s
         gp_masks=f32(gp_masks),
         gp_sq_norms=f32(gp_masks.sum(1)),
         gp_weights=f32(weights),
-        gp_inv_scale=f32(inv_scale),
-        gp_power=f32(power),
+        gp_kernel=f32(kernel),
         bias=f32(bias),
     )
