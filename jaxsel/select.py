@@ -26,6 +26,11 @@ from jaxsel import env as E
 from jaxsel.ppo import greedy_rollout
 from jaxsel.reward import METRICS, Reward, classification_metrics_np
 
+# RF fits of the polish (~0.4 s each on the robot data). Measured over agent seeds 0-3 of the
+# default run (experiments/seed_sweep.py): 12 fits → mean RF reward 0.6550, 40 → 0.6660
+# (greedy forward selection on the RF reward: 0.6648), at 13 s more per run.
+POLISH_FITS = 40
+
 
 @dataclasses.dataclass
 class Selection:
@@ -96,7 +101,7 @@ def rf_polish(reward: Reward, mask, max_fits: int, per_round: int = 4) -> tuple[
     gained, a seventh of the adds), each side in the calibrated proxy's order; the search moves
     to the best of a round when it beats the current subset, until ``max_fits`` new RF fits are
     spent or every flip has been judged. Returns (subset, fits spent). The proxy ranks, the
-    judge decides: their optima differ (Spearman 0.62 over 500 random robot subsets), and a few
+    judge decides: their optima differ (Spearman 0.84 over 500 random robot subsets), and a few
     judged flips recover part of that gap at ~0.5 s per fit."""
     mask = np.array(mask, dtype=bool)
     d = len(mask)
@@ -130,7 +135,7 @@ def select(
     seeds,
     n_random: int = 16,
     verify_top: int = 6,
-    polish_fits: int = 12,
+    polish_fits: int = POLISH_FITS,
 ) -> Selection:
     """Pick the subset from a (stacked, leading agent axis) runner state."""
     d = reward.n_features

@@ -17,6 +17,7 @@ from jaxsel.config import Hyperparams, TrainConfig
 from jaxsel.errors import JaxselError
 from jaxsel.export import load_mask, save_mask
 from jaxsel.reward import RewardConfig, RewardWeights
+from jaxsel.select import POLISH_FITS
 
 
 class PPOSelector(SelectorMixin, BaseEstimator):
@@ -44,7 +45,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         block_rows: int | None = None,
         selection_starts: int = 16,
         verify_top: int = 6,
-        polish_fits: int = 12,
+        polish_fits: int = POLISH_FITS,
         rf_trees: int = 100,
         random_state: int = 0,
     ):

@@ -53,7 +53,7 @@ class RunSpec:
     devices: int = 1
     selection_starts: int = 16  # random starts for the greedy rollouts (plus the empty set)
     verify_top: int = 6  # candidates per agent re-scored by the RF judge
-    polish_fits: int = 12  # RF fits of the local search that polishes the winner
+    polish_fits: int = S.POLISH_FITS  # RF fits of the local search that polishes the winner
 
     def resolved(self) -> dict:
         w = self.weights

@@ -53,7 +53,10 @@ def files(tmp_path_factory):
 
 def run_args(table, cfg):
     """The options every run of the shared table uses (all but --out)."""
-    return ["--data", table, "--target", "label", "--group", "run", "--config", cfg]
+    return [
+        "--data", table, "--target", "label", "--group", "run", "--config", cfg,
+        "--polish-fits", "8",
+    ]  # fmt: skip
 
 
 def train(*args, check=True, **kw):

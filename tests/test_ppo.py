@@ -48,6 +48,7 @@ def spec(config=TINY, grid=None, seeds=(0,), devices=1):
         weights=RewardWeights.default(),
         reward_config=RewardConfig(),
         devices=devices,
+        polish_fits=8,
     )
 
 
