@@ -2,17 +2,18 @@
 
     cls ≈ f(raw) + g(n) + GP(m)
 
-``f`` is isotonic in the proxy's raw score, ``g`` isotonic in the subset size (fitted jointly by
-backfitting), and a Gaussian-process residual over the RF-scored masks (rational-quadratic
-kernel of the Hamming distance, hyperparameters by marginal likelihood) corrects what neither sees: which features a
-forest can use that the Gaussian proxy undervalues, and the reverse. Far from every scored mask
-the GP term decays to zero, so the map extrapolates like the two additive curves.
+``f`` is isotonic in the proxy's raw score, ``g`` isotonic in the subset size (fitted jointly
+by backfitting), and a Gaussian-process residual over the RF-scored masks (rational-quadratic
+kernel of the Hamming distance, hyperparameters by marginal likelihood) corrects what neither
+sees: which features a forest can use that the Gaussian proxy undervalues, and the reverse.
+Far from every scored mask the GP term decays to zero, so the map extrapolates like the two
+additive curves.
 
 Why the size curve: on random subsets the forest's score saturates with the subset size (robot
 data: 0.60 at 6 features, 0.69 at 23) while the proxy's keeps rising, so a single map of the raw
-score ranks large subsets wrongly once the count penalty is added. Measured on 500 random robot
-subsets, 150 calibration subsets: Spearman 0.57 (isotonic alone), 0.74 (+ size), 0.82 (+ GP)
-(``benchmarks/bench_reward.py --only agreement``).
+score ranks large subsets wrongly once the count penalty is added. On 500 random robot subsets
+with 150 calibration subsets, Spearman of the composite rewards: 0.57 with f alone, 0.74 with
+f + g (both offline), 0.84 with the GP term (``benchmarks/bench_reward.py --only agreement``).
 
 Everything lives in fixed-shape arrays (knots, and ``capacity`` GP rows padded with zero
 weights), so a refitted map swaps into the jitted reward without recompiling.
@@ -185,8 +186,8 @@ def _size_curve_helps(raw, n, target, seed: int) -> bool:
 
 
 def _raw_curve_knots(iso_raw, raw):
-    """Knots of f: the isotonic curve on the scores seen, continued with slope 1 out to the
-    score's range [0, 1]. Clamping there instead made every subset scored below the ones
+    """Knots of f: the isotonic curve on the scores seen, continued with slope 1 past both ends
+    of the score's range [0, 1]. Clamping there instead made every subset scored below the ones
     visited so far equal, and the policy, seeing no gain in features, collapsed to 2–3."""
     lo, hi = float(raw.min()), float(raw.max())
     hi = hi if hi > lo else lo + 1e-6
