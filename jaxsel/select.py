@@ -102,7 +102,7 @@ def rf_polish(reward: Reward, mask, max_fits: int, per_round: int = 4) -> tuple[
     to the best of a round when it beats the current subset, until ``max_fits`` new RF fits are
     spent or every flip has been judged. Returns (subset, fits spent). The proxy ranks, the
     judge decides: their optima differ (Spearman 0.84 over 500 random robot subsets), and a few
-    judged flips recover part of that gap at ~0.5 s per fit."""
+    judged flips recover part of that gap at ~0.4 s per fit."""
     mask = np.array(mask, dtype=bool)
     d = len(mask)
     current = float(reward.rf_reward(mask[None])["reward"][0])
