@@ -148,9 +148,14 @@ def _stack(hps):
     )
 
 
+SELECTION_KEYS = ("starts", "verify_top", "polish_fits")
+
+
 def load_toml(path) -> dict:
-    """Read a config TOML with optional sections [train] (TrainConfig), [ppo] (Hyperparams)
-    and [reward] (RewardWeights); unknown sections or keys are errors."""
+    """Read a config TOML with optional sections [train] (TrainConfig), [ppo] (Hyperparams),
+    [reward] (RewardWeights), [reward_rows] (RewardConfig, less its seed: --seed sets it) and
+    [selection] (starts, verify_top, polish_fits): the sections of the resolved config in
+    mask.json, so a run's config can be copied into a file. Unknown sections or keys are errors."""
     import sys
     from pathlib import Path
 
@@ -165,17 +170,19 @@ def load_toml(path) -> dict:
         raise JaxselError(f"config file not found: {path}") from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise JaxselError(f"config file {path} is not valid TOML: {exc}") from None
-    from jaxsel.reward import RewardWeights
+    from jaxsel.reward import RewardConfig, RewardWeights
 
     known = {
         "train": {f.name for f in dataclasses.fields(TrainConfig)},
         "ppo": {f.name for f in dataclasses.fields(Hyperparams)},
         "reward": {f.name for f in dataclasses.fields(RewardWeights)},
+        "reward_rows": {f.name for f in dataclasses.fields(RewardConfig)} - {"seed"},
+        "selection": set(SELECTION_KEYS),
     }
     for section, values in doc.items():
         if section not in known or not isinstance(values, dict):
             raise JaxselError(
-                f"config file {path}: unknown section [{section}] (use train, ppo, reward)"
+                f"config file {path}: unknown section [{section}] (use {', '.join(known)})"
             )
         unknown = sorted(set(values) - known[section])
         if unknown:

@@ -63,8 +63,9 @@ class ProxyModel(struct.PyTreeNode):
     means: jnp.ndarray  # (G, d), G = C × components, class-major
     covs: jnp.ndarray  # (G, d, d) regularized
     log_prior: jnp.ndarray  # (G,) log(class prior × component weight)
-    z_outer: jnp.ndarray  # (G, n_val, d(d+1)/2) packed z zᵀ of centred val rows, or (G, n_val, 0)
-    z_val: jnp.ndarray  # (G, n_val, d) centred val rows
+    x_outer: jnp.ndarray  # (n_val, d(d+1)/2) packed x xᵀ of the val rows, or (n_val, 0)
+    x_val: jnp.ndarray  # (n_val, d) val rows
+    z_val: jnp.ndarray  # (G, n_val, d) val rows centred on each component (the rank-1 path's)
     y_val: jnp.ndarray  # (n_val,) int32
     abs_corr: jnp.ndarray  # (d, d) |Pearson| on the fit rows, 1 on the diagonal
     n_classes: int = struct.field(pytree_node=False, default=2)
@@ -124,14 +125,11 @@ def classification_metrics_np(y_true, y_pred, n_classes: int) -> np.ndarray:
 # --------------------------------------------------------------------------- proxy
 
 
-def sweep_inverse(a):
-    """Inverse and log-determinant of SPD matrices stored batch-last, ``a``: (d, d, N).
+SWEEP_BLOCK = 4  # pivots per pass of the blocked sweep (measured best of 2-12 at d = 23)
 
-    The sweep operator in plain elementwise ops, not a LAPACK custom call: XLA:CPU's batched
-    ``potrf`` shares the enclosing program's thread pool and deadlocked inside the vmapped PPO
-    scan on 2 cores (jaxlib 0.10.2). Batch-last keeps the vector lanes on the batch. SPD input
-    needs no pivoting. Returns (inverse (d, d, N), logdet (N,)).
-    """
+
+def _scalar_sweep(a):
+    """One pivot per pass: (d, d, N) SPD → (−A⁻¹, logdet)."""
     d = a.shape[0]
     eye = jnp.eye(d, dtype=a.dtype)
 
@@ -146,7 +144,40 @@ def sweep_inverse(a):
         return a, logdet + jnp.log(p)
 
     init = (a, jnp.zeros(a.shape[-1], a.dtype))
-    swept, logdet = jax.lax.fori_loop(0, d, body, init, unroll=d <= 32)
+    return jax.lax.fori_loop(0, d, body, init, unroll=d <= 32)
+
+
+def _block_sweep(a, block: int):
+    """``block`` pivots S per pass over the whole matrix, so the (d, d, N) array streams through
+    memory d/block times instead of d: A_RR ← A_RR − A_RS A_SS⁻¹ A_SR, A_SR ← A_SS⁻¹ A_SR (and
+    its transpose), A_SS ← −A_SS⁻¹, with A_SS⁻¹ from a scalar sweep of the small block. Uses
+    symmetry: the block's columns are its rows. Measured at d = 23 on 2 cores: 1.4-1.8× the
+    matrices/s of one pivot per pass."""
+    d = a.shape[0]
+    logdet = jnp.zeros(a.shape[-1], a.dtype)
+    for k0 in range(0, d, block):
+        k1 = min(k0 + block, d)
+        neg_w, ld = _scalar_sweep(a[k0:k1, k0:k1])  # −A_SS⁻¹, log det A_SS
+        rows = a[k0:k1]  # (s, d, N) = A_S·
+        w_rows = -sum(neg_w[:, t][:, None] * rows[t][None] for t in range(k1 - k0))
+        a = a - sum(rows[t][:, None] * w_rows[t][None] for t in range(k1 - k0))
+        w_rows = w_rows.at[:, k0:k1].set(neg_w)
+        a = a.at[k0:k1].set(w_rows).at[:, k0:k1].set(jnp.transpose(w_rows, (1, 0, 2)))
+        logdet = logdet + ld
+    return a, logdet
+
+
+def sweep_inverse(a):
+    """Inverse and log-determinant of SPD matrices stored batch-last, ``a``: (d, d, N).
+
+    The sweep operator in plain elementwise ops, not a LAPACK custom call: XLA:CPU's batched
+    ``potrf`` shares the enclosing program's thread pool and deadlocked inside the vmapped PPO
+    scan on 2 cores (jaxlib 0.10.2). Batch-last keeps the vector lanes on the batch. SPD input
+    needs no pivoting. Up to d = 32 (unrolled) the pivots go ``SWEEP_BLOCK`` at a time.
+    Returns (inverse (d, d, N), logdet (N,)).
+    """
+    d = a.shape[0]
+    swept, logdet = _block_sweep(a, SWEEP_BLOCK) if d <= 32 else _scalar_sweep(a)
     return -swept, logdet
 
 
@@ -156,28 +187,68 @@ def chunk_size(d: int, n_components: int) -> int:
     return int(max(min(8, 2**18 // d), min(128, 2**18 // (n_components * d * d)), 1))
 
 
-def proxy_parts(proxy: ProxyModel, m):
-    """(b, d) float masks → the masked RDA's sufficient pieces per component g and mask b:
-    precision of the chosen block (zero elsewhere) (d, d, G, b), log-determinant (G, b) and the
-    validation rows' quadratic forms (G, b, n_val)."""
+def _restricted_inverse(proxy: ProxyModel, m):
+    """(b, d) float masks → inverse of each component's covariance restricted to the chosen
+    block, identity elsewhere, (d, d, G, b) (rows and columns of unchosen features are exactly
+    e_k: the sweep never mixes exact zeros in), and its log-determinant (G, b)."""
     d = m.shape[-1]
     G = proxy.covs.shape[0]
     b = m.shape[0]
     mm = m[:, None, :] * m[:, :, None]  # (b, d, d)
     eye = jnp.eye(d, dtype=m.dtype)
-    # (d, d, G, b): component covariance on the chosen block, identity elsewhere.
     cov = (
         jnp.einsum("cij,bij->ijcb", proxy.covs, mm)
         + (eye[:, :, None] * (1.0 - m).T[None])[:, :, None, :]
     )
     inv, logdet = sweep_inverse(cov.reshape(d, d, G * b))
-    prec = inv.reshape(d, d, G, b) * jnp.transpose(mm, (1, 2, 0))[:, :, None, :]
-    if proxy.z_outer.shape[-1]:
+    return inv.reshape(d, d, G, b), logdet.reshape(G, b)
+
+
+def masked_precision(proxy: ProxyModel, m):
+    """(b, d) float masks → precision of each component's chosen block (zero elsewhere),
+    (d, d, G, b), and its log-determinant (G, b)."""
+    inv, logdet = _restricted_inverse(proxy, m)
+    return inv * jnp.transpose(m[:, None, :] * m[:, :, None], (1, 2, 0))[:, :, None, :], logdet
+
+
+def _quadratic_forms(proxy: ProxyModel, prec):
+    """xᵀ P x of the (uncentred) val rows for (d, d, K, b) precisions → (K, b, n_val): one GEMM
+    against the packed outer products when they are stored, else a direct contraction."""
+    d = prec.shape[0]
+    if proxy.x_outer.shape[-1]:
         iu0, iu1 = np.triu_indices(d)
-        quad = jnp.einsum("tcb,cnt->cbn", prec[iu0, iu1], proxy.z_outer)
-    else:
-        quad = jnp.einsum("cni,ijcb,cnj->cbn", proxy.z_val, prec, proxy.z_val)
-    return prec, logdet.reshape(G, b), quad
+        return jnp.einsum("tcb,nt->cbn", prec[iu0, iu1], proxy.x_outer)
+    return jnp.einsum("ni,ijcb,nj->cbn", proxy.x_val, prec, proxy.x_val)
+
+
+def proxy_parts(proxy: ProxyModel, m):
+    """(b, d) float masks → the masked RDA's sufficient pieces per component g and mask b:
+    precision of the chosen block (zero elsewhere) (d, d, G, b), log-determinant (G, b) and the
+    centred validation rows' quadratic forms (G, b, n_val), zᵀPz = xᵀPx − 2(Pμ)ᵀx + μᵀPμ."""
+    prec, logdet = masked_precision(proxy, m)
+    pm = jnp.einsum("ijcb,cj->cbi", prec, proxy.means)  # P_g μ_g, (G, b, d)
+    mpm = jnp.einsum("cbi,ci->cb", pm, proxy.means)
+    lin = jnp.einsum("cbi,ni->cbn", pm, proxy.x_val)
+    quad = _quadratic_forms(proxy, prec) - 2.0 * lin + mpm[..., None]
+    return prec, logdet, quad
+
+
+def relative_scores(proxy: ProxyModel, m):
+    """(b, d) float masks → (G, b, n_val) component log-densities (+ log weight) less the
+    row's −½xᵀP₀x, a constant across components that leaves every argmax (and logsumexp
+    ranking) unchanged. Expanding −½zᵀPz = −½xᵀPx + (Pμ)ᵀx − ½μᵀPμ, the quadratic parts are
+    then G − 1 forms of P_g − P₀ instead of G: the batch path's GEMM, the bulk of its cost,
+    shrinks by 1/G (a third on the robot data, half for two classes). The unchosen features'
+    identity rows cancel in P_g − P₀, so only the small Pμ needs the mask."""
+    prec, logdet = _restricted_inverse(proxy, m)
+    pm = jnp.einsum("ijcb,cj->cbi", prec, proxy.means) * m[None]
+    const = (
+        proxy.log_prior[:, None] - 0.5 * logdet - 0.5 * jnp.einsum("cbi,ci->cb", pm, proxy.means)
+    )
+    lin = jnp.einsum("cbi,ni->cbn", pm, proxy.x_val)
+    rel = _quadratic_forms(proxy, prec[:, :, 1:] - prec[:, :, :1])
+    rel = jnp.concatenate([jnp.zeros_like(rel[:1]), rel], axis=0)
+    return const[..., None] + lin - 0.5 * rel
 
 
 def component_scores(proxy: ProxyModel, logdet, quad):
@@ -195,12 +266,6 @@ def predict_classes(proxy: ProxyModel, g):
     return jnp.argmax(per_class, axis=0)
 
 
-def _proxy_scores(proxy: ProxyModel, m):
-    """(b, d) float masks → (G, b, n_val) component log-densities (+ log weight) of the masked RDA."""
-    _, logdet, quad = proxy_parts(proxy, m)
-    return component_scores(proxy, logdet, quad)
-
-
 def _proxy_predict(proxy: ProxyModel, m):
     """(B, d) float masks → (B, n_val) predicted classes, in cache-sized chunks."""
     B, d = m.shape
@@ -209,7 +274,7 @@ def _proxy_predict(proxy: ProxyModel, m):
     mp = jnp.concatenate([m, jnp.zeros((pad, d), m.dtype)]) if pad else m
 
     def classes(x):
-        return predict_classes(proxy, _proxy_scores(proxy, x))
+        return predict_classes(proxy, relative_scores(proxy, x))
 
     pred = jax.lax.map(classes, mp.reshape(-1, chunk, d))
     return pred.reshape(B + pad, -1)[:B]
@@ -303,6 +368,30 @@ class RewardConfig:
     calibration_capacity: int = calibration.CAPACITY  # RF-scored masks the map's GP term keeps
     seed: int = 0
 
+    def validate(self) -> RewardConfig:
+        """One-line errors for values that would otherwise fail deep inside the fit."""
+        for name in ("val_fraction",):
+            v = getattr(self, name)
+            if not 0 < v < 1:
+                raise JaxselError(f"reward_rows.{name} must lie in (0, 1), got {v}")
+        for name in ("rda_gamma", "shrinkage"):
+            v = getattr(self, name)
+            if not 0 <= v <= 1:
+                raise JaxselError(f"reward_rows.{name} must lie in [0, 1], got {v}")
+        for name in (
+            "max_fit_rows",
+            "max_val_rows",
+            "rf_max_val_rows",
+            "components",
+            "rf_trees",
+            "rf_max_fit_rows",
+            "calibration_capacity",
+        ):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise JaxselError(f"reward_rows.{name} must be a positive integer, got {v!r}")
+        return self
+
 
 def _subsample(rng, rows, limit):
     return rows if len(rows) <= limit else np.sort(rng.choice(rows, limit, replace=False))
@@ -326,7 +415,7 @@ class Reward:
         weights: RewardWeights | None = None,
         config: RewardConfig | None = None,
     ):
-        self.config = config or RewardConfig()
+        self.config = (config or RewardConfig()).validate()
         cfg = self.config
         ds = dataset
         if ds.n_features == 0:
@@ -405,17 +494,17 @@ class Reward:
         # different lengths share compiled programs.
         n_val = len(zv)
         n_pad = max(64, 1 << (n_val - 1).bit_length()) - n_val
-        z = zv[None, :, :] - means[:, None, :]  # (G, n_val, d)
-        z = np.concatenate([z, np.zeros((len(means), n_pad, d))], axis=1)
+        x = np.concatenate([zv, np.zeros((n_pad, d))])
+        z = x[None, :, :] - means[:, None, :]  # (G, n_val, d)
         y_val = np.concatenate([self.y_val, np.full(n_pad, -1)])
-        # Upper triangle of z zᵀ per row (off-diagonal doubled): the quadratic forms of a whole
+        # Upper triangle of x xᵀ per row (off-diagonal doubled): the quadratic forms of a whole
         # batch of masks become one GEMM. Skipped when it would not fit comfortably in memory.
         iu0, iu1 = np.triu_indices(d)
-        small = z.shape[0] * z.shape[1] * len(iu0) <= 32_000_000
-        z_outer = (
-            z[..., iu0] * z[..., iu1] * np.where(iu0 == iu1, 1.0, 2.0)
+        small = len(x) * len(iu0) <= 32_000_000
+        x_outer = (
+            x[:, iu0] * x[:, iu1] * np.where(iu0 == iu1, 1.0, 2.0)
             if small
-            else np.zeros((*z.shape[:2], 0))
+            else np.zeros((len(x), 0))
         )
         with np.errstate(invalid="ignore", divide="ignore"):
             corr = np.corrcoef(self.X_fit.astype(np.float64), rowvar=False).reshape(d, d)
@@ -426,7 +515,8 @@ class Reward:
             means=f32(means),
             covs=f32(covs),
             log_prior=f32(np.array(log_w)),
-            z_outer=f32(z_outer),
+            x_outer=f32(x_outer),
+            x_val=f32(x),
             z_val=f32(z),
             y_val=jnp.asarray(y_val, dtype=jnp.int32),
             abs_corr=f32(corr),

@@ -486,7 +486,9 @@ def build_parser() -> argparse.ArgumentParser:
     run = ap.add_argument_group("run")
     run.add_argument("--out", default="runs/robot", help="output folder")
     run.add_argument(
-        "--config", help="TOML with [train], [ppo] and [reward] sections; flags override it"
+        "--config",
+        help="TOML with [train], [ppo], [reward], [reward_rows] and [selection] sections (as in "
+        "mask.json's config); flags override it",
     )
     run.add_argument(
         "--seed", type=int, default=0, help="seed of the data split, reward rows and the agent"
@@ -507,8 +509,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--polish-fits",
         type=int,
-        default=RunSpec.polish_fits,
-        help="RF fits (~0.5 s each) for the local search that polishes the selected subset; 0: off",
+        help="RF fits (~0.4 s each on the robot data) for the local search that polishes the "
+        f"selected subset; 0: off (default {RunSpec.polish_fits})",
     )
     hp = ap.add_argument_group("training (defaults from TrainConfig / Hyperparams)")
     hp.add_argument(
@@ -539,8 +541,17 @@ def spec_from_args(args) -> RunSpec:
     except TypeError as exc:
         raise JaxselError(f"bad [train] config: {exc}") from None
     config.validate()
-    if args.polish_fits < 0:
-        raise JaxselError(f"--polish-fits must be at least 0, got {args.polish_fits}")
+    selection = dict(doc.get("selection", {}))
+    if args.polish_fits is not None:
+        selection["polish_fits"] = args.polish_fits
+    for key, least in (("starts", 0), ("verify_top", 1), ("polish_fits", 0)):
+        v = selection.get(key, 0 if key == "starts" else least)
+        if isinstance(v, bool) or not isinstance(v, int) or v < least:
+            raise JaxselError(f"selection {key} must be an integer ≥ {least}, got {v!r}")
+    try:
+        reward_config = RewardConfig(**doc.get("reward_rows", {}), seed=args.seed).validate()
+    except TypeError as exc:
+        raise JaxselError(f"bad [reward_rows] config: {exc}") from None
     ppo_kw = dict(doc.get("ppo", {}))
     for flag, field in (("lr", "lr"), ("clip", "clip_eps"), ("ent_coef", "ent_coef")):
         if getattr(args, flag) is not None:
@@ -564,9 +575,11 @@ def spec_from_args(args) -> RunSpec:
         grid=parse_grid(args.grid),
         seeds=seeds,
         weights=weights,
-        reward_config=RewardConfig(seed=args.seed),
+        reward_config=reward_config,
         devices=args.devices,
-        polish_fits=args.polish_fits,
+        selection_starts=selection.get("starts", RunSpec.selection_starts),
+        verify_top=selection.get("verify_top", RunSpec.verify_top),
+        polish_fits=selection.get("polish_fits", RunSpec.polish_fits),
     )
 
 

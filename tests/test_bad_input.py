@@ -243,3 +243,24 @@ def test_selector_rejects_bad_arrays():
         sel.fit(X, np.arange(40) % 2)
     with pytest.raises(ValueError, match="class"):
         sel.fit(np.random.default_rng(0).standard_normal((40, 3)), np.zeros(40))
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("[reward_rows]\nval_fraction = 1.5\n", "reward_rows.val_fraction must lie in (0, 1)"),
+        ("[reward_rows]\nrf_trees = 0\n", "reward_rows.rf_trees must be a positive integer"),
+        ("[reward_rows]\nseed = 3\n", "unknown key(s) in [reward_rows]: seed"),
+        ("[selection]\npolish_fits = -1\n", "selection polish_fits must be an integer ≥ 0"),
+        ("[selection]\nverify_top = 2.5\n", "selection verify_top must be an integer ≥ 1"),
+    ],
+)
+def test_bad_reward_rows_and_selection_sections(tmp_path, capsys, text, message):
+    path = table_csv(tmp_path / "t.csv")
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(text)
+    err = run_cli(
+        train_cli.main, ["--data", path, "--config", cfg, "--out", tmp_path / "o"], capsys
+    )
+    assert message in err
+    assert not (tmp_path / "o").exists()

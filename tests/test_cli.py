@@ -13,6 +13,7 @@ import time
 import numpy as np
 import pytest
 
+from jaxsel import train as train_cli
 from jaxsel.export import load_mask
 
 from .conftest import xor_table
@@ -234,3 +235,22 @@ def test_resume_without_checkpoint_is_refused(files, tmp_path):
         "--data", table, "--config", cfg, "--out", tmp_path / "empty", "--resume", check=False
     )
     assert res.returncode == 2 and "no checkpoint" in res.stderr
+
+
+def test_config_file_sets_reward_rows_and_selection(tmp_path):
+    """Every section of the resolved config in mask.json can be set from the TOML; flags win."""
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(
+        "[reward_rows]\nrf_max_fit_rows = 9000\nshrinkage = 0.5\n"
+        "[selection]\nstarts = 4\nverify_top = 3\npolish_fits = 7\n"
+    )
+    parse = train_cli.build_parser().parse_args
+    spec = train_cli.spec_from_args(parse(["--config", str(cfg), "--seed", "5"]))
+    assert (spec.reward_config.rf_max_fit_rows, spec.reward_config.shrinkage) == (9000, 0.5)
+    assert spec.reward_config.seed == 5
+    assert (spec.selection_starts, spec.verify_top, spec.polish_fits) == (4, 3, 7)
+    assert spec.resolved()["selection"] == {"starts": 4, "verify_top": 3, "polish_fits": 7}
+    spec = train_cli.spec_from_args(parse(["--config", str(cfg), "--polish-fits", "2"]))
+    assert spec.polish_fits == 2
+    default = train_cli.spec_from_args(parse([]))
+    assert default.polish_fits == train_cli.RunSpec.polish_fits

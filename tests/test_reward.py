@@ -53,7 +53,7 @@ def test_metrics_equal_sklearn(case):
 
 def test_sweep_inverse_matches_numpy():
     rng = np.random.default_rng(0)
-    for d in (1, 5, 40):
+    for d in (1, 5, 23, 40):  # 23: the blocked sweep with a short last block; 40: one pivot a pass
         a = rng.standard_normal((6, d, d + 3))
         a = a @ a.transpose(0, 2, 1) / (d + 3) + 0.2 * np.eye(d)
         inv, logdet = R.sweep_inverse(jnp.asarray(np.moveaxis(a, 0, -1), jnp.float32))
@@ -85,7 +85,9 @@ def test_proxy_equals_numpy_qda(cancer_reward):
             zz = z[c][:, idx]
             quad = np.einsum("ni,ij,nj->n", zz, np.linalg.inv(s), zz) if len(idx) else 0.0
             scores.append(lp[c] - 0.5 * (np.linalg.slogdet(s)[1] if len(idx) else 0.0) - 0.5 * quad)
-        np.testing.assert_array_equal(got[i], np.argmax(np.array(scores), axis=0))
+        want = np.broadcast_to(np.argmax(np.array(scores), axis=0), got[i].shape)
+        valid = np.asarray(p.y_val) >= 0  # padding rows count nowhere
+        np.testing.assert_array_equal(got[i][valid], want[valid])
 
 
 def test_empty_set_is_majority_predictor(cancer_reward):
