@@ -40,17 +40,53 @@ def table(X, y, block_rows=20):
     return data.from_arrays(X, y, block_rows=block_rows, seed=0)
 
 
+def best_rate(f, args, batch, min_seconds, windows: int = 5):
+    """Subsets/s of the fastest of ``windows`` timing windows (min_seconds in all), after the
+    compile and an untimed warm-up as long as one window: the first calls after a compile ran
+    up to 20 % slower, and this VM's neighbours move single windows by as much."""
+    jax.block_until_ready(f(*args))  # compile
+    t0 = time.perf_counter()
+    while time.perf_counter() - t0 < min_seconds / windows:
+        jax.block_until_ready(f(*args))
+    best = 0.0
+    for _ in range(windows):
+        n, t0 = 0, time.perf_counter()
+        while True:
+            jax.block_until_ready(f(*args))
+            n += 1
+            if time.perf_counter() - t0 >= min_seconds / windows:
+                break
+        best = max(best, batch * n / (time.perf_counter() - t0))
+    return best
+
+
 def throughput(reward, batch, min_seconds):
     f = jax.jit(lambda p, m: R.evaluate(p, m)["reward"])
     masks = jnp.asarray(np.random.default_rng(batch).random((batch, reward.n_features)) < 0.5)
-    f(reward.params, masks).block_until_ready()  # compile
-    n, t0 = 0, time.perf_counter()
-    while True:
-        f(reward.params, masks).block_until_ready()
-        n += 1
-        if time.perf_counter() - t0 >= min_seconds:
-            break
-    return batch * n / (time.perf_counter() - t0)
+    return best_rate(f, (reward.params, masks), batch, min_seconds)
+
+
+def ridge_reference(reward, batch, min_seconds, alpha=1.0):
+    """The issue's yardstick: an untuned closed-form ridge proxy on the same fit and val rows
+    (masked Gram + LAPACK solve per subset, argmax of the one-hot regression, the same metrics)
+    — linear, so blind to the interactions the RDA proxy sees; timed beside it in one run."""
+    mu, sd = reward.X_fit.mean(0), reward.X_fit.std(0) + 1e-12
+    xf = jnp.asarray((reward.X_fit - mu) / sd, jnp.float32)
+    xv = jnp.asarray((reward.X_val - mu) / sd, jnp.float32)
+    y1 = jax.nn.one_hot(reward.y_fit, reward.n_classes)
+    gram = xf.T @ xf / len(xf) + alpha / len(xf) * jnp.eye(xf.shape[1])
+    xty, bias = xf.T @ (y1 - y1.mean(0)) / len(xf), y1.mean(0)
+    yv = jnp.asarray(reward.y_val, jnp.int32)
+
+    def score(m):
+        mm = m[:, None] * m[None, :]
+        w = jnp.linalg.solve(gram * mm + jnp.diag(1.0 - m), xty * m[:, None])
+        pred = jnp.argmax(xv @ w + bias, axis=-1)
+        return R.classification_metrics(yv, pred, reward.n_classes) @ jnp.full(4, 0.25)
+
+    f = jax.jit(jax.vmap(score))
+    masks = np.random.default_rng(batch).random((batch, reward.n_features)) < 0.5
+    return best_rate(f, (jnp.asarray(masks, jnp.float32),), batch, min_seconds)
 
 
 def rank1_throughput(reward, batch, min_seconds):
@@ -73,13 +109,7 @@ def rank1_throughput(reward, batch, min_seconds):
     got = f(*args).block_until_ready()  # compile; and check it is the batch proxy's score
     want = reward.proxy(children)["reward"]
     agree = float(np.mean(np.abs(np.asarray(got) - want) < 1e-5))
-    n, t0 = 0, time.perf_counter()
-    while True:
-        f(*args).block_until_ready()
-        n += 1
-        if time.perf_counter() - t0 >= min_seconds:
-            break
-    return batch * n / (time.perf_counter() - t0), agree
+    return best_rate(f, args, batch, min_seconds), agree
 
 
 def random_masks(rng, n, d):
@@ -178,6 +208,12 @@ def main():
             sps = throughput(rw, b, min_s)
             records.append({"path": "batch", "d": d, "batch": b, "subsets_per_s": sps})
             print(f"| batch | {d} | {b} | {sps:,.0f} | {1e6 / sps:,.1f} | – |", flush=True)
+            if d == 23 and b == 1024:
+                ref = ridge_reference(rw, b, min_s)
+                records.append(
+                    {"path": "ridge_reference", "d": d, "batch": b, "subsets_per_s": ref}
+                )
+                print(f"| ridge reference | {d} | {b} | {ref:,.0f} | {1e6 / ref:,.1f} | – |")
         # rank-1 caches hold G·d² floats per subset: at most 64 of them for d ≥ 512
         for b in batches if d <= 128 else (64,):
             sps, agree = rank1_throughput(rw, b, min_s)

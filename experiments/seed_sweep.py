@@ -30,9 +30,10 @@ def main():
     dataset = dataset_from_args(targs)
     print(f"# python -m jaxsel.train {' '.join(train_flags)}  (agent seeds {seeds})")
     print(
-        "\n| agent seed | features | noise | RF reward | polish gain | test F1 | all-features F1 | s |"
+        "\n| agent seed | features | noise | RF reward | polish gain | RF-verified F1 | "
+        "all-features RF-verified F1 | test F1 | all-features test F1 | s |"
     )
-    print("|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     rows = []
     for s in seeds:
         targs.seeds = str(s)
@@ -46,6 +47,8 @@ def main():
             noise,
             doc["reward"]["rf"]["total"],
             pol["rf_reward_after"] - pol["rf_reward_before"],
+            doc["metrics"]["rf_validation"]["f1"],
+            doc["metrics"]["rf_validation_all_features"]["f1"],
             doc["metrics"]["rf_test"]["f1"],
             doc["metrics"]["rf_test_all_features"]["f1"],
             sec,
@@ -53,14 +56,14 @@ def main():
         rows.append(row)
         print(
             f"| {s} | {row[0]} | {row[1]} | {row[2]:.4f} | {row[3]:+.4f} | {row[4]:.3f} | "
-            f"{row[5]:.3f} | {row[6]:.1f} |",
+            f"{row[5]:.3f} | {row[6]:.3f} | {row[7]:.3f} | {row[8]:.1f} |",
             flush=True,
         )
         print(f"  selected: {', '.join(doc['selected'])}", file=sys.stderr)
     m = np.mean(rows, axis=0)
     print(
         f"| mean | {m[0]:.1f} | {m[1]:.1f} | {m[2]:.4f} | {m[3]:+.4f} | {m[4]:.3f} | {m[5]:.3f} | "
-        f"{m[6]:.1f} |"
+        f"{m[6]:.3f} | {m[7]:.3f} | {m[8]:.1f} |"
     )
 
 

@@ -182,8 +182,12 @@ def sweep_inverse(a):
 
 
 def chunk_size(d: int, n_components: int) -> int:
-    """Masks per chunk: small d keeps a chunk's matrices (~1 MiB) in cache through the sweep;
-    large d takes at least 8 masks per chunk so loop overhead does not dominate."""
+    """Masks per chunk. Up to d = 32 (the unrolled blocked sweep) big chunks (~4 MiB of
+    matrices) amortize its many small ops: at d = 23, B = 1024, 512 masks per chunk gave 45k
+    subsets/s against 41k with 128. Beyond, at least 8 masks per chunk so loop overhead does
+    not dominate (d = 128: 8 per chunk 501/s, 21 per chunk 351/s)."""
+    if d <= 32:
+        return int(max(min(512, 2**22 // (4 * n_components * d * d)), 8))
     return int(max(min(8, 2**18 // d), min(128, 2**18 // (n_components * d * d)), 1))
 
 
@@ -296,7 +300,9 @@ def compose(weights: RewardWeights, cls_score, n, corr):
 
 def evaluate(params: RewardParams, masks):
     """Score a batch of (B, d) masks (bool or float). Returns a dict of (B,) arrays."""
-    m = jnp.asarray(masks, dtype=jnp.float32)
+    # Materialize the float masks once: fused into every consumer, the bool → float convert
+    # cost 15 % of the batch path (d = 23, B = 1024: 37k against 44k subsets/s).
+    m = jax.lax.optimization_barrier(jnp.asarray(masks, dtype=jnp.float32))
     return score_predictions(params, _proxy_predict(params.proxy, m), m)
 
 

@@ -325,6 +325,7 @@ def train_run(
         polish_fits=spec.polish_fits,
     )
     rc = spec.reward_config
+    judge_all = reward.rf_metrics(np.ones((1, dataset.n_features), bool))[0]
     test = S.heldout_metrics(dataset, sel.mask, seed=rc.seed, trees=rc.rf_trees)
     test_all = S.heldout_metrics(
         dataset, np.ones(dataset.n_features, bool), seed=rc.seed, trees=rc.rf_trees
@@ -337,6 +338,7 @@ def train_run(
             "rf_test": test,
             "rf_test_all_features": test_all,
             "rf_validation": _named(sel.rf["metrics"]),
+            "rf_validation_all_features": _named(judge_all),
             "proxy_validation": _named(sel.proxy["metrics"]),
         },
         reward={
@@ -543,6 +545,8 @@ def spec_from_args(args) -> RunSpec:
     config.validate()
     selection = dict(doc.get("selection", {}))
     if args.polish_fits is not None:
+        if args.polish_fits < 0:
+            raise JaxselError(f"--polish-fits must be at least 0, got {args.polish_fits}")
         selection["polish_fits"] = args.polish_fits
     for key, least in (("starts", 0), ("verify_top", 1), ("polish_fits", 0)):
         v = selection.get(key, 0 if key == "starts" else least)
@@ -616,8 +620,10 @@ def summary_text(doc: dict, out) -> str:
     m = doc["metrics"]
     lines = [
         f"selected {len(doc['selected'])}/{len(doc['feature_names'])}: {', '.join(doc['selected'])}",
+        f"RF-verified (held-out reward rows) macro-F1 {m['rf_validation']['f1']:.3f} "
+        f"(all features {m.get('rf_validation_all_features', {}).get('f1', float('nan')):.3f}), reward {doc['reward']['rf']['total']:.4f}",
         f"test macro-F1 {m['rf_test']['f1']:.3f} (all features {m['rf_test_all_features']['f1']:.3f}), "
-        f"accuracy {m['rf_test']['accuracy']:.3f}; RF-verified reward {doc['reward']['rf']['total']:.4f}",
+        f"accuracy {m['rf_test']['accuracy']:.3f}",
         f"wall-clock {doc['provenance']['wall_clock_s']:.1f} s",
     ]
     if out is not None:

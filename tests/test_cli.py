@@ -94,7 +94,8 @@ def test_outputs_and_schema(finished):
     ]
     assert doc["selected_indices"] == [i for i, m in enumerate(doc["mask"]) if m]
     assert {"f0", "f1"} <= set(doc["selected"])
-    for part in ("rf_test", "rf_validation", "proxy_validation"):
+    parts = ("rf_test", "rf_test_all_features", "rf_validation", "rf_validation_all_features")
+    for part in (*parts, "proxy_validation"):
         assert set(doc["metrics"][part]) == {"accuracy", "precision", "recall", "f1"}
     assert len(doc["dataset"]["sha256"]) == 64 and doc["dataset"]["classes"] == ["a", "b"]
     assert doc["config"]["train"]["num_envs"] == 16
