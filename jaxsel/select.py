@@ -30,6 +30,11 @@ from jaxsel.reward import METRICS, Reward, classification_metrics_np
 # default run (experiments/seed_sweep.py): 12 fits → mean RF reward 0.6550, 40 → 0.6660
 # (greedy forward selection on the RF reward: 0.6648), at 13 s more per run.
 POLISH_FITS = 40
+# An add must beat the current RF reward by this much to be taken: about one standard
+# deviation of the difference between two forests' verdicts on one subset (0.0027 over 10
+# robot subsets, forest seeds 0 and 1). Without it a noise column entered the default run's
+# subset on a chance gain of 0.0015 that a second forest reversed.
+ADD_MARGIN = 0.0025
 
 
 @dataclasses.dataclass
@@ -92,15 +97,18 @@ def hill_climb(reward: Reward, masks, max_rounds: int | None = None) -> np.ndarr
     return masks
 
 
-def rf_polish(reward: Reward, mask, max_fits: int, per_round: int = 4) -> tuple[np.ndarray, int]:
+def rf_polish(
+    reward: Reward, mask, max_fits: int, per_round: int = 4, add_margin: float = ADD_MARGIN
+) -> tuple[np.ndarray, int]:
     """RF-verified local search from ``mask`` over single-feature flips (add or drop).
 
     Flips the judge has already scored are free and taken first when they beat the current RF
     reward; otherwise unscored flips are RF-scored ``per_round`` at a time, drops before adds
     (the count penalty favours them: on a PPO subset of the robot data a third of the drops
     gained, a seventh of the adds), each side in the calibrated proxy's order; the search moves
-    to the best of a round when it beats the current subset, until ``max_fits`` new RF fits are
-    spent or every flip has been judged. Returns (subset, fits spent). The proxy ranks, the
+    to the best of a round when it beats the current subset (an add by more than
+    ``add_margin``, the judge's own noise), until ``max_fits`` new RF fits are spent or every
+    flip has been judged. Returns (subset, fits spent). The proxy ranks, the
     judge decides: their optima differ (Spearman 0.84 over 500 random robot subsets), and a few
     judged flips recover part of that gap at ~0.4 s per fit."""
     mask = np.array(mask, dtype=bool)
@@ -113,8 +121,10 @@ def rf_polish(reward: Reward, mask, max_fits: int, per_round: int = 4) -> tuple[
         known = np.array([reward.rf_cached(m) for m in neigh])
         if known.any():
             judged = reward.rf_reward(neigh[known])["reward"]
-            b = int(np.argmax(judged))
-            if judged[b] > current + 1e-9:
+            need = np.where(~mask[known], add_margin, 1e-9)  # flipping an unchosen bit adds
+            passed = judged > current + need
+            if passed.any():
+                b = int(np.argmax(np.where(passed, judged, -np.inf)))
                 mask, current = neigh[known][b], float(judged[b])
                 continue
         if spent >= max_fits or known.all():

@@ -200,3 +200,33 @@ def test_rf_polish_drops_a_noise_column_within_its_budget():
     assert fits <= 4
     assert rw.rf_reward(mask[None])["reward"][0] >= before
     assert mask.tolist() == [True, True, False, False]
+
+
+class _TableJudge:
+    """A stand-in judge for ``rf_polish``: a fixed reward per subset, scored on request."""
+
+    def __init__(self, rewards: dict):
+        self.rewards, self.scored = rewards, set()
+
+    def rf_reward(self, masks):
+        keys = [tuple(np.asarray(m, bool).tolist()) for m in np.atleast_2d(masks)]
+        self.scored.update(keys)
+        return {"reward": np.array([self.rewards.get(k, 0.0) for k in keys])}
+
+    def rf_cached(self, mask):
+        return tuple(np.asarray(mask, bool).tolist()) in self.scored
+
+    def proxy(self, masks):
+        return {"reward": np.zeros(len(masks))}
+
+
+def test_rf_polish_takes_an_add_only_beyond_the_judges_noise():
+    from jaxsel.select import rf_polish
+
+    start = (True, True, False)
+    judge = _TableJudge({start: 0.5, (True, True, True): 0.501, (True, False, False): 0.5005})
+    mask, _ = rf_polish(judge, np.array(start), max_fits=6, add_margin=0.002)
+    assert mask.tolist() == [True, False, False]  # the drop's small gain counts, the add's not
+    judge = _TableJudge({start: 0.5, (True, True, True): 0.503})
+    mask, _ = rf_polish(judge, np.array(start), max_fits=6, add_margin=0.002)
+    assert mask.tolist() == [True, True, True]
