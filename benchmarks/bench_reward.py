@@ -12,8 +12,6 @@ of any size that the calibration never saw (the map is fitted on a separate rand
 from __future__ import annotations
 
 import argparse
-import copy
-import dataclasses
 import os
 import platform
 import time
@@ -123,10 +121,7 @@ def random_masks(rng, n, d):
 def judge_self_agreement(rw, masks, rf_reward):
     """Spearman between the RF judge and the same judge with another forest seed on the same
     rows and subsets: the ceiling any proxy's agreement with one forest can expect."""
-    other = copy.copy(rw)
-    other.config = dataclasses.replace(rw.config, seed=rw.config.seed + 1)  # forest seed only:
-    other.rf_cache = {}  # the rows were drawn at construction and stay the same
-    return R.agreement(other.rf_reward(masks)["reward"], rf_reward)["spearman"]
+    return R.agreement(rw.rf_reward(masks, second_forest=True)["reward"], rf_reward)["spearman"]
 
 
 def agreement(name, ds, n_eval, n_fit, judge_noise=False):

@@ -461,6 +461,9 @@ class Reward:
             calibration=Calibration.identity(self.n_features, cfg.calibration_capacity),
         )
         self.rf_cache: dict[bytes, np.ndarray] = {}  # packed subset → RF metrics (4,)
+        # The second opinion: the same judge with forest seed + 1, asked only to confirm a
+        # selection step (``select.rf_polish``); recomputed, not checkpointed (deterministic).
+        self.rf_second_cache: dict[bytes, np.ndarray] = {}
         self.rf_seconds = 0.0
 
     def _fit_proxy(self) -> ProxyModel:
@@ -552,35 +555,37 @@ class Reward:
         rows = [bitmask.unpack_np(np.frombuffer(k, np.uint32), d) for k in self.rf_cache]
         return np.array(rows, dtype=bool).reshape(len(rows), d)
 
-    def rf_metrics(self, masks) -> np.ndarray:
-        """(S, 4) RandomForest(100) metrics on the held-out reward rows, cached by bitmask."""
+    def rf_metrics(self, masks, second_forest: bool = False) -> np.ndarray:
+        """(S, 4) RandomForest(100) metrics on the held-out reward rows, cached by bitmask;
+        ``second_forest``: by the same forest with seed + 1 (its own cache)."""
         masks = _check_masks(masks, self.n_features)
+        cache = self.rf_second_cache if second_forest else self.rf_cache
         out = np.empty((len(masks), 4))
         for i, m in enumerate(masks):
             key = bitmask.key_of(bitmask.pack_np(m))
-            if key not in self.rf_cache:
+            if key not in cache:
                 t0 = time.perf_counter()
-                self.rf_cache[key] = self._rf_one(m)
+                cache[key] = self._rf_one(m, self.config.seed + int(second_forest))
                 self.rf_seconds += time.perf_counter() - t0
-            out[i] = self.rf_cache[key]
+            out[i] = cache[key]
         return out
 
-    def _rf_one(self, m) -> np.ndarray:
+    def _rf_one(self, m, forest_seed: int) -> np.ndarray:
         if not m.any():
             pred = np.full(len(self.y_rf_val), np.bincount(self.y_fit).argmax())
         else:
             rows = self.rf_rows
             rf = RandomForestClassifier(
-                n_estimators=self.config.rf_trees, random_state=self.config.seed, n_jobs=-1
+                n_estimators=self.config.rf_trees, random_state=forest_seed, n_jobs=-1
             )
             rf.fit(self.X_fit[rows][:, m], self.y_fit[rows])
             pred = rf.predict(self.X_rf_val[:, m])
         return classification_metrics_np(self.y_rf_val, pred, self.n_classes)
 
-    def rf_reward(self, masks) -> dict:
+    def rf_reward(self, masks, second_forest: bool = False) -> dict:
         """The RF judge's composite reward, same weights and penalties as the proxy's."""
         masks = _check_masks(masks, self.n_features)
-        metrics = self.rf_metrics(masks)
+        metrics = self.rf_metrics(masks, second_forest)
         w = np.asarray(self.weights.metric_weights)
         cls = metrics @ w
         m = masks.astype(np.float64)

@@ -106,26 +106,45 @@ def rf_polish(
     reward; otherwise unscored flips are RF-scored ``per_round`` at a time, drops before adds
     (the count penalty favours them: on a PPO subset of the robot data a third of the drops
     gained, a seventh of the adds), each side in the calibrated proxy's order; the search moves
-    to the best of a round when it beats the current subset (an add by more than
-    ``add_margin``, the judge's own noise), until ``max_fits`` new RF fits are spent or every
-    flip has been judged. Returns (subset, fits spent). The proxy ranks, the
-    judge decides: their optima differ (Spearman 0.84 over 500 random robot subsets), and a few
-    judged flips recover part of that gap at ~0.4 s per fit."""
+    to the best of a round when it beats the current subset, until ``max_fits`` new RF fits are
+    spent or every flip has been judged. An add must win by more than ``add_margin`` and be
+    confirmed by a second forest (seed + 1) on the same rows, or it is set aside: one forest's
+    verdicts on two subsets differ by chance by up to ~0.007 on the robot data, enough to let a
+    noise column in. Returns (subset, RF fits spent, confirmations included). The proxy ranks,
+    the judge decides: their optima differ, and a few judged flips recover part of that gap at
+    ~0.4 s per fit."""
     mask = np.array(mask, dtype=bool)
     d = len(mask)
     current = float(reward.rf_reward(mask[None])["reward"][0])
     flips = np.eye(d, dtype=bool)
+    rejected: set[bytes] = set()
     spent = 0
+
+    def fits_of(call):
+        nonlocal spent
+        before = len(reward.rf_cache) + len(reward.rf_second_cache)
+        out = call()
+        spent += len(reward.rf_cache) + len(reward.rf_second_cache) - before
+        return out
+
     while True:
         neigh = mask[None] ^ flips
+        keys = [bitmask.key_of(bitmask.pack_np(m)) for m in neigh]
         known = np.array([reward.rf_cached(m) for m in neigh])
         if known.any():
-            judged = reward.rf_reward(neigh[known])["reward"]
-            need = np.where(~mask[known], add_margin, 1e-9)  # flipping an unchosen bit adds
-            passed = judged > current + need
+            judged = np.full(d, -np.inf)
+            judged[known] = reward.rf_reward(neigh[known])["reward"]
+            judged[[k in rejected for k in keys]] = -np.inf
+            passed = judged > current + np.where(~mask, add_margin, 1e-9)  # ~mask: an add
             if passed.any():
                 b = int(np.argmax(np.where(passed, judged, -np.inf)))
-                mask, current = neigh[known][b], float(judged[b])
+                is_drop = bool(mask[b])
+                if is_drop or (
+                    spent < max_fits and _second_forest_agrees(reward, mask, neigh[b], fits_of)
+                ):
+                    mask, current = neigh[b], float(judged[b])
+                else:  # an add the second forest does not back, or no budget left to ask
+                    rejected.add(keys[b])
                 continue
         if spent >= max_fits or known.all():
             return mask, spent
@@ -133,8 +152,14 @@ def rf_polish(
         rank = np.lexsort((-reward.proxy(neigh[fresh])["reward"], ~mask[fresh]))
         order = fresh[rank]  # drops first (backward elimination), each side in proxy order
         pick = order[: min(per_round, max_fits - spent)]
-        reward.rf_reward(neigh[pick])  # judged and cached; the next pass moves if one is better
-        spent += len(pick)
+        fits_of(lambda picked=neigh[pick]: reward.rf_reward(picked))  # judged and cached
+
+
+def _second_forest_agrees(reward: Reward, mask, candidate, fits_of) -> bool:
+    """Whether the judge with forest seed + 1 also scores ``candidate`` above ``mask``."""
+    pair = np.stack([mask, candidate])
+    r = fits_of(lambda: reward.rf_reward(pair, second_forest=True)["reward"])
+    return bool(r[1] > r[0])
 
 
 def select(

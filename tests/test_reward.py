@@ -203,18 +203,22 @@ def test_rf_polish_drops_a_noise_column_within_its_budget():
 
 
 class _TableJudge:
-    """A stand-in judge for ``rf_polish``: a fixed reward per subset, scored on request."""
+    """A stand-in judge for ``rf_polish``: a fixed reward per subset for each of the two
+    forests (the second defaults to the first), scored and cached on request."""
 
-    def __init__(self, rewards: dict):
-        self.rewards, self.scored = rewards, set()
+    def __init__(self, rewards: dict, second: dict | None = None):
+        self.tables = (rewards, rewards if second is None else second)
+        self.rf_cache, self.rf_second_cache = {}, {}
 
-    def rf_reward(self, masks):
+    def rf_reward(self, masks, second_forest=False):
+        table = self.tables[int(second_forest)]
+        cache = self.rf_second_cache if second_forest else self.rf_cache
         keys = [tuple(np.asarray(m, bool).tolist()) for m in np.atleast_2d(masks)]
-        self.scored.update(keys)
-        return {"reward": np.array([self.rewards.get(k, 0.0) for k in keys])}
+        cache.update({k: table.get(k, 0.0) for k in keys})
+        return {"reward": np.array([table.get(k, 0.0) for k in keys])}
 
     def rf_cached(self, mask):
-        return tuple(np.asarray(mask, bool).tolist()) in self.scored
+        return tuple(np.asarray(mask, bool).tolist()) in self.rf_cache
 
     def proxy(self, masks):
         return {"reward": np.zeros(len(masks))}
@@ -223,10 +227,15 @@ class _TableJudge:
 def test_rf_polish_takes_an_add_only_beyond_the_judges_noise():
     from jaxsel.select import rf_polish
 
-    start = (True, True, False)
-    judge = _TableJudge({start: 0.5, (True, True, True): 0.501, (True, False, False): 0.5005})
+    start, add, drop = (True, True, False), (True, True, True), (True, False, False)
+    judge = _TableJudge({start: 0.5, add: 0.501, drop: 0.5005})
     mask, _ = rf_polish(judge, np.array(start), max_fits=6, add_margin=0.002)
-    assert mask.tolist() == [True, False, False]  # the drop's small gain counts, the add's not
-    judge = _TableJudge({start: 0.5, (True, True, True): 0.503})
+    assert mask.tolist() == list(drop)  # the drop's small gain counts, the add's does not
+    judge = _TableJudge({start: 0.5, add: 0.503})
+    mask, fits = rf_polish(judge, np.array(start), max_fits=6, add_margin=0.002)
+    assert mask.tolist() == list(add)
+    assert fits == 3 + 2 + 1  # 3 flips judged, the add confirmed (2 fits), 1 flip: budget spent
+    # A second forest that does not see the add's gain vetoes it.
+    judge = _TableJudge({start: 0.5, add: 0.503}, second={start: 0.5, add: 0.499})
     mask, _ = rf_polish(judge, np.array(start), max_fits=6, add_margin=0.002)
-    assert mask.tolist() == [True, True, True]
+    assert mask.tolist() == list(start)
