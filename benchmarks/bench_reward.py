@@ -118,10 +118,16 @@ def random_masks(rng, n, d):
     return out
 
 
-def judge_self_agreement(rw, masks, rf_reward):
-    """Spearman between the RF judge and the same judge with another forest seed on the same
-    rows and subsets: the ceiling any proxy's agreement with one forest can expect."""
-    return R.agreement(rw.rf_reward(masks, second_forest=True)["reward"], rf_reward)["spearman"]
+def judge_self_agreement(rw, masks, rf_reward) -> dict:
+    """The RF judge against the same judge with another forest seed on the same rows and
+    subsets: Spearman (the ceiling any proxy's agreement with one forest can expect) and the
+    standard deviation of their reward differences (the judge's own noise, which sets
+    ``select.ADD_MARGIN``)."""
+    other = rw.rf_reward(masks, second_forest=True)["reward"]
+    return {
+        "rf_self_spearman": R.agreement(other, rf_reward)["spearman"],
+        "rf_self_diff_sd": float(np.std(other - rf_reward)),
+    }
 
 
 def agreement(name, ds, n_eval, n_fit, judge_noise=False):
@@ -137,7 +143,7 @@ def agreement(name, ds, n_eval, n_fit, judge_noise=False):
     before = R.agreement(rw.proxy(eval_m)["reward"], rf_eval)
     params, _ = rw.fit_calibration(fit_m)
     after = R.agreement(rw.proxy(eval_m, params)["reward"], rf_eval)
-    extra = {"rf_self_spearman": judge_self_agreement(rw, eval_m, rf_eval)} if judge_noise else {}
+    extra = judge_self_agreement(rw, eval_m, rf_eval) if judge_noise else {}
     return extra | {
         "dataset": name,
         "d": ds.n_features,
@@ -247,7 +253,10 @@ def main():
             flush=True,
         )
         if "rf_self_spearman" in rec:
-            print(f"  judge vs itself (forest seed +1): Spearman {rec['rf_self_spearman']:.3f}")
+            print(
+                f"  judge vs itself (forest seed +1): Spearman {rec['rf_self_spearman']:.3f}, "
+                f"sd of reward differences {rec['rf_self_diff_sd']:.4f}"
+            )
     if rf_times:
         records.append({"rf_s_per_subset": float(np.mean(rf_times))})
         print(f"\nRF(100) judge: {np.mean(rf_times):.3f} s per subset (mean over datasets)")

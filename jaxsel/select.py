@@ -30,10 +30,12 @@ from jaxsel.reward import METRICS, Reward, classification_metrics_np
 # default run (experiments/seed_sweep.py): 12 fits → mean RF reward 0.6550, 40 → 0.6660
 # (greedy forward selection on the RF reward: 0.6648), at 13 s more per run.
 POLISH_FITS = 40
-# An add must beat the current RF reward by this much to be taken: about one standard
-# deviation of the difference between two forests' verdicts on one subset (0.0027 over 10
-# robot subsets, forest seeds 0 and 1). Without it a noise column entered the default run's
-# subset on a chance gain of 0.0015 that a second forest reversed.
+# An add must beat the current RF reward by this much to be taken (and a second forest must
+# back it): below one standard deviation of the difference between two forests' verdicts on
+# one subset, 0.0027 over 10 robot subsets of 4-8 real features and 0.0038 over 60 random
+# ones (`bench_reward.py --quick --only agreement --datasets robot --judge-noise`). Without
+# it a noise column entered the default run's subset on a chance gain of 0.0015 that a
+# second forest reversed.
 ADD_MARGIN = 0.0025
 
 

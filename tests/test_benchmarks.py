@@ -58,9 +58,11 @@ def test_gym_env_matches_jax_env():
 
 def test_bench_reward_quick(tmp_path):
     out = tmp_path / "b.json"
-    _run("bench_reward.py", "--json", out)
+    _run("bench_reward.py", "--judge-noise", "--json", out)
     recs = json.loads(out.read_text())
     assert any("subsets_per_s" in r for r in recs) and any("spearman_after" in r for r in recs)
+    judged = [r for r in recs if "rf_self_diff_sd" in r]
+    assert judged and all(r["rf_self_diff_sd"] > 0 for r in judged)  # two forests differ
     assert any("rf_s_per_subset" in r and len(r) == 1 for r in recs)
     rank1 = [r for r in recs if r.get("path") == "rank1"]
     assert rank1 and all(r["agree"] >= 0.99 for r in rank1)  # the env's step = batch proxy
