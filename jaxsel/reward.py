@@ -151,8 +151,8 @@ def _block_sweep(a, block: int):
     """``block`` pivots S per pass over the whole matrix, so the (d, d, N) array streams through
     memory d/block times instead of d: A_RR ← A_RR − A_RS A_SS⁻¹ A_SR, A_SR ← A_SS⁻¹ A_SR (and
     its transpose), A_SS ← −A_SS⁻¹, with A_SS⁻¹ from a scalar sweep of the small block. Uses
-    symmetry: the block's columns are its rows. Measured at d = 23 on 2 cores: 1.4-1.8× the
-    matrices/s of one pivot per pass."""
+    symmetry: the block's columns are its rows. Measured at d = 23 on 2 cores (one run,
+    384 and 1,536 matrices): 1.4-1.8× the matrices/s of one pivot per pass."""
     d = a.shape[0]
     logdet = jnp.zeros(a.shape[-1], a.dtype)
     for k0 in range(0, d, block):
@@ -184,8 +184,9 @@ def sweep_inverse(a):
 def chunk_size(d: int, n_components: int) -> int:
     """Masks per chunk. Up to d = 32 (the unrolled blocked sweep) big chunks (~4 MiB of
     matrices) amortize its many small ops: at d = 23, B = 1024, 512 masks per chunk gave 45k
-    subsets/s against 41k with 128. Beyond, at least 8 masks per chunk so loop overhead does
-    not dominate (d = 128: 8 per chunk 501/s, 21 per chunk 351/s)."""
+    subsets/s against 41k with 128 (interleaved timings, params compiled in as constants).
+    Beyond, at least 8 masks per chunk so loop overhead does not dominate (d = 128, B = 256:
+    8 per chunk 501/s, 21 per chunk 351/s)."""
     if d <= 32:
         return int(max(min(512, 2**22 // (4 * n_components * d * d)), 8))
     return int(max(min(8, 2**18 // d), min(128, 2**18 // (n_components * d * d)), 1))
@@ -225,13 +226,21 @@ def _quadratic_forms(proxy: ProxyModel, prec):
     return jnp.einsum("ni,ijcb,nj->cbn", proxy.x_val, prec, proxy.x_val)
 
 
+def _mean_terms(proxy: ProxyModel, prec, m=None):
+    """P_g μ_g (G, b, d) and μ_gᵀ P_g μ_g (G, b) for (d, d, G, b) precisions; ``m`` zeroes the
+    unchosen features' entries when ``prec`` still holds their identity rows."""
+    pm = jnp.einsum("ijcb,cj->cbi", prec, proxy.means)
+    if m is not None:
+        pm = pm * m[None]
+    return pm, jnp.einsum("cbi,ci->cb", pm, proxy.means)
+
+
 def proxy_parts(proxy: ProxyModel, m):
     """(b, d) float masks → the masked RDA's sufficient pieces per component g and mask b:
     precision of the chosen block (zero elsewhere) (d, d, G, b), log-determinant (G, b) and the
     centred validation rows' quadratic forms (G, b, n_val), zᵀPz = xᵀPx − 2(Pμ)ᵀx + μᵀPμ."""
     prec, logdet = masked_precision(proxy, m)
-    pm = jnp.einsum("ijcb,cj->cbi", prec, proxy.means)  # P_g μ_g, (G, b, d)
-    mpm = jnp.einsum("cbi,ci->cb", pm, proxy.means)
+    pm, mpm = _mean_terms(proxy, prec)
     lin = jnp.einsum("cbi,ni->cbn", pm, proxy.x_val)
     quad = _quadratic_forms(proxy, prec) - 2.0 * lin + mpm[..., None]
     return prec, logdet, quad
@@ -245,10 +254,8 @@ def relative_scores(proxy: ProxyModel, m):
     shrinks by 1/G (a third on the robot data, half for two classes). The unchosen features'
     identity rows cancel in P_g − P₀, so only the small Pμ needs the mask."""
     prec, logdet = _restricted_inverse(proxy, m)
-    pm = jnp.einsum("ijcb,cj->cbi", prec, proxy.means) * m[None]
-    const = (
-        proxy.log_prior[:, None] - 0.5 * logdet - 0.5 * jnp.einsum("cbi,ci->cb", pm, proxy.means)
-    )
+    pm, mpm = _mean_terms(proxy, prec, m)
+    const = proxy.log_prior[:, None] - 0.5 * logdet - 0.5 * mpm
     lin = jnp.einsum("cbi,ni->cbn", pm, proxy.x_val)
     rel = _quadratic_forms(proxy, prec[:, :, 1:] - prec[:, :, :1])
     rel = jnp.concatenate([jnp.zeros_like(rel[:1]), rel], axis=0)
@@ -300,9 +307,7 @@ def compose(weights: RewardWeights, cls_score, n, corr):
 
 def evaluate(params: RewardParams, masks):
     """Score a batch of (B, d) masks (bool or float). Returns a dict of (B,) arrays."""
-    # Materialize the float masks once: fused into every consumer, the bool → float convert
-    # cost 15 % of the batch path (d = 23, B = 1024: 37k against 44k subsets/s).
-    m = jax.lax.optimization_barrier(jnp.asarray(masks, dtype=jnp.float32))
+    m = jnp.asarray(masks, dtype=jnp.float32)
     return score_predictions(params, _proxy_predict(params.proxy, m), m)
 
 
@@ -376,10 +381,10 @@ class RewardConfig:
 
     def validate(self) -> RewardConfig:
         """One-line errors for values that would otherwise fail deep inside the fit."""
-        for name in ("val_fraction",):
-            v = getattr(self, name)
-            if not 0 < v < 1:
-                raise JaxselError(f"reward_rows.{name} must lie in (0, 1), got {v}")
+        if not 0 < self.val_fraction < 1:
+            raise JaxselError(
+                f"reward_rows.val_fraction must lie in (0, 1), got {self.val_fraction}"
+            )
         for name in ("rda_gamma", "shrinkage"):
             v = getattr(self, name)
             if not 0 <= v <= 1:
