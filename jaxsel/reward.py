@@ -63,7 +63,7 @@ class ProxyModel(struct.PyTreeNode):
     means: jnp.ndarray  # (G, d), G = C × components, class-major
     covs: jnp.ndarray  # (G, d, d) regularized
     log_prior: jnp.ndarray  # (G,) log(class prior × component weight)
-    x_outer: jnp.ndarray  # (n_val, d(d+1)/2) packed x xᵀ of the val rows, or (n_val, 0)
+    x_outer: jnp.ndarray  # (n_val, d(d+1)/2 + d) [packed x xᵀ, x] of the val rows, or (n_val, 0)
     x_val: jnp.ndarray  # (n_val, d) val rows
     z_val: jnp.ndarray  # (G, n_val, d) val rows centred on each component (the rank-1 path's)
     y_val: jnp.ndarray  # (n_val,) int32
@@ -125,7 +125,8 @@ def classification_metrics_np(y_true, y_pred, n_classes: int) -> np.ndarray:
 # --------------------------------------------------------------------------- proxy
 
 
-SWEEP_BLOCK = 4  # pivots per pass of the blocked sweep (measured best of 2-12 at d = 23)
+SWEEP_BLOCK = 3  # pivots per pass of the blocked sweep (d = 23: 3 and 4 best of 2-12; 3 has
+# a closed-form block inverse)
 
 
 def _scalar_sweep(a):
@@ -147,17 +148,41 @@ def _scalar_sweep(a):
     return jax.lax.fori_loop(0, d, body, init, unroll=d <= 32)
 
 
+def _small_neg_inverse(a):
+    """(s, s, N) SPD blocks, s ≤ 3 → (−A⁻¹, logdet) in closed form (cofactors over the
+    determinant). A scalar sweep of the same block is a chain of tiny kernels: the whole d = 23
+    inverse ran ~1.5× faster with this (1,536 matrices, one run)."""
+    s = a.shape[0]
+    if s == 1:
+        return -1.0 / a, jnp.log(a[0, 0])
+    if s == 2:
+        det = a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]
+        adj = jnp.stack([jnp.stack([a[1, 1], -a[0, 1]]), jnp.stack([-a[1, 0], a[0, 0]])])
+        return -adj / det, jnp.log(det)
+    c00 = a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1]
+    c01 = a[1, 2] * a[2, 0] - a[1, 0] * a[2, 2]
+    c02 = a[1, 0] * a[2, 1] - a[1, 1] * a[2, 0]
+    c11 = a[0, 0] * a[2, 2] - a[0, 2] * a[2, 0]
+    c12 = a[0, 1] * a[2, 0] - a[0, 0] * a[2, 1]
+    c22 = a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]
+    det = a[0, 0] * c00 + a[0, 1] * c01 + a[0, 2] * c02
+    adj = jnp.stack(
+        [jnp.stack([c00, c01, c02]), jnp.stack([c01, c11, c12]), jnp.stack([c02, c12, c22])]
+    )
+    return -adj / det, jnp.log(det)
+
+
 def _block_sweep(a, block: int):
-    """``block`` pivots S per pass over the whole matrix, so the (d, d, N) array streams through
-    memory d/block times instead of d: A_RR ← A_RR − A_RS A_SS⁻¹ A_SR, A_SR ← A_SS⁻¹ A_SR (and
-    its transpose), A_SS ← −A_SS⁻¹, with A_SS⁻¹ from a scalar sweep of the small block. Uses
-    symmetry: the block's columns are its rows. Measured at d = 23 on 2 cores (one run,
-    384 and 1,536 matrices): 1.4-1.8× the matrices/s of one pivot per pass."""
+    """``block`` (≤ 3) pivots S per pass over the whole matrix, so the (d, d, N) array streams
+    through memory d/block times instead of d: A_RR ← A_RR − A_RS A_SS⁻¹ A_SR,
+    A_SR ← A_SS⁻¹ A_SR (and its transpose), A_SS ← −A_SS⁻¹, with A_SS⁻¹ in closed form. Uses
+    symmetry: the block's columns are its rows. An unchosen feature's identity row and column
+    stay exact (its cofactors hold exact zeros)."""
     d = a.shape[0]
     logdet = jnp.zeros(a.shape[-1], a.dtype)
     for k0 in range(0, d, block):
         k1 = min(k0 + block, d)
-        neg_w, ld = _scalar_sweep(a[k0:k1, k0:k1])  # −A_SS⁻¹, log det A_SS
+        neg_w, ld = _small_neg_inverse(a[k0:k1, k0:k1])  # −A_SS⁻¹, log det A_SS
         rows = a[k0:k1]  # (s, d, N) = A_S·
         w_rows = -sum(neg_w[:, t][:, None] * rows[t][None] for t in range(k1 - k0))
         a = a - sum(rows[t][:, None] * w_rows[t][None] for t in range(k1 - k0))
@@ -183,10 +208,10 @@ def sweep_inverse(a):
 
 def chunk_size(d: int, n_components: int) -> int:
     """Masks per chunk. Up to d = 32 (the unrolled blocked sweep) big chunks (~4 MiB of
-    matrices) amortize its many small ops: at d = 23, B = 1024, 512 masks per chunk gave 45k
-    subsets/s against 41k with 128 (interleaved timings, params compiled in as constants).
-    Beyond, at least 8 masks per chunk so loop overhead does not dominate (d = 128, B = 256:
-    8 per chunk 501/s, 21 per chunk 351/s)."""
+    matrices) amortize its many small ops: at d = 23, B = 1024, 512 masks per chunk gave
+    58k subsets/s against 50-53k with 256 and 53-55k with 1,024 (interleaved best-of-5
+    timings, params as arguments, session 7). Beyond, at least 8 masks per chunk so loop
+    overhead does not dominate (d = 128, B = 256: 8 per chunk 501/s, 21 per chunk 351/s)."""
     if d <= 32:
         return int(max(min(512, 2**22 // (4 * n_components * d * d)), 8))
     return int(max(min(8, 2**18 // d), min(128, 2**18 // (n_components * d * d)), 1))
@@ -216,14 +241,17 @@ def masked_precision(proxy: ProxyModel, m):
     return inv * jnp.transpose(m[:, None, :] * m[:, :, None], (1, 2, 0))[:, :, None, :], logdet
 
 
-def _quadratic_forms(proxy: ProxyModel, prec):
-    """xᵀ P x of the (uncentred) val rows for (d, d, K, b) precisions → (K, b, n_val): one GEMM
-    against the packed outer products when they are stored, else a direct contraction."""
-    d = prec.shape[0]
+def _forms(proxy: ProxyModel, a, v):
+    """xᵀA x + vᵀx of the (uncentred) val rows for (d, d, K, b) symmetric ``a`` and (K, b, d)
+    ``v`` → (K, b, n_val): one GEMM of [packed a, v] against the stored [packed x xᵀ, x],
+    else a direct contraction."""
+    d = a.shape[0]
     if proxy.x_outer.shape[-1]:
         iu0, iu1 = np.triu_indices(d)
-        return jnp.einsum("tcb,nt->cbn", prec[iu0, iu1], proxy.x_outer)
-    return jnp.einsum("ni,ijcb,nj->cbn", proxy.x_val, prec, proxy.x_val)
+        lhs = jnp.concatenate([a[iu0, iu1], jnp.transpose(v, (2, 0, 1))], axis=0)
+        return jnp.einsum("tcb,nt->cbn", lhs, proxy.x_outer)
+    quad = jnp.einsum("ni,ijcb,nj->cbn", proxy.x_val, a, proxy.x_val)
+    return quad + jnp.einsum("cbi,ni->cbn", v, proxy.x_val)
 
 
 def _mean_terms(proxy: ProxyModel, prec, m=None):
@@ -241,25 +269,24 @@ def proxy_parts(proxy: ProxyModel, m):
     centred validation rows' quadratic forms (G, b, n_val), zᵀPz = xᵀPx − 2(Pμ)ᵀx + μᵀPμ."""
     prec, logdet = masked_precision(proxy, m)
     pm, mpm = _mean_terms(proxy, prec)
-    lin = jnp.einsum("cbi,ni->cbn", pm, proxy.x_val)
-    quad = _quadratic_forms(proxy, prec) - 2.0 * lin + mpm[..., None]
+    quad = _forms(proxy, prec, -2.0 * pm) + mpm[..., None]
     return prec, logdet, quad
 
 
 def relative_scores(proxy: ProxyModel, m):
-    """(b, d) float masks → (G, b, n_val) component log-densities (+ log weight) less the
-    row's −½xᵀP₀x, a constant across components that leaves every argmax (and logsumexp
-    ranking) unchanged. Expanding −½zᵀPz = −½xᵀPx + (Pμ)ᵀx − ½μᵀPμ, the quadratic parts are
-    then G − 1 forms of P_g − P₀ instead of G: the batch path's GEMM, the bulk of its cost,
-    shrinks by 1/G (a third on the robot data, half for two classes). The unchosen features'
-    identity rows cancel in P_g − P₀, so only the small Pμ needs the mask."""
+    """(b, d) float masks → (G, b, n_val) component log-densities (+ log weight) less those of
+    component 0, a per-row constant across components that leaves every argmax (and logsumexp
+    ranking) unchanged. Expanding −½zᵀPz = −½xᵀPx + (Pμ)ᵀx − ½μᵀPμ, the differences are G − 1
+    forms of P_g − P₀ and Pμ differences, all in one GEMM: the batch path's bulk, shrunk by
+    1/G (a third on the robot data, half for two classes) and with no separate linear pass.
+    The unchosen features' identity rows cancel in P_g − P₀, so only the small Pμ needs the
+    mask."""
     prec, logdet = _restricted_inverse(proxy, m)
     pm, mpm = _mean_terms(proxy, prec, m)
     const = proxy.log_prior[:, None] - 0.5 * logdet - 0.5 * mpm
-    lin = jnp.einsum("cbi,ni->cbn", pm, proxy.x_val)
-    rel = _quadratic_forms(proxy, prec[:, :, 1:] - prec[:, :, :1])
-    rel = jnp.concatenate([jnp.zeros_like(rel[:1]), rel], axis=0)
-    return const[..., None] + lin - 0.5 * rel
+    rel = _forms(proxy, -0.5 * (prec[:, :, 1:] - prec[:, :, :1]), pm[1:] - pm[:1])
+    rel = rel + (const[1:] - const[:1])[..., None]
+    return jnp.concatenate([jnp.zeros_like(rel[:1]), rel], axis=0)
 
 
 def component_scores(proxy: ProxyModel, logdet, quad):
@@ -277,18 +304,32 @@ def predict_classes(proxy: ProxyModel, g):
     return jnp.argmax(per_class, axis=0)
 
 
-def _proxy_predict(proxy: ProxyModel, m):
-    """(B, d) float masks → (B, n_val) predicted classes, in cache-sized chunks."""
+def _chunked(proxy: ProxyModel, m, per_chunk):
+    """Apply ``per_chunk`` to (B, d) float masks in cache-sized chunks (``lax.map``); the
+    results keep the chunk's leading axis, (B, ...)."""
     B, d = m.shape
     chunk = min(B, chunk_size(d, proxy.covs.shape[0]))
     pad = (-B) % chunk
     mp = jnp.concatenate([m, jnp.zeros((pad, d), m.dtype)]) if pad else m
+    out = jax.lax.map(per_chunk, mp.reshape(-1, chunk, d))
+    return jax.tree_util.tree_map(lambda a: a.reshape(B + pad, *a.shape[2:])[:B], out)
 
-    def classes(x):
-        return predict_classes(proxy, relative_scores(proxy, x))
 
-    pred = jax.lax.map(classes, mp.reshape(-1, chunk, d))
-    return pred.reshape(B + pad, -1)[:B]
+def _proxy_predict(proxy: ProxyModel, m):
+    """(B, d) float masks → (B, n_val) predicted classes."""
+    return _chunked(proxy, m, lambda x: predict_classes(proxy, relative_scores(proxy, x)))
+
+
+def _proxy_metrics(proxy: ProxyModel, m):
+    """(B, d) float masks → (B, 4) held-out metrics, counted inside each chunk: the (chunk,
+    n_val) predictions never leave the loop (one program holding all (B, n_val) predictions
+    ran 17-20 % slower at d = 23, B = 1024 than this, interleaved best-of-5 timings)."""
+
+    def metrics(x):
+        pred = predict_classes(proxy, relative_scores(proxy, x))
+        return classification_metrics(proxy.y_val, pred, proxy.n_classes)
+
+    return _chunked(proxy, m, metrics)
 
 
 def _corr_term(abs_corr, m):
@@ -308,12 +349,17 @@ def compose(weights: RewardWeights, cls_score, n, corr):
 def evaluate(params: RewardParams, masks):
     """Score a batch of (B, d) masks (bool or float). Returns a dict of (B,) arrays."""
     m = jnp.asarray(masks, dtype=jnp.float32)
-    return score_predictions(params, _proxy_predict(params.proxy, m), m)
+    return score_metrics(params, _proxy_metrics(params.proxy, m), m)
 
 
 def score_predictions(params: RewardParams, pred, m):
     """The composite reward of (B, n_val) proxy predictions for the (B, d) float masks ``m``."""
-    metrics = classification_metrics(params.proxy.y_val, pred, params.proxy.n_classes)  # (B, 4)
+    metrics = classification_metrics(params.proxy.y_val, pred, params.proxy.n_classes)
+    return score_metrics(params, metrics, m)
+
+
+def score_metrics(params: RewardParams, metrics, m):
+    """The composite reward of (B, 4) held-out metrics for the (B, d) float masks ``m``."""
     raw_cls = metrics @ params.weights.metric_weights
     cls = calibration.apply(params.calibration, raw_cls, m)
     n = m.sum(-1)
@@ -511,12 +557,13 @@ class Reward:
         x = np.concatenate([zv, np.zeros((n_pad, d))])
         z = x[None, :, :] - means[:, None, :]  # (G, n_val, d)
         y_val = np.concatenate([self.y_val, np.full(n_pad, -1)])
-        # Upper triangle of x xᵀ per row (off-diagonal doubled): the quadratic forms of a whole
-        # batch of masks become one GEMM. Skipped when it would not fit comfortably in memory.
+        # Upper triangle of x xᵀ per row (off-diagonal doubled), then x: the quadratic and
+        # linear forms of a whole batch of masks become one GEMM. Skipped when it would not fit
+        # comfortably in memory.
         iu0, iu1 = np.triu_indices(d)
         small = len(x) * len(iu0) <= 32_000_000
         x_outer = (
-            x[:, iu0] * x[:, iu1] * np.where(iu0 == iu1, 1.0, 2.0)
+            np.concatenate([x[:, iu0] * x[:, iu1] * np.where(iu0 == iu1, 1.0, 2.0), x], axis=1)
             if small
             else np.zeros((len(x), 0))
         )
