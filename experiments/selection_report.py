@@ -6,8 +6,10 @@ Rebuilds the run's robot dataset and reward rows (same seed and conditions), the
 the RandomForest judge's reward (held-out reward rows, same weights and penalties):
 the selected subset; the best of N random subsets of any size (all N ranked by the raw proxy,
 the top 20 RF-verified); greedy forward selection on the RF reward itself; and all 23
-features. It also prints the test-split macro-F1 of the subset and of all features, and the
-number of noise features selected.
+features. It also prints the test-split macro-F1 of the subset and of all features, the
+number of noise features selected, and (``--forests K``) each subset's reward by K other
+forest seeds on the same rows: the judge's own chance, against which a gap between the
+selected subset and greedy forward selection (which climbs one forest's noise) is read.
 """
 
 from __future__ import annotations
@@ -41,6 +43,12 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--mask", default="runs/robot/mask.json")
     ap.add_argument("--random", type=int, default=1000)
+    ap.add_argument(
+        "--forests",
+        type=int,
+        default=4,
+        help="other forest seeds to re-judge each subset (0: none)",
+    )
     args = ap.parse_args()
     doc = load_mask(args.mask)
     meta = doc["config"]["dataset_meta"]
@@ -67,9 +75,7 @@ def main():
     all_r = float(reward.rf_reward(np.ones((1, d), bool))["reward"][0])
     noise = [n for n in doc["selected"] if n.startswith("noise_")]
     names = np.array(ds.feature_names)
-    print(f"# {args.mask} · {time.time() - t0:.0f} s\n")
-    print("| subset | #features | RF reward (reward rows) | test macro-F1 |\n|---|---|---|---|")
-    for label, m, r in (
+    rows = [
         ("selected (PPO)", mask, sel_r),
         (
             f"best of {args.random} random (top 20 by proxy, RF-verified)",
@@ -78,9 +84,30 @@ def main():
         ),
         ("greedy forward on the RF reward", g_mask, g_r),
         ("all features", np.ones(d, bool), all_r),
-    ):
+    ]
+    others = (
+        reward.rf_reward_other_forests(np.array([m for _, m, _ in rows]), args.forests)
+        if args.forests
+        else None
+    )
+    print(f"# {args.mask} · {time.time() - t0:.0f} s\n")
+    head = "| subset | #features | RF reward (reward rows) | test macro-F1 |"
+    if others is not None:
+        head += f" RF reward, {args.forests} other forests (mean ± sd) |"
+    print(head + "\n|---|---|---|---|" + ("---|" if others is not None else ""))
+    for i, (label, m, r) in enumerate(rows):
         f1 = heldout_metrics(ds, m)["f1"]
-        print(f"| {label} | {int(m.sum())} | {r:.4f} | {f1:.3f} |")
+        line = f"| {label} | {int(m.sum())} | {r:.4f} | {f1:.3f} |"
+        if others is not None:
+            sd = others[:, i].std(ddof=1) if args.forests > 1 else 0.0
+            line += f" {others[:, i].mean():.4f} ± {sd:.4f} |"
+        print(line)
+    if others is not None:
+        diff = others[:, 0] - others[:, 2]
+        print(
+            f"\nselected − greedy: {sel_r - g_r:+.4f} by the judge; by the {args.forests} other "
+            f"forests {diff.mean():+.4f} (per forest: {', '.join(f'{x:+.4f}' for x in diff)})"
+        )
     print(f"\nnoise features selected: {len(noise)} {noise}")
     print(f"greedy forward picked: {', '.join(names[g_mask])}")
 

@@ -637,7 +637,24 @@ class Reward:
     def rf_reward(self, masks, second_forest: bool = False) -> dict:
         """The RF judge's composite reward, same weights and penalties as the proxy's."""
         masks = _check_masks(masks, self.n_features)
-        metrics = self.rf_metrics(masks, second_forest)
+        return self._rf_compose(self.rf_metrics(masks, second_forest), masks)
+
+    def rf_reward_other_forests(self, masks, forests: int) -> np.ndarray:
+        """(forests, S) RF rewards by the judge with forest seeds + 1 … + ``forests`` on the
+        same rows (uncached, beyond the second forest's): how much of a gap between two
+        subsets is one forest's chance, for reports."""
+        masks = _check_masks(masks, self.n_features)
+        out = []
+        for k in range(1, forests + 1):
+            if k == 1:
+                metrics = self.rf_metrics(masks, second_forest=True)
+            else:
+                metrics = np.stack([self._rf_one(m, self.config.seed + k) for m in masks])
+            out.append(self._rf_compose(metrics, masks)["reward"])
+        return np.stack(out)
+
+    def _rf_compose(self, metrics, masks) -> dict:
+        """The composite reward of (S, 4) RF metrics for the (S, d) bool ``masks``."""
         w = np.asarray(self.weights.metric_weights)
         cls = metrics @ w
         m = masks.astype(np.float64)

@@ -102,25 +102,28 @@ def hill_climb(reward: Reward, masks, max_rounds: int | None = None) -> np.ndarr
 def rf_polish(
     reward: Reward, mask, max_fits: int, per_round: int = 4, add_margin: float = ADD_MARGIN
 ) -> tuple[np.ndarray, int]:
-    """RF-verified local search from ``mask`` over single-feature flips (add or drop).
+    """RF-verified local search from ``mask`` over single-feature flips (add or drop), then
+    swaps once no flip gains.
 
     Flips the judge has already scored are free and taken first when they beat the current RF
     reward; otherwise unscored flips are RF-scored ``per_round`` at a time, drops before adds
     (the count penalty favours them: on a PPO subset of the robot data a third of the drops
     gained, a seventh of the adds), each side in the calibrated proxy's order; the search moves
     to the best of a round when it beats the current subset, until ``max_fits`` new RF fits are
-    spent or every flip has been judged. An add must win by more than ``add_margin`` and be
+    spent or every move has been judged. When every flip is judged and none gains, swaps
+    (drop one chosen feature, add one of the ``SWAP_ADDS`` best adds by the proxy) are judged
+    the same way, in the proxy's order: a single-flip optimum of the judge is often one swap
+    from a better one (robot data, agent seed 0, 80 fits: 0.6626 → 0.6655, max swapped for
+    max_psd; the default 40 are spent before swaps there). An add or a swap must win by more than ``add_margin`` and be
     confirmed by a second forest (seed + 1) on the same rows, or it is set aside: one forest's
     verdicts on two subsets differ by chance by up to ~0.007 on the robot data, enough to let a
     noise column in. Returns (subset, RF fits spent, confirmations included). The proxy ranks,
-    the judge decides: their optima differ, and a few judged flips recover part of that gap at
+    the judge decides: their optima differ, and a few judged moves recover part of that gap at
     ~0.4 s per fit."""
     mask = np.array(mask, dtype=bool)
-    d = len(mask)
     current = float(reward.rf_reward(mask[None])["reward"][0])
-    flips = np.eye(d, dtype=bool)
     rejected: set[bytes] = set()
-    spent = 0
+    spent, swaps = 0, False
 
     def fits_of(call):
         nonlocal spent
@@ -130,31 +133,58 @@ def rf_polish(
         return out
 
     while True:
-        neigh = mask[None] ^ flips
+        neigh, kind = _moves(reward, mask, swaps)
         keys = [bitmask.key_of(bitmask.pack_np(m)) for m in neigh]
         known = np.array([reward.rf_cached(m) for m in neigh])
         if known.any():
-            judged = np.full(d, -np.inf)
+            judged = np.full(len(neigh), -np.inf)
             judged[known] = reward.rf_reward(neigh[known])["reward"]
             judged[[k in rejected for k in keys]] = -np.inf
-            passed = judged > current + np.where(~mask, add_margin, 1e-9)  # ~mask: an add
+            passed = judged > current + np.where(kind == _DROP, 1e-9, add_margin)
             if passed.any():
                 b = int(np.argmax(np.where(passed, judged, -np.inf)))
-                is_drop = bool(mask[b])
-                if is_drop or (
+                if kind[b] == _DROP or (
                     spent < max_fits and _second_forest_agrees(reward, mask, neigh[b], fits_of)
                 ):
-                    mask, current = neigh[b], float(judged[b])
-                else:  # an add the second forest does not back, or no budget left to ask
+                    mask, current, swaps = neigh[b], float(judged[b]), False
+                else:  # a new feature the second forest does not back, or no budget to ask
                     rejected.add(keys[b])
                 continue
-        if spent >= max_fits or known.all():
+        if spent >= max_fits:
             return mask, spent
+        if known.all():
+            if swaps or not mask.any() or mask.all():
+                return mask, spent
+            swaps = True
+            continue
         fresh = np.flatnonzero(~known)
-        rank = np.lexsort((-reward.proxy(neigh[fresh])["reward"], ~mask[fresh]))
-        order = fresh[rank]  # drops first (backward elimination), each side in proxy order
+        rank = np.lexsort((-reward.proxy(neigh[fresh])["reward"], kind[fresh]))
+        order = fresh[rank]  # drops first (backward elimination), then adds, then swaps
         pick = order[: min(per_round, max_fits - spent)]
         fits_of(lambda picked=neigh[pick]: reward.rf_reward(picked))  # judged and cached
+
+
+SWAP_ADDS = 8  # adds (best by the proxy) that swaps pair with each chosen feature
+_DROP, _ADD, _SWAP = 0, 1, 2
+
+
+def _moves(reward: Reward, mask, swaps: bool):
+    """Neighbours of ``mask`` and their kinds: every single flip, plus (``swaps``) each chosen
+    feature swapped for one of the ``SWAP_ADDS`` adds the proxy likes best (|S|·8 subsets, not
+    |S|·(d − |S|), so wide tables stay cheap)."""
+    d = len(mask)
+    neigh = mask[None] ^ np.eye(d, dtype=bool)
+    kind = np.where(mask, _DROP, _ADD)
+    if not swaps:
+        return neigh, kind
+    adds = np.flatnonzero(~mask)
+    best = adds[np.argsort(-reward.proxy(neigh[adds])["reward"], kind="stable")[:SWAP_ADDS]]
+    out = [
+        mask ^ np.eye(d, dtype=bool)[i] ^ np.eye(d, dtype=bool)[j]
+        for i in np.flatnonzero(mask)
+        for j in best
+    ]
+    return np.concatenate([neigh, np.array(out)]), np.concatenate([kind, np.full(len(out), _SWAP)])
 
 
 def _second_forest_agrees(reward: Reward, mask, candidate, fits_of) -> bool:

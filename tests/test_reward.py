@@ -202,6 +202,17 @@ def test_rf_polish_drops_a_noise_column_within_its_budget():
     assert mask.tolist() == [True, True, False, False]
 
 
+def test_other_forests_rejudge_on_the_same_rows():
+    X, y = xor_table(600)
+    rw = R.Reward(table(X, y), config=R.RewardConfig(rf_trees=10))
+    masks = np.array([[True, True, False, False], [False, False, True, False]])
+    others = rw.rf_reward_other_forests(masks, 3)
+    assert others.shape == (3, 2)
+    np.testing.assert_array_equal(others[0], rw.rf_reward(masks, second_forest=True)["reward"])
+    np.testing.assert_array_equal(others, rw.rf_reward_other_forests(masks, 3))  # seeded
+    assert (others[:, 0] > others[:, 1] + 0.2).all()  # every forest sees the XOR pair
+
+
 class _TableJudge:
     """A stand-in judge for ``rf_polish``: a fixed reward per subset for each of the two
     forests (the second defaults to the first), scored and cached on request."""
@@ -238,4 +249,20 @@ def test_rf_polish_takes_an_add_only_beyond_the_judges_noise():
     # A second forest that does not see the add's gain vetoes it.
     judge = _TableJudge({start: 0.5, add: 0.503}, second={start: 0.5, add: 0.499})
     mask, _ = rf_polish(judge, np.array(start), max_fits=6, add_margin=0.002)
+    assert mask.tolist() == list(start)
+
+
+def test_rf_polish_swaps_once_no_flip_gains():
+    from jaxsel.select import rf_polish
+
+    start, swap = (True, False, False), (False, True, False)
+    judge = _TableJudge(
+        {start: 0.5, (True, True, False): 0.45, (True, False, True): 0.45, swap: 0.6}
+    )
+    mask, fits = rf_polish(judge, np.array(start), max_fits=20, add_margin=0.002)
+    assert mask.tolist() == list(swap)
+    assert fits <= 20
+    # a swap, like an add, brings a feature in: the second forest must back it
+    judge = _TableJudge({start: 0.5, swap: 0.6}, second={start: 0.5, swap: 0.4})
+    mask, _ = rf_polish(judge, np.array(start), max_fits=20, add_margin=0.002)
     assert mask.tolist() == list(start)
