@@ -172,19 +172,15 @@ def _moves(reward: Reward, mask, swaps: bool):
     """Neighbours of ``mask`` and their kinds: every single flip, plus (``swaps``) each chosen
     feature swapped for one of the ``SWAP_ADDS`` adds the proxy likes best (|S|·8 subsets, not
     |S|·(d − |S|), so wide tables stay cheap)."""
-    d = len(mask)
-    neigh = mask[None] ^ np.eye(d, dtype=bool)
+    flips = np.eye(len(mask), dtype=bool)
+    neigh = mask[None] ^ flips
     kind = np.where(mask, _DROP, _ADD)
     if not swaps:
         return neigh, kind
     adds = np.flatnonzero(~mask)
     best = adds[np.argsort(-reward.proxy(neigh[adds])["reward"], kind="stable")[:SWAP_ADDS]]
-    out = [
-        mask ^ np.eye(d, dtype=bool)[i] ^ np.eye(d, dtype=bool)[j]
-        for i in np.flatnonzero(mask)
-        for j in best
-    ]
-    return np.concatenate([neigh, np.array(out)]), np.concatenate([kind, np.full(len(out), _SWAP)])
+    swapped = (neigh[mask][:, None] ^ flips[best][None]).reshape(-1, len(mask))
+    return np.concatenate([neigh, swapped]), np.concatenate([kind, np.full(len(swapped), _SWAP)])
 
 
 def _second_forest_agrees(reward: Reward, mask, candidate, fits_of) -> bool:
