@@ -4,8 +4,8 @@ R(F) = λ1·(w1·acc + w2·prec + w3·rec + w4·F1) − λ2·λ·n − λ3·α·
 
 Proxy: a masked regularized QDA (Friedman's RDA) on rank-Gaussianized features, fitted once
 on the reward's fit rows. For a mask m each class covariance is restricted to the chosen
-features (identity on the rest), so one batched Cholesky and one GEMM score a whole batch of
-masks with no Python per mask. Class-conditional covariances let it see interactions that a
+features (identity on the rest), so one batched sweep inverse and one GEMM score a whole batch
+of masks with no Python per mask. Class-conditional covariances let it see interactions that a
 linear proxy cannot (an XOR pair has opposite within-class correlations).
 
 Empty subset: no features means the classifier can only predict the training prior, so R(∅)
@@ -149,10 +149,12 @@ def _scalar_sweep(a):
 
 
 def _small_neg_inverse(a):
-    """(s, s, N) SPD blocks, s ≤ 3 → (−A⁻¹, logdet) in closed form (cofactors over the
-    determinant). A scalar sweep of the same block is a chain of tiny kernels: the whole d = 23
-    inverse ran ~1.5× faster with this (1,536 matrices, one run)."""
+    """(s, s, N) SPD blocks → (−A⁻¹, logdet): in closed form (cofactors over the determinant)
+    for s ≤ 3, by a scalar sweep beyond. A scalar sweep of a 3 × 3 block is a chain of tiny
+    kernels: the whole d = 23 inverse ran ~1.5× faster in closed form (1,536 matrices)."""
     s = a.shape[0]
+    if s > 3:
+        return _scalar_sweep(a)
     if s == 1:
         return -1.0 / a, jnp.log(a[0, 0])
     if s == 2:
@@ -173,7 +175,7 @@ def _small_neg_inverse(a):
 
 
 def _block_sweep(a, block: int):
-    """``block`` (≤ 3) pivots S per pass over the whole matrix, so the (d, d, N) array streams
+    """``block`` pivots S per pass over the whole matrix, so the (d, d, N) array streams
     through memory d/block times instead of d: A_RR ← A_RR − A_RS A_SS⁻¹ A_SR,
     A_SR ← A_SS⁻¹ A_SR (and its transpose), A_SS ← −A_SS⁻¹, with A_SS⁻¹ in closed form. Uses
     symmetry: the block's columns are its rows. An unchosen feature's identity row and column

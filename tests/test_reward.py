@@ -59,6 +59,14 @@ def test_sweep_inverse_matches_numpy():
         inv, logdet = R.sweep_inverse(jnp.asarray(np.moveaxis(a, 0, -1), jnp.float32))
         np.testing.assert_allclose(np.moveaxis(np.asarray(inv), -1, 0), np.linalg.inv(a), atol=2e-4)
         np.testing.assert_allclose(np.asarray(logdet), np.linalg.slogdet(a)[1], atol=2e-4)
+    a = rng.standard_normal((6, 11, 14))
+    a = a @ a.transpose(0, 2, 1) / 14 + 0.2 * np.eye(11)
+    for block in (2, 4, 5):  # other block sizes: closed form below 3, a small sweep above
+        neg, logdet = R._block_sweep(jnp.asarray(np.moveaxis(a, 0, -1), jnp.float32), block)
+        np.testing.assert_allclose(
+            np.moveaxis(-np.asarray(neg), -1, 0), np.linalg.inv(a), atol=2e-4
+        )
+        np.testing.assert_allclose(np.asarray(logdet), np.linalg.slogdet(a)[1], atol=2e-4)
 
 
 @pytest.fixture(scope="module")
