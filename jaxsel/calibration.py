@@ -3,9 +3,10 @@
     cls ≈ f(raw) + g(n) + GP(m)
 
 ``f`` is isotonic in the proxy's raw score, ``g`` isotonic in the subset size (fitted jointly
-by backfitting), and a Gaussian-process residual over the RF-scored masks (rational-quadratic
-kernel of the Hamming distance, hyperparameters by marginal likelihood) corrects what neither
-sees: which features a forest can use that the Gaussian proxy undervalues, and the reverse.
+by backfitting), and, from ``MIN_GP_ROWS`` RF-scored masks on, a Gaussian-process residual
+over them (rational-quadratic kernel of the Hamming distance, hyperparameters by marginal
+likelihood) corrects what neither sees: which features a forest can use that the Gaussian
+proxy undervalues, and the reverse.
 Far from every scored mask the GP term decays to zero, so the map extrapolates like the two
 additive curves.
 
@@ -37,6 +38,10 @@ MAX_COUNT_KNOTS = 64  # knots of the size curve (every size when d < 64)
 CAPACITY = 512  # GP rows: RF-scored masks the residual remembers
 BACKFIT_ROUNDS = 10
 MIN_SIZE_CURVE_ROWS = 20
+# Fewer judged masks than this and the GP residual is left out: on the 12 of a default run its
+# length scale went to its 0.1 bound (it interpolated single masks, a bump the policy can chase);
+# agent seeds 0-3 of the default run with it off there: mean RF reward 0.6625 vs 0.6616.
+MIN_GP_ROWS = 20
 
 
 class Calibration(struct.PyTreeNode):
@@ -120,7 +125,7 @@ def fit(raw, masks, target, capacity: int = CAPACITY, seed: int = 0) -> tuple[Ca
     gp_masks, weights = np.zeros((capacity, d)), np.zeros(capacity)
     kernel_table, bias = np.zeros(d + 1), 0.0
     info = {"size_curve": with_size, "gp_rows": 0}
-    if len(rows) >= 8 and residual[rows].std() > 1e-9:
+    if len(rows) >= MIN_GP_ROWS and residual[rows].std() > 1e-9:
         kernel = ConstantKernel(1.0, (1e-3, 1e3)) * RationalQuadratic(
             2.0, 1.0, (0.1, 1e3), (1e-3, 1e3)
         ) + WhiteKernel(0.1, (1e-6, 1e1))
