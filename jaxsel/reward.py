@@ -718,12 +718,12 @@ class Reward:
         rf = self.rf_reward(masks)
         before = self.proxy(masks, params)
         cal, fit_info = calibration.fit(
-            before["soft_accuracy"],
+            before["raw_classification"],
             masks,
             rf["classification"],
             capacity=self.config.calibration_capacity,
             seed=self.config.seed,
-            soft_input=True,
+            soft=before["soft_accuracy"],
         )
         new_params = params.replace(calibration=cal)
         after = self.proxy(masks, new_params)

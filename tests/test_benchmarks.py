@@ -29,7 +29,8 @@ def test_numpy_reward_equals_jaxsel():
     rw = R.Reward(table(X, y))
     masks = rng.random((40, 10)) < 0.4
     masks[0] = False
-    params, _ = rw.fit_calibration(masks[:12])  # a non-trivial calibration map too
+    params, info = rw.fit_calibration(masks[:24])  # a non-trivial calibration map too
+    assert info["map_input"] == "soft"
     want = rw.proxy(masks, params)["reward"]
     twin = NumpyProxy(params)
     got = np.array([twin(m) for m in masks])
