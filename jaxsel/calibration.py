@@ -3,12 +3,12 @@
     cls ≈ f(raw) + g(n) + GP(m)
 
 ``f`` is isotonic in the proxy's soft accuracy (its mean posterior probability of the true
-class) once ``MIN_SOFT_ROWS`` subsets are judged, in its metric score before (and in the
-identity map before the first fit), ``g`` isotonic in the subset size (fitted jointly by
-backfitting), and, from ``MIN_GP_ROWS`` RF-scored masks on, a Gaussian-process residual over
-them (rational-quadratic kernel of the Hamming distance, hyperparameters by marginal
+class; the identity map before the first fit reads the metric score instead), ``g`` isotonic
+in the subset size (fitted jointly by backfitting), and, from ``MIN_GP_ROWS`` RF-scored masks on, a Gaussian-process residual
+over them (rational-quadratic kernel of the Hamming distance, hyperparameters by marginal
 likelihood) corrects what neither sees: which features a forest can use that the Gaussian
-proxy undervalues, and the reverse. Far from every scored mask the GP term decays to zero, so the map extrapolates like the two
+proxy undervalues, and the reverse.
+Far from every scored mask the GP term decays to zero, so the map extrapolates like the two
 additive curves.
 
 Why the size curve: on random subsets the forest's score saturates with the subset size (robot
@@ -48,11 +48,6 @@ MIN_SIZE_CURVE_ROWS = 20
 # length scale went to its 0.1 bound (it interpolated single masks, a bump the policy can chase);
 # agent seeds 0-3 of the default run with it off there: mean RF reward 0.6625 vs 0.6616.
 MIN_GP_ROWS = 20
-# Fewer judged masks than this and f keeps reading the metric score the reward is defined on:
-# on a default run's 6-12 visited subsets, f of soft accuracy gave agent seeds 0-3 RF rewards
-# 0.6539/0.6663/0.6664/0.6663 (the default seed 0 worst of all runs measured) against
-# 0.6626/0.6588/0.6663/0.6626 with the metric score; from 150 random subsets on it agrees better.
-MIN_SOFT_ROWS = 20
 
 
 class Calibration(struct.PyTreeNode):
@@ -133,14 +128,13 @@ def apply_np(cal: Calibration, raw_cls, masks, soft=None) -> np.ndarray:
 
 
 def fit(
-    raw, masks, target, capacity: int = CAPACITY, seed: int = 0, soft=None
+    raw, masks, target, capacity: int = CAPACITY, seed: int = 0, soft_input: bool = False
 ) -> tuple[Calibration, dict]:
-    """Fit the map from the proxy's metric scores ``raw`` (S,) of bool ``masks`` (S, d) to the
-    RF's classification scores ``target`` (S,). Given the proxy's soft accuracies ``soft``
-    (S,) and at least ``MIN_SOFT_ROWS`` subsets, ``f`` is fitted on those instead (and the map
-    reads them when applied). Returns the map and a few facts about the fit."""
-    soft_input = soft is not None and len(np.asarray(soft)) >= MIN_SOFT_ROWS
-    raw = np.asarray(soft if soft_input else raw, np.float64)
+    """Fit the map from the proxy's scores (S,) of bool ``masks`` (S, d) to the RF's
+    classification scores ``target`` (S,): metric scores, or soft accuracies with
+    ``soft_input`` (the map then reads soft accuracy when applied). Returns the map and a few
+    facts about the fit."""
+    raw = np.asarray(raw, np.float64)
     target = np.asarray(target, np.float64)
     masks = np.asarray(masks, bool)
     d = masks.shape[1]
@@ -155,7 +149,7 @@ def fit(
     rows = _gp_rows(target, capacity, seed)
     gp_masks, weights = np.zeros((capacity, d)), np.zeros(capacity)
     kernel_table, bias = np.zeros(d + 1), 0.0
-    info = {"size_curve": with_size, "gp_rows": 0, "map_input": "soft" if soft_input else "metric"}
+    info = {"size_curve": with_size, "gp_rows": 0}
     if len(rows) >= MIN_GP_ROWS and residual[rows].std() > 1e-9:
         kernel = ConstantKernel(1.0, (1e-3, 1e3)) * RationalQuadratic(
             2.0, 1.0, (0.1, 1e3), (1e-3, 1e3)

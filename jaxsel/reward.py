@@ -718,12 +718,12 @@ class Reward:
         rf = self.rf_reward(masks)
         before = self.proxy(masks, params)
         cal, fit_info = calibration.fit(
-            before["raw_classification"],
+            before["soft_accuracy"],
             masks,
             rf["classification"],
             capacity=self.config.calibration_capacity,
             seed=self.config.seed,
-            soft=before["soft_accuracy"],
+            soft_input=True,
         )
         new_params = params.replace(calibration=cal)
         after = self.proxy(masks, new_params)

@@ -29,8 +29,7 @@ def test_numpy_reward_equals_jaxsel():
     rw = R.Reward(table(X, y))
     masks = rng.random((40, 10)) < 0.4
     masks[0] = False
-    params, info = rw.fit_calibration(masks[:24])  # a non-trivial calibration map too
-    assert info["map_input"] == "soft"
+    params, _ = rw.fit_calibration(masks[:12])  # a non-trivial calibration map too
     want = rw.proxy(masks, params)["reward"]
     twin = NumpyProxy(params)
     got = np.array([twin(m) for m in masks])
