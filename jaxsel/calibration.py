@@ -2,9 +2,8 @@
 
     cls ≈ f(raw) + g(n) + GP(m)
 
-``f`` is isotonic in the proxy's soft accuracy (its mean posterior probability of the true
-class; the identity map before the first fit reads the metric score instead), ``g`` isotonic
-in the subset size (fitted jointly by backfitting), and, from ``MIN_GP_ROWS`` RF-scored masks on, a Gaussian-process residual
+``f`` is isotonic in the proxy's raw score, ``g`` isotonic in the subset size (fitted jointly
+by backfitting), and, from ``MIN_GP_ROWS`` RF-scored masks on, a Gaussian-process residual
 over them (rational-quadratic kernel of the Hamming distance, hyperparameters by marginal
 likelihood) corrects what neither sees: which features a forest can use that the Gaussian
 proxy undervalues, and the reverse.
@@ -15,12 +14,7 @@ Why the size curve: on random subsets the forest's score saturates with the subs
 data: 0.60 at 6 features, 0.69 at 23) while the proxy's keeps rising, so a single map of the raw
 score ranks large subsets wrongly once the count penalty is added. On 500 random robot subsets
 with 150 calibration subsets, Spearman of the composite rewards: 0.57 with f alone, 0.74 with
-f + g (both offline), 0.84 with the GP term (``benchmarks/bench_reward.py --only agreement``;
-these with f of the metric score). Why soft accuracy: it ranks subsets like the forest more
-than the argmax metrics do (Spearman with the RF's classification score 0.931 vs 0.887), and
-the fitted map's agreement rose with it, offline on one draw of calibration subsets: 150 →
-0.858 (0.824 with the metric score), 500 → 0.908 (0.871), 1,000 with capacity 1,024 → 0.922
-(0.898).
+f + g (both offline), 0.84 with the GP term (``benchmarks/bench_reward.py --only agreement``).
 
 Everything lives in fixed-shape arrays (knots, and ``capacity`` GP rows padded with zero
 weights), so a refitted map swaps into the jitted reward without recompiling.
@@ -63,7 +57,6 @@ class Calibration(struct.PyTreeNode):
     gp_kernel: jnp.ndarray  # (d + 1,) the kernel at Hamming distance 0..d (a table: exact,
     # and a gather is cheaper per env step than a power per GP row)
     bias: jnp.ndarray  # ()
-    soft_weight: jnp.ndarray  # () what f reads: 0 the metric score (identity), 1 soft accuracy
 
     @classmethod
     def identity(cls, d: int, capacity: int = CAPACITY):
@@ -78,23 +71,12 @@ class Calibration(struct.PyTreeNode):
             np.zeros(capacity),
             kernel=np.zeros(d + 1),
             bias=0.0,
-            soft_weight=0.0,
         )
 
 
-def _map_input(cal: Calibration, raw_cls, soft):
-    """What ``f`` reads: the metric score, or (a fitted map) the proxy's soft accuracy."""
-    if soft is None:
-        return raw_cls
-    return raw_cls + cal.soft_weight * (soft - raw_cls)
-
-
-def apply(cal: Calibration, raw_cls, m, soft=None):
-    """Calibrated classification score of raw metric scores (...,) and soft accuracies
-    (...,) for float masks (..., d). Without ``soft`` only a map fitted on metric scores
-    applies (identity or ``fit(..., soft_input=False)``)."""
+def apply(cal: Calibration, raw_cls, m):
+    """Calibrated classification score of raw scores (...,) for float masks (..., d)."""
     n = m.sum(-1)
-    raw_cls = _map_input(cal, raw_cls, soft)
     dot = jnp.einsum("...d,sd->...s", m, cal.gp_masks)
     hamming = jnp.round(n[..., None] + cal.gp_sq_norms - 2.0 * dot).astype(jnp.int32)
     gp = cal.gp_kernel[jnp.clip(hamming, 0, cal.gp_kernel.shape[0] - 1)] @ cal.gp_weights
@@ -106,11 +88,8 @@ def apply(cal: Calibration, raw_cls, m, soft=None):
     )
 
 
-def apply_np(cal: Calibration, raw_cls, masks, soft=None) -> np.ndarray:
+def apply_np(cal: Calibration, raw_cls, masks) -> np.ndarray:
     """Host (float64) twin of :func:`apply`, for numpy reward implementations."""
-    if soft is None and float(cal.soft_weight) != 0.0:
-        raise ValueError("this map reads soft accuracy: pass soft=")
-    raw_cls = raw_cls if soft is None else raw_cls + float(cal.soft_weight) * (soft - raw_cls)
     m = np.asarray(masks, np.float64)
     n = m.sum(-1)
     gm = np.asarray(cal.gp_masks, np.float64)
@@ -127,13 +106,9 @@ def apply_np(cal: Calibration, raw_cls, masks, soft=None) -> np.ndarray:
     )
 
 
-def fit(
-    raw, masks, target, capacity: int = CAPACITY, seed: int = 0, soft_input: bool = False
-) -> tuple[Calibration, dict]:
-    """Fit the map from the proxy's scores (S,) of bool ``masks`` (S, d) to the RF's
-    classification scores ``target`` (S,): metric scores, or soft accuracies with
-    ``soft_input`` (the map then reads soft accuracy when applied). Returns the map and a few
-    facts about the fit."""
+def fit(raw, masks, target, capacity: int = CAPACITY, seed: int = 0) -> tuple[Calibration, dict]:
+    """Fit the map from the proxy's raw scores (S,) of bool ``masks`` (S, d) to the RF's
+    classification scores ``target`` (S,). Returns the map and a few facts about the fit."""
     raw = np.asarray(raw, np.float64)
     target = np.asarray(target, np.float64)
     masks = np.asarray(masks, bool)
@@ -182,7 +157,6 @@ def fit(
         weights,
         kernel=kernel_table,
         bias=bias,
-        soft_weight=1.0 if soft_input else 0.0,
     )
     return cal, info
 
@@ -245,9 +219,7 @@ def _gp_rows(target, capacity: int, seed: int) -> np.ndarray:
     return np.sort(np.concatenate([top, rng.choice(rest, capacity - len(top), replace=False)]))
 
 
-def _as_calibration(
-    knots_x, knots_y, count_x, count_y, gp_masks, weights, kernel, bias, soft_weight
-):
+def _as_calibration(knots_x, knots_y, count_x, count_y, gp_masks, weights, kernel, bias):
     f32 = lambda a: jnp.asarray(a, dtype=jnp.float32)  # noqa: E731
     gp_masks = np.asarray(gp_masks, np.float64)
     return Calibration(
@@ -260,5 +232,4 @@ def _as_calibration(
         gp_weights=f32(weights),
         gp_kernel=f32(kernel),
         bias=f32(bias),
-        soft_weight=f32(soft_weight),
     )

@@ -297,29 +297,13 @@ def component_scores(proxy: ProxyModel, logdet, quad):
     return proxy.log_prior.reshape(shape) - 0.5 * jnp.expand_dims(logdet, -1) - 0.5 * quad
 
 
-def class_scores(proxy: ProxyModel, g):
-    """(G, ..., n_val) component scores → (C, ..., n_val) class log-scores."""
-    C = proxy.n_classes
-    if g.shape[0] == C:  # one component per class: nothing to pool
-        return g
-    return jax.nn.logsumexp(g.reshape(C, -1, *g.shape[1:]), axis=1)
-
-
 def predict_classes(proxy: ProxyModel, g):
     """(G, ..., n_val) component scores → (..., n_val) predicted classes."""
-    return jnp.argmax(class_scores(proxy, g), axis=0)
-
-
-def soft_accuracy(y_true, s):
-    """Mean posterior probability of the true class, (...,), from (C, ..., n) class log-scores
-    (any per-row offset); rows labelled −1 are padding and count nowhere. The proxy's expected
-    accuracy: smoother than its argmax metrics, it ranks subsets more like the forest does
-    (Spearman with the RF's classification score on 500 random robot subsets: 0.931 against
-    0.887 for the metric score), so the fitted map reads it (``calibration.fit``)."""
-    true_1h = jax.nn.one_hot(y_true, s.shape[0], axis=0)  # (C, n), zero on padding rows
-    true_1h = jnp.expand_dims(true_1h, tuple(range(1, s.ndim - 1)))
-    p_true = (jax.nn.softmax(s, axis=0) * true_1h).sum(axis=0)
-    return p_true.sum(axis=-1) / jnp.maximum((y_true >= 0).sum(), 1)
+    C = proxy.n_classes
+    if g.shape[0] == C:  # one component per class: nothing to pool
+        return jnp.argmax(g, axis=0)
+    per_class = jax.nn.logsumexp(g.reshape(C, -1, *g.shape[1:]), axis=1)
+    return jnp.argmax(per_class, axis=0)
 
 
 def _chunked(proxy: ProxyModel, m, per_chunk):
@@ -339,18 +323,13 @@ def _proxy_predict(proxy: ProxyModel, m):
 
 
 def _proxy_metrics(proxy: ProxyModel, m):
-    """(B, d) float masks → (B, 4) held-out metrics and (B,) soft accuracy, counted inside
-    each chunk: the (chunk, n_val) predictions never leave the loop (one program holding all
-    (B, n_val) predictions ran 17-20 % slower at d = 23, B = 1024 than this, interleaved
-    best-of-5 timings)."""
+    """(B, d) float masks → (B, 4) held-out metrics, counted inside each chunk: the (chunk,
+    n_val) predictions never leave the loop (one program holding all (B, n_val) predictions
+    ran 17-20 % slower at d = 23, B = 1024 than this, interleaved best-of-5 timings)."""
 
     def metrics(x):
-        s = class_scores(proxy, relative_scores(proxy, x))
-        pred = jnp.argmax(s, axis=0)
-        return (
-            classification_metrics(proxy.y_val, pred, proxy.n_classes),
-            soft_accuracy(proxy.y_val, s),
-        )
+        pred = predict_classes(proxy, relative_scores(proxy, x))
+        return classification_metrics(proxy.y_val, pred, proxy.n_classes)
 
     return _chunked(proxy, m, metrics)
 
@@ -372,29 +351,25 @@ def compose(weights: RewardWeights, cls_score, n, corr):
 def evaluate(params: RewardParams, masks):
     """Score a batch of (B, d) masks (bool or float). Returns a dict of (B,) arrays."""
     m = jnp.asarray(masks, dtype=jnp.float32)
-    metrics, soft = _proxy_metrics(params.proxy, m)
-    return score_metrics(params, metrics, soft, m)
+    return score_metrics(params, _proxy_metrics(params.proxy, m), m)
 
 
-def score_class_scores(params: RewardParams, s, m):
-    """The composite reward of (C, B, n_val) class log-scores for the (B, d) float masks."""
-    pred = jnp.argmax(s, axis=0)
+def score_predictions(params: RewardParams, pred, m):
+    """The composite reward of (B, n_val) proxy predictions for the (B, d) float masks ``m``."""
     metrics = classification_metrics(params.proxy.y_val, pred, params.proxy.n_classes)
-    return score_metrics(params, metrics, soft_accuracy(params.proxy.y_val, s), m)
+    return score_metrics(params, metrics, m)
 
 
-def score_metrics(params: RewardParams, metrics, soft, m):
-    """The composite reward of (B, 4) held-out metrics and (B,) soft accuracy for the (B, d)
-    float masks ``m``."""
+def score_metrics(params: RewardParams, metrics, m):
+    """The composite reward of (B, 4) held-out metrics for the (B, d) float masks ``m``."""
     raw_cls = metrics @ params.weights.metric_weights
-    cls = calibration.apply(params.calibration, raw_cls, m, soft)
+    cls = calibration.apply(params.calibration, raw_cls, m)
     n = m.sum(-1)
     corr = _corr_term(params.proxy.abs_corr, m)
     return {
         "reward": compose(params.weights, cls, n, corr),
         "classification": cls,
         "raw_classification": raw_cls,
-        "soft_accuracy": soft,
         "metrics": metrics,
         "n_features": n,
         "correlation": corr,
@@ -718,12 +693,11 @@ class Reward:
         rf = self.rf_reward(masks)
         before = self.proxy(masks, params)
         cal, fit_info = calibration.fit(
-            before["soft_accuracy"],
+            before["raw_classification"],
             masks,
             rf["classification"],
             capacity=self.config.calibration_capacity,
             seed=self.config.seed,
-            soft_input=True,
         )
         new_params = params.replace(calibration=cal)
         after = self.proxy(masks, new_params)

@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from scipy import special
 from sklearn.metrics import accuracy_score, f1_score, precision_score, recall_score
 
 from jaxsel import data
@@ -85,7 +84,6 @@ def test_proxy_equals_numpy_qda(cancer_reward):
     masks = rng.random((40, rw.n_features)) < 0.3
     masks[0] = False
     got = np.asarray(jax.jit(R._proxy_predict)(p, jnp.asarray(masks, jnp.float32)))
-    want_soft = np.empty(len(masks))
     covs, z, lp = (np.asarray(a, np.float64) for a in (p.covs, p.z_val, p.log_prior))
     for i, m in enumerate(masks):
         idx = np.flatnonzero(m)
@@ -98,12 +96,6 @@ def test_proxy_equals_numpy_qda(cancer_reward):
         want = np.broadcast_to(np.argmax(np.array(scores), axis=0), got[i].shape)
         valid = np.asarray(p.y_val) >= 0  # padding rows count nowhere
         np.testing.assert_array_equal(got[i][valid], want[valid])
-        # soft accuracy: the mean posterior probability of the true class on real rows
-        sc = np.array(scores).reshape(len(lp), -1)  # (C, 1) for the empty set
-        post = special.softmax(np.broadcast_to(sc, (len(lp), len(valid))), axis=0)
-        y = np.asarray(p.y_val)[valid]
-        want_soft[i] = post[:, valid][y, np.arange(len(y))].mean()
-    np.testing.assert_allclose(rw.proxy(masks)["soft_accuracy"], want_soft, atol=1e-5)
 
 
 def test_empty_set_is_majority_predictor(cancer_reward):
