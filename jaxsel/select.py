@@ -112,14 +112,14 @@ def rf_polish(
     to the best of a round when it beats the current subset, until ``max_fits`` new RF fits are
     spent or every move has been judged. When every flip is judged and none gains, swaps
     (drop one chosen feature, add one of the ``SWAP_ADDS`` best adds by the proxy) are judged
-    the same way, in the proxy's order: a single-flip optimum of the judge is often one swap
+    the same way, in the proxy's order: a single-flip optimum of the judge can be one swap
     from a better one (robot data, agent seed 0, 80 fits: 0.6626 → 0.6655, max swapped for
-    max_psd; the default 40 are spent before swaps there). An add or a swap must win by more than ``add_margin`` and be
-    confirmed by a second forest (seed + 1) on the same rows, or it is set aside: one forest's
-    verdicts on two subsets differ by chance by up to ~0.007 on the robot data, enough to let a
-    noise column in. Returns (subset, RF fits spent, confirmations included). The proxy ranks,
-    the judge decides: their optima differ, and a few judged moves recover part of that gap at
-    ~0.4 s per fit."""
+    max_psd; the default 40 are spent before swaps there). An add or a swap must win by more
+    than ``add_margin`` and be confirmed by a second forest (seed + 1) on the same rows, or it
+    is set aside: one forest's verdicts on two subsets differ by chance by up to ~0.007 on the
+    robot data, enough to let a noise column in. Returns (subset, RF fits spent, confirmations
+    included). The proxy ranks, the judge decides: their optima differ, and a few judged moves
+    recover part of that gap at ~0.4 s per fit."""
     mask = np.array(mask, dtype=bool)
     current = float(reward.rf_reward(mask[None])["reward"][0])
     rejected: set[bytes] = set()
