@@ -4,8 +4,10 @@
 
 Prints a table and machine info; ``--json`` writes a list of records: ``{path, d, batch,
 subsets_per_s}`` per throughput cell (path ``batch``: any subsets, a fresh masked inverse each;
-``rank1``: the env's step, a parent subset's cache plus one feature), ``{rf_s_per_subset}``, and ``{dataset,
-spearman_before, spearman_after, ...}`` per dataset. Agreement is measured on random subsets
+``rank1``: the env's step, a parent subset's cache plus one feature; ``*_soft_map``: the same
+at d = 23, B = 1,024 with a map that reads the proxy's soft accuracy, as one fitted on enough
+judged subsets does), ``{rf_s_per_subset}``, and ``{dataset, spearman_before, spearman_after,
+...}`` per dataset. Agreement is measured on random subsets
 of any size that the calibration never saw (the map is fitted on a separate random set).
 """
 
@@ -20,7 +22,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsel import data
+from jaxsel import calibration, data
 from jaxsel import incremental as inc
 from jaxsel import reward as R
 from jaxsel.atomic import write_json
@@ -58,10 +60,18 @@ def best_rate(f, args, batch, min_seconds, windows: int = 5):
     return best
 
 
-def throughput(reward, batch, min_seconds):
+def soft_map_params(reward):
+    """The reward params as ``RewardConfig(soft_map=True)`` builds them, with a map that reads
+    the soft accuracy (as one fitted on ``calibration.MIN_SOFT_ROWS`` or more judged subsets
+    does; its knot values do not change the work)."""
+    cal = reward.params.calibration.replace(reads_soft=jnp.float32(1.0))
+    return reward.params.replace(calibration=cal, soft_map=True)
+
+
+def throughput(reward, batch, min_seconds, params=None):
     f = jax.jit(lambda p, m: R.evaluate(p, m)["reward"])
     masks = jnp.asarray(np.random.default_rng(batch).random((batch, reward.n_features)) < 0.5)
-    return best_rate(f, (reward.params, masks), batch, min_seconds)
+    return best_rate(f, (params or reward.params, masks), batch, min_seconds)
 
 
 def ridge_reference(reward, batch, min_seconds, alpha=1.0):
@@ -87,14 +97,15 @@ def ridge_reference(reward, batch, min_seconds, alpha=1.0):
     return best_rate(f, (jnp.asarray(masks, jnp.float32),), batch, min_seconds)
 
 
-def rank1_throughput(reward, batch, min_seconds):
+def rank1_throughput(reward, batch, min_seconds, params=None):
     """Subsets/s scored by the env's step: a parent subset's cache plus one unchosen feature
     (``incremental.add_feature`` + ``score``), vmapped over a batch of parents."""
     d = reward.n_features
+    params = params or reward.params
     rng = np.random.default_rng(batch)
     parents = rng.random((batch, d)) < 0.3
     parents[:, 0] = False
-    caches = jax.jit(inc.caches_of_masks)(reward.params, jnp.asarray(parents))
+    caches = jax.jit(inc.caches_of_masks)(params, jnp.asarray(parents))
     added = np.array([rng.choice(np.flatnonzero(~m)) for m in parents], np.int32)
     children = parents.copy()
     children[np.arange(batch), added] = True
@@ -103,9 +114,9 @@ def rank1_throughput(reward, batch, min_seconds):
         return inc.score(params, inc.add_feature(params, cache, j), child)
 
     f = jax.jit(jax.vmap(one, in_axes=(None, 0, 0, 0)))
-    args = (reward.params, caches, jnp.asarray(added), jnp.asarray(children))
+    args = (params, caches, jnp.asarray(added), jnp.asarray(children))
     got = f(*args).block_until_ready()  # compile; and check it is the batch proxy's score
-    want = reward.proxy(children)["reward"]
+    want = reward.proxy(children, params)["reward"]
     agree = float(np.mean(np.abs(np.asarray(got) - want) < 1e-5))
     return best_rate(f, args, batch, min_seconds), agree
 
@@ -130,31 +141,49 @@ def judge_self_agreement(rw, masks, rf_reward) -> dict:
     }
 
 
-def agreement(name, ds, n_eval, n_fit, judge_noise=False):
+def agreement(name, ds, n_eval, n_fits, judge_noise=False) -> list:
+    """Two records per calibration size in ``n_fits``, ``RewardConfig.soft_map`` off and on:
+    the map fitted on the first n of one draw of random subsets (nested, so the curve is one
+    draw's), with GP capacity max(``calibration.CAPACITY``, n) so that every judged subset
+    is kept."""
     rw = R.Reward(ds)
     rng = np.random.default_rng(0)
     eval_m, fit_m = (
         random_masks(rng, n_eval, ds.n_features),
-        random_masks(rng, n_fit, ds.n_features),
+        random_masks(rng, max(n_fits), ds.n_features),
     )
     t0 = time.perf_counter()
     rf_eval = rw.rf_reward(eval_m)["reward"]
     rf_s = (time.perf_counter() - t0) / len(eval_m)
     before = R.agreement(rw.proxy(eval_m)["reward"], rf_eval)
-    params, _ = rw.fit_calibration(fit_m)
-    after = R.agreement(rw.proxy(eval_m, params)["reward"], rf_eval)
     extra = judge_self_agreement(rw, eval_m, rf_eval) if judge_noise else {}
-    return extra | {
-        "dataset": name,
-        "d": ds.n_features,
-        "n_eval_subsets": n_eval,
-        "n_calibration_subsets": n_fit,
-        "spearman_before": before["spearman"],
-        "spearman_after": after["spearman"],
-        "mae_before": before["mae"],
-        "mae_after": after["mae"],
-        "rf_s_per_subset": rf_s,
-    }
+    records = []
+    # The soft-map reward has the same rows and judge: it shares the forest's verdicts.
+    rw_soft = R.Reward(ds, config=R.RewardConfig(soft_map=True))
+    rw_soft.rf_cache = rw.rf_cache
+    for n_fit in n_fits:
+        capacity = max(calibration.CAPACITY, n_fit)
+        for reward in (rw, rw_soft):
+            params, info = reward.fit_calibration(fit_m[:n_fit], capacity=capacity)
+            after = R.agreement(reward.proxy(eval_m, params)["reward"], rf_eval)
+            records.append(
+                extra
+                | {
+                    "dataset": name,
+                    "d": ds.n_features,
+                    "n_eval_subsets": n_eval,
+                    "n_calibration_subsets": n_fit,
+                    "calibration_capacity": capacity,
+                    "soft_map": reward.config.soft_map,
+                    "map_input": info["map_input"],
+                    "spearman_before": before["spearman"],
+                    "spearman_after": after["spearman"],
+                    "mae_before": before["mae"],
+                    "mae_after": after["mae"],
+                    "rf_s_per_subset": rf_s,
+                }
+            )
+    return records
 
 
 def main():
@@ -178,8 +207,8 @@ def main():
     ap.add_argument("--datasets", help="comma-separated subset of robot,breast_cancer,digits")
     ap.add_argument(
         "--calibration",
-        type=int,
-        help="random subsets the map is fitted on (default 150; --quick 40); each is one RF fit",
+        help="random subsets the map is fitted on, comma-separated for a curve from one draw"
+        " (default 150,500,1000; --quick 40); each subset is one RF fit",
     )
     ap.add_argument("--json", help="write the records here")
     args = ap.parse_args()
@@ -215,6 +244,12 @@ def main():
                     {"path": "ridge_reference", "d": d, "batch": b, "subsets_per_s": ref}
                 )
                 print(f"| ridge reference | {d} | {b} | {ref:,.0f} | {1e6 / ref:,.1f} | – |")
+            if d == 23 and b == batches[-1]:  # 1,024 (64 in --smoke)
+                soft = throughput(rw, b, min_s, soft_map_params(rw))
+                records.append(
+                    {"path": "batch_soft_map", "d": d, "batch": b, "subsets_per_s": soft}
+                )
+                print(f"| batch, soft map | {d} | {b} | {soft:,.0f} | {1e6 / soft:,.1f} | – |")
         # rank-1 caches hold G·d² floats per subset: at most 64 of them for d ≥ 512
         for b in batches if d <= 128 else (64,):
             sps, agree = rank1_throughput(rw, b, min_s)
@@ -224,8 +259,30 @@ def main():
             print(
                 f"| rank-1 | {d} | {b} | {sps:,.0f} | {1e6 / sps:,.1f} | {agree:.3f} |", flush=True
             )
-    n_eval, n_fit = (12, 8) if args.smoke else (60, 40) if args.quick else (500, 150)
-    n_fit = args.calibration or n_fit
+            if d == 23 and b == batches[-1]:
+                sps, agree = rank1_throughput(rw, b, min_s, soft_map_params(rw))
+                records.append(
+                    {
+                        "path": "rank1_soft_map",
+                        "d": d,
+                        "batch": b,
+                        "subsets_per_s": sps,
+                        "agree": agree,
+                    }
+                )
+                print(
+                    f"| rank-1, soft map | {d} | {b} | {sps:,.0f} | {1e6 / sps:,.1f} | {agree:.3f} |"
+                )
+    n_eval, n_fits = (
+        (12, [8]) if args.smoke else (60, [40]) if args.quick else (500, [150, 500, 1000])
+    )
+    if args.calibration:
+        try:
+            n_fits = sorted({int(v) for v in args.calibration.split(",")})
+        except ValueError:
+            ap.error(f"--calibration: not a comma-separated list of integers: {args.calibration!r}")
+        if n_fits[0] < 1:
+            ap.error("--calibration: subset counts must be positive")
     from sklearn.datasets import load_breast_cancer, load_digits
 
     sets = [] if args.only == "throughput" else [("robot", data.robot_dataset(seed=0))]
@@ -238,24 +295,27 @@ def main():
         order = np.random.default_rng(0).permutation(len(y))  # the bundled tables are sorted
         sets.append((name, table(X[order], y[order])))
     print(
-        "\n| dataset | d | Spearman before | after | MAE before | after | RF s/subset |\n|---|---|---|---|---|---|---|"
+        "\n| dataset | d | calibration subsets | map reads | Spearman before | after | MAE before | after | RF s/subset |"
+        "\n|---|---|---|---|---|---|---|---|---|"
     )
     rf_times = []
     if args.datasets:
         sets = [(n, ds) for n, ds in sets if n in args.datasets.split(",")]
     for name, ds in sets:
-        rec = agreement(name, ds, n_eval, n_fit, args.judge_noise)
-        records.append(rec)
-        rf_times.append(rec["rf_s_per_subset"])
-        print(
-            f"| {name} | {rec['d']} | {rec['spearman_before']:.3f} | {rec['spearman_after']:.3f} | "
-            f"{rec['mae_before']:.4f} | {rec['mae_after']:.4f} | {rec['rf_s_per_subset']:.3f} |",
-            flush=True,
-        )
-        if "rf_self_spearman" in rec:
+        recs = agreement(name, ds, n_eval, n_fits, args.judge_noise)
+        records.extend(recs)
+        rf_times.append(recs[0]["rf_s_per_subset"])
+        for rec in recs:
             print(
-                f"  judge vs itself (forest seed +1): Spearman {rec['rf_self_spearman']:.3f}, "
-                f"sd of reward differences {rec['rf_self_diff_sd']:.4f}"
+                f"| {name} | {rec['d']} | {rec['n_calibration_subsets']} | {rec['map_input']} | "
+                f"{rec['spearman_before']:.3f} | {rec['spearman_after']:.3f} | "
+                f"{rec['mae_before']:.4f} | {rec['mae_after']:.4f} | {rec['rf_s_per_subset']:.3f} |",
+                flush=True,
+            )
+        if "rf_self_spearman" in recs[0]:
+            print(
+                f"  judge vs itself (forest seed +1): Spearman {recs[0]['rf_self_spearman']:.3f}, "
+                f"sd of reward differences {recs[0]['rf_self_diff_sd']:.4f}"
             )
     if rf_times:
         records.append({"rf_s_per_subset": float(np.mean(rf_times))})

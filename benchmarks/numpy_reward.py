@@ -49,8 +49,11 @@ class NumpyProxy:
         pred = per_class.argmax(0)
         metrics = classification_metrics_np(self.y[self.valid], pred[self.valid], self.n_classes)
         raw = float(metrics @ self.metric_w)
+        post = np.exp(per_class - np.logaddexp.reduce(per_class, axis=0))
+        y = self.y[self.valid]
+        soft = float(post[:, self.valid][y, np.arange(len(y))].mean())
         m = mask.astype(np.float64)
-        cls = float(calibration.apply_np(self.calibration, raw, m))
+        cls = float(calibration.apply_np(self.calibration, raw, m, soft))
         n = m.sum()
         corr = (m @ self.abs_corr @ m - n) / (n * (n - 1)) if n >= 2 else 0.0
         return self.lam[0] * cls - self.lam[1] * n - self.lam[2] * corr

@@ -2,19 +2,25 @@
 
     cls ≈ f(raw) + g(n) + GP(m)
 
-``f`` is isotonic in the proxy's raw score, ``g`` isotonic in the subset size (fitted jointly
-by backfitting), and, from ``MIN_GP_ROWS`` RF-scored masks on, a Gaussian-process residual
-over them (rational-quadratic kernel of the Hamming distance, hyperparameters by marginal
+``f`` is isotonic in the proxy's soft accuracy (its mean posterior probability of the true
+class) once ``MIN_SOFT_ROWS`` subsets are judged, in its metric score before (and in the
+identity map before the first fit), ``g`` isotonic in the subset size (fitted jointly by
+backfitting), and, from ``MIN_GP_ROWS`` RF-scored masks on, a Gaussian-process residual over
+them (rational-quadratic kernel of the Hamming distance, hyperparameters by marginal
 likelihood) corrects what neither sees: which features a forest can use that the Gaussian
-proxy undervalues, and the reverse.
-Far from every scored mask the GP term decays to zero, so the map extrapolates like the two
+proxy undervalues, and the reverse. Far from every scored mask the GP term decays to zero, so the map extrapolates like the two
 additive curves.
 
 Why the size curve: on random subsets the forest's score saturates with the subset size (robot
 data: 0.60 at 6 features, 0.69 at 23) while the proxy's keeps rising, so a single map of the raw
 score ranks large subsets wrongly once the count penalty is added. On 500 random robot subsets
 with 150 calibration subsets, Spearman of the composite rewards: 0.57 with f alone, 0.74 with
-f + g (both offline), 0.84 with the GP term (``benchmarks/bench_reward.py --only agreement``).
+f + g (both offline), 0.84 with the GP term (``benchmarks/bench_reward.py --only agreement``;
+these with f of the metric score). Why soft accuracy: it ranks subsets like the forest more
+than the argmax metrics do (Spearman with the RF's classification score 0.931 vs 0.887), and
+the fitted map's agreement rose with it, offline on one draw of calibration subsets: 150 →
+0.858 (0.824 with the metric score), 500 → 0.908 (0.871), 1,000 with capacity 1,024 → 0.922
+(0.898).
 
 Everything lives in fixed-shape arrays (knots, and ``capacity`` GP rows padded with zero
 weights), so a refitted map swaps into the jitted reward without recompiling.
@@ -42,6 +48,11 @@ MIN_SIZE_CURVE_ROWS = 20
 # length scale went to its 0.1 bound (it interpolated single masks, a bump the policy can chase);
 # agent seeds 0-3 of the default run with it off there: mean RF reward 0.6625 vs 0.6616.
 MIN_GP_ROWS = 20
+# Fewer judged masks than this and f keeps reading the metric score the reward is defined on:
+# on a default run's 6-12 visited subsets, f of soft accuracy gave agent seeds 0-3 RF rewards
+# 0.6539/0.6663/0.6664/0.6663 (the default seed 0 worst of all runs measured) against
+# 0.6626/0.6588/0.6663/0.6626 with the metric score; from 150 random subsets on it agrees better.
+MIN_SOFT_ROWS = 20
 
 
 class Calibration(struct.PyTreeNode):
@@ -57,6 +68,7 @@ class Calibration(struct.PyTreeNode):
     gp_kernel: jnp.ndarray  # (d + 1,) the kernel at Hamming distance 0..d (a table: exact,
     # and a gather is cheaper per env step than a power per GP row)
     bias: jnp.ndarray  # ()
+    reads_soft: jnp.ndarray  # () 1.0 if f reads soft accuracy, 0.0 the metric score (identity)
 
     @classmethod
     def identity(cls, d: int, capacity: int = CAPACITY):
@@ -71,12 +83,23 @@ class Calibration(struct.PyTreeNode):
             np.zeros(capacity),
             kernel=np.zeros(d + 1),
             bias=0.0,
+            reads_soft=0.0,
         )
 
 
-def apply(cal: Calibration, raw_cls, m):
-    """Calibrated classification score of raw scores (...,) for float masks (..., d)."""
+def _map_input(cal: Calibration, raw_cls, soft):
+    """What ``f`` reads: the metric score, or (a fitted map) the proxy's soft accuracy."""
+    if soft is None:
+        return raw_cls
+    return jnp.where(cal.reads_soft > 0, soft, raw_cls)
+
+
+def apply(cal: Calibration, raw_cls, m, soft=None):
+    """Calibrated classification score of raw metric scores (...,) and soft accuracies
+    (...,) for float masks (..., d). Without ``soft`` only a map fitted on metric scores
+    applies (the identity, or one fitted on fewer than ``MIN_SOFT_ROWS`` subsets)."""
     n = m.sum(-1)
+    raw_cls = _map_input(cal, raw_cls, soft)
     dot = jnp.einsum("...d,sd->...s", m, cal.gp_masks)
     hamming = jnp.round(n[..., None] + cal.gp_sq_norms - 2.0 * dot).astype(jnp.int32)
     gp = cal.gp_kernel[jnp.clip(hamming, 0, cal.gp_kernel.shape[0] - 1)] @ cal.gp_weights
@@ -88,8 +111,11 @@ def apply(cal: Calibration, raw_cls, m):
     )
 
 
-def apply_np(cal: Calibration, raw_cls, masks) -> np.ndarray:
+def apply_np(cal: Calibration, raw_cls, masks, soft=None) -> np.ndarray:
     """Host (float64) twin of :func:`apply`, for numpy reward implementations."""
+    if soft is None and float(cal.reads_soft) != 0.0:
+        raise ValueError("this map reads soft accuracy: pass soft=")
+    raw_cls = soft if float(cal.reads_soft) > 0 else raw_cls
     m = np.asarray(masks, np.float64)
     n = m.sum(-1)
     gm = np.asarray(cal.gp_masks, np.float64)
@@ -106,10 +132,15 @@ def apply_np(cal: Calibration, raw_cls, masks) -> np.ndarray:
     )
 
 
-def fit(raw, masks, target, capacity: int = CAPACITY, seed: int = 0) -> tuple[Calibration, dict]:
-    """Fit the map from the proxy's raw scores (S,) of bool ``masks`` (S, d) to the RF's
-    classification scores ``target`` (S,). Returns the map and a few facts about the fit."""
-    raw = np.asarray(raw, np.float64)
+def fit(
+    raw, masks, target, capacity: int = CAPACITY, seed: int = 0, soft=None
+) -> tuple[Calibration, dict]:
+    """Fit the map from the proxy's metric scores ``raw`` (S,) of bool ``masks`` (S, d) to the
+    RF's classification scores ``target`` (S,). Given the proxy's soft accuracies ``soft``
+    (S,) and at least ``MIN_SOFT_ROWS`` subsets, ``f`` is fitted on those instead (and the map
+    reads them when applied). Returns the map and a few facts about the fit."""
+    soft_input = soft is not None and len(np.asarray(soft)) >= MIN_SOFT_ROWS
+    raw = np.asarray(soft if soft_input else raw, np.float64)
     target = np.asarray(target, np.float64)
     masks = np.asarray(masks, bool)
     d = masks.shape[1]
@@ -124,7 +155,7 @@ def fit(raw, masks, target, capacity: int = CAPACITY, seed: int = 0) -> tuple[Ca
     rows = _gp_rows(target, capacity, seed)
     gp_masks, weights = np.zeros((capacity, d)), np.zeros(capacity)
     kernel_table, bias = np.zeros(d + 1), 0.0
-    info = {"size_curve": with_size, "gp_rows": 0}
+    info = {"size_curve": with_size, "gp_rows": 0, "map_input": "soft" if soft_input else "metric"}
     if len(rows) >= MIN_GP_ROWS and residual[rows].std() > 1e-9:
         kernel = ConstantKernel(1.0, (1e-3, 1e3)) * RationalQuadratic(
             2.0, 1.0, (0.1, 1e3), (1e-3, 1e3)
@@ -157,6 +188,7 @@ def fit(raw, masks, target, capacity: int = CAPACITY, seed: int = 0) -> tuple[Ca
         weights,
         kernel=kernel_table,
         bias=bias,
+        reads_soft=1.0 if soft_input else 0.0,
     )
     return cal, info
 
@@ -219,7 +251,9 @@ def _gp_rows(target, capacity: int, seed: int) -> np.ndarray:
     return np.sort(np.concatenate([top, rng.choice(rest, capacity - len(top), replace=False)]))
 
 
-def _as_calibration(knots_x, knots_y, count_x, count_y, gp_masks, weights, kernel, bias):
+def _as_calibration(
+    knots_x, knots_y, count_x, count_y, gp_masks, weights, kernel, bias, reads_soft
+):
     f32 = lambda a: jnp.asarray(a, dtype=jnp.float32)  # noqa: E731
     gp_masks = np.asarray(gp_masks, np.float64)
     return Calibration(
@@ -232,4 +266,5 @@ def _as_calibration(knots_x, knots_y, count_x, count_y, gp_masks, weights, kerne
         gp_weights=f32(weights),
         gp_kernel=f32(kernel),
         bias=f32(bias),
+        reads_soft=f32(reads_soft),
     )

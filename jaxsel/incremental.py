@@ -131,5 +131,5 @@ def add_feature_factored(params: R.RewardParams, cache: FactorCache, j, active=T
 def score(params: R.RewardParams, cache: ProxyCache | FactorCache, mask):
     """Calibrated composite reward of the (d,) bool ``mask`` whose cache this is."""
     g = R.component_scores(params.proxy, cache.logdet, cache.quad)  # (G, n)
-    pred = R.predict_classes(params.proxy, g)
-    return R.score_predictions(params, pred[None], mask.astype(jnp.float32)[None])["reward"][0]
+    s = R.class_scores(params.proxy, g)[:, None]  # (C, 1, n)
+    return R.score_class_scores(params, s, mask.astype(jnp.float32)[None])["reward"][0]

@@ -75,6 +75,9 @@ class RewardParams(struct.PyTreeNode):
     weights: RewardWeights
     proxy: ProxyModel
     calibration: Calibration
+    # Static (``RewardConfig.soft_map``): whether every reward also computes the proxy's soft
+    # accuracy, for a map fitted on enough subsets to read (``calibration.MIN_SOFT_ROWS``).
+    soft_map: bool = struct.field(pytree_node=False, default=False)
 
     @property
     def n_features(self) -> int:
@@ -297,13 +300,34 @@ def component_scores(proxy: ProxyModel, logdet, quad):
     return proxy.log_prior.reshape(shape) - 0.5 * jnp.expand_dims(logdet, -1) - 0.5 * quad
 
 
-def predict_classes(proxy: ProxyModel, g):
-    """(G, ..., n_val) component scores → (..., n_val) predicted classes."""
+def class_scores(proxy: ProxyModel, g):
+    """(G, ..., n_val) component scores → (C, ..., n_val) class log-scores."""
     C = proxy.n_classes
     if g.shape[0] == C:  # one component per class: nothing to pool
-        return jnp.argmax(g, axis=0)
-    per_class = jax.nn.logsumexp(g.reshape(C, -1, *g.shape[1:]), axis=1)
-    return jnp.argmax(per_class, axis=0)
+        return g
+    return jax.nn.logsumexp(g.reshape(C, -1, *g.shape[1:]), axis=1)
+
+
+def predict_classes(proxy: ProxyModel, g):
+    """(G, ..., n_val) component scores → (..., n_val) predicted classes."""
+    return jnp.argmax(class_scores(proxy, g), axis=0)
+
+
+def soft_accuracy(y_true, s):
+    """Mean posterior probability of the true class, (...,), from (C, ..., n) class log-scores
+    (any per-row offset); rows labelled −1 are padding and count nowhere. The proxy's expected
+    accuracy: smoother than its argmax metrics, it ranks subsets more like the forest does
+    (Spearman with the RF's classification score on 500 random robot subsets: 0.931 against
+    0.887 for the metric score), so a map fitted on enough subsets can read it
+    (``RewardConfig.soft_map``). Written class by class on (..., n) slices: a softmax against
+    a one-hot (C, 1, n) array cost twice as much."""
+    top = s.max(axis=0)
+    true, total = jnp.zeros_like(top), jnp.zeros_like(top)
+    for c in range(s.shape[0]):
+        e = jnp.exp(s[c] - top)
+        total = total + e
+        true = true + jnp.where(y_true == c, e, 0.0)
+    return (true / total).sum(axis=-1) / jnp.maximum((y_true >= 0).sum(), 1)
 
 
 def _chunked(proxy: ProxyModel, m, per_chunk):
@@ -322,16 +346,25 @@ def _proxy_predict(proxy: ProxyModel, m):
     return _chunked(proxy, m, lambda x: predict_classes(proxy, relative_scores(proxy, x)))
 
 
-def _proxy_metrics(proxy: ProxyModel, m):
-    """(B, d) float masks → (B, 4) held-out metrics, counted inside each chunk: the (chunk,
-    n_val) predictions never leave the loop (one program holding all (B, n_val) predictions
-    ran 17-20 % slower at d = 23, B = 1024 than this, interleaved best-of-5 timings)."""
+def _proxy_metrics(proxy: ProxyModel, m, with_soft: bool):
+    """(B, d) float masks → (B, 4) held-out metrics and (B,) soft accuracy (NaN unless
+    ``with_soft``), counted inside each chunk: the (chunk, n_val) predictions never leave the
+    loop (one program holding all (B, n_val) predictions ran 17-20 % slower at d = 23,
+    B = 1024 than this, interleaved best-of-5 timings)."""
 
     def metrics(x):
-        pred = predict_classes(proxy, relative_scores(proxy, x))
-        return classification_metrics(proxy.y_val, pred, proxy.n_classes)
+        s = class_scores(proxy, relative_scores(proxy, x))
+        pred = jnp.argmax(s, axis=0)
+        return (
+            classification_metrics(proxy.y_val, pred, proxy.n_classes),
+            soft_accuracy(proxy.y_val, s) if with_soft else _no_soft(s),
+        )
 
     return _chunked(proxy, m, metrics)
+
+
+def _no_soft(s):
+    return jnp.full(s.shape[1:-1], jnp.nan, s.dtype)
 
 
 def _corr_term(abs_corr, m):
@@ -348,35 +381,41 @@ def compose(weights: RewardWeights, cls_score, n, corr):
     )
 
 
-def evaluate(params: RewardParams, masks):
-    """Score a batch of (B, d) masks (bool or float). Returns a dict of (B,) arrays."""
+def evaluate(params: RewardParams, masks, with_soft: bool = False):
+    """Score a batch of (B, d) masks (bool or float). Returns a dict of (B,) arrays; its
+    ``soft_accuracy`` is NaN unless ``params.soft_map`` or ``with_soft`` (static) asks for it."""
     m = jnp.asarray(masks, dtype=jnp.float32)
-    return score_metrics(params, _proxy_metrics(params.proxy, m), m)
+    metrics, soft = _proxy_metrics(params.proxy, m, with_soft or params.soft_map)
+    return score_metrics(params, metrics, soft, m)
 
 
-def score_predictions(params: RewardParams, pred, m):
-    """The composite reward of (B, n_val) proxy predictions for the (B, d) float masks ``m``."""
+def score_class_scores(params: RewardParams, s, m):
+    """The composite reward of (C, B, n_val) class log-scores for the (B, d) float masks."""
+    pred = jnp.argmax(s, axis=0)
     metrics = classification_metrics(params.proxy.y_val, pred, params.proxy.n_classes)
-    return score_metrics(params, metrics, m)
+    soft = soft_accuracy(params.proxy.y_val, s) if params.soft_map else _no_soft(s)
+    return score_metrics(params, metrics, soft, m)
 
 
-def score_metrics(params: RewardParams, metrics, m):
-    """The composite reward of (B, 4) held-out metrics for the (B, d) float masks ``m``."""
+def score_metrics(params: RewardParams, metrics, soft, m):
+    """The composite reward of (B, 4) held-out metrics and (B,) soft accuracy for the (B, d)
+    float masks ``m``."""
     raw_cls = metrics @ params.weights.metric_weights
-    cls = calibration.apply(params.calibration, raw_cls, m)
+    cls = calibration.apply(params.calibration, raw_cls, m, soft)
     n = m.sum(-1)
     corr = _corr_term(params.proxy.abs_corr, m)
     return {
         "reward": compose(params.weights, cls, n, corr),
         "classification": cls,
         "raw_classification": raw_cls,
+        "soft_accuracy": soft,
         "metrics": metrics,
         "n_features": n,
         "correlation": corr,
     }
 
 
-evaluate_jit = jax.jit(evaluate)
+evaluate_jit = jax.jit(evaluate, static_argnames="with_soft")
 
 
 def _reward_one(params: RewardParams, words):
@@ -425,6 +464,12 @@ class RewardConfig:
     rf_trees: int = 100
     rf_max_fit_rows: int = 4000
     calibration_capacity: int = calibration.CAPACITY  # RF-scored masks the map's GP term keeps
+    # Let a map fitted on ``calibration.MIN_SOFT_ROWS`` or more judged subsets read the proxy's
+    # soft accuracy instead of its metric score. Every reward then computes it: at d = 23,
+    # B = 1,024 the batch proxy runs ~0.6× and the env's rank-1 step ~0.4× (``bench_reward.py``);
+    # worth it when many subsets are judged (500 random robot subsets: Spearman 0.90 vs 0.87 at
+    # 500 judged, 0.92 vs 0.87 at 1,000), not on a default run's dozen, which keep the metric.
+    soft_map: bool = False
     seed: int = 0
 
     def validate(self) -> RewardConfig:
@@ -449,6 +494,8 @@ class RewardConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise JaxselError(f"reward_rows.{name} must be a positive integer, got {v!r}")
+        if not isinstance(self.soft_map, bool):
+            raise JaxselError(f"reward_rows.soft_map must be true or false, got {self.soft_map!r}")
         return self
 
 
@@ -512,6 +559,7 @@ class Reward:
             weights=self.weights,
             proxy=self._fit_proxy(),
             calibration=Calibration.identity(self.n_features, cfg.calibration_capacity),
+            soft_map=cfg.soft_map,
         )
         self.rf_cache: dict[bytes, np.ndarray] = {}  # packed subset → RF metrics (4,)
         # The second opinion: the same judge with forest seed + 1, asked only to confirm a
@@ -588,15 +636,16 @@ class Reward:
 
     # ------------------------------------------------------------------ scoring
 
-    def proxy(self, masks, params: RewardParams | None = None) -> dict:
+    def proxy(self, masks, params: RewardParams | None = None, with_soft: bool = False) -> dict:
         """Score (B, d) masks on host; batches are padded to power-of-two buckets so calls of
-        varying size reuse a handful of compiled programs instead of recompiling."""
+        varying size reuse a handful of compiled programs instead of recompiling.
+        ``with_soft``: compute the soft accuracy even where the map does not read it."""
         masks = _check_masks(masks, self.n_features)
         n = len(masks)
         bucket = max(64, 1 << max(0, n - 1).bit_length())
         padded = np.zeros((bucket, self.n_features), dtype=bool)
         padded[:n] = masks
-        out = evaluate_jit(params or self.params, jnp.asarray(padded))
+        out = evaluate_jit(params or self.params, jnp.asarray(padded), with_soft=with_soft)
         return {k: np.asarray(v)[:n] for k, v in out.items()}
 
     def rf_cached(self, mask) -> bool:
@@ -681,12 +730,14 @@ class Reward:
     # ------------------------------------------------------------------ calibration
 
     def fit_calibration(
-        self, masks, params: RewardParams | None = None
+        self, masks, params: RewardParams | None = None, capacity: int | None = None
     ) -> tuple[RewardParams, dict]:
         """Fit the proxy→RF map on ``masks`` (RF-scored, cached); return new params and agreement.
 
         ``before`` is the current map on these masks (out of sample for it); ``after`` is the
-        refitted map on the same masks (in sample).
+        refitted map on the same masks (in sample). ``capacity``: GP rows of the new map
+        (default the config's; another value changes the map's shapes, so programs that take
+        it compile once more).
         """
         params = params or self.params
         masks = _check_masks(masks, self.n_features)
@@ -696,8 +747,9 @@ class Reward:
             before["raw_classification"],
             masks,
             rf["classification"],
-            capacity=self.config.calibration_capacity,
+            capacity=capacity or self.config.calibration_capacity,
             seed=self.config.seed,
+            soft=before["soft_accuracy"] if params.soft_map else None,
         )
         new_params = params.replace(calibration=cal)
         after = self.proxy(masks, new_params)

@@ -20,16 +20,18 @@ BENCH = Path(__file__).parent.parent / "benchmarks"
 sys.path.insert(0, str(BENCH))
 
 
-def test_numpy_reward_equals_jaxsel():
+@pytest.mark.parametrize("soft_map", [False, True])
+def test_numpy_reward_equals_jaxsel(soft_map):
     from numpy_reward import NumpyProxy
 
     X, y = xor_table(600)
     rng = np.random.default_rng(0)
     X = np.concatenate([X, rng.standard_normal((600, 6)).astype(np.float32)], axis=1)
-    rw = R.Reward(table(X, y))
+    rw = R.Reward(table(X, y), config=R.RewardConfig(soft_map=soft_map))
     masks = rng.random((40, 10)) < 0.4
     masks[0] = False
-    params, _ = rw.fit_calibration(masks[:12])  # a non-trivial calibration map too
+    params, info = rw.fit_calibration(masks[:24])  # a non-trivial calibration map too
+    assert info["map_input"] == ("soft" if soft_map else "metric")
     want = rw.proxy(masks, params)["reward"]
     twin = NumpyProxy(params)
     got = np.array([twin(m) for m in masks])
@@ -64,8 +66,9 @@ def test_bench_reward_quick(tmp_path):
     judged = [r for r in recs if "rf_self_diff_sd" in r]
     assert judged and all(r["rf_self_diff_sd"] > 0 for r in judged)  # two forests differ
     assert any("rf_s_per_subset" in r and len(r) == 1 for r in recs)
-    rank1 = [r for r in recs if r.get("path") == "rank1"]
-    assert rank1 and all(r["agree"] >= 0.99 for r in rank1)  # the env's step = batch proxy
+    for path in ("rank1", "rank1_soft_map"):  # the env's step = batch proxy, either map input
+        rank1 = [r for r in recs if r.get("path") == path]
+        assert rank1 and all(r["agree"] >= 0.99 for r in rank1), path
 
 
 def test_bench_vs_sb3_quick(tmp_path):

@@ -6,6 +6,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import ConstantKernel, RationalQuadratic, WhiteKernel
 
@@ -99,3 +100,25 @@ def test_scores_outside_the_fitted_range_keep_their_order():
     out = C.apply_np(cal, np.array([0.2, 0.3, 0.4, 0.7, 0.8]), np.zeros((5, 10), bool))
     np.testing.assert_allclose(np.diff(out)[[0, 1, 3]], 0.1, atol=1e-4)  # slope 1 outside
     assert out[2] < out[3]
+
+
+def test_the_fitted_map_reads_soft_accuracy_from_enough_subsets():
+    raw, masks, target = synthetic()
+    soft = 0.5 * raw + 0.2  # another score, on another scale
+    few, _ = C.fit(raw[:12], masks[:12], target[:12], soft=soft[:12])
+    many, info = C.fit(raw, masks, target, capacity=128, soft=soft)
+    assert float(few.reads_soft) == 0.0 and float(many.reads_soft) == 1.0
+    assert info["map_input"] == "soft"
+    m = jnp.asarray(masks, jnp.float32)
+    # the soft map applied to soft accuracies = the same fit on them as its input
+    same, _ = C.fit(soft, masks, target, capacity=128)
+    np.testing.assert_allclose(
+        C.apply(many, jnp.asarray(raw, jnp.float32), m, jnp.asarray(soft, jnp.float32)),
+        C.apply(same, jnp.asarray(soft, jnp.float32), m),
+        atol=1e-5,
+    )
+    np.testing.assert_allclose(
+        C.apply_np(many, raw, masks, soft), C.apply_np(same, soft, masks), atol=1e-5
+    )
+    with pytest.raises(ValueError, match="soft"):
+        C.apply_np(many, raw, masks)

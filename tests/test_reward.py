@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from scipy import special
 from sklearn.metrics import accuracy_score, f1_score, precision_score, recall_score
 
 from jaxsel import data
@@ -84,6 +85,7 @@ def test_proxy_equals_numpy_qda(cancer_reward):
     masks = rng.random((40, rw.n_features)) < 0.3
     masks[0] = False
     got = np.asarray(jax.jit(R._proxy_predict)(p, jnp.asarray(masks, jnp.float32)))
+    want_soft = np.empty(len(masks))
     covs, z, lp = (np.asarray(a, np.float64) for a in (p.covs, p.z_val, p.log_prior))
     for i, m in enumerate(masks):
         idx = np.flatnonzero(m)
@@ -96,6 +98,14 @@ def test_proxy_equals_numpy_qda(cancer_reward):
         want = np.broadcast_to(np.argmax(np.array(scores), axis=0), got[i].shape)
         valid = np.asarray(p.y_val) >= 0  # padding rows count nowhere
         np.testing.assert_array_equal(got[i][valid], want[valid])
+        # soft accuracy: the mean posterior probability of the true class on real rows
+        sc = np.array(scores).reshape(len(lp), -1)  # (C, 1) for the empty set
+        post = special.softmax(np.broadcast_to(sc, (len(lp), len(valid))), axis=0)
+        y = np.asarray(p.y_val)[valid]
+        want_soft[i] = post[:, valid][y, np.arange(len(y))].mean()
+    np.testing.assert_allclose(
+        rw.proxy(masks, with_soft=True)["soft_accuracy"], want_soft, atol=1e-5
+    )
 
 
 def test_empty_set_is_majority_predictor(cancer_reward):
@@ -147,6 +157,35 @@ def test_calibration_swaps_in_without_recompiling(cancer_reward):
     from jaxsel import bitmask
 
     assert all(bitmask.key_of(bitmask.pack_np(m)) in rw.rf_cache for m in masks)
+
+
+def test_soft_map_swaps_in_without_recompiling_and_the_env_step_agrees(cancer_reward):
+    from sklearn.datasets import load_breast_cancer
+
+    from jaxsel import incremental as inc
+
+    X, y = load_breast_cancer(return_X_y=True)
+    rw = R.Reward(table(X, y), config=R.RewardConfig(soft_map=True))
+    rw.rf_cache = cancer_reward.rf_cache  # same rows, same judge
+    rng = np.random.default_rng(2)
+    masks = rng.random((24, rw.n_features)) < rng.uniform(0.05, 0.6, (24, 1))
+    f = jax.jit(lambda p, m: R.evaluate(p, m)["reward"])
+    before = f(rw.params, jnp.asarray(masks))
+    new_params, info = rw.fit_calibration(masks)
+    assert info["map_input"] == "soft" and float(new_params.calibration.reads_soft) == 1.0
+    after = f(new_params, jnp.asarray(masks))
+    assert f._cache_size() == 1
+    assert not np.allclose(before, after)
+    # the identity map still reads the metric score: the same reward as without soft_map
+    np.testing.assert_allclose(before, cancer_reward.proxy(masks)["reward"], atol=1e-6)
+    # the env's rank-1 path scores a grown subset as the batch proxy does, soft map and all
+    m = masks[3].copy()
+    j = int(np.flatnonzero(~m)[0])
+    cache = inc.caches_of_masks(new_params, jnp.asarray(m[None]))
+    cache = jax.tree_util.tree_map(lambda a: a[0], cache)
+    m[j] = True
+    got = inc.score(new_params, inc.add_feature(new_params, cache, j), jnp.asarray(m))
+    np.testing.assert_allclose(float(got), rw.proxy(m[None], new_params)["reward"][0], atol=1e-5)
 
 
 @pytest.mark.parametrize(
