@@ -2,14 +2,14 @@
 
     cls ≈ f(raw) + g(n) + GP(m)
 
-``f`` is isotonic in the proxy's soft accuracy (its mean posterior probability of the true
-class) once ``MIN_SOFT_ROWS`` subsets are judged, in its metric score before (and in the
-identity map before the first fit), ``g`` isotonic in the subset size (fitted jointly by
-backfitting), and, from ``MIN_GP_ROWS`` RF-scored masks on, a Gaussian-process residual over
-them (rational-quadratic kernel of the Hamming distance, hyperparameters by marginal
-likelihood) corrects what neither sees: which features a forest can use that the Gaussian
-proxy undervalues, and the reverse. Far from every scored mask the GP term decays to zero, so the map extrapolates like the two
-additive curves.
+``f`` is isotonic in the proxy's metric score (or, given its soft accuracies — the mean
+posterior probability of the true class, ``RewardConfig.soft_map`` — and ``MIN_SOFT_ROWS``
+judged subsets, in those), ``g`` isotonic in the subset size (fitted jointly by backfitting),
+and, from ``MIN_GP_ROWS`` RF-scored masks on, a Gaussian-process residual over them
+(rational-quadratic kernel of the Hamming distance, hyperparameters by marginal likelihood)
+corrects what neither sees: which features a forest can use that the Gaussian proxy
+undervalues, and the reverse. Far from every scored mask the GP term decays to zero, so the
+map extrapolates like the two additive curves.
 
 Why the size curve: on random subsets the forest's score saturates with the subset size (robot
 data: 0.60 at 6 features, 0.69 at 23) while the proxy's keeps rising, so a single map of the raw
@@ -18,9 +18,9 @@ with 150 calibration subsets, Spearman of the composite rewards: 0.57 with f alo
 f + g (both offline), 0.84 with the GP term (``benchmarks/bench_reward.py --only agreement``;
 these with f of the metric score). Why soft accuracy: it ranks subsets like the forest more
 than the argmax metrics do (Spearman with the RF's classification score 0.931 vs 0.887), and
-the fitted map's agreement rose with it, offline on one draw of calibration subsets: 150 →
-0.858 (0.824 with the metric score), 500 → 0.908 (0.871), 1,000 with capacity 1,024 → 0.922
-(0.898).
+the fitted map's agreement rises with it (``bench_reward.py --only agreement --calibration
+150,500,1000``): 150 → 0.858 (0.824 with the metric score), 500 → 0.908 (0.871), 1,000 with
+capacity 1,024 → 0.922 (0.898).
 
 Everything lives in fixed-shape arrays (knots, and ``capacity`` GP rows padded with zero
 weights), so a refitted map swaps into the jitted reward without recompiling.
