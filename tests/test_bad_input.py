@@ -250,6 +250,7 @@ def test_selector_rejects_bad_arrays():
     [
         ("[reward_rows]\nval_fraction = 1.5\n", "reward_rows.val_fraction must lie in (0, 1)"),
         ("[reward_rows]\nrf_trees = 0\n", "reward_rows.rf_trees must be a positive integer"),
+        ('[reward_rows]\nsoft_map = "yes"\n', "reward_rows.soft_map must be true or false"),
         ("[reward_rows]\nseed = 3\n", "unknown key(s) in [reward_rows]: seed"),
         ("[selection]\npolish_fits = -1\n", "selection polish_fits must be an integer ≥ 0"),
         ("[selection]\nverify_top = 2.5\n", "selection verify_top must be an integer ≥ 1"),
