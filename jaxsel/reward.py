@@ -357,14 +357,15 @@ def _proxy_metrics(proxy: ProxyModel, m, with_soft: bool):
         pred = jnp.argmax(s, axis=0)
         return (
             classification_metrics(proxy.y_val, pred, proxy.n_classes),
-            soft_accuracy(proxy.y_val, s) if with_soft else _no_soft(s),
+            _soft_or_nan(proxy.y_val, s, with_soft),
         )
 
     return _chunked(proxy, m, metrics)
 
 
-def _no_soft(s):
-    return jnp.full(s.shape[1:-1], jnp.nan, s.dtype)
+def _soft_or_nan(y_true, s, with_soft: bool):
+    """``soft_accuracy`` if asked (static), else NaN of its shape: its exps are not free."""
+    return soft_accuracy(y_true, s) if with_soft else jnp.full(s.shape[1:-1], jnp.nan, s.dtype)
 
 
 def _corr_term(abs_corr, m):
@@ -393,8 +394,7 @@ def score_class_scores(params: RewardParams, s, m):
     """The composite reward of (C, B, n_val) class log-scores for the (B, d) float masks."""
     pred = jnp.argmax(s, axis=0)
     metrics = classification_metrics(params.proxy.y_val, pred, params.proxy.n_classes)
-    soft = soft_accuracy(params.proxy.y_val, s) if params.soft_map else _no_soft(s)
-    return score_metrics(params, metrics, soft, m)
+    return score_metrics(params, metrics, _soft_or_nan(params.proxy.y_val, s, params.soft_map), m)
 
 
 def score_metrics(params: RewardParams, metrics, soft, m):
@@ -466,9 +466,10 @@ class RewardConfig:
     calibration_capacity: int = calibration.CAPACITY  # RF-scored masks the map's GP term keeps
     # Let a map fitted on ``calibration.MIN_SOFT_ROWS`` or more judged subsets read the proxy's
     # soft accuracy instead of its metric score. Every reward then computes it: at d = 23,
-    # B = 1,024 the batch proxy runs ~0.6× and the env's rank-1 step ~0.4× (``bench_reward.py``);
-    # worth it when many subsets are judged (500 random robot subsets: Spearman 0.90 vs 0.87 at
-    # 500 judged, 0.92 vs 0.87 at 1,000), not on a default run's dozen, which keep the metric.
+    # B = 1,024 the batch proxy runs 0.88× and the env's rank-1 step 0.24× (``bench_reward.py
+    # --quick --only throughput``); worth it when many subsets are judged (500 random robot
+    # subsets: Spearman 0.908 vs 0.871 at 500 judged, 0.922 vs 0.898 at 1,000), not on a default
+    # run's dozen, which keep the metric score.
     soft_map: bool = False
     seed: int = 0
 
