@@ -566,7 +566,13 @@ class Reward:
         # The second opinion: the same judge with forest seed + 1, asked only to confirm a
         # selection step (``select.rf_polish``); recomputed, not checkpointed (deterministic).
         self.rf_second_cache: dict[bytes, np.ndarray] = {}
+        # The judge's first trees, cut short (``rf_screen``): rewards by tree count and subset,
+        # and the few best partial forests, which a full verdict then grows instead of refits.
+        self.rf_screen_cache: dict[tuple[int, bytes], float] = {}
+        self._partial_forests: dict[bytes, tuple[float, RandomForestClassifier]] = {}
         self.rf_seconds = 0.0
+        self.rf_trees_grown = 0  # every tree the judge has fitted, and in how many fit calls:
+        self.rf_forest_fits = 0  # the RF cost counters
 
     def _fit_proxy(self) -> ProxyModel:
         cfg = self.config
@@ -674,17 +680,69 @@ class Reward:
             out[i] = cache[key]
         return out
 
+    def _forest(self, trees: int, forest_seed: int) -> RandomForestClassifier:
+        # warm_start: a forest grown to more trees later equals one fitted with them at once
+        # (sklearn draws the tree seeds in the same order), so a screen's trees are reused.
+        return RandomForestClassifier(
+            n_estimators=trees, random_state=forest_seed, n_jobs=-1, warm_start=True
+        )
+
+    def _grow(self, rf: RandomForestClassifier, m, trees: int) -> np.ndarray:
+        """Grow ``rf`` to ``trees`` trees on the judge's fit rows; its held-out metrics."""
+        done = len(getattr(rf, "estimators_", ()))
+        rf.set_params(n_estimators=trees)
+        rf.fit(self.X_fit[self.rf_rows][:, m], self.y_fit[self.rf_rows])
+        self.rf_trees_grown += trees - done
+        self.rf_forest_fits += 1
+        pred = rf.predict(self.X_rf_val[:, m])
+        return classification_metrics_np(self.y_rf_val, pred, self.n_classes)
+
     def _rf_one(self, m, forest_seed: int) -> np.ndarray:
         if not m.any():
             pred = np.full(len(self.y_rf_val), np.bincount(self.y_fit).argmax())
-        else:
-            rows = self.rf_rows
-            rf = RandomForestClassifier(
-                n_estimators=self.config.rf_trees, random_state=forest_seed, n_jobs=-1
-            )
-            rf.fit(self.X_fit[rows][:, m], self.y_fit[rows])
-            pred = rf.predict(self.X_rf_val[:, m])
-        return classification_metrics_np(self.y_rf_val, pred, self.n_classes)
+            return classification_metrics_np(self.y_rf_val, pred, self.n_classes)
+        partial = None
+        if forest_seed == self.config.seed:
+            partial = self._partial_forests.pop(bitmask.key_of(bitmask.pack_np(m)), None)
+        rf = partial[1] if partial else self._forest(self.config.rf_trees, forest_seed)
+        return self._grow(rf, m, self.config.rf_trees)
+
+    # Partial forests kept for a later full verdict (~2.8 MB each at 20 trees on the robot data).
+    KEEP_PARTIAL = 8
+
+    def rf_screen(self, masks, trees: int) -> np.ndarray:
+        """(S,) rewards by the judge's first ``trees`` trees: the same forest cut short, so a
+        cheap and noisier ranking of subsets for the full judge to decide among (robot data,
+        the 113 flips and swaps of a 5-feature subset: Spearman with the full judge 0.87 at 10
+        of 100 trees, 0.94 at 20, at 0.15× and 0.24× of its time; the calibrated proxy: 0.68).
+        Cached; the best ``KEEP_PARTIAL`` forests are kept and grown by a later
+        ``rf_metrics`` call."""
+        masks = _check_masks(masks, self.n_features)
+        if trees >= self.config.rf_trees:
+            return self.rf_reward(masks)["reward"]
+        out = np.empty(len(masks))
+        for i, m in enumerate(masks):
+            key = bitmask.key_of(bitmask.pack_np(m))
+            if (trees, key) not in self.rf_screen_cache:
+                t0 = time.perf_counter()
+                if m.any():
+                    rf = self._forest(trees, self.config.seed)
+                    metrics = self._grow(rf, m, trees)
+                else:
+                    metrics, rf = self._rf_one(m, self.config.seed), None
+                r = float(self._rf_compose(metrics[None], m[None])["reward"][0])
+                self.rf_seconds += time.perf_counter() - t0
+                self.rf_screen_cache[trees, key] = r
+                if rf is not None:
+                    self._keep_partial(key, r, rf)
+            out[i] = self.rf_screen_cache[trees, key]
+        return out
+
+    def _keep_partial(self, key: bytes, screen: float, rf) -> None:
+        self._partial_forests[key] = (screen, rf)
+        if len(self._partial_forests) > self.KEEP_PARTIAL:
+            worst = min(self._partial_forests, key=lambda k: self._partial_forests[k][0])
+            del self._partial_forests[worst]
 
     def rf_reward(self, masks, second_forest: bool = False) -> dict:
         """The RF judge's composite reward, same weights and penalties as the proxy's."""

@@ -2,13 +2,14 @@
 
 For each agent: deterministic (argmax) rollouts from the empty set and from random starts give
 candidate subsets, each also polished by a hill climb of single-feature flips on the calibrated
-proxy (cheap: one batched call per round); the per-feature score is the mean step reward when the policy added that
-feature (the paper's feature score). The best candidates by proxy reward, with each agent's
-best-seen subset, are re-scored by the RandomForest judge on the reward's held-out rows; the
-best by RF reward wins, and a short RF-verified local search of single-feature flips (tried in
-the proxy's order, a fixed budget of RF fits) polishes it. The winner and the all-features
-baseline are then measured once on
-the dataset's test split (RF fitted on the train split), which selection never looked at.
+proxy (cheap: one batched call per round); the per-feature score is the mean step reward when
+the policy added that feature (the paper's feature score). The best candidates by proxy
+reward, with each agent's best-seen subset, are re-scored by the RandomForest judge on the
+reward's held-out rows; the best by RF reward wins, and an RF-verified local search of flips
+and swaps polishes it (moves screened by the judge's first trees, the promising ones judged in
+full, within a budget of RF fits). The winner and the all-features baseline are then measured
+once on the dataset's test split (RF fitted on the train split), which selection never looked
+at.
 """
 
 from __future__ import annotations
@@ -26,10 +27,11 @@ from jaxsel import env as E
 from jaxsel.ppo import greedy_rollout
 from jaxsel.reward import METRICS, Reward, classification_metrics_np
 
-# RF fits of the polish (~0.4 s each on the robot data). Measured over agent seeds 0-3 of the
-# default run (experiments/seed_sweep.py): 12 fits → mean RF reward 0.6550, 40 → 0.6660
-# (greedy forward selection on the RF reward: 0.6648), at 13 s more per run.
-POLISH_FITS = 40
+# The polish's budget in RF fits (~0.4 s each on the robot data). Over the winners of agent
+# seeds 0-7 of the default run (`python experiments/polish_sweep.py`): 30 → mean RF reward
+# 0.6655 in 30.6 fits, 40 → the same subsets in 37.7 (greedy forward selection on the RF
+# reward: 0.6648); the proxy-ordered polish before the screen (40 fits, session 8): 0.6628.
+POLISH_FITS = 30
 # An add must beat the current RF reward by this much to be taken (and a second forest must
 # back it): below one standard deviation of the difference between two forests' verdicts on
 # one subset, 0.0027 over 10 robot subsets of 4-8 real features and 0.0038 over 60 random
@@ -99,94 +101,119 @@ def hill_climb(reward: Reward, masks, max_rounds: int | None = None) -> np.ndarr
     return masks
 
 
+# A forest's fixed cost (fit set-up, prediction), in trees: robot data, fit + predict of 10,
+# 20 and 100 trees took 0.059, 0.096 and 0.406 s, 0.15× and 0.24× of the full forest.
+FOREST_COST = 5
+# Trees of the judge's forest that screen a move before the full judge scores it. Over the
+# same 8 winners at 40 fits: 10 trees → mean RF reward 0.6655 in 37.7 fits, 20 → 0.6644 in
+# 31.5 (a cheaper screen lets more moves be judged).
+SCREEN_TREES = 10
+# A move is judged only if its screen is within this of the current subset's screen, so a
+# search at a local optimum ends instead of judging every move. Robot data, the 113 flips and
+# swaps of a 5-feature subset at 10 trees: the screen's gain exceeds the judge's by 0.014 on
+# average (sd 0.008), and the 59 moves kept at −0.01 hold all 6 that the judge scores above
+# the subset. Over the 8 winners (10 trees, 40 fits): 0.01 → 0.6655, 0.005 → 0.6651.
+SCREEN_TOLERANCE = 0.01
+SWAPS = 16  # swaps screened once no flip gains
+_DROP, _ADD, _SWAP = 0, 1, 2
+
+
 def rf_polish(
-    reward: Reward, mask, max_fits: int, per_round: int = 4, add_margin: float = ADD_MARGIN
-) -> tuple[np.ndarray, int]:
+    reward: Reward,
+    mask,
+    max_fits: float,
+    per_round: int = 2,
+    add_margin: float = ADD_MARGIN,
+    screen_trees: int = SCREEN_TREES,
+) -> tuple[np.ndarray, float]:
     """RF-verified local search from ``mask`` over single-feature flips (add or drop), then
     swaps once no flip gains.
 
-    Flips the judge has already scored are free and taken first when they beat the current RF
-    reward; otherwise unscored flips are RF-scored ``per_round`` at a time, drops before adds
-    (the count penalty favours them: on a PPO subset of the robot data a third of the drops
-    gained, a seventh of the adds), each side in the calibrated proxy's order; the search moves
-    to the best of a round when it beats the current subset, until ``max_fits`` new RF fits are
-    spent or every move has been judged. When every flip is judged and none gains, swaps
-    (drop one chosen feature, add one of the ``SWAP_ADDS`` best adds by the proxy) are judged
-    the same way, in the proxy's order: a single-flip optimum of the judge can be one swap
-    from a better one (robot data, agent seed 0, 80 fits: 0.6626 → 0.6655, max swapped for
-    max_psd; the default 40 are spent before swaps there). An add or a swap must win by more
-    than ``add_margin`` and be confirmed by a second forest (seed + 1) on the same rows, or it
-    is set aside: one forest's verdicts on two subsets differ by chance by up to ~0.007 on the
-    robot data, enough to let a noise column in. Returns (subset, RF fits spent, confirmations
-    included). The proxy ranks, the judge decides: their optima differ, and a few judged moves
-    recover part of that gap at ~0.4 s per fit."""
+    Moves the judge has already scored are free and taken first when they beat the current RF
+    reward. Otherwise every unscored move is screened by the judge's first ``screen_trees``
+    trees (``Reward.rf_screen``) and the best by screen, less the margin it must clear, are
+    grown to the full judge ``per_round`` at a time; the search moves to the best judged move
+    that beats the current subset, until ``max_fits`` are spent or every move has been judged.
+    The cost is counted in full fits, by trees grown plus ``FOREST_COST`` per forest: a screen
+    of 10 of 100 trees costs 15/105 of a fit. When every flip is
+    judged and none gains, the ``SWAPS`` most promising swaps (drop one chosen feature, add
+    one other) are searched the same way: a single-flip optimum of the judge can be
+    one swap from a better one. An add or a swap must win by more than ``add_margin`` and be
+    confirmed by a second forest (seed + 1) on the same rows, or it is set aside: one forest's
+    verdicts on two subsets differ by chance by up to ~0.007 on the robot data, enough to let
+    a noise column in. Returns (subset, fits spent, screens and confirmations included).
+
+    Why a screen and not the calibrated proxy: on the robot data the proxy ranks noise
+    columns first among adds (an uncorrelated column dilutes the correlation penalty more than
+    it costs the proxy's score, not the forest's), so a proxy-ordered search spent a quarter of
+    its fits judging them."""
     mask = np.array(mask, dtype=bool)
     current = float(reward.rf_reward(mask[None])["reward"][0])
     rejected: set[bytes] = set()
-    spent, swaps = 0, False
+    trees0, forests0, swaps = reward.rf_trees_grown, reward.rf_forest_fits, False
 
-    def fits_of(call):
-        nonlocal spent
-        before = len(reward.rf_cache) + len(reward.rf_second_cache)
-        out = call()
-        spent += len(reward.rf_cache) + len(reward.rf_second_cache) - before
-        return out
+    def spent() -> float:
+        work = reward.rf_trees_grown - trees0 + FOREST_COST * (reward.rf_forest_fits - forests0)
+        return work / (reward.config.rf_trees + FOREST_COST)
 
     while True:
-        neigh, kind = _moves(reward, mask, swaps)
+        neigh, kind = _moves(reward, mask, swaps, screen_trees)
         keys = [bitmask.key_of(bitmask.pack_np(m)) for m in neigh]
         known = np.array([reward.rf_cached(m) for m in neigh])
+        margin = np.where(kind == _DROP, 1e-9, add_margin)
         if known.any():
             judged = np.full(len(neigh), -np.inf)
             judged[known] = reward.rf_reward(neigh[known])["reward"]
             judged[[k in rejected for k in keys]] = -np.inf
-            passed = judged > current + np.where(kind == _DROP, 1e-9, add_margin)
+            passed = judged > current + margin
             if passed.any():
                 b = int(np.argmax(np.where(passed, judged, -np.inf)))
                 if kind[b] == _DROP or (
-                    spent < max_fits and _second_forest_agrees(reward, mask, neigh[b], fits_of)
+                    spent() < max_fits and _second_forest_agrees(reward, mask, neigh[b])
                 ):
                     mask, current, swaps = neigh[b], float(judged[b]), False
                 else:  # a new feature the second forest does not back, or no budget to ask
                     rejected.add(keys[b])
                 continue
-        if spent >= max_fits:
-            return mask, spent
-        if known.all():
+        if spent() >= max_fits:
+            return mask, spent()
+        fresh = np.flatnonzero(~known)
+        if len(fresh):
+            gain = reward.rf_screen(neigh[fresh], screen_trees) - margin[fresh]
+            gain -= reward.rf_screen(mask[None], screen_trees)[0]
+            fresh, gain = fresh[gain > -SCREEN_TOLERANCE], gain[gain > -SCREEN_TOLERANCE]
+        if not len(fresh):  # every promising move judged, none gains
             if swaps or not mask.any() or mask.all():
-                return mask, spent
+                return mask, spent()
             swaps = True
             continue
-        fresh = np.flatnonzero(~known)
-        rank = np.lexsort((-reward.proxy(neigh[fresh])["reward"], kind[fresh]))
-        order = fresh[rank]  # drops first (backward elimination), then adds, then swaps
-        pick = order[: min(per_round, max_fits - spent)]
-        fits_of(lambda picked=neigh[pick]: reward.rf_reward(picked))  # judged and cached
+        pick = fresh[np.argsort(-gain, kind="stable")[:per_round]]
+        reward.rf_reward(neigh[pick])  # judged and cached
 
 
-SWAP_ADDS = 8  # adds (best by the proxy) that swaps pair with each chosen feature
-_DROP, _ADD, _SWAP = 0, 1, 2
-
-
-def _moves(reward: Reward, mask, swaps: bool):
-    """Neighbours of ``mask`` and their kinds: every single flip, plus (``swaps``) each chosen
-    feature swapped for one of the ``SWAP_ADDS`` adds the proxy likes best (|S|·8 subsets, not
-    |S|·(d − |S|), so wide tables stay cheap)."""
+def _moves(reward: Reward, mask, swaps: bool, screen_trees: int):
+    """Neighbours of ``mask`` and their kinds: every single flip, plus (``swaps``) the
+    ``SWAPS`` swaps (drop one chosen feature, add one other) whose two flips screen best
+    together. The sum of two flips' screens ranks swaps well enough to pick which to screen
+    (robot data, seed 0's polish: the best of 90 swaps by the full judge ranks 7th by it),
+    and the screens are those the flips already had, so wide tables stay cheap."""
     flips = np.eye(len(mask), dtype=bool)
     neigh = mask[None] ^ flips
     kind = np.where(mask, _DROP, _ADD)
     if not swaps:
         return neigh, kind
-    adds = np.flatnonzero(~mask)
-    best = adds[np.argsort(-reward.proxy(neigh[adds])["reward"], kind="stable")[:SWAP_ADDS]]
-    swapped = (neigh[mask][:, None] ^ flips[best][None]).reshape(-1, len(mask))
+    drops, adds = np.flatnonzero(mask), np.flatnonzero(~mask)
+    screen = reward.rf_screen(neigh, screen_trees)
+    pair = screen[drops][:, None] + screen[adds][None, :]
+    best = np.argsort(-pair, axis=None, kind="stable")[:SWAPS]
+    i, j = np.unravel_index(best, pair.shape)
+    swapped = neigh[drops[i]] ^ flips[adds[j]]
     return np.concatenate([neigh, swapped]), np.concatenate([kind, np.full(len(swapped), _SWAP)])
 
 
-def _second_forest_agrees(reward: Reward, mask, candidate, fits_of) -> bool:
+def _second_forest_agrees(reward: Reward, mask, candidate) -> bool:
     """Whether the judge with forest seed + 1 also scores ``candidate`` above ``mask``."""
-    pair = np.stack([mask, candidate])
-    r = fits_of(lambda: reward.rf_reward(pair, second_forest=True)["reward"])
+    r = reward.rf_reward(np.stack([mask, candidate]), second_forest=True)["reward"]
     return bool(r[1] > r[0])
 
 

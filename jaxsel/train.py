@@ -511,8 +511,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--polish-fits",
         type=int,
-        help="RF fits (~0.4 s each on the robot data) for the local search that polishes the "
-        f"selected subset; 0: off (default {RunSpec.polish_fits})",
+        help="budget, in RF fits (~0.4 s each on the robot data; a 10-tree screen counts "
+        "15/105 of one), of the local search that polishes the selected subset; 0: off "
+        f"(default {RunSpec.polish_fits})",
     )
     hp = ap.add_argument_group("training (defaults from TrainConfig / Hyperparams)")
     hp.add_argument(

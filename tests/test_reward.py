@@ -262,24 +262,37 @@ def test_other_forests_rejudge_on_the_same_rows():
 
 class _TableJudge:
     """A stand-in judge for ``rf_polish``: a fixed reward per subset for each of the two
-    forests (the second defaults to the first), scored and cached on request."""
+    forests (the second defaults to the first) and for the screen (defaults to the first),
+    scored and cached on request; a verdict costs 100 trees, a screen its own tree count."""
 
-    def __init__(self, rewards: dict, second: dict | None = None):
+    config = R.RewardConfig(rf_trees=100)
+
+    def __init__(self, rewards: dict, second: dict | None = None, screen: dict | None = None):
         self.tables = (rewards, rewards if second is None else second)
-        self.rf_cache, self.rf_second_cache = {}, {}
+        self.screen_table = rewards if screen is None else screen
+        self.rf_cache, self.rf_second_cache, self.screened = {}, {}, {}
+        self.rf_trees_grown = self.rf_forest_fits = 0
 
     def rf_reward(self, masks, second_forest=False):
         table = self.tables[int(second_forest)]
         cache = self.rf_second_cache if second_forest else self.rf_cache
         keys = [tuple(np.asarray(m, bool).tolist()) for m in np.atleast_2d(masks)]
-        cache.update({k: table.get(k, 0.0) for k in keys})
-        return {"reward": np.array([table.get(k, 0.0) for k in keys])}
+        for k in set(keys) - set(cache):
+            cache[k] = table.get(k, 0.0)
+            self.rf_trees_grown += 100
+            self.rf_forest_fits += 1
+        return {"reward": np.array([cache[k] for k in keys])}
+
+    def rf_screen(self, masks, trees):
+        keys = [tuple(np.asarray(m, bool).tolist()) for m in np.atleast_2d(masks)]
+        for k in set(keys) - set(self.screened):
+            self.screened[k] = self.screen_table.get(k, 0.0)
+            self.rf_trees_grown += trees
+            self.rf_forest_fits += 1
+        return np.array([self.screened[k] for k in keys])
 
     def rf_cached(self, mask):
         return tuple(np.asarray(mask, bool).tolist()) in self.rf_cache
-
-    def proxy(self, masks):
-        return {"reward": np.zeros(len(masks))}
 
 
 def test_rf_polish_takes_an_add_only_beyond_the_judges_noise():
@@ -292,7 +305,11 @@ def test_rf_polish_takes_an_add_only_beyond_the_judges_noise():
     judge = _TableJudge({start: 0.5, add: 0.503})
     mask, fits = rf_polish(judge, np.array(start), max_fits=6, add_margin=0.002)
     assert mask.tolist() == list(add)
-    assert fits == 3 + 2 + 1  # 3 flips judged, the add confirmed (2 fits), 1 flip: budget spent
+    # The 3 flips and the subset screened (10 trees: 15/105 of a fit each with a forest's
+    # fixed cost); only the add is within the screen's tolerance: judged, then confirmed by the
+    # second forest (2 fits). From the add, its 2 new drops are screened and set aside, and
+    # with every feature chosen there is no swap: it stops within budget.
+    assert fits == pytest.approx(3 + 6 * 15 / 105)
     # A second forest that does not see the add's gain vetoes it.
     judge = _TableJudge({start: 0.5, add: 0.503}, second={start: 0.5, add: 0.499})
     mask, _ = rf_polish(judge, np.array(start), max_fits=6, add_margin=0.002)
@@ -313,3 +330,52 @@ def test_rf_polish_swaps_once_no_flip_gains():
     judge = _TableJudge({start: 0.5, swap: 0.6}, second={start: 0.5, swap: 0.4})
     mask, _ = rf_polish(judge, np.array(start), max_fits=20, add_margin=0.002)
     assert mask.tolist() == list(start)
+
+
+def test_rf_polish_judges_moves_in_the_screens_order():
+    from jaxsel.select import rf_polish
+
+    start, good, bad = (
+        (True, False, False, False),
+        (True, True, False, False),
+        (True, False, True, False),
+    )
+    rewards = {start: 0.5, good: 0.6, bad: 0.4, (True, False, False, True): 0.45}
+    # 5 screens (0.7 fit), then one judged move (1 fit) and, if it is the good add, its
+    # confirmation: within a budget of 2.5 only the move the screen ranks first is judged.
+    judge = _TableJudge(rewards, screen={good: 0.55, bad: 0.35})
+    mask, _ = rf_polish(judge, np.array(start), max_fits=2.5, per_round=1)
+    assert mask.tolist() == list(good)
+    # A screen that prefers the bad add spends the budget on it; the good add, judged next,
+    # finds no budget left for its confirmation.
+    judge = _TableJudge(rewards, screen={good: 0.35, bad: 0.55})
+    mask, _ = rf_polish(judge, np.array(start), max_fits=2.5, per_round=1)
+    assert mask.tolist() == list(start)
+
+
+def test_rf_screen_is_the_judges_forest_cut_short():
+    """A screen's forest is the judge's first trees: grown to the full count, it gives the
+    judge's verdict exactly, and its cost counts only the trees it grows."""
+    from sklearn.ensemble import RandomForestClassifier
+
+    X, y = xor_table(600)
+    masks = np.array([[True, True, False, False], [True, False, True, True], [True] * 4])
+    cfg = R.RewardConfig(rf_trees=30)
+    screened, direct = R.Reward(table(X, y), config=cfg), R.Reward(table(X, y), config=cfg)
+    s = screened.rf_screen(masks, 10)
+    assert screened.rf_trees_grown == 3 * 10
+    rf = RandomForestClassifier(n_estimators=10, random_state=cfg.seed, n_jobs=1)
+    m = masks[1]
+    rf.fit(screened.X_fit[screened.rf_rows][:, m], screened.y_fit[screened.rf_rows])
+    metrics = R.classification_metrics_np(
+        screened.y_rf_val, rf.predict(screened.X_rf_val[:, m]), screened.n_classes
+    )
+    assert s[1] == pytest.approx(screened._rf_compose(metrics[None], m[None])["reward"][0])
+    np.testing.assert_array_equal(screened.rf_screen(masks, 10), s)  # cached: no refit
+    assert screened.rf_trees_grown == 30
+    np.testing.assert_array_equal(
+        screened.rf_reward(masks)["reward"], direct.rf_reward(masks)["reward"]
+    )
+    assert screened.rf_trees_grown == 30 + 3 * 20  # the kept partial forests grown, not refit
+    assert direct.rf_trees_grown == 3 * 30
+    assert (screened.rf_forest_fits, direct.rf_forest_fits) == (6, 3)

@@ -1,0 +1,122 @@
+"""How the RF-verified polish's settings trade RF reward for judge fits.
+
+    python experiments/polish_sweep.py [--agent-seeds 0,...,7] [--variants JSON]
+
+First the default run (``python -m jaxsel.train``, reward seed 0) is trained for each agent
+seed with the polish off, and the subset the polish would start from is kept with the RF
+verdicts the run had cached (under ``--cache``, reused while the dataset and settings
+match). Then each variant polishes every kept start afresh on its own copy of those verdicts
+and prints the RF reward reached, the fits spent and the seconds taken, per seed and on
+average, beside greedy forward selection on the same RF reward. A variant is a JSON object of
+``select.rf_polish`` arguments (``max_fits``, ``per_round``, ``screen_trees``, ``add_margin``)
+and module settings (``SCREEN_TOLERANCE``, ``SWAPS``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pickle
+import time
+from pathlib import Path
+
+import numpy as np
+
+from jaxsel import select as S
+from jaxsel.reward import Reward
+from jaxsel.train import build_parser, dataset_from_args, spec_from_args, train_run
+
+DEFAULT_VARIANTS = [
+    {},
+    {"SCREEN_TOLERANCE": 0.005},
+    {"SCREEN_TOLERANCE": 1.0},
+    {"screen_trees": 10},
+]
+SETTINGS = ("SCREEN_TOLERANCE", "SWAPS")
+
+
+def capture_starts(dataset, seeds, cache: Path) -> dict:
+    """Per agent seed: the polish's starting subset and the run's RF verdicts before it."""
+    key = [dataset.fingerprint()["sha256"], list(seeds)]
+    if cache.exists():
+        kept = pickle.loads(cache.read_bytes())
+        if kept["key"] == key:
+            return kept["starts"]
+    starts, caught = {}, {}
+    real = S.rf_polish
+
+    def grab(reward, mask, max_fits, **kw):
+        caught.update(mask=np.array(mask), rf_cache=dict(reward.rf_cache))
+        caught["second"] = dict(reward.rf_second_cache)
+        return real(reward, mask, 0)
+
+    S.rf_polish = grab
+    try:
+        targs = build_parser().parse_args(["--no-progress"])
+        for s in seeds:
+            targs.seeds = str(s)
+            train_run(dataset, spec_from_args(targs), progress=False)
+            starts[s] = dict(caught)
+    finally:
+        S.rf_polish = real
+    cache.parent.mkdir(parents=True, exist_ok=True)
+    cache.write_bytes(pickle.dumps({"key": key, "starts": starts}))
+    return starts
+
+
+def run_variant(dataset, starts: dict, variant: dict) -> list:
+    saved = {k: getattr(S, k) for k in SETTINGS}
+    max_fits = variant.get("max_fits", S.POLISH_FITS)
+    kwargs = {k: v for k, v in variant.items() if k not in (*SETTINGS, "max_fits")}
+    rows = []
+    try:
+        for k in SETTINGS:
+            setattr(S, k, variant.get(k, saved[k]))
+        for s, st in starts.items():
+            reward = Reward(dataset)
+            reward.rf_cache, reward.rf_second_cache = dict(st["rf_cache"]), dict(st["second"])
+            t0 = time.perf_counter()
+            mask, fits = S.rf_polish(reward, st["mask"], max_fits, **kwargs)
+            sec = time.perf_counter() - t0
+            r = float(reward.rf_reward(mask[None])["reward"][0])
+            names = [n for n, m in zip(dataset.feature_names, mask, strict=True) if m]
+            rows.append((s, r, fits, sec, names))
+    finally:
+        for k, v in saved.items():
+            setattr(S, k, v)
+    return rows
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--agent-seeds", default="0,1,2,3,4,5,6,7")
+    ap.add_argument("--variants", default=None, help="JSON list of variants (default: 4)")
+    ap.add_argument("--cache", default="runs/polish_starts.pkl")
+    ap.add_argument("--no-greedy", action="store_true", help="skip greedy forward selection")
+    args = ap.parse_args(argv)
+    seeds = [int(s) for s in args.agent_seeds.split(",")]
+    variants = json.loads(args.variants) if args.variants else DEFAULT_VARIANTS
+    dataset = dataset_from_args(build_parser().parse_args([]))
+    starts = capture_starts(dataset, seeds, Path(args.cache))
+    if not args.no_greedy:
+        from selection_report import greedy_forward
+
+        g_mask, g_r = greedy_forward(Reward(dataset))
+        print(
+            f"greedy forward selection on the RF reward: {g_r:.4f} ({int(g_mask.sum())} features)"
+        )
+    for v in variants:
+        rows = run_variant(dataset, starts, v)
+        print(f"\n## variant {json.dumps(v) if v else '(defaults)'}\n")
+        print("| agent seed | RF reward | fits | s | subset |\n|---|---|---|---|---|")
+        for s, r, fits, sec, names in rows:
+            print(f"| {s} | {r:.4f} | {fits:.1f} | {sec:.1f} | {', '.join(names)} |")
+        a = np.array([row[1:4] for row in rows])
+        print(
+            f"| mean | {a[:, 0].mean():.4f} | {a[:, 1].mean():.1f} | {a[:, 2].mean():.1f} | |",
+            flush=True,
+        )
+
+
+if __name__ == "__main__":
+    main()
