@@ -707,7 +707,7 @@ class Reward:
         rf = partial[1] if partial else self._forest(self.config.rf_trees, forest_seed)
         return self._grow(rf, m, self.config.rf_trees)
 
-    # Partial forests kept for a later full verdict (~2.8 MB each at 20 trees on the robot data).
+    # Partial forests kept for a later full verdict (~1.4 MB each at 10 trees on the robot data).
     KEEP_PARTIAL = 8
 
     def rf_screen(self, masks, trees: int) -> np.ndarray:

@@ -131,14 +131,15 @@ def rf_polish(
 
     Moves the judge has already scored are free and taken first when they beat the current RF
     reward. Otherwise every unscored move is screened by the judge's first ``screen_trees``
-    trees (``Reward.rf_screen``) and the best by screen, less the margin it must clear, are
-    grown to the full judge ``per_round`` at a time; the search moves to the best judged move
-    that beats the current subset, until ``max_fits`` are spent or every move has been judged.
+    trees (``Reward.rf_screen``), and those whose screen, less the margin they must clear, is
+    within ``SCREEN_TOLERANCE`` of the current subset's are grown to the full judge, best
+    first, ``per_round`` at a time; the search moves to the best judged move that beats the
+    current subset, until ``max_fits`` are spent or no unjudged move is within the tolerance.
     The cost is counted in full fits, by trees grown plus ``FOREST_COST`` per forest: a screen
-    of 10 of 100 trees costs 15/105 of a fit. When every flip is
-    judged and none gains, the ``SWAPS`` most promising swaps (drop one chosen feature, add
-    one other) are searched the same way: a single-flip optimum of the judge can be
-    one swap from a better one. An add or a swap must win by more than ``add_margin`` and be
+    of 10 of 100 trees costs 15/105 of a fit, and the round that crosses the budget finishes.
+    When no flip is left to judge, the ``SWAPS`` most promising swaps (drop one chosen
+    feature, add one other) are searched the same way: a single-flip optimum of the judge can
+    be one swap from a better one. An add or a swap must win by more than ``add_margin`` and be
     confirmed by a second forest (seed + 1) on the same rows, or it is set aside: one forest's
     verdicts on two subsets differ by chance by up to ~0.007 on the robot data, enough to let
     a noise column in. Returns (subset, fits spent, screens and confirmations included).
