@@ -4,8 +4,8 @@
 
 First the default run (``python -m jaxsel.train``, reward seed 0) is trained for each agent
 seed with the polish off, and the subset the polish would start from is kept with the RF
-verdicts the run had cached (under ``--cache``, reused while the dataset and settings
-match). Then each variant polishes every kept start afresh on its own copy of those verdicts
+verdicts the run had cached (under ``--cache``, reused while the dataset and agent seeds
+match: delete it after changing the training code). Then each variant polishes every kept start afresh on its own copy of those verdicts
 and prints the RF reward reached, the fits spent and the seconds taken, per seed and on
 average, beside greedy forward selection on the same RF reward. A variant is a JSON object of
 ``select.rf_polish`` arguments (``max_fits``, ``per_round``, ``screen_trees``, ``add_margin``)
