@@ -416,6 +416,10 @@ def score_metrics(params: RewardParams, metrics, soft, m):
 
 
 evaluate_jit = jax.jit(evaluate, static_argnames="with_soft")
+# Host calls' batch. Power-of-two buckets compiled a program per size (~2 s each on the robot
+# data) and rounded differently in the last bit (9 of 1,280 random subsets between 64 and
+# 512); one size costs 1.4x per subset on a 512-subset call (2.7 ms per 64).
+PROXY_CHUNK = 64
 
 
 def _reward_one(params: RewardParams, words):
@@ -644,16 +648,20 @@ class Reward:
     # ------------------------------------------------------------------ scoring
 
     def proxy(self, masks, params: RewardParams | None = None, with_soft: bool = False) -> dict:
-        """Score (B, d) masks on host; batches are padded to power-of-two buckets so calls of
-        varying size reuse a handful of compiled programs instead of recompiling.
-        ``with_soft``: compute the soft accuracy even where the map does not read it."""
+        """Score (B, d) masks on host, in chunks of ``PROXY_CHUNK`` (the last one padded): one
+        compiled program serves calls of every size, and a subset's reward does not depend on
+        the call it came in. ``with_soft``: compute the soft accuracy even where the map does
+        not read it."""
         masks = _check_masks(masks, self.n_features)
         n = len(masks)
-        bucket = max(64, 1 << max(0, n - 1).bit_length())
-        padded = np.zeros((bucket, self.n_features), dtype=bool)
+        padded = np.zeros((-(-max(n, 1) // PROXY_CHUNK) * PROXY_CHUNK, self.n_features), bool)
         padded[:n] = masks
-        out = evaluate_jit(params or self.params, jnp.asarray(padded), with_soft=with_soft)
-        return {k: np.asarray(v)[:n] for k, v in out.items()}
+        params = params or self.params
+        parts = [
+            evaluate_jit(params, jnp.asarray(chunk), with_soft=with_soft)
+            for chunk in np.split(padded, len(padded) // PROXY_CHUNK)
+        ]
+        return {k: np.concatenate([np.asarray(p[k]) for p in parts])[:n] for k in parts[0]}
 
     def rf_cached(self, mask) -> bool:
         """Whether the RF judge has already scored this (d,) bool subset."""

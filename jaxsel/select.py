@@ -28,10 +28,11 @@ from jaxsel.ppo import greedy_rollout
 from jaxsel.reward import METRICS, Reward, classification_metrics_np
 
 # The polish's budget in RF fits (~0.4 s each on the robot data). Over the winners of agent
-# seeds 0-7 of the default run (`python experiments/polish_sweep.py`): 30 → mean RF reward
-# 0.6655 in 30.6 fits, 40 → the same subsets in 37.7 (greedy forward selection on the RF
-# reward: 0.6648); the proxy-ordered polish before the screen (40 fits, session 8): 0.6628.
-POLISH_FITS = 30
+# seeds 0-7 of the default run (`python experiments/polish_sweep.py`): 20 → mean RF reward
+# 0.6655 in 22.2 fits, 11.4 s; 25 → 0.6655 in 26.4, 14.1 s; 30 → 0.6655 in 30.6; 40 → the same
+# subsets in 37.7 (greedy forward selection on the RF reward: 0.6648); the proxy-ordered
+# polish before the screen (40 fits, session 8): 0.6628.
+POLISH_FITS = 20
 # An add must beat the current RF reward by this much to be taken (and a second forest must
 # back it): below one standard deviation of the difference between two forests' verdicts on
 # one subset, 0.0027 over 10 robot subsets of 4-8 real features and 0.0038 over 60 random
@@ -278,14 +279,15 @@ def select(
     )
 
 
-def heldout_metrics(dataset, mask, seed: int = 0, trees: int = 100) -> dict:
-    """RF(trees) fitted on the train split with the masked columns, scored on the test split."""
+def heldout_metrics(dataset, mask, seed: int = 0, trees: int = 100, n_jobs: int = -1) -> dict:
+    """RF(trees) fitted on the train split with the masked columns, scored on the test split.
+    The forest, and so the result, does not depend on ``n_jobs``."""
     mask = np.asarray(mask, dtype=bool)
     tr, te = dataset.train(), dataset.test()
     if not mask.any():
         pred = np.full(len(te.y), np.bincount(tr.y).argmax())
     else:
-        rf = RandomForestClassifier(n_estimators=trees, random_state=seed, n_jobs=-1)
+        rf = RandomForestClassifier(n_estimators=trees, random_state=seed, n_jobs=n_jobs)
         rf.fit(tr.X[:, mask], tr.y)
         pred = rf.predict(te.X[:, mask])
     vals = classification_metrics_np(te.y, pred, dataset.n_classes)

@@ -18,7 +18,9 @@ import hashlib
 import json
 import shutil
 import sys
+import threading
 import time
+from concurrent.futures import Future
 from pathlib import Path
 
 import jax
@@ -266,6 +268,17 @@ def train_run(
                 file=sys.stderr,
             )
 
+    rc = spec.reward_config
+    # The all-features test baseline depends on the data alone: fit it on a spare thread, one
+    # core, while the training loop (mostly on the other) compiles and runs.
+    test_all_job = _in_background(
+        S.heldout_metrics,
+        dataset,
+        np.ones(dataset.n_features, bool),
+        seed=rc.seed,
+        trees=rc.rf_trees,
+        n_jobs=1,
+    )
     bar = _progress(config.num_chunks, start_chunk, progress)
     steps_per_chunk = config.num_envs * config.num_steps * config.updates_per_chunk
     for chunk in range(start_chunk, config.num_chunks):
@@ -324,12 +337,12 @@ def train_run(
         verify_top=spec.verify_top,
         polish_fits=spec.polish_fits,
     )
-    rc = spec.reward_config
+    test_job = _in_background(S.heldout_metrics, dataset, sel.mask, seed=rc.seed, trees=rc.rf_trees)
     judge_all = reward.rf_metrics(np.ones((1, dataset.n_features), bool))[0]
-    test = S.heldout_metrics(dataset, sel.mask, seed=rc.seed, trees=rc.rf_trees)
-    test_all = S.heldout_metrics(
-        dataset, np.ones(dataset.n_features, bool), seed=rc.seed, trees=rc.rf_trees
-    )
+    if out is not None:
+        plots.training_curves(curves, out)
+        plots.correlation_heatmap(dataset.train().X[:, sel.mask], _names(dataset, sel.mask), out)
+    test, test_all = test_job.result(), test_all_job.result()
     doc = mask_document(
         dataset.feature_names,
         sel.mask,
@@ -367,7 +380,7 @@ def train_run(
                 "hyperparams": rows[a["agent"]],
                 "rf_reward": a["rf_reward"],
                 "rf_f1": a["rf_f1"],
-                "selected": [n for n, m in zip(dataset.feature_names, a["mask"], strict=True) if m],
+                "selected": _names(dataset, a["mask"]),
                 "final_episode_return": lines[-1]["episode_return_per_agent"][a["agent"]]
                 if lines
                 else None,
@@ -377,10 +390,26 @@ def train_run(
     )
     if out is not None:
         save_mask(out / "mask.json", doc)
-        plots.training_curves(curves, out)
-        tr = dataset.train()
-        plots.correlation_heatmap(tr.X[:, sel.mask], doc["selected"], out)
     return doc
+
+
+def _names(dataset, mask) -> list[str]:
+    return [n for n, m in zip(dataset.feature_names, mask, strict=True) if m]
+
+
+def _in_background(fn, *args, **kwargs) -> Future:
+    """``fn(*args, **kwargs)`` on a daemon thread; ``.result()`` waits for it and re-raises.
+    For RF fits, whose tree building releases the GIL."""
+    job = Future()
+
+    def run():
+        try:
+            job.set_result(fn(*args, **kwargs))
+        except BaseException as e:  # handed to whoever waits on the result
+            job.set_exception(e)
+
+    threading.Thread(target=run, daemon=True).start()
+    return job
 
 
 def _named(vals) -> dict:

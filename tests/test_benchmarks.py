@@ -114,3 +114,13 @@ def test_bench_end_to_end_smoke(tmp_path):
     _run("bench_end_to_end.py", "--json", out)
     rows = json.loads(out.read_text())
     assert {r["target"] for r in rows[1:]} == {"macro-F1", "reward"}
+
+
+@pytest.mark.slow  # a fresh process: ~30 s of imports and compiles on 2 cores
+def test_bench_cli_times_a_fresh_process(tmp_path):
+    out = tmp_path / "c.json"
+    _run("bench_cli.py", "--json", out)
+    doc = json.loads(out.read_text())
+    (run,) = doc["runs"]
+    assert doc["args"] == ["--conditions", "1", "--total-steps", "512", "--polish-fits", "0"]
+    assert run["process_s"] > run["train_run_s"] > 0 and run["selected"]

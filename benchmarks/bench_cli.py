@@ -1,0 +1,107 @@
+"""Wall-clock of the default command, ``python -m jaxsel.train``, as a user times it.
+
+    python benchmarks/bench_cli.py [--runs 3] [--against DIR] [--json OUT.json] [-- ARGS...]
+
+ARGS go to ``python -m jaxsel.train`` (none: the default run). ``--smoke``: one tiny run
+(1 kg data, 512 steps, no polish), for the test suite.
+
+Each run is a fresh process (interpreter start, imports, the simulated robot data, compile,
+training, RF calibration, selection, test-split metrics, plots, mask.json): the figure the
+"≤ 60 s on 2 cores, compile included" target is about. Printed per run: the process's
+wall-clock, the run's own ``provenance.wall_clock_s`` (from ``train_run`` entry to mask.json),
+its RF seconds, the subset and its RF reward. ``--against DIR`` runs a second checkout (a
+``git worktree`` of another commit) alternately with this one, so that the ratio is read side
+by side on the same machine state; this VM's speed drifts by 20 % between hours.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).parent))
+
+from machine import machine_line  # noqa: E402
+
+from jaxsel.atomic import write_json  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def one_run(checkout: Path, args: list[str]) -> dict:
+    """One ``python -m jaxsel.train`` in a fresh process from ``checkout``; its figures."""
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "run"
+        env = dict(os.environ, PYTHONPATH=str(checkout))
+        cmd = [sys.executable, "-m", "jaxsel.train", "--out", str(out), "--no-progress", *args]
+        t0 = time.perf_counter()
+        proc = subprocess.run(cmd, cwd=checkout, env=env, capture_output=True, text=True)
+        seconds = time.perf_counter() - t0
+        if proc.returncode != 0:
+            raise SystemExit(f"{' '.join(cmd)} exited {proc.returncode}: {proc.stderr.strip()}")
+        doc = json.loads((out / "mask.json").read_text())
+    return {
+        "process_s": seconds,
+        "train_run_s": doc["provenance"]["wall_clock_s"],
+        "rf_s": doc["provenance"]["rf_seconds"],
+        "selected": doc["selected"],
+        "rf_reward": doc["reward"]["rf"]["total"],
+    }
+
+
+def main(argv=None):
+    argv = sys.argv[1:] if argv is None else argv
+    extra = argv[argv.index("--") + 1 :] if "--" in argv else []
+    own = argv[: argv.index("--")] if "--" in argv else argv
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--against", help="another checkout to run alternately with this one")
+    ap.add_argument("--json")
+    ap.add_argument("--smoke", action="store_true", help="one tiny run, for the test suite")
+    args = ap.parse_args(own)
+    if args.smoke:
+        args.runs = 1
+        extra = extra or ["--conditions", "1", "--total-steps", "512", "--polish-fits", "0"]
+    print(machine_line())
+    checkouts = {"this": ROOT}
+    if args.against:
+        checkouts["against"] = Path(args.against).resolve()
+    rows = []
+    for i in range(args.runs):
+        for name, path in checkouts.items():
+            r = one_run(path, extra) | {"checkout": name, "run": i}
+            rows.append(r)
+            print(
+                f"{name:8s} run {i}: process {r['process_s']:.1f} s, train_run "
+                f"{r['train_run_s']:.1f} s (RF {r['rf_s']:.1f} s), {len(r['selected'])} features, "
+                f"RF reward {r['rf_reward']:.4f}",
+                flush=True,
+            )
+    print("\n| checkout | runs | process s (mean, min–max) | train_run s (mean) | RF s (mean) |")
+    print("|---|---|---|---|---|")
+    for name in checkouts:
+        mine = [r for r in rows if r["checkout"] == name]
+        p = [r["process_s"] for r in mine]
+        print(
+            f"| {name} | {len(mine)} | {sum(p) / len(p):.1f} ({min(p):.1f}–{max(p):.1f}) | "
+            f"{sum(r['train_run_s'] for r in mine) / len(mine):.1f} | "
+            f"{sum(r['rf_s'] for r in mine) / len(mine):.1f} |"
+        )
+    if args.against:
+        mean = {
+            n: sum(r["process_s"] for r in rows if r["checkout"] == n) / args.runs
+            for n in checkouts
+        }
+        print(f"\nthis / against (process): {mean['this'] / mean['against']:.3f}")
+    if args.json:
+        write_json(args.json, {"machine": machine_line(), "args": extra, "runs": rows})
+
+
+if __name__ == "__main__":
+    main()
