@@ -50,6 +50,7 @@ class Mode:
     combos: tuple
     methods: tuple
     updates_per_chunk: int = TrainConfig.updates_per_chunk
+    polish_fits: int = RunSpec.polish_fits
 
     def train_config(self, **kw) -> TrainConfig:
         return TrainConfig(
@@ -67,6 +68,7 @@ class Mode:
                 combos=("1",),
                 methods=("skb",),
                 updates_per_chunk=1,
+                polish_fits=2,
             )
         elif quick:
             mode = cls(
@@ -176,6 +178,7 @@ def ppo_mask(combo: str, mode: Mode, results: Path) -> dict:
         seeds=[0],
         weights=RewardWeights.default(),
         reward_config=RewardConfig(seed=0),
+        polish_fits=mode.polish_fits,
     )
     doc = train_run(ds, spec, out=None, progress=False)
     save_mask(path, doc)
