@@ -2,7 +2,7 @@
 
 For each agent: deterministic (argmax) rollouts from the empty set and from random starts give
 candidate subsets, each also polished by a hill climb of single-feature flips on the calibrated
-proxy (cheap: one batched call per round); the per-feature score is the mean step reward when
+proxy (cheap: batched calls); the per-feature score is the mean step reward when
 the policy added that feature (the paper's feature score). The best candidates by proxy
 reward, with each agent's best-seen subset, are re-scored by the RandomForest judge on the
 reward's held-out rows; the best by RF reward wins, and an RF-verified local search of flips

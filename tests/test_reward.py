@@ -78,6 +78,18 @@ def cancer_reward():
     return R.Reward(table(X, y))
 
 
+def test_a_subsets_proxy_reward_does_not_depend_on_the_call(cancer_reward):
+    """Host calls run in fixed chunks: one subset scores the same alone or in a long call."""
+    rng = np.random.default_rng(3)
+    masks = rng.random((2 * R.PROXY_CHUNK + 5, cancer_reward.n_features)) < 0.3
+    together = cancer_reward.proxy(masks)
+    assert together["reward"].shape == (len(masks),)
+    for i in range(len(masks)):
+        alone = cancer_reward.proxy(masks[i : i + 1])
+        for k, v in alone.items():
+            np.testing.assert_array_equal(v[0], together[k][i])
+
+
 def test_proxy_equals_numpy_qda(cancer_reward):
     rw = cancer_reward
     p = rw.params.proxy
