@@ -399,7 +399,8 @@ def _names(dataset, mask) -> list[str]:
 
 def _in_background(fn, *args, **kwargs) -> Future:
     """``fn(*args, **kwargs)`` on a daemon thread; ``.result()`` waits for it and re-raises.
-    For RF fits, whose tree building releases the GIL."""
+    For RF fits, whose tree building releases the GIL. A daemon, not a ThreadPoolExecutor's
+    worker, so that a run that fails elsewhere exits at once instead of waiting for the fit."""
     job = Future()
 
     def run():
