@@ -559,6 +559,7 @@ class Reward:
         self.X_rf_val, self.y_rf_val = train.X[rf_val_rows], train.y[rf_val_rows]
         # The RF judge's own random sample of the fit rows (a prefix would miss whole runs).
         self.rf_rows = _subsample(rng, np.arange(len(fit_rows)), cfg.rf_max_fit_rows)
+        self.X_rf_fit, self.y_rf_fit = self.X_fit[self.rf_rows], self.y_fit[self.rf_rows]
         self.weights = weights or RewardWeights.default()
         self.params = RewardParams(
             weights=self.weights,
@@ -699,7 +700,7 @@ class Reward:
         """Grow ``rf`` to ``trees`` trees on the judge's fit rows; its held-out metrics."""
         done = len(getattr(rf, "estimators_", ()))
         rf.set_params(n_estimators=trees)
-        rf.fit(self.X_fit[self.rf_rows][:, m], self.y_fit[self.rf_rows])
+        rf.fit(self.X_rf_fit[:, m], self.y_rf_fit)
         self.rf_trees_grown += trees - done
         self.rf_forest_fits += 1
         pred = rf.predict(self.X_rf_val[:, m])
