@@ -8,13 +8,19 @@ import os
 import tempfile
 from pathlib import Path
 
+from jaxsel.errors import JaxselError
+
 
 @contextlib.contextmanager
 def atomic_path(path, suffix=""):
     """Yield a temp path next to ``path``; rename it over ``path`` only if the block succeeds."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix + ".tmp", dir=path.parent)
+    check_writable(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix + ".tmp", dir=path.parent)
+    except OSError as exc:
+        raise JaxselError(f"cannot write {path}: {exc.strerror or exc}") from None
     os.close(fd)
     try:
         yield Path(tmp)
@@ -24,6 +30,21 @@ def atomic_path(path, suffix=""):
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+def check_writable(path) -> None:
+    """A one-line error, before any work, if ``path`` cannot be written as a file: it is a
+    folder, or its nearest existing ancestor is a file or not writable."""
+    path = Path(path)
+    if path.is_dir():
+        raise JaxselError(f"cannot write {path}: it is a folder")
+    parent = path.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise JaxselError(f"cannot write {path}: {parent} is not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise JaxselError(f"cannot write {path}: {parent} is not writable")
 
 
 def _umask() -> int:

@@ -26,7 +26,8 @@ from sklearn.model_selection import GroupKFold
 
 from jaxsel import __version__
 from jaxsel import select as S
-from jaxsel.errors import JaxselError, cli_main
+from jaxsel.atomic import check_writable
+from jaxsel.errors import HelpFormatter, JaxselError, cli_main
 from jaxsel.export import mask_document, save_mask
 from jaxsel.reward import METRICS, Reward, RewardConfig
 from jaxsel.train import _jsonable, add_data_arguments, dataset_from_args
@@ -202,7 +203,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(
         prog="python -m jaxsel.baselines",
         description="Run a classic feature selector and write its mask.json.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=HelpFormatter,
     )
     ap.add_argument("--method", required=True, choices=METHODS, help="the selector")
     ap.add_argument("--k", type=int, help="subset size (default: the method's own best size)")
@@ -210,6 +211,7 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0, help="seed of the split and the forests")
     add_data_arguments(ap)
     args = ap.parse_args(argv)
+    check_writable(args.out)
     dataset = dataset_from_args(args)
     reward = Reward(dataset, config=RewardConfig(seed=args.seed))
     t0 = time.perf_counter()

@@ -15,8 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxsel.atomic import write_json
-from jaxsel.errors import JaxselError, cli_main
+from jaxsel.atomic import check_writable, write_json
+from jaxsel.config import parse_seeds
+from jaxsel.errors import HelpFormatter, JaxselError, cli_main
 from jaxsel.export import load_mask
 from jaxsel.models import ClassifierConfig, fit_classifiers
 
@@ -55,7 +56,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(
         prog="python -m jaxsel.classify",
         description="Train and evaluate the CNN-LSTM hazard classifier on a mask's features.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=HelpFormatter,
     )
     ap.add_argument("--mask", required=True, help="mask.json (jaxsel.train or jaxsel.baselines)")
     ap.add_argument("--json", help="write the report here")
@@ -73,12 +74,9 @@ def main(argv=None):
     args.split = args.split or "block"
     doc = load_mask(args.mask)
     _defaults_from_mask(args, doc)
-    try:
-        seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
-    except ValueError:
-        raise JaxselError(f"--seeds must be comma-separated integers, got '{args.seeds}'") from None
-    if not seeds:
-        raise JaxselError("--seeds is empty")
+    seeds = parse_seeds(args.seeds)
+    if args.json:
+        check_writable(args.json)
     dataset = dataset_from_args(args)
     check_mask_matches(doc, dataset)
     config = ClassifierConfig(seq_len=args.seq_len, max_epochs=args.epochs, seed=seeds[0])

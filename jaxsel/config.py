@@ -5,8 +5,10 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import numbers
 
 import jax.numpy as jnp
+import numpy as np
 from flax import struct
 
 from jaxsel.errors import JaxselError
@@ -45,6 +47,22 @@ class TrainConfig:
         return self.num_chunks * self.updates_per_chunk
 
     def validate(self):
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if f.name == "hidden":
+                ok = isinstance(v, tuple | list) and all(
+                    isinstance(h, numbers.Integral) and not isinstance(h, bool) for h in v
+                )
+                kind = "a list of layer sizes"
+            elif isinstance(f.default, bool):
+                ok, kind = isinstance(v, bool), "true or false"
+            elif isinstance(f.default, int):
+                ok = isinstance(v, numbers.Integral) and not isinstance(v, bool)
+                kind = "an integer"
+            else:
+                ok, kind = isinstance(v, str), "a string"
+            if not ok:
+                raise JaxselError(f"train {f.name} must be {kind}, got {v!r}")
         for name in (
             "num_envs",
             "num_steps",
@@ -94,6 +112,42 @@ class Hyperparams(struct.PyTreeNode):
     def as_dict(self):
         return {f.name: float(getattr(self, f.name)) for f in dataclasses.fields(self)}
 
+    def validate(self) -> Hyperparams:
+        """One-line errors for values PPO cannot train with (a scalar agent's, host-side)."""
+        for name, (lo, hi, lo_open, hi_open) in HYPERPARAM_RANGES.items():
+            v = float(getattr(self, name))
+            below = v <= lo if lo_open else v < lo
+            above = v >= hi if hi_open else v > hi
+            if not np.isfinite(v) or below or above:
+                span = f"{'(' if lo_open else '['}{lo:g}, {'∞' if hi == np.inf else f'{hi:g}'}"
+                span += ")" if hi_open else "]"
+                raise JaxselError(f"{_hp_label(name)} must lie in {span}, got {v:g}")
+        return self
+
+
+# (low, high, low excluded, high excluded) per Hyperparams field.
+HYPERPARAM_RANGES = {
+    "lr": (0.0, np.inf, True, True),
+    "clip_eps": (0.0, 1.0, True, True),
+    "ent_coef": (0.0, np.inf, False, True),
+    "vf_coef": (0.0, np.inf, False, True),
+    "gamma": (0.0, 1.0, True, False),
+    "gae_lambda": (0.0, 1.0, False, False),
+    "max_grad_norm": (0.0, np.inf, True, True),
+    "clip_final_frac": (0.0, 1.0, False, False),
+    "init_p": (0.0, 1.0, False, False),
+}
+_FLAGS = {
+    "lr": "--lr, grid lr",
+    "clip_eps": "--clip, grid clip",
+    "ent_coef": "--ent-coef, grid ent",
+}
+
+
+def _hp_label(name: str) -> str:
+    flags = _FLAGS.get(name, "grid gamma" if name == "gamma" else "")
+    return f"ppo {name} ({flags})" if flags else f"ppo {name}"
+
 
 GRID_KEYS = {
     "lr": "lr",
@@ -123,14 +177,36 @@ def parse_grid(tokens: list[str] | None) -> dict[str, list[float]]:
             raise JaxselError(f"grid values for '{name}' must be numbers, got '{values}'") from None
         if not vals:
             raise JaxselError(f"grid parameter '{name}' has no values")
-        if any(not (v > 0) for v in vals) and field != "ent_coef":
-            raise JaxselError(f"grid values for '{name}' must be positive, got '{values}'")
+        if field in grid:
+            raise JaxselError(f"grid parameter '{name}' is given twice")
+        if len(set(vals)) < len(vals):
+            raise JaxselError(f"grid values for '{name}' repeat a value: '{values}'")
+        for v in vals:
+            Hyperparams(**{field: v}).validate()
         grid[field] = vals
     return grid
 
 
+def parse_seeds(text: str, flag: str = "--seeds") -> list[int]:
+    """'0,1,2' → [0, 1, 2]: non-negative, each once (a repeated seed repeats an agent)."""
+    try:
+        seeds = [int(s) for s in text.split(",") if s.strip()]
+    except ValueError:
+        raise JaxselError(f"{flag} must be comma-separated integers, got '{text}'") from None
+    if not seeds:
+        raise JaxselError(f"{flag} is empty")
+    negative = [s for s in seeds if s < 0]
+    if negative:
+        raise JaxselError(f"{flag} must be non-negative integers, got {negative[0]}")
+    repeated = sorted({s for s in seeds if seeds.count(s) > 1})
+    if repeated:
+        raise JaxselError(f"{flag} repeats {', '.join(map(str, repeated))}: each run needs its own")
+    return seeds
+
+
 def expand_grid(base: Hyperparams, grid: dict[str, list[float]], seeds: list[int]):
     """Cartesian product: returns (stacked Hyperparams with a leading agent axis, seeds, rows)."""
+    base.validate()
     names = list(grid)
     rows = []
     for seed in seeds:

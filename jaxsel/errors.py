@@ -1,7 +1,9 @@
-"""One error type for every problem a user can fix, and the CLI wrapper that prints it."""
+"""One error type for every problem a user can fix, the CLI wrapper that prints it, and the
+CLIs' help formatter."""
 
 from __future__ import annotations
 
+import argparse
 import functools
 import sys
 
@@ -23,3 +25,14 @@ def cli_main(main):
             raise SystemExit(2) from None
 
     return wrapper
+
+
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Appends an option's default to its help unless the help already states one or there is
+    none to state (``None``, a flag's ``False``)."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if "default" in text or any(action.default is x for x in (None, False, argparse.SUPPRESS)):
+            return text
+        return super()._get_help_string(action)

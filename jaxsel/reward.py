@@ -22,6 +22,7 @@ recompile.
 from __future__ import annotations
 
 import dataclasses
+import numbers
 import time
 
 import jax
@@ -53,8 +54,27 @@ class RewardWeights(struct.PyTreeNode):
 
     @classmethod
     def default(cls, **kw):
+        """The paper's weights, with ``kw`` replacing some (checked: a one-line error for a
+        value that is not a non-negative number, or metric weights that are not 4 of them
+        with a positive sum)."""
         w = kw.pop("metric_weights", (0.25, 0.25, 0.25, 0.25))
+        if (
+            not isinstance(w, list | tuple)
+            or len(w) != 4
+            or not all(_non_negative_number(x) for x in w)
+            or not sum(w) > 0
+        ):
+            raise JaxselError(
+                f"reward metric_weights must be 4 non-negative numbers with a positive sum, got {w!r}"
+            )
+        for name, v in kw.items():
+            if not _non_negative_number(v):
+                raise JaxselError(f"reward {name} must be a non-negative number, got {v!r}")
         return cls(metric_weights=jnp.asarray(w, dtype=jnp.float32), **kw)
+
+
+def _non_negative_number(v) -> bool:
+    return not isinstance(v, bool) and isinstance(v, numbers.Real) and 0 <= v < np.inf
 
 
 class ProxyModel(struct.PyTreeNode):

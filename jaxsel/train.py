@@ -32,8 +32,15 @@ from jaxsel import env as E
 from jaxsel import select as S
 from jaxsel.atomic import write_json, write_text
 from jaxsel.checkpoint import Checkpoints
-from jaxsel.config import Hyperparams, TrainConfig, expand_grid, load_toml, parse_grid
-from jaxsel.errors import JaxselError, cli_main
+from jaxsel.config import (
+    Hyperparams,
+    TrainConfig,
+    expand_grid,
+    load_toml,
+    parse_grid,
+    parse_seeds,
+)
+from jaxsel.errors import HelpFormatter, JaxselError, cli_main
 from jaxsel.export import mask_document, save_mask
 from jaxsel.ppo import make_train
 from jaxsel.reward import METRICS, Reward, RewardConfig, RewardWeights, agreement
@@ -490,11 +497,11 @@ def add_data_arguments(ap: argparse.ArgumentParser) -> None:
     src.add_argument(
         "--signals", help="a raw signal log CSV/NPZ (one row a sample) instead of --data"
     )
-    src.add_argument("--target", default="label", help="label column of --data / --signals")
+    src.add_argument("--target", help="label column of --data / --signals (default: label)")
     src.add_argument(
         "--group", help="run/recording id column of --data (split keeps each group on one side)"
     )
-    src.add_argument("--run-column", default="run", help="recording id column of --signals")
+    src.add_argument("--run-column", help="recording id column of --signals (default: run)")
     src.add_argument("--sample-rate", type=float, help="sampling rate in Hz of --signals")
     src.add_argument(
         "--channels", help="comma-separated channel columns of --signals (default: all others)"
@@ -512,7 +519,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="python -m jaxsel.train",
         description=__doc__.split("\n\n")[0].split(": ", 1)[1],
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=HelpFormatter,
     )
     add_data_arguments(ap)
     run = ap.add_argument_group("run")
@@ -563,7 +570,7 @@ def build_parser() -> argparse.ArgumentParser:
 def spec_from_args(args) -> RunSpec:
     doc = load_toml(args.config) if args.config else {}
     train_kw = dict(doc.get("train", {}))
-    if "hidden" in train_kw:
+    if isinstance(train_kw.get("hidden"), list):
         train_kw["hidden"] = tuple(train_kw["hidden"])
     if args.total_steps is not None:
         train_kw["total_steps"] = args.total_steps
@@ -591,19 +598,16 @@ def spec_from_args(args) -> RunSpec:
     for flag, field in (("lr", "lr"), ("clip", "clip_eps"), ("ent_coef", "ent_coef")):
         if getattr(args, flag) is not None:
             ppo_kw[field] = getattr(args, flag)
-    base = Hyperparams(**{k: float(v) for k, v in ppo_kw.items()})
+    for k, v in ppo_kw.items():
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            raise JaxselError(f"[ppo] {k} must be a number, got {v!r}")
+    base = Hyperparams(**{k: float(v) for k, v in ppo_kw.items()}).validate()
     weights = RewardWeights.default(**doc.get("reward", {}))
-    if args.seeds:
-        try:
-            seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
-        except ValueError:
-            raise JaxselError(
-                f"--seeds must be comma-separated integers, got '{args.seeds}'"
-            ) from None
-        if not seeds:
-            raise JaxselError("--seeds is empty")
-    else:
-        seeds = [args.seed]
+    if args.seed < 0:
+        raise JaxselError(f"--seed must be a non-negative integer, got {args.seed}")
+    seeds = parse_seeds(args.seeds) if args.seeds else [args.seed]
+    if args.devices < 1:
+        raise JaxselError(f"--devices must be at least 1, got {args.devices}")
     return RunSpec(
         config=config,
         base=base,
@@ -618,32 +622,61 @@ def spec_from_args(args) -> RunSpec:
     )
 
 
+# Data options and the sources they apply to: one given for another source is refused, not
+# silently ignored.
+_DATA_OPTIONS = {
+    "target": ("table", "signals"),
+    "group": ("table",),
+    "run_column": ("signals",),
+    "sample_rate": ("signals",),
+    "channels": ("signals",),
+    "conditions": ("robot",),
+}
+_SOURCE_NAMES = {"robot": "--data robot", "table": "--data FILE", "signals": "--signals"}
+
+
+def _check_data_options(args) -> str:
+    """The data source the arguments name ('robot', 'table' or 'signals'); a one-line error for
+    an option that does not apply to it."""
+    if args.signals and args.data != "robot":
+        raise JaxselError("give --data FILE or --signals, not both")
+    source = "signals" if args.signals else "robot" if args.data == "robot" else "table"
+    for name, sources in _DATA_OPTIONS.items():
+        if getattr(args, name, None) is not None and source not in sources:
+            flag = "--" + name.replace("_", "-")
+            where = " or ".join(_SOURCE_NAMES[s] for s in sources)
+            raise JaxselError(f"{flag} applies only to {where}, not {_SOURCE_NAMES[source]}")
+    return source
+
+
 def dataset_from_args(args):
     if not 0 < args.test_size < 1:
         raise JaxselError(f"--test-size must lie in (0, 1), got {args.test_size}")
-    if args.signals:
+    if args.seed < 0:
+        raise JaxselError(f"--seed must be a non-negative integer, got {args.seed}")
+    source = _check_data_options(args)
+    target = args.target if args.target is not None else "label"
+    if source == "signals":
         channels = [c.strip() for c in args.channels.split(",")] if args.channels else None
         log = data.load_signals(
             args.signals,
-            label=args.target,
-            run=args.run_column,
+            label=target,
+            run=args.run_column if args.run_column is not None else "run",
             sample_rate_hz=args.sample_rate,
             channels=channels,
         )
         return data.dataset_from_signals(
             log, split=args.split, test_size=args.test_size, seed=args.seed
         )
-    if args.data == "robot":
+    if source == "robot":
         return data.robot_dataset(
             data.parse_loads(args.conditions),
             seed=args.seed,
             split=args.split,
             test_size=args.test_size,
         )
-    if args.conditions:
-        raise JaxselError("--conditions applies only to --data robot")
     return data.load_table(
-        args.data, target=args.target, group=args.group, test_size=args.test_size, seed=args.seed
+        args.data, target=target, group=args.group, test_size=args.test_size, seed=args.seed
     )
 
 
@@ -666,7 +699,7 @@ def summary_text(doc: dict, out) -> str:
 def main(argv=None):
     args = build_parser().parse_args(argv)
     spec = spec_from_args(args)
-    if spec.devices < 1 or spec.devices > len(jax.devices()):
+    if spec.devices > len(jax.devices()):
         raise JaxselError(
             f"--devices {spec.devices}: {len(jax.devices())} device(s) visible "
             "(on CPU set XLA_FLAGS=--xla_force_host_platform_device_count=N)"

@@ -80,6 +80,21 @@ def test_bad_table_cli(case, tmp_path, capsys):
         (["--polish-fits", "-1"], "--polish-fits must be at least 0"),
         (["--resume"], "no checkpoint"),
         (["--conditions", "1+2"], "--conditions applies only"),
+        (["--run-column", "run"], "--run-column applies only to --signals, not --data FILE"),
+        (["--signals", "log.csv"], "give --data FILE or --signals, not both"),
+        (["--seed", "-1"], "--seed must be a non-negative integer"),
+        (["--seeds", "0,1,0"], "--seeds repeats 0"),
+        (["--grid", "lr=1e-3", "lr=1e-2"], "grid parameter 'lr' is given twice"),
+        (["--grid", "clip=0.2,0.2"], "repeat a value"),
+        (
+            ["--grid", "clip=0.2,1.5"],
+            "ppo clip_eps (--clip, grid clip) must lie in (0, 1), got 1.5",
+        ),
+        (["--grid", "gamma=1.5"], "ppo gamma (grid gamma) must lie in (0, 1]"),
+        (["--lr", "-1"], "ppo lr (--lr, grid lr) must lie in (0, ∞), got -1"),
+        (["--lr", "nan"], "got nan"),
+        (["--ent-coef", "-0.1"], "must lie in [0, ∞)"),
+        (["--devices", "0"], "--devices must be at least 1, got 0"),
     ],
 )
 def test_bad_train_options(argv, message, tmp_path, capsys):
@@ -88,6 +103,22 @@ def test_bad_train_options(argv, message, tmp_path, capsys):
     err = run_cli(train_cli.main, ["--data", path, "--out", out, "--no-progress", *argv], capsys)
     assert message in one_line(err)
     assert not (out / "mask.json").exists()
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--target", "y"], "--target applies only to --data FILE or --signals, not --data robot"),
+        (["--group", "run"], "--group applies only to --data FILE, not --data robot"),
+        (["--sample-rate", "100"], "--sample-rate applies only to --signals"),
+        (["--channels", "ax"], "--channels applies only to --signals"),
+    ],
+)
+def test_options_of_another_data_source_are_refused(argv, message, tmp_path, capsys):
+    out = tmp_path / "out"
+    err = run_cli(train_cli.main, ["--out", out, "--no-progress", *argv], capsys)
+    assert message in one_line(err)
+    assert not out.exists()
 
 
 def test_missing_and_empty_files(tmp_path, capsys):
@@ -243,6 +274,10 @@ def test_selector_rejects_bad_arrays():
         sel.fit(X, np.arange(40) % 2)
     with pytest.raises(ValueError, match="class"):
         sel.fit(np.random.default_rng(0).standard_normal((40, 3)), np.zeros(40))
+    with pytest.raises(ValueError, match=r"clip_eps .* must lie in \(0, 1\), got 1.5"):
+        PPOSelector(total_steps=64, num_envs=8, num_steps=4, clip=1.5).fit(
+            np.random.default_rng(0).standard_normal((40, 3)), np.arange(40) % 2
+        )
 
 
 @pytest.mark.parametrize(
@@ -254,6 +289,14 @@ def test_selector_rejects_bad_arrays():
         ("[reward_rows]\nseed = 3\n", "unknown key(s) in [reward_rows]: seed"),
         ("[selection]\npolish_fits = -1\n", "selection polish_fits must be an integer ≥ 0"),
         ("[selection]\nverify_top = 2.5\n", "selection verify_top must be an integer ≥ 1"),
+        ('[ppo]\nlr = "fast"\n', "[ppo] lr must be a number, got 'fast'"),
+        ('[train]\nhidden = "64"\n', "train hidden must be a list of layer sizes, got '64'"),
+        ("[train]\nnum_envs = 2.5\n", "train num_envs must be an integer, got 2.5"),
+        ("[train]\nanneal_lr = 1\n", "train anneal_lr must be true or false, got 1"),
+        ('[reward]\ncount_penalty = "x"\n', "reward count_penalty must be a non-negative number"),
+        ("[reward]\ncorr_penalty = -1\n", "reward corr_penalty must be a non-negative number"),
+        ("[reward]\nmetric_weights = [1, 0]\n", "reward metric_weights must be 4 non-negative"),
+        ("[ppo]\ngae_lambda = 1.5\n", "ppo gae_lambda must lie in [0, 1], got 1.5"),
     ],
 )
 def test_bad_reward_rows_and_selection_sections(tmp_path, capsys, text, message):
@@ -265,3 +308,24 @@ def test_bad_reward_rows_and_selection_sections(tmp_path, capsys, text, message)
     )
     assert message in err
     assert not (tmp_path / "o").exists()
+
+
+def test_unwritable_output_is_refused_before_any_work(tmp_path, capsys):
+    from jaxsel import baselines
+
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    argv = ["--method", "skb", "--out"]
+    err = run_cli(baselines.main, [*argv, blocker / "m.json"], capsys)
+    assert f"cannot write {blocker / 'm.json'}: {blocker} is not a folder" in one_line(err)
+    assert "it is a folder" in one_line(run_cli(baselines.main, [*argv, tmp_path], capsys))
+    assert blocker.read_text() == "x"
+
+
+def test_seed_lists_are_checked():
+    from jaxsel.config import parse_seeds
+
+    assert parse_seeds("2, 0,1") == [2, 0, 1]
+    for text, message in (("0,1,0", "repeats 0"), ("1,-1", "non-negative"), (",", "is empty")):
+        with pytest.raises(JaxselError, match=message):
+            parse_seeds(text)

@@ -107,7 +107,8 @@ def test_grid_parse_errors():
         (["lr"], "name=v1"),
         (["lr=a,b"], "numbers"),
         (["foo=1"], "unknown"),
-        (["lr=-1"], "positive"),
+        (["lr=-1"], r"must lie in \(0, ∞\)"),
+        (["lr=1e-3", "lr=1e-2"], "given twice"),
     ):
         with pytest.raises(JaxselError, match=msg):
             parse_grid(bad)
