@@ -13,8 +13,8 @@ import dataclasses
 import numpy as np
 
 from jaxsel import sim
-from jaxsel.atomic import atomic_path
-from jaxsel.errors import JaxselError, cli_main
+from jaxsel.atomic import atomic_path, check_writable
+from jaxsel.errors import HelpFormatter, JaxselError, cli_main
 
 
 def write_npz(path, data):
@@ -51,7 +51,9 @@ def write_csv(path, data):
 @cli_main
 def main(argv=None):
     ap = argparse.ArgumentParser(
-        prog="python -m jaxsel.simulate", description=__doc__.splitlines()[0]
+        prog="python -m jaxsel.simulate",
+        description=__doc__.splitlines()[0],
+        formatter_class=HelpFormatter,
     )
     ap.add_argument("--out", required=True, help="output file (.npz or .csv)")
     ap.add_argument(
@@ -70,6 +72,9 @@ def main(argv=None):
         "--repeats", type=int, default=sim.RobotParams.repeats, help="repeats per condition"
     )
     args = ap.parse_args(argv)
+    if args.seed < 0:
+        raise JaxselError(f"--seed must be a non-negative integer, got {args.seed}")
+    check_writable(args.out)
     if args.samples_per_run < 32:
         raise JaxselError(f"--samples-per-run must be at least 32, got {args.samples_per_run}")
     if args.repeats < 1:

@@ -329,3 +329,13 @@ def test_seed_lists_are_checked():
     for text, message in (("0,1,0", "repeats 0"), ("1,-1", "non-negative"), (",", "is empty")):
         with pytest.raises(JaxselError, match=message):
             parse_seeds(text)
+
+
+def test_simulate_refuses_a_negative_seed_and_an_unwritable_out(tmp_path, capsys):
+    from jaxsel import simulate
+
+    out = tmp_path / "s.npz"
+    err = run_cli(simulate.main, ["--out", out, "--seed", "-1"], capsys)
+    assert "--seed must be a non-negative integer, got -1" in one_line(err)
+    assert "it is a folder" in one_line(run_cli(simulate.main, ["--out", tmp_path], capsys))
+    assert not out.exists()
