@@ -137,16 +137,17 @@ HYPERPARAM_RANGES = {
     "clip_final_frac": (0.0, 1.0, False, False),
     "init_p": (0.0, 1.0, False, False),
 }
+# Where a user sets a Hyperparams field besides [ppo], for the error message.
 _FLAGS = {
     "lr": "--lr, grid lr",
     "clip_eps": "--clip, grid clip",
     "ent_coef": "--ent-coef, grid ent",
+    "gamma": "grid gamma",
 }
 
 
 def _hp_label(name: str) -> str:
-    flags = _FLAGS.get(name, "grid gamma" if name == "gamma" else "")
-    return f"ppo {name} ({flags})" if flags else f"ppo {name}"
+    return f"ppo {name} ({_FLAGS[name]})" if name in _FLAGS else f"ppo {name}"
 
 
 GRID_KEYS = {
@@ -187,6 +188,13 @@ def parse_grid(tokens: list[str] | None) -> dict[str, list[float]]:
     return grid
 
 
+def check_seed(seed: int, flag: str = "--seed") -> int:
+    """A seed must be a non-negative integer (numpy's generators take no other)."""
+    if seed < 0:
+        raise JaxselError(f"{flag} must be a non-negative integer, got {seed}")
+    return seed
+
+
 def parse_seeds(text: str, flag: str = "--seeds") -> list[int]:
     """'0,1,2' → [0, 1, 2]: non-negative, each once (a repeated seed repeats an agent)."""
     try:
@@ -206,13 +214,12 @@ def parse_seeds(text: str, flag: str = "--seeds") -> list[int]:
 
 def expand_grid(base: Hyperparams, grid: dict[str, list[float]], seeds: list[int]):
     """Cartesian product: returns (stacked Hyperparams with a leading agent axis, seeds, rows)."""
-    base.validate()
     names = list(grid)
     rows = []
     for seed in seeds:
         for combo in itertools.product(*(grid[n] for n in names)) if names else [()]:
             rows.append((seed, dict(zip(names, combo, strict=True))))
-    hps = [base.replace(**kw) for _, kw in rows]
+    hps = [base.replace(**kw).validate() for _, kw in rows]
     stacked = _stack(hps)
     return stacked, [s for s, _ in rows], [kw for _, kw in rows]
 

@@ -13,7 +13,7 @@ from sklearn.utils.multiclass import check_classification_targets
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from jaxsel import data
-from jaxsel.config import Hyperparams, TrainConfig
+from jaxsel.config import Hyperparams, TrainConfig, check_seed
 from jaxsel.errors import JaxselError
 from jaxsel.export import load_mask, save_mask
 from jaxsel.reward import RewardConfig, RewardWeights
@@ -87,7 +87,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
                 lr=self.lr, clip_eps=self.clip, ent_coef=self.ent_coef, gamma=self.gamma
             ),
             grid={},
-            seeds=[int(self.random_state)],
+            seeds=[check_seed(int(self.random_state), "random_state")],
             weights=RewardWeights.default(
                 count_penalty=self.count_penalty, corr_penalty=self.corr_penalty
             ),
@@ -101,6 +101,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         """Train the agent on (X, y) and keep the selected subset. Returns self."""
         from jaxsel.train import train_run
 
+        spec = self._spec()  # the parameters are checked before the data
         X, y = validate_data(self, X, y, dtype=np.float64, ensure_min_samples=2)
         check_classification_targets(y)
         self.classes_, y_enc = np.unique(y, return_inverse=True)
@@ -127,7 +128,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
             seed=int(self.random_state),
         )
         data.validate(ds)
-        self.mask_document_ = train_run(ds, self._spec(), out=None, progress=False)
+        self.mask_document_ = train_run(ds, spec, out=None, progress=False)
         self._set_from_document(self.mask_document_)
         return self
 

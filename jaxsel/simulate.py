@@ -14,6 +14,7 @@ import numpy as np
 
 from jaxsel import sim
 from jaxsel.atomic import atomic_path, check_writable
+from jaxsel.config import check_seed
 from jaxsel.errors import HelpFormatter, JaxselError, cli_main
 
 
@@ -72,8 +73,7 @@ def main(argv=None):
         "--repeats", type=int, default=sim.RobotParams.repeats, help="repeats per condition"
     )
     args = ap.parse_args(argv)
-    if args.seed < 0:
-        raise JaxselError(f"--seed must be a non-negative integer, got {args.seed}")
+    check_seed(args.seed)
     check_writable(args.out)
     if args.samples_per_run < 32:
         raise JaxselError(f"--samples-per-run must be at least 32, got {args.samples_per_run}")

@@ -35,6 +35,7 @@ from jaxsel.checkpoint import Checkpoints
 from jaxsel.config import (
     Hyperparams,
     TrainConfig,
+    check_seed,
     expand_grid,
     load_toml,
     parse_grid,
@@ -568,6 +569,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def spec_from_args(args) -> RunSpec:
+    check_seed(args.seed)
     doc = load_toml(args.config) if args.config else {}
     train_kw = dict(doc.get("train", {}))
     if isinstance(train_kw.get("hidden"), list):
@@ -603,8 +605,6 @@ def spec_from_args(args) -> RunSpec:
             raise JaxselError(f"[ppo] {k} must be a number, got {v!r}")
     base = Hyperparams(**{k: float(v) for k, v in ppo_kw.items()}).validate()
     weights = RewardWeights.default(**doc.get("reward", {}))
-    if args.seed < 0:
-        raise JaxselError(f"--seed must be a non-negative integer, got {args.seed}")
     seeds = parse_seeds(args.seeds) if args.seeds else [args.seed]
     if args.devices < 1:
         raise JaxselError(f"--devices must be at least 1, got {args.devices}")
@@ -652,8 +652,7 @@ def _check_data_options(args) -> str:
 def dataset_from_args(args):
     if not 0 < args.test_size < 1:
         raise JaxselError(f"--test-size must lie in (0, 1), got {args.test_size}")
-    if args.seed < 0:
-        raise JaxselError(f"--seed must be a non-negative integer, got {args.seed}")
+    check_seed(args.seed)
     source = _check_data_options(args)
     target = args.target if args.target is not None else "label"
     if source == "signals":
