@@ -36,21 +36,26 @@ SETTINGS = ("SCREEN_TOLERANCE", "SWAPS")
 
 
 def capture_starts(dataset, seeds, cache: Path) -> dict:
-    """Per agent seed: the polish's starting subset and the run's RF verdicts before it."""
-    key = [dataset.fingerprint()["sha256"], list(seeds)]
+    """Per agent seed: the polish's starting subset, the run's RF verdicts before it, its
+    candidate subsets (rollouts, best seen, their proxy hill climbs) and its calibrated map."""
+    key = [dataset.fingerprint()["sha256"], list(seeds), "starts+candidates"]
     if cache.exists():
         kept = pickle.loads(cache.read_bytes())
         if kept["key"] == key:
             return kept["starts"]
-    starts, caught = {}, {}
-    real = S.rf_polish
+    real_climb, real_polish, starts, caught = S.hill_climb, S.rf_polish, {}, {}
+
+    def climb(reward, masks, max_rounds=None):
+        out = real_climb(reward, masks, max_rounds)
+        caught["cands"] = np.unique(np.concatenate([np.asarray(masks, bool), out]), axis=0)
+        return out
 
     def grab(reward, mask, max_fits, **kw):
         caught.update(mask=np.array(mask), rf_cache=dict(reward.rf_cache))
-        caught["second"] = dict(reward.rf_second_cache)
-        return real(reward, mask, 0)
+        caught.update(second=dict(reward.rf_second_cache), calibration=reward.params.calibration)
+        return real_polish(reward, mask, 0)
 
-    S.rf_polish = grab
+    S.hill_climb, S.rf_polish = climb, grab
     try:
         targs = build_parser().parse_args(["--no-progress"])
         for s in seeds:
@@ -58,7 +63,7 @@ def capture_starts(dataset, seeds, cache: Path) -> dict:
             train_run(dataset, spec_from_args(targs), progress=False)
             starts[s] = dict(caught)
     finally:
-        S.rf_polish = real
+        S.hill_climb, S.rf_polish = real_climb, real_polish
     cache.parent.mkdir(parents=True, exist_ok=True)
     cache.write_bytes(pickle.dumps({"key": key, "starts": starts}))
     return starts

@@ -1,11 +1,12 @@
 """Which subset the RF-verified polish starts from, and what it reaches from there.
 
-    python experiments/start_choice.py [--agent-seeds 0,...,7] [--cache runs/start_candidates.pkl]
+    python experiments/start_choice.py [--agent-seeds 0,...,7] [--cache runs/polish_starts.pkl]
 
 The default run (``python -m jaxsel.train``) is trained once per agent seed with the polish off;
 each run's candidate subsets (greedy rollouts, the best seen, their proxy hill climbs), its
-calibrated reward map and its RF verdicts are kept under ``--cache`` (reused while the dataset
-and seeds match: delete it after changing the training code). Then each way of choosing the
+calibrated reward map and its RF verdicts are kept under ``--cache`` (``polish_sweep.py``'s
+capture and cache, reused while the dataset and seeds match: delete it after changing the
+training code). Then each way of choosing the
 start is run on a fresh copy of those verdicts, followed by the default polish budget, and the
 RF reward reached and the judge's fits spent (verification included) are printed per seed:
 
@@ -21,47 +22,14 @@ forest's verdict (seed + 1), the one the polish asks before it takes an add or a
 from __future__ import annotations
 
 import argparse
-import pickle
 from pathlib import Path
 
 import numpy as np
+from polish_sweep import capture_starts
 
 from jaxsel import select as S
 from jaxsel.reward import Reward
-from jaxsel.train import build_parser, dataset_from_args, spec_from_args, train_run
-
-
-def capture(dataset, seeds, cache: Path) -> dict:
-    """Per agent seed: the candidates, the calibration and the RF verdicts before the polish."""
-    key = [dataset.fingerprint()["sha256"], list(seeds)]
-    if cache.exists():
-        kept = pickle.loads(cache.read_bytes())
-        if kept["key"] == key:
-            return kept["runs"]
-    real_climb, real_polish, now, runs = S.hill_climb, S.rf_polish, {}, {}
-
-    def climb(reward, masks, max_rounds=None):
-        out = real_climb(reward, masks, max_rounds)
-        now["cands"] = np.unique(np.concatenate([np.asarray(masks, bool), out]), axis=0)
-        return out
-
-    def grab(reward, mask, max_fits, **kw):
-        now.update(rf_cache=dict(reward.rf_cache), second=dict(reward.rf_second_cache))
-        now["calibration"] = reward.params.calibration
-        return real_polish(reward, mask, 0)
-
-    S.hill_climb, S.rf_polish = climb, grab
-    try:
-        targs = build_parser().parse_args(["--no-progress"])
-        for s in seeds:
-            targs.seeds = str(s)
-            train_run(dataset, spec_from_args(targs), progress=False)
-            runs[s] = dict(now)
-    finally:
-        S.hill_climb, S.rf_polish = real_climb, real_polish
-    cache.parent.mkdir(parents=True, exist_ok=True)
-    cache.write_bytes(pickle.dumps({"key": key, "runs": runs}))
-    return runs
+from jaxsel.train import build_parser, dataset_from_args
 
 
 def by_proxy(reward, cands, budget):
@@ -117,14 +85,14 @@ def neighbours(dataset, subset: list[str]) -> None:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--agent-seeds", default="0,1,2,3,4,5,6,7")
-    ap.add_argument("--cache", default="runs/start_candidates.pkl")
+    ap.add_argument("--cache", default="runs/polish_starts.pkl")
     ap.add_argument("--neighbours", help="comma-separated subset whose moves to judge instead")
     args = ap.parse_args(argv)
     seeds = [int(s) for s in args.agent_seeds.split(",")]
     dataset = dataset_from_args(build_parser().parse_args([]))
     if args.neighbours:
         return neighbours(dataset, [n.strip() for n in args.neighbours.split(",")])
-    runs = capture(dataset, seeds, Path(args.cache))
+    runs = capture_starts(dataset, seeds, Path(args.cache))
     names = np.array(dataset.feature_names)
     for rule, choose in RULES.items():
         print(
