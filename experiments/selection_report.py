@@ -9,7 +9,9 @@ the top 20 RF-verified); greedy forward selection on the RF reward itself; and a
 features. It also prints the test-split macro-F1 of the subset and of all features, the
 number of noise features selected, and (``--forests K``) each subset's reward by K other
 forest seeds on the same rows: the judge's own chance, against which a gap between the
-selected subset and greedy forward selection (which climbs one forest's noise) is read.
+selected subset and greedy forward selection (which climbs one forest's noise) is read; and
+the same composite reward on the test split (forests of seeds 0 … K−1 fitted on the train
+split), rows that neither the selection nor greedy forward selection ever scored.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ import numpy as np
 
 from jaxsel import data
 from jaxsel.export import load_mask
-from jaxsel.reward import Reward, RewardConfig, RewardWeights
+from jaxsel.reward import METRICS, Reward, RewardConfig, RewardWeights
 from jaxsel.select import heldout_metrics
 
 
@@ -37,6 +39,14 @@ def greedy_forward(reward: Reward):
             break
         best, mask = float(r.max()), cands[int(np.argmax(r))]
     return mask, best
+
+
+def test_rewards(reward: Reward, ds, mask, forests: int) -> np.ndarray:
+    """(forests,) composite rewards of ``mask`` on the test split, by RandomForests of seeds
+    0 … forests−1 fitted on the train split."""
+    metrics = [heldout_metrics(ds, mask, seed=s) for s in range(forests)]
+    metrics = np.array([[m[name] for name in METRICS] for m in metrics])
+    return reward.compose_metrics(metrics, np.repeat(mask[None], forests, axis=0))["reward"]
 
 
 def main():
@@ -94,19 +104,25 @@ def main():
     head = "| subset | #features | RF reward (reward rows) | test macro-F1 |"
     if others is not None:
         head += f" RF reward, {args.forests} other forests (mean ± sd) |"
-    print(head + "\n|---|---|---|---|" + ("---|" if others is not None else ""))
+        head += f" test-split reward, {args.forests} forests (mean ± sd) |"
+    print(head + "\n|---|---|---|---|" + ("---|---|" if others is not None else ""))
+    tests = []
     for i, (label, m, r) in enumerate(rows):
         f1 = heldout_metrics(ds, m)["f1"]
         line = f"| {label} | {int(m.sum())} | {r:.4f} | {f1:.3f} |"
         if others is not None:
             sd = others[:, i].std(ddof=1) if args.forests > 1 else 0.0
             line += f" {others[:, i].mean():.4f} ± {sd:.4f} |"
+            tests.append(test_rewards(reward, ds, m, args.forests))
+            sd = tests[-1].std(ddof=1) if args.forests > 1 else 0.0
+            line += f" {tests[-1].mean():.4f} ± {sd:.4f} |"
         print(line)
     if others is not None:
         diff = others[:, 0] - others[:, 2]
         print(
             f"\nselected − greedy: {sel_r - g_r:+.4f} by the judge; by the {args.forests} other "
-            f"forests {diff.mean():+.4f} (per forest: {', '.join(f'{x:+.4f}' for x in diff)})"
+            f"forests {diff.mean():+.4f} (per forest: {', '.join(f'{x:+.4f}' for x in diff)}); "
+            f"on the test split {np.mean(tests[0] - tests[2]):+.4f}"
         )
     print(f"\nnoise features selected: {len(noise)} {noise}")
     print(f"greedy forward picked: {', '.join(names[g_mask])}")

@@ -759,7 +759,7 @@ class Reward:
                     metrics = self._grow(rf, m, trees)
                 else:
                     metrics, rf = self._rf_one(m, self.config.seed), None
-                r = float(self._rf_compose(metrics[None], m[None])["reward"][0])
+                r = float(self.compose_metrics(metrics[None], m[None])["reward"][0])
                 self.rf_seconds += time.perf_counter() - t0
                 self.rf_screen_cache[trees, key] = r
                 if rf is not None:
@@ -776,7 +776,7 @@ class Reward:
     def rf_reward(self, masks, second_forest: bool = False) -> dict:
         """The RF judge's composite reward, same weights and penalties as the proxy's."""
         masks = _check_masks(masks, self.n_features)
-        return self._rf_compose(self.rf_metrics(masks, second_forest), masks)
+        return self.compose_metrics(self.rf_metrics(masks, second_forest), masks)
 
     def rf_reward_other_forests(self, masks, forests: int) -> np.ndarray:
         """(forests, S) RF rewards by the judge with forest seeds + 1 … + ``forests`` on the
@@ -789,11 +789,13 @@ class Reward:
                 metrics = self.rf_metrics(masks, second_forest=True)
             else:
                 metrics = np.stack([self._rf_one(m, self.config.seed + k) for m in masks])
-            out.append(self._rf_compose(metrics, masks)["reward"])
+            out.append(self.compose_metrics(metrics, masks)["reward"])
         return np.stack(out)
 
-    def _rf_compose(self, metrics, masks) -> dict:
-        """The composite reward of (S, 4) RF metrics for the (S, d) bool ``masks``."""
+    def compose_metrics(self, metrics, masks) -> dict:
+        """The composite reward of (S, 4) classifier metrics for the (S, d) bool ``masks``:
+        the judge's, or a forest's measured on other rows (the test split, in reports), with
+        the same weights and the same correlation penalty (fit rows' correlations)."""
         w = np.asarray(self.weights.metric_weights)
         cls = metrics @ w
         m = masks.astype(np.float64)

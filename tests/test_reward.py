@@ -382,7 +382,7 @@ def test_rf_screen_is_the_judges_forest_cut_short():
     metrics = R.classification_metrics_np(
         screened.y_rf_val, rf.predict(screened.X_rf_val[:, m]), screened.n_classes
     )
-    assert s[1] == pytest.approx(screened._rf_compose(metrics[None], m[None])["reward"][0])
+    assert s[1] == pytest.approx(screened.compose_metrics(metrics[None], m[None])["reward"][0])
     np.testing.assert_array_equal(screened.rf_screen(masks, 10), s)  # cached: no refit
     assert screened.rf_trees_grown == 30
     np.testing.assert_array_equal(
