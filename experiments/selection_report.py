@@ -81,7 +81,10 @@ def main():
         rand[i, rng.choice(d, k, replace=False)] = True
     top = rand[np.argsort(-reward.proxy(rand)["reward"])[:20]]
     rand_r = reward.rf_reward(top)["reward"]
-    g_mask, g_r = greedy_forward(reward)
+    fresh = Reward(ds, weights, RewardConfig(**rows))  # greedy's own judge, its fits counted
+    t_g = time.perf_counter()
+    g_mask, g_r = greedy_forward(fresh)
+    g_fits, t_g = fresh.rf_forest_fits, time.perf_counter() - t_g
     all_r = float(reward.rf_reward(np.ones((1, d), bool))["reward"][0])
     noise = [n for n in doc["selected"] if n.startswith("noise_")]
     names = np.array(ds.feature_names)
@@ -126,6 +129,10 @@ def main():
         )
     print(f"\nnoise features selected: {len(noise)} {noise}")
     print(f"greedy forward picked: {', '.join(names[g_mask])}")
+    print(
+        f"judge time: greedy forward {g_fits} RF fits, {t_g:.1f} s; the run's "
+        f"{doc['provenance']['rf_seconds']:.1f} s (calibration, verification, polish)"
+    )
 
 
 if __name__ == "__main__":
