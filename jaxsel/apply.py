@@ -1,8 +1,10 @@
 """``python -m jaxsel.apply --mask mask.json --data X.csv --out Y.csv``: keep the selected columns.
 
 Columns are matched by name. The table must hold every candidate feature the mask was trained
-on (extra non-feature columns such as a label or run id may be kept with ``--keep``); a table
-whose feature columns do not match is refused rather than silently misaligned.
+on. The training table's target and group columns, as mask.json records them, are carried over
+when the table has them; other non-feature columns (a run id, a timestamp) are carried with
+``--keep``. A table with columns the mask does not know, or missing one of its features, is
+refused rather than silently misaligned.
 """
 
 from __future__ import annotations
@@ -20,8 +22,15 @@ from jaxsel.errors import JaxselError, cli_main
 from jaxsel.export import load_mask
 
 
+def known_columns(doc: dict) -> list[str]:
+    """The training table's non-feature columns that mask.json records: target and group."""
+    meta = doc.get("config", {}).get("dataset_meta") or {}
+    return [meta[k] for k in ("target", "group") if isinstance(meta.get(k), str)]
+
+
 def select_columns(doc: dict, columns: dict, keep=()) -> dict:
-    """The table's selected feature columns (in mask order), plus the ``keep`` columns."""
+    """The ``keep`` columns, the training table's target and group where the table has them,
+    then the selected feature columns in mask order."""
     names = doc["feature_names"]
     missing = [n for n in names if n not in columns]
     if missing:
@@ -30,12 +39,14 @@ def select_columns(doc: dict, columns: dict, keep=()) -> dict:
     unknown_keep = [k for k in keep if k not in columns]
     if unknown_keep:
         raise JaxselError(f"--keep column(s) not in the table: {', '.join(unknown_keep)}")
-    extra = [c for c in columns if c not in names and c not in keep]
+    known = set(known_columns(doc))
+    carried = [c for c in columns if c in known and c not in keep and c not in names]
+    extra = [c for c in columns if c not in names and c not in keep and c not in known]
     if extra:
         raise JaxselError(
             f"the table has columns the mask does not know: {', '.join(extra[:5])} (list non-feature columns with --keep)"
         )
-    return {k: columns[k] for k in keep} | {n: columns[n] for n in doc["selected"]}
+    return {k: columns[k] for k in (*keep, *carried)} | {n: columns[n] for n in doc["selected"]}
 
 
 @cli_main
@@ -49,7 +60,8 @@ def main(argv=None):
     ap.add_argument(
         "--keep",
         default="",
-        help="comma-separated non-feature columns to carry over (e.g. label,run)",
+        help="comma-separated non-feature columns to carry over (e.g. run,timestamp); the "
+        "training table's target and group columns are carried without it",
     )
     args = ap.parse_args(argv)
     doc = load_mask(args.mask)
@@ -65,7 +77,9 @@ def main(argv=None):
         w.writerow([v[i] for v in values])
     with atomic_path(Path(args.out), suffix=".csv") as tmp:
         tmp.write_text(buf.getvalue())
-    print(f"wrote {args.out}: {n} rows × {len(doc['selected'])} selected features")
+    carried = [c for c in picked if c not in doc["selected"]]
+    also = f" (and {', '.join(carried)})" if carried else ""
+    print(f"wrote {args.out}: {n} rows × {len(doc['selected'])} selected features{also}")
 
 
 if __name__ == "__main__":

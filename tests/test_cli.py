@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from jaxsel import train as train_cli
+from jaxsel.errors import JaxselError
 from jaxsel.export import load_mask
 
 from .conftest import xor_table
@@ -132,6 +133,27 @@ def test_apply_keeps_selected_columns(finished, files, tmp_path):
         list(map(str, [*cmd[:6], bad, "--out", out2])), capture_output=True, text=True
     )
     assert res.returncode == 2 and "lacks" in res.stderr and not out2.exists()
+
+
+def test_apply_carries_the_target_and_group_the_mask_records(finished, files, tmp_path):
+    """Without --keep, the training table's label and run columns (mask.json records them as
+    target and group) come along; a column the mask does not know is still refused."""
+    from jaxsel.apply import select_columns
+
+    _, table, _ = files
+    out = tmp_path / "sel.csv"
+    cmd = [sys.executable, "-m", "jaxsel.apply", "--mask", finished / "mask.json"]
+    res = subprocess.run(
+        list(map(str, [*cmd, "--data", table, "--out", out])), capture_output=True, text=True
+    )
+    assert res.returncode == 0, res.stderr
+    doc = load_mask(finished / "mask.json")
+    assert out.read_text().splitlines()[0].split(",") == ["label", "run", *doc["selected"]]
+    assert "(and label, run)" in res.stdout
+    cols = {n: np.zeros(2) for n in doc["feature_names"]}
+    assert list(select_columns(doc, cols)) == doc["selected"]  # a table without them
+    with pytest.raises(JaxselError, match="does not know: timestamp"):
+        select_columns(doc, cols | {"label": np.zeros(2), "timestamp": np.zeros(2)})
 
 
 def test_resume_after_sigkill_matches_uninterrupted(files, finished):
