@@ -5,8 +5,8 @@
 Rebuilds the run's robot dataset and reward rows (same seed and conditions), then reports, on
 the RandomForest judge's reward (held-out reward rows, same weights and penalties):
 the selected subset; the best of N random subsets of any size (all N ranked by the raw proxy,
-the top 20 RF-verified); greedy forward selection on the RF reward itself; and all 23
-features. It also prints the test-split macro-F1 of the subset and of all features, the
+the top 20 RF-verified, or all N judged with ``--verify-random N``); greedy forward selection
+on the RF reward itself; and all 23 features. It also prints the test-split macro-F1 of the subset and of all features, the
 number of noise features selected, and (``--forests K``) each subset's reward by K other
 forest seeds on the same rows: the judge's own chance, against which a gap between the
 selected subset and greedy forward selection (which climbs one forest's noise) is read; and
@@ -49,10 +49,21 @@ def test_rewards(reward: Reward, ds, mask, forests: int) -> np.ndarray:
     return reward.compose_metrics(metrics, np.repeat(mask[None], forests, axis=0))["reward"]
 
 
+def _judged(k: int, n: int) -> str:
+    return "all RF-judged" if k >= n else f"top {k} by proxy, RF-verified"
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--mask", default="runs/robot/mask.json")
     ap.add_argument("--random", type=int, default=1000)
+    ap.add_argument(
+        "--verify-random",
+        type=int,
+        default=20,
+        help="random subsets RF-judged, the proxy's best first (--random judges them all, "
+        "~0.5 s each)",
+    )
     ap.add_argument(
         "--forests",
         type=int,
@@ -79,7 +90,7 @@ def main():
     rand = np.zeros((args.random, d), bool)
     for i, k in enumerate(rng.integers(1, d + 1, args.random)):
         rand[i, rng.choice(d, k, replace=False)] = True
-    top = rand[np.argsort(-reward.proxy(rand)["reward"])[:20]]
+    top = rand[np.argsort(-reward.proxy(rand)["reward"])[: max(1, args.verify_random)]]
     rand_r = reward.rf_reward(top)["reward"]
     fresh = Reward(ds, weights, RewardConfig(**rows))  # greedy's own judge, its fits counted
     t_g = time.perf_counter()
@@ -91,7 +102,7 @@ def main():
     rows = [
         ("selected (PPO)", mask, sel_r),
         (
-            f"best of {args.random} random (top 20 by proxy, RF-verified)",
+            f"best of {args.random} random ({_judged(len(top), args.random)})",
             top[int(np.argmax(rand_r))],
             float(rand_r.max()),
         ),
