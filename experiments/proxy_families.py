@@ -15,6 +15,9 @@ the default run's and agent seeds 1–2's) by the judge, the shipped proxy and t
 - a Gaussian copula per class: those marginals plus a masked Gaussian on the class's normal
   scores (the RDA's structure on class-wise, not pooled, rank transforms);
 - k-nearest neighbours on rank-Gaussianized features (k = 15, 50; 4,000 fit rows);
+- a forest fitted once on all features (30 trees, depth 8, one random feature per split) and
+  scored for a subset by marginalizing the splits on the other features (a row goes both
+  ways, weighted by the training fractions): any mask scored without a refit;
 - a RandomForest of another seed (``--rf-subsets`` of the subsets; the judge's own family).
 """
 
@@ -90,6 +93,30 @@ class CopulaModel:
         return predict
 
 
+def marginalized_forest(X, y, Xv, masks, n_classes: int, seed: int = 0) -> np.ndarray:
+    """(S, n_val) predicted classes of a forest fitted on all features, each subset's
+    unselected features marginalized out of every split."""
+    rf = RandomForestClassifier(30, max_depth=8, max_features=1, random_state=seed, n_jobs=-1)
+    rf.fit(X, y)
+    proba = np.zeros((len(masks), len(Xv), n_classes))
+    for est in rf.estimators_:
+        t = est.tree_
+        value = t.value[:, 0, :] / t.value[:, 0, :].sum(1, keepdims=True)
+        w = np.zeros((len(masks), len(Xv), t.node_count))
+        w[:, :, 0] = 1.0
+        for i in range(t.node_count):  # sklearn numbers a node's children after it
+            left, right = t.children_left[i], t.children_right[i]
+            if left < 0:
+                proba += w[:, :, i, None] * value[i]
+                continue
+            go = (Xv[:, t.feature[i]] <= t.threshold[i])[None].astype(np.float64)
+            frac = t.weighted_n_node_samples[left] / t.weighted_n_node_samples[i]
+            on = masks[:, t.feature[i], None]
+            w[:, :, left] = w[:, :, i] * np.where(on, go, frac)
+            w[:, :, right] = w[:, :, i] * np.where(on, 1 - go, 1 - frac)
+    return proba.argmax(-1)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--subsets", type=int, default=150)
@@ -123,7 +150,7 @@ def main(argv=None):
     row("naive Bayes, histogram marginals", cls_of(nb.predictor(Xv), masks))
     copula = cop.predictor(Xv)
     row("Gaussian copula per class", cls_of(copula, masks))
-    qt = QuantileTransformer(output_distribution="normal", n_quantiles=1000).fit(Xf)
+    qt = QuantileTransformer(output_distribution="normal", n_quantiles=1000, random_state=0).fit(Xf)
     zf, zv, sub = qt.transform(Xf), qt.transform(Xv), rng.choice(len(Xf), 4000, replace=False)
     for k in (15, 50):
 
@@ -131,6 +158,16 @@ def main(argv=None):
             return KNeighborsClassifier(k).fit(zf[sub][:, m], yf[sub]).predict(zv[:, m])
 
         row(f"kNN, k = {k}", cls_of(knn, masks))
+    preds = np.concatenate(
+        [
+            marginalized_forest(Xf, yf, Xv, masks[c], C)
+            for c in np.array_split(np.arange(len(masks)), 6)
+        ]
+    )
+    row(
+        "one forest, other features marginalized",
+        np.array([classification_metrics_np(yv, p, C) @ w for p in preds]),
+    )
     n = min(args.rf_subsets, len(masks))
 
     def forest(m):
