@@ -6,8 +6,8 @@ Rebuilds the run's robot dataset and reward rows (same seed and conditions), the
 the RandomForest judge's reward (held-out reward rows, same weights and penalties):
 the selected subset; the best of N random subsets of any size (all N ranked by the raw proxy,
 the top 20 RF-verified, or all N judged with ``--verify-random N``); greedy forward selection
-on the RF reward itself; and all 23 features. It also prints the test-split macro-F1 of the subset and of all features, the
-number of noise features selected, and (``--forests K``) each subset's reward by K other
+on the RF reward itself; and all 23 features. It also prints the test-split macro-F1 of the
+subset and of all features, the number of noise features selected, and (``--forests K``) each subset's reward by K other
 forest seeds on the same rows: the judge's own chance, against which a gap between the
 selected subset and greedy forward selection (which climbs one forest's noise) is read; and
 the same composite reward on the test split (forests of seeds 0 … K−1 fitted on the train
@@ -41,12 +41,15 @@ def greedy_forward(reward: Reward):
     return mask, best
 
 
-def test_rewards(reward: Reward, ds, mask, forests: int) -> np.ndarray:
-    """(forests,) composite rewards of ``mask`` on the test split, by RandomForests of seeds
-    0 … forests−1 fitted on the train split."""
-    metrics = [heldout_metrics(ds, mask, seed=s) for s in range(forests)]
-    metrics = np.array([[m[name] for name in METRICS] for m in metrics])
-    return reward.compose_metrics(metrics, np.repeat(mask[None], forests, axis=0))["reward"]
+def test_split(reward: Reward, ds, mask, forests: int) -> tuple[float, np.ndarray]:
+    """Test-split macro-F1 of ``mask`` by the seed-0 RandomForest fitted on the train split,
+    and (forests,) composite rewards by the forests of seeds 0 … forests−1 (one fit each)."""
+    metrics = [heldout_metrics(ds, mask, seed=s) for s in range(max(1, forests))]
+    f1 = metrics[0]["f1"]
+    metrics = np.array([[m[name] for name in METRICS] for m in metrics[:forests]])
+    if not forests:
+        return f1, np.empty(0)
+    return f1, reward.compose_metrics(metrics, np.repeat(mask[None], forests, axis=0))["reward"]
 
 
 def _judged(k: int, n: int) -> str:
@@ -61,8 +64,8 @@ def main():
         "--verify-random",
         type=int,
         default=20,
-        help="random subsets RF-judged, the proxy's best first (--random judges them all, "
-        "~0.5 s each)",
+        help="random subsets RF-judged, the proxy's best first; a value ≥ --random judges "
+        "them all (~0.5 s each)",
     )
     ap.add_argument(
         "--forests",
@@ -122,12 +125,12 @@ def main():
     print(head + "\n|---|---|---|---|" + ("---|---|" if others is not None else ""))
     tests = []
     for i, (label, m, r) in enumerate(rows):
-        f1 = heldout_metrics(ds, m)["f1"]
+        f1, test_r = test_split(reward, ds, m, args.forests)
         line = f"| {label} | {int(m.sum())} | {r:.4f} | {f1:.3f} |"
         if others is not None:
             sd = others[:, i].std(ddof=1) if args.forests > 1 else 0.0
             line += f" {others[:, i].mean():.4f} ± {sd:.4f} |"
-            tests.append(test_rewards(reward, ds, m, args.forests))
+            tests.append(test_r)
             sd = tests[-1].std(ddof=1) if args.forests > 1 else 0.0
             line += f" {tests[-1].mean():.4f} ± {sd:.4f} |"
         print(line)
