@@ -194,11 +194,15 @@ def rf_polish(
 
 
 def _moves(reward: Reward, mask, swaps: bool, screen_trees: int):
-    """Neighbours of ``mask`` and their kinds: every single flip, plus (``swaps``) the
-    ``SWAPS`` swaps (drop one chosen feature, add one other) whose two flips screen best
-    together. The sum of two flips' screens ranks swaps well enough to pick which to screen
-    (robot data, seed 0's polish: the best of 90 swaps by the full judge ranks 7th by it),
-    and the screens are those the flips already had, so wide tables stay cheap."""
+    """Neighbours of ``mask`` and their kinds: every single flip, plus (``swaps``) ``SWAPS``
+    swaps (drop one chosen feature, add one other), taken in turn from two rankings: the sum
+    of the two flips' screens (the screens the flips already had, so wide tables stay cheap;
+    robot data, seed 0's polish: the best of 90 swaps by the full judge ranks 7th by it) and
+    the calibrated proxy, one batched call for every swap. The sum misranks substitutes, one
+    power feature for another: on the robot data with ``--seed 2`` the judge rates
+    − max_psd + total_power +0.0063 over the subset (the second forest +0.0137), yet it is
+    not among the sum's 16 (the polish ends without judging it, even at 40 fits); with the
+    proxy's ranking joined the polish takes it (0.6313 → 0.6376)."""
     flips = np.eye(len(mask), dtype=bool)
     neigh = mask[None] ^ flips
     kind = np.where(mask, _DROP, _ADD)
@@ -206,11 +210,50 @@ def _moves(reward: Reward, mask, swaps: bool, screen_trees: int):
         return neigh, kind
     drops, adds = np.flatnonzero(mask), np.flatnonzero(~mask)
     screen = reward.rf_screen(neigh, screen_trees)
-    pair = screen[drops][:, None] + screen[adds][None, :]
-    best = np.argsort(-pair, axis=None, kind="stable")[:SWAPS]
-    i, j = np.unravel_index(best, pair.shape)
+    by_sum = np.argsort(-(screen[drops][:, None] + screen[adds][None, :]), axis=None, kind="stable")
+    every = (neigh[drops][:, None, :] ^ flips[adds][None, :, :]).reshape(-1, len(mask))
+    by_proxy = np.argsort(-reward.proxy(every)["reward"], kind="stable")
+    best = list(dict.fromkeys(np.stack([by_sum, by_proxy], axis=1).ravel().tolist()))[:SWAPS]
+    i, j = np.unravel_index(best, (len(drops), len(adds)))
     swapped = neigh[drops[i]] ^ flips[adds[j]]
     return np.concatenate([neigh, swapped]), np.concatenate([kind, np.full(len(swapped), _SWAP)])
+
+
+def polish(reward: Reward, start, max_fits: float, **kwargs) -> tuple[np.ndarray, float, int]:
+    """``rf_polish`` from ``start`` and, when the judge has already scored a better subset
+    (calibration during training), from that one too, each with ``max_fits``; the better end
+    wins. Returns (subset, fits spent, starts polished). Where the search ends depends on
+    where it starts: over whole-run seeds 0-7 of the default run (``python
+    experiments/polish_sweep.py --run-seeds 0,...,7``) the mean RF reward is 0.6445 in 35.0
+    fits with the second start, 0.6431 in 22.0 from the one start and 0.6440 in 34.2 with
+    40 fits from it (seed 6: 0.6196, greedy forward's subset, against 0.6087 at either
+    budget). With ``--seed 0``, 7 of agent seeds 0-7 have no better judged subset and pay
+    nothing for it."""
+    if not max_fits:
+        return np.array(start, dtype=bool), 0.0, 1
+    first = float(reward.rf_reward(np.asarray(start, bool)[None])["reward"][0])
+    known = best_judged(reward, exclude=start)
+    starts = [start] if known is None or known[0] <= first else [start, known[1]]
+    ends, fits = [], 0.0
+    for s in starts:
+        end, spent = rf_polish(reward, s, max_fits, **kwargs)
+        ends.append(end)
+        fits += spent
+    return ends[int(np.argmax(reward.rf_reward(np.stack(ends))["reward"]))], fits, len(starts)
+
+
+def best_judged(reward: Reward, exclude=None) -> tuple[float, np.ndarray] | None:
+    """(RF reward, subset) of the best subset the judge has scored so far (calibration during
+    training, verification), ``exclude`` aside; None if there is none. Free: every verdict is
+    cached."""
+    masks = reward.rf_scored_masks()
+    if exclude is not None:
+        masks = masks[~(masks == np.asarray(exclude, bool)).all(1)]
+    masks = masks[masks.any(1)]
+    if not len(masks):
+        return None
+    r = reward.rf_reward(masks)["reward"]
+    return float(r.max()), masks[int(np.argmax(r))]
 
 
 def _second_forest_agrees(reward: Reward, mask, candidate) -> bool:
@@ -258,8 +301,8 @@ def select(
         )
         if winner is None or rf["reward"][i] > winner[0]:
             winner = (float(rf["reward"][i]), a, top[i])
-    before, agent, mask = winner
-    mask, fits = rf_polish(reward, mask, polish_fits)
+    before, agent, start = winner
+    mask, fits, starts = polish(reward, start, polish_fits)
     rf = reward.rf_reward(mask[None])
     proxy = reward.proxy(mask[None])
     scores = feature_scores(runner.feature_reward_sum[agent], runner.feature_count[agent])
@@ -273,6 +316,7 @@ def select(
         candidates=sum(x["candidates"] for x in agents),
         polish={
             "rf_fits": fits,
+            "starts": starts,
             "rf_reward_before": before,
             "rf_reward_after": float(rf["reward"][0]),
         },

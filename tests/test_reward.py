@@ -279,9 +279,16 @@ class _TableJudge:
 
     config = R.RewardConfig(rf_trees=100)
 
-    def __init__(self, rewards: dict, second: dict | None = None, screen: dict | None = None):
+    def __init__(
+        self,
+        rewards: dict,
+        second: dict | None = None,
+        screen: dict | None = None,
+        proxy: dict | None = None,
+    ):
         self.tables = (rewards, rewards if second is None else second)
         self.screen_table = rewards if screen is None else screen
+        self.proxy_table = proxy or {}
         self.rf_cache, self.rf_second_cache, self.screened = {}, {}, {}
         self.rf_trees_grown = self.rf_forest_fits = 0
 
@@ -305,6 +312,13 @@ class _TableJudge:
 
     def rf_cached(self, mask):
         return tuple(np.asarray(mask, bool).tolist()) in self.rf_cache
+
+    def rf_scored_masks(self):
+        return np.array(list(self.rf_cache), dtype=bool).reshape(len(self.rf_cache), -1)
+
+    def proxy(self, masks):
+        keys = [tuple(np.asarray(m, bool).tolist()) for m in np.atleast_2d(masks)]
+        return {"reward": np.array([self.proxy_table.get(k, 0.0) for k in keys])}
 
 
 def test_rf_polish_takes_an_add_only_beyond_the_judges_noise():
@@ -342,6 +356,46 @@ def test_rf_polish_swaps_once_no_flip_gains():
     judge = _TableJudge({start: 0.5, swap: 0.6}, second={start: 0.5, swap: 0.4})
     mask, _ = rf_polish(judge, np.array(start), max_fits=20, add_margin=0.002)
     assert mask.tolist() == list(start)
+
+
+def test_rf_polish_screens_swaps_the_proxy_ranks_as_well_as_the_flips_sum(monkeypatch):
+    """A substitute swap (drop one feature, add a correlated one) scores low by the sum of its
+    two flips' screens; the proxy's ranking brings it among the swaps screened."""
+    from jaxsel import select as S
+
+    start, substitute = (True, False, False, False), (False, False, False, True)
+    flips = {(False,) * 4: 0.3, (True, True, False, False): 0.49}
+    flips |= {(True, False, True, False): 0.48, (True, False, False, True): 0.40}
+    rewards = flips | {start: 0.5, substitute: 0.6}
+    judge = _TableJudge(rewards, proxy={substitute: 1.0})
+    monkeypatch.setattr(S, "SWAPS", 1)  # the sum's best swap only: adds feature 1
+    mask, _ = S.rf_polish(judge, np.array(start), max_fits=20, add_margin=0.002)
+    assert mask.tolist() == list(start)
+    monkeypatch.setattr(S, "SWAPS", 2)  # the sum's best and the proxy's best, in turn
+    judge = _TableJudge(rewards, proxy={substitute: 1.0})
+    mask, _ = S.rf_polish(judge, np.array(start), max_fits=20, add_margin=0.002)
+    assert mask.tolist() == list(substitute)
+
+
+def test_polish_starts_again_from_a_better_subset_the_judge_already_scored():
+    """The better known subset is two swaps from the start, out of the start's search."""
+    from jaxsel.select import polish
+
+    start, known = (True, True, False, False), (False, False, True, True)
+    better = (True, False, True, True)  # one add from the known subset
+    rewards = {start: 0.5, known: 0.55, better: 0.7}
+    judge = _TableJudge(rewards)
+    judge.rf_reward(np.array([start, known]))  # scored in training
+    mask, fits, starts = polish(judge, np.array(start), max_fits=20)
+    assert (starts, mask.tolist()) == (2, list(better))
+    assert 0 < fits <= 40
+    judge = _TableJudge(rewards)  # nothing else scored: one search, which stays put
+    mask, _, starts = polish(judge, np.array(start), max_fits=20)
+    assert (starts, mask.tolist()) == (1, list(start))
+    judge = _TableJudge(rewards | {known: 0.4})  # a worse known subset is no second start
+    judge.rf_reward(np.array([start, known]))
+    assert polish(judge, np.array(start), max_fits=20)[2] == 1
+    assert polish(_TableJudge(rewards), np.array(start), max_fits=0)[1:] == (0.0, 1)
 
 
 def test_rf_polish_judges_moves_in_the_screens_order():
