@@ -104,6 +104,7 @@ def run_variant(starts: dict, variant: dict) -> list:
         for s, st in starts.items():
             dataset, reward = run_reward(st["run_seed"])
             reward.rf_cache, reward.rf_second_cache = dict(st["rf_cache"]), dict(st["second"])
+            reward.params = reward.params.replace(calibration=st["calibration"])  # ranks swaps
             t0 = time.perf_counter()
             if variant.get("one_start"):
                 mask, fits = S.rf_polish(reward, st["mask"], max_fits, **kwargs)

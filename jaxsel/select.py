@@ -2,14 +2,14 @@
 
 For each agent: deterministic (argmax) rollouts from the empty set and from random starts give
 candidate subsets, each also polished by a hill climb of single-feature flips on the calibrated
-proxy (cheap: batched calls); the per-feature score is the mean step reward when
-the policy added that feature (the paper's feature score). The best candidates by proxy
-reward, with each agent's best-seen subset, are re-scored by the RandomForest judge on the
-reward's held-out rows; the best by RF reward wins, and an RF-verified local search of flips
-and swaps polishes it (moves screened by the judge's first trees, the promising ones judged in
-full, within a budget of RF fits). The winner and the all-features baseline are then measured
-once on the dataset's test split (RF fitted on the train split), which selection never looked
-at.
+proxy (cheap: batched calls); the per-feature score is the mean step reward when the policy
+added that feature (the paper's feature score). The best candidates by proxy reward, with each
+agent's best-seen subset, are re-scored by the RandomForest judge on the reward's held-out
+rows; the best by RF reward wins, and an RF-verified local search of flips and swaps polishes
+it (moves screened by the judge's first trees, the promising ones judged in full, within a
+budget of RF fits) — and, if the judge already scored a better subset during training, that
+one too, the better end kept. The winner and the all-features baseline are then measured once
+on the dataset's test split (RF fitted on the train split), which selection never looked at.
 """
 
 from __future__ import annotations
