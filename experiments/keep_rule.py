@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import pickle
+from pathlib import Path
 
 import numpy as np
 from polish_sweep import run_reward
@@ -42,7 +43,7 @@ def main(argv=None):
     ap.add_argument("caches", nargs="+", help="captures written by polish_sweep.py --cache")
     args = ap.parse_args(argv)
     for cache in args.caches:
-        starts = pickle.loads(open(cache, "rb").read())["starts"]
+        starts = pickle.loads(Path(cache).read_bytes())["starts"]
         print(f"\n## {cache}\n")
         print("| seed | judge | judge, kept | forests +2, +3 | the same, kept | dropped |")
         print("|---|---|---|---|---|---|")

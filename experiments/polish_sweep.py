@@ -80,8 +80,7 @@ def capture_starts(dataset, seeds, cache: Path, run_seeds: bool = False) -> dict
         targs = build_parser().parse_args(["--no-progress"])
         for s in seeds:
             if run_seeds:
-                targs.seed = s
-                run_data = dataset_from_args(targs)
+                targs.seed, run_data = s, _run_data(s)[0]
             else:
                 targs.seeds, run_data = str(s), dataset
             train_run(run_data, spec_from_args(targs), progress=False)
