@@ -7,8 +7,8 @@ added that feature (the paper's feature score). The best candidates by proxy rew
 agent's best-seen subset, are re-scored by the RandomForest judge on the reward's held-out
 rows; the best by RF reward wins, and an RF-verified local search of flips and swaps polishes
 it (moves screened by the judge's first trees, the promising ones judged in full, within a
-budget of RF fits) — and, if the judge already scored a better subset during training, that
-one too, the better end kept. The winner and the all-features baseline are then measured once
+budget of RF fits, then a recheck of the features it added for a drop) — and, if the judge
+already scored a better subset during training, that one too, the better end kept. The winner and the all-features baseline are then measured once
 on the dataset's test split (RF fitted on the train split), which selection never looked at.
 """
 
@@ -126,6 +126,7 @@ def rf_polish(
     per_round: int = 2,
     add_margin: float = ADD_MARGIN,
     screen_trees: int = SCREEN_TREES,
+    recheck_adds: bool = True,
 ) -> tuple[np.ndarray, float]:
     """RF-verified local search from ``mask`` over single-feature flips (add or drop), then
     swaps once no flip gains.
@@ -143,7 +144,12 @@ def rf_polish(
     be one swap from a better one. An add or a swap must win by more than ``add_margin`` and be
     confirmed by a second forest (seed + 1) on the same rows, or it is set aside: one forest's
     verdicts on two subsets differ by chance by up to ~0.007 on the robot data, enough to let
-    a noise column in. Returns (subset, fits spent, screens and confirmations included).
+    a noise column in. ``recheck_adds``: when the search ends, each feature it brought in is
+    judged for a drop, past the budget if need be, and a drop that raises the judge's reward
+    is taken (a floating search's conditional exclusion, done once at the end, so the end can
+    only rise): a later add can make an earlier one redundant, and the screen, or the budget's
+    end, may have left that drop unjudged. Returns (subset, fits spent, screens and
+    confirmations included).
 
     Why a screen and not the calibrated proxy: on the robot data the proxy ranks noise
     columns first among adds (an uncorrelated column dilutes the correlation penalty more than
@@ -153,6 +159,7 @@ def rf_polish(
     current = float(reward.rf_reward(mask[None])["reward"][0])
     rejected: set[bytes] = set()
     trees0, forests0, swaps = reward.rf_trees_grown, reward.rf_forest_fits, False
+    brought: list[int] = []  # features this search added and still holds, oldest first
 
     def spent() -> float:
         work = reward.rf_trees_grown - trees0 + FOREST_COST * (reward.rf_forest_fits - forests0)
@@ -173,12 +180,14 @@ def rf_polish(
                 if kind[b] == _DROP or (
                     spent() < max_fits and _second_forest_agrees(reward, mask, neigh[b])
                 ):
+                    kept = [f for f in brought if neigh[b][f]]
+                    brought = kept + np.flatnonzero(neigh[b] & ~mask).tolist()
                     mask, current, swaps = neigh[b], float(judged[b]), False
                 else:  # a new feature the second forest does not back, or no budget to ask
                     rejected.add(keys[b])
                 continue
         if spent() >= max_fits:
-            return mask, spent()
+            break
         fresh = np.flatnonzero(~known)
         if len(fresh):
             gain = reward.rf_screen(neigh[fresh], screen_trees) - margin[fresh]
@@ -186,11 +195,28 @@ def rf_polish(
             fresh, gain = fresh[gain > -SCREEN_TOLERANCE], gain[gain > -SCREEN_TOLERANCE]
         if not len(fresh):  # every promising move judged, none gains
             if swaps or not mask.any() or mask.all():
-                return mask, spent()
+                break
             swaps = True
             continue
         pick = fresh[np.argsort(-gain, kind="stable")[:per_round]]
         reward.rf_reward(neigh[pick])  # judged and cached
+    if recheck_adds:
+        mask = _drop_redundant_adds(reward, mask, current, brought)
+    return mask, spent()
+
+
+def _drop_redundant_adds(reward: Reward, mask, current: float, brought: list[int]):
+    """Drop, best first, each of the ``brought`` features whose drop raises the judge's reward
+    of ``mask`` (``current``), until none does."""
+    while brought:
+        drops = mask[None] ^ np.eye(len(mask), dtype=bool)[brought]
+        judged = reward.rf_reward(drops)["reward"]
+        b = int(np.argmax(judged))
+        if judged[b] <= current + 1e-9:
+            break
+        mask, current = drops[b], float(judged[b])
+        brought = brought[:b] + brought[b + 1 :]
+    return mask
 
 
 def _moves(reward: Reward, mask, swaps: bool, screen_trees: int):

@@ -377,6 +377,23 @@ def test_rf_polish_screens_swaps_the_proxy_ranks_as_well_as_the_flips_sum(monkey
     assert mask.tolist() == list(substitute)
 
 
+def test_rf_polish_drops_an_earlier_add_that_a_later_one_made_redundant():
+    """A chance add (f1) taken first, then a real one (f2): f1's drop screens badly and would
+    stay unjudged, so without the recheck of its adds the search ends holding f1."""
+    from jaxsel.select import rf_polish
+
+    T, F = True, False
+    rewards = {(T, F, F): 0.5, (T, T, F): 0.51, (T, T, T): 0.52, (T, F, T): 0.53}
+    screen = {**rewards, (T, F, T): 0.40}  # outside the screen's tolerance from either side
+    for recheck, end in ((False, (T, T, T)), (True, (T, F, T))):
+        judge = _TableJudge(rewards, screen=screen)
+        mask, _ = rf_polish(
+            judge, np.array((T, F, F)), max_fits=20, add_margin=0.002, recheck_adds=recheck
+        )
+        assert tuple(mask.tolist()) == end
+        assert judge.rf_cached(np.array((T, F, T))) == recheck
+
+
 def test_polish_starts_again_from_a_better_subset_the_judge_already_scored():
     """The better known subset is two swaps from the start, out of the start's search."""
     from jaxsel.select import polish
