@@ -251,7 +251,7 @@ def polish(reward: Reward, start, max_fits: float, **kwargs) -> tuple[np.ndarray
     wins. Returns (subset, fits spent, starts polished). Where the search ends depends on
     where it starts: over whole-run seeds 0-7 of the default run (``python
     experiments/polish_sweep.py --run-seeds 0,...,7``) the mean RF reward is 0.6445 in 35.0
-    fits with the second start, 0.6431 in 22.0 from the one start and 0.6440 in 34.2 with
+    fits with the second start (37.0 since the recheck of adds, same subsets), 0.6431 in 22.0 from the one start and 0.6440 in 34.2 with
     40 fits from it (seed 6: 0.6196, greedy forward's subset, against 0.6087 at either
     budget). With ``--seed 0``, 7 of agent seeds 0-7 have no better judged subset and pay
     nothing for it."""
