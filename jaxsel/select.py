@@ -8,8 +8,9 @@ agent's best-seen subset, are re-scored by the RandomForest judge on the reward'
 rows; the best by RF reward wins, and an RF-verified local search of flips and swaps polishes
 it (moves screened by the judge's first trees, the promising ones judged in full, within a
 budget of RF fits, then a recheck of the features it added for a drop) — and, if the judge
-already scored a better subset during training, that one too, the better end kept. The winner and the all-features baseline are then measured once
-on the dataset's test split (RF fitted on the train split), which selection never looked at.
+already scored a better subset during training, that one too, the better end kept. The winner
+and the all-features baseline are then measured once on the dataset's test split (RF fitted on
+the train split), which selection never looked at.
 """
 
 from __future__ import annotations
@@ -251,9 +252,9 @@ def polish(reward: Reward, start, max_fits: float, **kwargs) -> tuple[np.ndarray
     wins. Returns (subset, fits spent, starts polished). Where the search ends depends on
     where it starts: over whole-run seeds 0-7 of the default run (``python
     experiments/polish_sweep.py --run-seeds 0,...,7``) the mean RF reward is 0.6445 in 35.0
-    fits with the second start (37.0 since the recheck of adds, same subsets), 0.6431 in 22.0 from the one start and 0.6440 in 34.2 with
-    40 fits from it (seed 6: 0.6196, greedy forward's subset, against 0.6087 at either
-    budget). With ``--seed 0``, 7 of agent seeds 0-7 have no better judged subset and pay
+    fits with the second start (37.0 since the recheck of adds, same subsets), 0.6431 in 22.0
+    from the one start and 0.6440 in 34.2 with 40 fits from it (seed 6: 0.6196, greedy
+    forward's subset, against 0.6087 at either budget). With ``--seed 0``, 7 of agent seeds 0-7 have no better judged subset and pay
     nothing for it."""
     if not max_fits:
         return np.array(start, dtype=bool), 0.0, 1
