@@ -6,7 +6,8 @@ Trains the default run (``python -m jaxsel.train``, seed 0) in-process, keeps it
 its polished winner, refits the proxy→RF map on every subset the judge scored, and ranks all
 double swaps of the winner (two chosen features out, two others in) by the calibrated proxy,
 with that refit map and with the run's own. Printed: where the agent-seeds-1/2 subset (two swaps
-away, 0.6690 by the judge) ranks, the 5 best swaps, and the judge's verdicts on the 16 best.
+away, 0.6690 by the judge) ranks, the 5 best swaps, the judge's verdicts on the 16 best, and
+the second forest's on the judge's 3 best of them.
 """
 
 from __future__ import annotations
@@ -61,8 +62,14 @@ def main():
         print(f"\n{label}: {len(cands)} double swaps; the seeds-1/2 subset ranks {rank}")
         for k in order[:5]:
             print(f"  {', '.join(names[cands[k] ^ end])}: proxy {score[k]:.4f}")
-        judge = reward.rf_reward(cands[order[:16]])["reward"]
+        top = cands[order[:16]]
+        judge = reward.rf_reward(top)["reward"]
         print(f"  the 16 best by the judge: {', '.join(f'{x:.4f}' for x in np.sort(judge)[::-1])}")
+        second = reward.rf_reward(np.concatenate([end[None], top]), second_forest=True)["reward"]
+        print(f"  the second forest: winner {second[0]:.4f}; the judge's 3 best of the 16:")
+        for k in np.argsort(-judge, kind="stable")[:3]:
+            swap = ", ".join(names[top[k] ^ end])
+            print(f"    {swap}: judge {judge[k]:.4f}, second forest {second[k + 1]:.4f}")
 
 
 if __name__ == "__main__":
