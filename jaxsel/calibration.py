@@ -160,24 +160,28 @@ def fit(
         kernel = ConstantKernel(1.0, (1e-3, 1e3)) * RationalQuadratic(
             2.0, 1.0, (0.1, 1e3), (1e-3, 1e3)
         ) + WhiteKernel(0.1, (1e-6, 1e1))
-        gp = GaussianProcessRegressor(kernel, normalize_y=True)
+        # y standardized here rather than by ``normalize_y``, so the map reads only the fitted
+        # GP's public attributes (``alpha_``, ``kernel_``'s parameters).
+        y = residual[rows]
+        bias, y_std = float(y.mean()), float(y.std())
+        gp = GaussianProcessRegressor(kernel)
         with warnings.catch_warnings():  # a bound reached is an answer here, not a failure
             warnings.simplefilter("ignore", ConvergenceWarning)
-            gp.fit(masks[rows].astype(np.float64), residual[rows])
-        scale = gp.kernel_.k1.k1.constant_value
-        length = float(gp.kernel_.k1.k2.length_scale)
-        power = float(gp.kernel_.k1.k2.alpha)
+            gp.fit(masks[rows].astype(np.float64), (y - bias) / y_std)
+        fitted = gp.kernel_.get_params()
+        scale = float(fitted["k1__k1__constant_value"])
+        length = float(fitted["k1__k2__length_scale"])
+        power = float(fitted["k1__k2__alpha"])
         gp_masks[: len(rows)] = masks[rows]
-        weights[: len(rows)] = gp.alpha_ * gp._y_train_std * scale
+        weights[: len(rows)] = gp.alpha_ * y_std * scale
         hamming = np.arange(d + 1, dtype=np.float64)
         kernel_table = (1.0 + hamming / (2.0 * power * length**2)) ** -power  # |a - b|² = Hamming
-        bias = float(gp._y_train_mean)
         info |= {
             "gp_rows": int(len(rows)),
             "gp_amplitude": float(scale),
             "gp_length_scale": length,
             "gp_power": power,
-            "gp_noise": float(gp.kernel_.k2.noise_level),
+            "gp_noise": float(fitted["k2__noise_level"]),
         }
     cal = _as_calibration(
         knots_x,

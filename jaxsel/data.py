@@ -269,7 +269,7 @@ def dataset_from_signals(
         if not 0 < cutoff_hz < fs / 2:
             raise JaxselError(f"low-pass cutoff {cutoff_hz} Hz must lie in (0, {fs / 2}) Hz")
         sos = sps.butter(filter_order, cutoff_hz, btype="low", fs=fs, output="sos")
-    per_run = []  # (run, condition, [filtered signal per group], slice starts, slice labels)
+    per_run = []  # (run, condition, [signal per group], slice starts, labels, [noisy signal])
     for sig, lab, run, cond in zip(
         log.signals, log.labels, log.run_ids, log.conditions, strict=True
     ):
@@ -277,10 +277,10 @@ def dataset_from_signals(
             raise JaxselError(
                 f"recording {run} has {len(sig)} samples, fewer than one slice of {slice_len}"
             )
-        chans = _preprocess(sig, groups, sos)
+        chans = _channel_signals(sig, groups)
         if test_salt_pepper > 0:
             rng = np.random.default_rng([seed, 977, int(run)])
-            noisy = _preprocess(salt_and_pepper(sig, test_salt_pepper, rng), groups, sos)
+            noisy = _channel_signals(salt_and_pepper(sig, test_salt_pepper, rng), groups)
         else:
             noisy = chans
         starts = feat.slice_starts(len(sig), slice_len, stride)
@@ -295,36 +295,30 @@ def dataset_from_signals(
     else:
         block = contiguous_blocks(run_col, block_slices)
     is_test = block_split(y, block, test_size, seed)
-    # Normalization statistics from the train slices' samples only.
-    offset = 0
-    sums = np.zeros(len(groups))
-    sq = np.zeros(len(groups))
-    count = 0
-    for _run, _, chans, starts, _, _ in per_run:
-        train_starts = starts[~is_test[offset : offset + len(starts)]]
+    # Slices per group, low-passed after the split; then normalization from the train slices.
+    slices, noisy_slices, offset = [[] for _ in groups], [[] for _ in groups], 0
+    for _, _, chans, starts, _, noisy in per_run:
+        side = is_test[offset : offset + len(starts)]
         offset += len(starts)
-        for g, s in enumerate(chans):
-            seg = feat.make_slices(s, train_starts, slice_len)
-            sums[g] += seg.sum()
-            sq[g] += (seg**2).sum()
-        count += len(train_starts) * slice_len
-    mu = sums / max(count, 1)
-    sd = np.sqrt(np.maximum(sq / max(count, 1) - mu**2, 1e-24))
+        for g, sl in enumerate(_filtered_slices(chans, starts, side, slice_len, sos)):
+            slices[g].append(sl)
+        if test_salt_pepper > 0:
+            for g, sl in enumerate(_filtered_slices(noisy, starts, side, slice_len, sos)):
+                noisy_slices[g].append(sl)
+    slices = [np.concatenate(s) for s in slices]
     blocks_of_features = []
     for g in range(len(groups)):
-        rows = [
-            feat.slice_features(feat.make_slices((chans[g] - mu[g]) / sd[g], starts, slice_len), fs)
-            for _, _, chans, starts, _, _ in per_run
-        ]
-        clean = np.concatenate(rows)
+        train_samples = slices[g][~is_test]
+        mu = train_samples.mean() if len(train_samples) else 0.0
+        sd = (
+            np.sqrt(max(float((train_samples**2).mean() - mu**2), 1e-24))
+            if len(train_samples)
+            else 1.0
+        )
+        clean = feat.slice_features((slices[g] - mu) / sd, fs)
         if test_salt_pepper > 0:
-            rows = [
-                feat.slice_features(
-                    feat.make_slices((ns[g] - mu[g]) / sd[g], starts, slice_len), fs
-                )
-                for _, _, _, starts, _, ns in per_run
-            ]
-            clean = np.where(is_test[:, None], np.concatenate(rows), clean)
+            noisy_features = feat.slice_features((np.concatenate(noisy_slices[g]) - mu) / sd, fs)
+            clean = np.where(is_test[:, None], noisy_features, clean)
         blocks_of_features.append(clean)
     names: list[str] = []
     cols = []
@@ -360,16 +354,32 @@ def dataset_from_signals(
     return validate(ds)
 
 
-def _preprocess(sig, groups, sos) -> list:
-    """Per channel group: 3-axis magnitude (or the lone channel), then the zero-phase low-pass."""
-    chans = []
-    for _, idx in groups:
-        s = np.linalg.norm(sig[:, idx], axis=1) if len(idx) == 3 else sig[:, idx[0]].astype(float)
-        if sos is not None:
-            padlen = min(3 * (2 * len(sos) + 1), len(s) - 1)
-            s = sps.sosfiltfilt(sos, s, padlen=padlen)
-        chans.append(s)
-    return chans
+def _channel_signals(sig, groups) -> list:
+    """Per channel group: its 3-axis magnitude, or the lone channel (pointwise, so it may run
+    over the whole recording)."""
+    return [
+        np.linalg.norm(sig[:, idx], axis=1) if len(idx) == 3 else sig[:, idx[0]].astype(float)
+        for _, idx in groups
+    ]
+
+
+def _filtered_slices(chans, starts, is_test, slice_len: int, sos) -> list:
+    """Per channel group, the (n, slice_len) slices at ``starts``, each low-passed within its
+    stretch of consecutive slices on one side of the split. A zero-phase filter reads samples
+    on both sides of every point, so filtering whole recordings would let test samples shape
+    the train slices next to them."""
+    out = [np.empty((len(starts), slice_len)) for _ in chans]
+    edges = np.flatnonzero(np.diff(is_test.astype(np.int8))) + 1
+    for seg in np.split(np.arange(len(starts)), edges):
+        if not len(seg):
+            continue
+        a, b = starts[seg[0]], starts[seg[-1]] + slice_len
+        for g, s in enumerate(chans):
+            x = s[a:b]
+            if sos is not None:
+                x = sps.sosfiltfilt(sos, x, padlen=min(3 * (2 * len(sos) + 1), len(x) - 1))
+            out[g][seg] = feat.make_slices(x, starts[seg] - a, slice_len)
+    return out
 
 
 def salt_and_pepper(signal, fraction: float, rng) -> np.ndarray:

@@ -117,6 +117,14 @@ def _fresh_state(words, score, cache) -> EnvState:
     )
 
 
+def rescore(state: EnvState, params: EnvParams) -> EnvState:
+    """``state`` with its subset's score under ``params``' reward: after the calibration map
+    is refitted, an episode in progress must earn its next step reward, and end, on the new
+    map (its proxy cache does not depend on the map)."""
+    mask = bitmask.unpack(state.words, params.n_features)
+    return state.replace(score=inc.score(params.reward, state.cache, mask))
+
+
 def reset(key, params: EnvParams):
     if params.pool_words is not None:
         i = jax.random.randint(key, (), 0, params.pool_words.shape[0])

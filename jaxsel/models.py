@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import json
 from pathlib import Path
 
 import flax.linen as nn
@@ -21,9 +22,12 @@ import optax
 from sklearn.metrics import accuracy_score, confusion_matrix, f1_score
 
 from jaxsel import sequences
+from jaxsel.atomic import write_json
 from jaxsel.data import Dataset, block_split
 from jaxsel.errors import JaxselError
 from jaxsel.ppo import orthogonal
+
+CLASSIFIER_FILE = "classifier.json"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -172,13 +176,55 @@ class FittedClassifier:
         return fscore_report(ds.y[idx[:, -1]], pred, self.class_names)
 
     def save(self, path) -> None:
-        """Orbax checkpoint of the best weights (orbax writes to a temp dir and renames)."""
+        """A folder that ``FittedClassifier.load`` reads back: the weights as an orbax
+        checkpoint (``params/``, written to a temp dir and renamed by orbax) and, written last
+        and atomically, ``classifier.json`` with the config, names, normalization and record."""
         import orbax.checkpoint as ocp
 
         path = Path(path).absolute()
+        path.mkdir(parents=True, exist_ok=True)
         ckpt = ocp.StandardCheckpointer()
-        ckpt.save(path, self.params, force=True)
+        ckpt.save(path / "params", self.params, force=True)
         ckpt.wait_until_finished()
+        write_json(
+            path / CLASSIFIER_FILE,
+            {
+                "config": dataclasses.asdict(self.config),
+                "feature_names": list(self.feature_names),
+                "class_names": list(self.class_names),
+                "mean": np.asarray(self.mean, np.float64).tolist(),
+                "std": np.asarray(self.std, np.float64).tolist(),
+                "best_epoch": self.best_epoch,
+                "history": self.history,
+            },
+        )
+
+    @classmethod
+    def load(cls, path) -> FittedClassifier:
+        """The classifier ``save`` wrote to ``path``; a one-line error for a folder that is
+        not one."""
+        import orbax.checkpoint as ocp
+
+        path = Path(path).absolute()
+        try:
+            meta = json.loads((path / CLASSIFIER_FILE).read_text())
+            config = ClassifierConfig(**meta["config"])
+            names, classes = tuple(meta["feature_names"]), tuple(meta["class_names"])
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise JaxselError(f"{path} holds no saved classifier ({exc})") from None
+        init, _, _ = _programs(config, len(classes))
+        like = jax.eval_shape(lambda: init(jax.random.PRNGKey(0), len(names))[0])
+        params = ocp.StandardCheckpointer().restore(path / "params", like)
+        return cls(
+            config=config,
+            feature_names=names,
+            class_names=classes,
+            params=params,
+            mean=np.asarray(meta["mean"], np.float32),
+            std=np.asarray(meta["std"], np.float32),
+            best_epoch=int(meta["best_epoch"]),
+            history=list(meta["history"]),
+        )
 
 
 def fit_classifier(dataset: Dataset, feature_names, config: ClassifierConfig | None = None):

@@ -1,9 +1,9 @@
 """Hand-written PPO in the PureJaxRL shape, over the vmapped bitmask environment.
 
 ``make_train(config)`` returns pure functions: ``init(key, hp, env_params)`` and
-``run_chunk(state, hp, env_params)`` (``updates_per_chunk`` updates as one ``lax.scan``), plus
-``train(key, hp, env_params)`` that does the whole run in one jittable call. All of them vmap
-over a leading agent axis (seeds × hyperparameters).
+``run_chunk(state, hp, env_params)`` (``updates_per_chunk`` updates as one ``lax.scan``). Both
+vmap over a leading agent axis (seeds × hyperparameters); the host loop calls ``run_chunk``
+between RF calibrations, which swap a new reward map into ``env_params``.
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ from flax import struct
 from jaxsel import bitmask
 from jaxsel import env as E
 from jaxsel.config import Hyperparams, TrainConfig
+from jaxsel.reward import reward_of_words
 
 NEG = -1e9
 
@@ -116,6 +117,42 @@ def _jaccard(a_words, b_words):
     return jnp.where(union > 0, inter / jnp.maximum(union, 1), 1.0)
 
 
+def gae(rewards, values, dones, last_value, gamma, lam):
+    """Generalized advantage estimates of a (T, E) rollout by a reverse scan: δ_t = r_t +
+    γ V_{t+1} (1 − done_t) − V_t, A_t = δ_t + γλ (1 − done_t) A_{t+1}, V_T = ``last_value``."""
+
+    def step(carry, t):
+        adv, next_value = carry
+        reward, value, done = t
+        nonterminal = 1.0 - done
+        delta = reward + gamma * next_value * nonterminal - value
+        adv = delta + gamma * lam * nonterminal * adv
+        return (adv, value), adv
+
+    init = (jnp.zeros_like(last_value), last_value)
+    _, adv = jax.lax.scan(step, init, (rewards, values, dones.astype(values.dtype)), reverse=True)
+    return adv
+
+
+def ppo_loss(logits, value, t: Transition, adv, targets, clip, hp: Hyperparams):
+    """The clipped-surrogate PPO loss of one minibatch (advantages normalized within it), with
+    the clipped value loss and the masked policy's entropy bonus. Returns (total, (value loss,
+    policy loss, entropy, approximate KL, clip fraction))."""
+    logp_all = log_softmax_masked(logits, t.mask)
+    logp = jnp.take_along_axis(logp_all, t.action[:, None], axis=1)[:, 0]
+    v_clipped = t.value + jnp.clip(value - t.value, -clip, clip)
+    v_loss = 0.5 * jnp.maximum((value - targets) ** 2, (v_clipped - targets) ** 2).mean()
+    a_norm = (adv - adv.mean()) / (adv.std() + 1e-8)
+    ratio = jnp.exp(logp - t.logp)
+    pg = -jnp.minimum(ratio * a_norm, jnp.clip(ratio, 1 - clip, 1 + clip) * a_norm).mean()
+    probs = jnp.exp(logp_all)
+    entropy = -(jnp.where(t.mask, probs * logp_all, 0.0)).sum(-1).mean()
+    total = pg + hp.vf_coef * v_loss - hp.ent_coef * entropy
+    approx_kl = ((ratio - 1) - (logp - t.logp)).mean()
+    clip_frac = (jnp.abs(ratio - 1) > clip).mean()
+    return total, (v_loss, pg, entropy, approx_kl, clip_frac)
+
+
 def make_train(config: TrainConfig):
     config.validate()
 
@@ -200,16 +237,7 @@ def make_train(config: TrainConfig):
         rs, (traj, ep) = jax.lax.scan(env_step, rs, None, config.num_steps)
         _, last_value = net.apply(rs.params, rs.obs)
 
-        def gae_step(carry, t):
-            gae, next_value = carry
-            nonterminal = 1.0 - t.done
-            delta = t.reward + hp.gamma * next_value * nonterminal - t.value
-            gae = delta + hp.gamma * hp.gae_lambda * nonterminal * gae
-            return (gae, t.value), gae
-
-        _, adv = jax.lax.scan(
-            gae_step, (jnp.zeros_like(last_value), last_value), traj, reverse=True
-        )
+        adv = gae(traj.reward, traj.value, traj.done, last_value, hp.gamma, hp.gae_lambda)
         targets = adv + traj.value
         progress = rs.update.astype(jnp.float32) / config.num_updates
         clip = hp.clip_eps * (1.0 - (1.0 - hp.clip_final_frac) * progress)
@@ -217,19 +245,7 @@ def make_train(config: TrainConfig):
         def loss_fn(params, batch):
             t, a, tgt = batch
             logits, value = net.apply(params, t.obs)
-            logp_all = log_softmax_masked(logits, t.mask)
-            logp = jnp.take_along_axis(logp_all, t.action[:, None], axis=1)[:, 0]
-            v_clipped = t.value + jnp.clip(value - t.value, -clip, clip)
-            v_loss = 0.5 * jnp.maximum((value - tgt) ** 2, (v_clipped - tgt) ** 2).mean()
-            a_norm = (a - a.mean()) / (a.std() + 1e-8)
-            ratio = jnp.exp(logp - t.logp)
-            pg = -jnp.minimum(ratio * a_norm, jnp.clip(ratio, 1 - clip, 1 + clip) * a_norm).mean()
-            probs = jnp.exp(logp_all)
-            entropy = -(jnp.where(t.mask, probs * logp_all, 0.0)).sum(-1).mean()
-            total = pg + hp.vf_coef * v_loss - hp.ent_coef * entropy
-            approx_kl = ((ratio - 1) - (logp - t.logp)).mean()
-            clip_frac = (jnp.abs(ratio - 1) > clip).mean()
-            return total, (v_loss, pg, entropy, approx_kl, clip_frac)
+            return ppo_loss(logits, value, t, a, tgt, clip, hp)
 
         def epoch(carry, _):
             params, opt_state, key = carry
@@ -281,19 +297,20 @@ def make_train(config: TrainConfig):
         return rs, (metrics, visited)
 
     def run_chunk(rs: RunnerState, hp: Hyperparams, env_params: E.EnvParams):
-        """``updates_per_chunk`` updates; returns state, per-update metrics and visited subsets."""
+        """``updates_per_chunk`` updates; returns state, per-update metrics and visited subsets.
+        The episodes in progress and the best subset so far are rescored first: the map may
+        have been refitted since they were scored, and every score of this chunk is then one
+        map's."""
+        rescored = reward_of_words(env_params.reward, rs.best_words)
+        rs = rs.replace(
+            env_state=jax.vmap(E.rescore, in_axes=(0, None))(rs.env_state, env_params),
+            best_score=jnp.where(jnp.isfinite(rs.best_score), rescored, -jnp.inf),
+        )
         return jax.lax.scan(
             lambda s, _: update_step(s, hp, env_params), rs, None, config.updates_per_chunk
         )
 
-    def train(key, hp: Hyperparams, env_params: E.EnvParams):
-        rs = init(key, hp, env_params)
-        rs, (metrics, _) = jax.lax.scan(
-            lambda s, _: update_step(s, hp, env_params), rs, None, config.num_updates
-        )
-        return rs, metrics
-
-    return init, run_chunk, train
+    return init, run_chunk
 
 
 def greedy_rollout(params, net_hidden, env_params: E.EnvParams, start_words):

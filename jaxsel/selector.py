@@ -4,8 +4,6 @@ mask JSON as the CLI and ``from_json`` restores a fitted selector from it."""
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 from sklearn.base import BaseEstimator
 from sklearn.feature_selection import SelectorMixin
@@ -128,7 +126,10 @@ class PPOSelector(SelectorMixin, BaseEstimator):
             seed=int(self.random_state),
         )
         data.validate(ds)
-        self.mask_document_ = train_run(ds, spec, out=None, progress=False)
+        doc = train_run(ds, spec, out=None, progress=False)
+        params = {k: list(v) if isinstance(v, tuple) else v for k, v in self.get_params().items()}
+        doc["config"]["estimator"] = {"class": type(self).__name__, "params": params}
+        self.mask_document_ = doc
         self._set_from_document(self.mask_document_)
         return self
 
@@ -153,22 +154,11 @@ class PPOSelector(SelectorMixin, BaseEstimator):
 
     @classmethod
     def from_json(cls, path) -> PPOSelector:
-        """A fitted selector restored from a mask JSON (its training config becomes the params)."""
+        """A fitted selector restored from a mask JSON. Every parameter comes back from a mask
+        a ``PPOSelector`` wrote (``config.estimator``); from a CLI run's mask, those its
+        resolved config records (training, PPO, reward, selection, judge, seed)."""
         doc = load_mask(path)
-        train, ppo = doc["config"].get("train", {}), doc["config"].get("ppo", {})
-        sel = cls()
-        known = {f.name for f in dataclasses.fields(TrainConfig)}
-        for name in ("total_steps", "num_envs", "num_steps", "calibrate_every"):
-            if name in train and name in known:
-                setattr(sel, name, train[name])
-        for attr, key in (
-            ("lr", "lr"),
-            ("clip", "clip_eps"),
-            ("ent_coef", "ent_coef"),
-            ("gamma", "gamma"),
-        ):
-            if key in ppo:
-                setattr(sel, attr, ppo[key])
+        sel = cls(**_params_from_config(doc["config"]))
         sel.mask_document_ = doc
         sel._set_from_document(doc)
         names = doc["feature_names"]
@@ -181,3 +171,41 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         tags.target_tags.required = True
         tags.input_tags.allow_nan = False
         return tags
+
+
+# A CLI run's resolved config, by section and key, for the parameters it records.
+_CONFIG_KEYS = {
+    "total_steps": ("train", "total_steps"),
+    "num_envs": ("train", "num_envs"),
+    "num_steps": ("train", "num_steps"),
+    "hidden": ("train", "hidden"),
+    "calibrate_every": ("train", "calibrate_every"),
+    "lr": ("ppo", "lr"),
+    "clip": ("ppo", "clip_eps"),
+    "ent_coef": ("ppo", "ent_coef"),
+    "gamma": ("ppo", "gamma"),
+    "count_penalty": ("reward", "count_penalty"),
+    "corr_penalty": ("reward", "corr_penalty"),
+    "selection_starts": ("selection", "starts"),
+    "verify_top": ("selection", "verify_top"),
+    "polish_fits": ("selection", "polish_fits"),
+    "rf_trees": ("reward_rows", "rf_trees"),
+    "random_state": ("reward_rows", "seed"),
+}
+
+
+def _params_from_config(config: dict) -> dict:
+    """``PPOSelector`` parameters from a mask document's ``config``."""
+    own = config.get("estimator", {}).get("params")
+    if own is not None:
+        params = dict(own)
+    else:
+        params = {
+            name: config[section][key]
+            for name, (section, key) in _CONFIG_KEYS.items()
+            if key in config.get(section, {})
+        }
+    if "hidden" in params:
+        params["hidden"] = tuple(params["hidden"])
+    known = PPOSelector._get_param_names()
+    return {k: v for k, v in params.items() if k in known}

@@ -91,6 +91,15 @@ def damping_ratio(n_pads, mass_kg, params: RobotParams):
     )
 
 
+def contact_system(n_pads, mass_kg, k_i, c):
+    """Continuous state space (A, B, C) of m·ẍ + c·ẋ + N·k_i·x = F with the body's
+    acceleration as output: its poles are −ζω_nat ± iω_nat·sqrt(1 − ζ²)."""
+    k = n_pads * k_i
+    a = np.array([[0.0, 1.0], [-k / mass_kg, -c / mass_kg]])
+    b = np.array([[0.0], [1.0 / mass_kg]])
+    return a, b, np.array([[-k / mass_kg, -c / mass_kg]])
+
+
 def rod_transmissibility(omega, params: RobotParams):
     """|H(ω)| = sqrt(k² + (ωc)²) / sqrt((k − Mω²)² + (ωc)²) for the sensor on the rod."""
     k, m = params.rod_stiffness(), params.sensor_mass_kg
@@ -196,10 +205,7 @@ def _body_response(rng, n_pads, mass, k_i, c, params: RobotParams):
     state = np.zeros(2)
     bounds = np.flatnonzero(np.diff(n_pads)) + 1
     for seg_start, seg_end in zip(np.r_[0, bounds], np.r_[bounds, n], strict=True):
-        k = n_pads[seg_start] * k_i
-        a = np.array([[0.0, 1.0], [-k / mass, -c / mass]])
-        b = np.array([[0.0], [1.0 / mass]])
-        cmat = np.array([[-k / mass, -c / mass]])
+        a, b, cmat = contact_system(n_pads[seg_start], mass, k_i, c)
         ad, bd, *_ = signal.cont2discrete((a, b, cmat, np.zeros((1, 1))), 1.0 / fs, method="zoh")
         u = force[seg_start:seg_end]
         x = _state_trajectory(ad, bd, u, state)
@@ -208,12 +214,17 @@ def _body_response(rng, n_pads, mass, k_i, c, params: RobotParams):
     return out
 
 
-def _through_rod(accel, params: RobotParams):
-    """Filter body acceleration by the rod's base-excitation transfer function (c s + k)/(M s² + c s + k)."""
+def rod_filter(params: RobotParams):
+    """Digital (b, a) of the rod's base-excitation transfer function (c s + k)/(M s² + c s + k),
+    by the bilinear transform at the sample rate; its magnitude is ``rod_transmissibility``."""
     k, m = params.rod_stiffness(), params.sensor_mass_kg
     c = 2.0 * params.rod_damping_ratio * math.sqrt(k * m)
-    b, a = signal.bilinear([c, k], [m, c, k], fs=params.sample_rate_hz)
-    return signal.lfilter(b, a, accel)
+    return signal.bilinear([c, k], [m, c, k], fs=params.sample_rate_hz)
+
+
+def _through_rod(accel, params: RobotParams):
+    """Body acceleration as the sensor on the rod feels it."""
+    return signal.lfilter(*rod_filter(params), accel)
 
 
 def _sensor(rng, vib, wall_angle_deg, params: RobotParams):

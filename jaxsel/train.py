@@ -206,7 +206,7 @@ def _rf_cache_load(reward: Reward, rows: list) -> None:
 def compiled_train(config: TrainConfig):
     """Jitted, agent-vmapped ``init`` and ``run_chunk`` for a static config, built once per
     process so repeated runs (a selector in a grid search, a rerun) reuse compiled programs."""
-    init, run_chunk, _ = make_train(config)
+    init, run_chunk = make_train(config)
     return (
         jax.jit(jax.vmap(init, in_axes=(0, 0, None))),
         jax.jit(jax.vmap(run_chunk, in_axes=(0, 0, None))),

@@ -52,6 +52,27 @@ def test_fit_matches_the_sklearn_gp_on_the_backfit_residual():
     )
 
 
+def test_fit_reads_only_the_gps_public_attributes(monkeypatch):
+    """The map is built from ``alpha_`` and the fitted kernel's parameters alone: a GP whose
+    private normalization attributes are gone (as a scikit-learn release may rename them)
+    gives the same map."""
+
+    class PublicOnly(GaussianProcessRegressor):
+        def fit(self, X, y):
+            super().fit(X, y)
+            for name in [a for a in vars(self) if a.startswith("_")]:
+                delattr(self, name)
+            return self
+
+    raw, masks, target = synthetic()
+    want, _ = C.fit(raw, masks, target, capacity=128)
+    monkeypatch.setattr(C, "GaussianProcessRegressor", PublicOnly)
+    got, info = C.fit(raw, masks, target, capacity=128)
+    assert info["gp_rows"] > 0
+    for a, b in zip(jax.tree_util.tree_leaves(got), jax.tree_util.tree_leaves(want), strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
 def test_fitted_map_tracks_the_target_and_jax_equals_numpy():
     raw, masks, target = synthetic()
     cal, _ = C.fit(raw, masks, target, capacity=128)

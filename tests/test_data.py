@@ -8,6 +8,7 @@ import sys
 
 import numpy as np
 import pytest
+from scipy import signal
 
 from jaxsel import data, features, sim
 from jaxsel.errors import JaxselError
@@ -27,18 +28,21 @@ def test_simulation_shapes_and_determinism(small_sim):
     assert not np.array_equal(other["signals"], small_sim["signals"])
 
 
-def test_physics_formulas():
+def test_simulated_contact_and_rod_follow_the_papers_formulas():
+    """The systems the simulator integrates have the natural frequency, damping ratio and rod
+    transmissibility of the paper's formulas."""
     p = sim.RobotParams()
     for n in (6, 5, 4):
-        w = sim.natural_frequency(n, 4.0, p)
-        assert w == pytest.approx(np.sqrt(n * p.pad_stiffness_n_per_m / 4.0))
-        z = sim.damping_ratio(n, 4.0, p)
-        assert z == pytest.approx(
-            p.contact_damping_ns_per_m / (2 * np.sqrt(4.0 * n * p.pad_stiffness_n_per_m))
-        )
-    # Fewer pads: softer contact, lower natural frequency.
+        a, _, _ = sim.contact_system(n, 4.0, p.pad_stiffness_n_per_m, p.contact_damping_ns_per_m)
+        pole = np.linalg.eigvals(a)[0]
+        w, z = sim.natural_frequency(n, 4.0, p), sim.damping_ratio(n, 4.0, p)
+        assert abs(pole) == pytest.approx(w, rel=1e-9)
+        assert -pole.real / abs(pole) == pytest.approx(z, rel=1e-9)
     assert sim.natural_frequency(4, 4.0, p) < sim.natural_frequency(6, 4.0, p)
-    # The rod passes DC and attenuates far above its resonance.
+    f_hz = np.array([0.5, 2.0, 5.0])  # below the ~7.7 Hz resonance the bilinear warp is small
+    _, h = signal.freqz(*sim.rod_filter(p), worN=f_hz, fs=p.sample_rate_hz)
+    want = sim.rod_transmissibility(2 * np.pi * f_hz, p)
+    np.testing.assert_allclose(np.abs(h), want, rtol=0.02)
     assert sim.rod_transmissibility(np.array([0.0]), p)[0] == pytest.approx(1.0)
     assert sim.rod_transmissibility(np.array([1e4]), p)[0] < 0.01
 
@@ -70,10 +74,13 @@ def test_run_split_never_shares_a_run():
         assert set(np.unique(ds.y[side])) == {0, 1, 2}
 
 
-def test_normalization_uses_train_only(small_sim):
-    """Changing only test-side samples must not change any train-side feature."""
+@pytest.mark.parametrize("cutoff_hz", [None, 20.0])
+def test_test_samples_never_shape_train_features(small_sim, cutoff_hz):
+    """Changing only test-side samples must not change any train-side feature: neither the
+    normalization nor the zero-phase low-pass (which reads both sides of every sample) may
+    see across the split."""
     log = data.signal_log_from_simulation(small_sim)
-    ds = data.dataset_from_signals(log, noise=False, cutoff_hz=None)
+    ds = data.dataset_from_signals(log, noise=False, cutoff_hz=cutoff_hz)
     # Find a test block and blow up its raw samples.
     test_run = int(ds.run[ds.is_test][0])
     i = int(np.flatnonzero(log.run_ids == test_run)[0])
@@ -89,7 +96,7 @@ def test_normalization_uses_train_only(small_sim):
     signals = list(log.signals)
     signals[i] = sig
     changed = data.dataset_from_signals(
-        dataclasses.replace(log, signals=signals), noise=False, cutoff_hz=None
+        dataclasses.replace(log, signals=signals), noise=False, cutoff_hz=cutoff_hz
     )
     np.testing.assert_array_equal(changed.is_test, ds.is_test)
     np.testing.assert_allclose(changed.X[~ds.is_test], ds.X[~ds.is_test], rtol=1e-6)

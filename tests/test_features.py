@@ -70,12 +70,18 @@ def test_total_power_is_variance():
     )
 
 
-def test_welch_power_agrees_roughly():
-    """A second, independent spectrum estimator gives the same mean power frequency band."""
-    x = _slices(2, n=8, length=256)
-    got = F.slice_features(x, FS)[:, F.REAL_FEATURES.index("mean_power_freq")]
-    f, p = sps.welch(x, fs=FS, nperseg=256, window="boxcar", axis=1)
-    np.testing.assert_allclose(got, (p * f).sum(1) / p.sum(1), rtol=1e-6)
+def test_spectral_features_of_a_pure_tone():
+    """A tone on a frequency bin puts all its power there: mean power frequency, median
+    frequency and the PSD's peak sit at it, whatever its amplitude and phase."""
+    length = 32
+    f0 = 5 * FS / length  # bin 5 of a 32-sample slice
+    t = np.arange(length) / FS
+    x = np.array([a * np.sin(2 * np.pi * f0 * t + ph) for a, ph in ((1.0, 0.0), (3.0, 1.0))])
+    got = F.slice_features(x, FS)
+    for name in ("mean_power_freq", "median_freq"):
+        np.testing.assert_allclose(got[:, F.REAL_FEATURES.index(name)], f0, rtol=1e-6)
+    # Parseval for a tone: all of the variance a²/2 in the one bin.
+    np.testing.assert_allclose(got[:, F.REAL_FEATURES.index("total_power")], [0.5, 4.5], rtol=1e-6)
 
 
 def test_constant_slice_is_finite():

@@ -102,18 +102,19 @@ def test_fscore_is_the_papers_2tp_over_2tp_fp_fn():
     assert rep["confusion"][2] == [1, 0, 2]
 
 
-def test_orbax_checkpoint_round_trip(temporal, tmp_path):
-    import orbax.checkpoint as ocp
+def test_saved_classifier_loads_back_and_predicts_the_same(temporal, tmp_path):
+    """``save`` keeps everything a prediction needs (weights, normalization, config, names):
+    the loaded classifier gives the same report as the fitted one."""
+    from jaxsel.models import FittedClassifier
 
-    fitted = fit_classifier(temporal, ["f0"], dataclasses.replace(TINY, max_epochs=1))
+    fitted = fit_classifier(temporal, ["f1", "f0"], dataclasses.replace(TINY, max_epochs=1))
     fitted.save(tmp_path / "ckpt")
-    restored = ocp.StandardCheckpointer().restore((tmp_path / "ckpt").absolute(), fitted.params)
-    for x, y in zip(
-        np.asarray(fitted.params["params"]["Dense_1"]["kernel"]),
-        np.asarray(restored["params"]["Dense_1"]["kernel"]),
-        strict=True,
-    ):
-        np.testing.assert_array_equal(x, y)
+    back = FittedClassifier.load(tmp_path / "ckpt")
+    assert back.feature_names == ("f1", "f0") and back.config == fitted.config
+    np.testing.assert_array_equal(back.mean, fitted.mean)
+    assert back.evaluate(temporal) == fitted.evaluate(temporal)
+    with pytest.raises(JaxselError, match="no saved classifier"):
+        FittedClassifier.load(tmp_path)
 
 
 # --------------------------------------------------------------------------- selectors
@@ -239,5 +240,10 @@ def test_classify_cli_reports_and_refuses(temporal, tmp_path, capsys):
         ]
     )
     rep = json.loads(out.read_text())
-    assert rep["selected"] == ["f0"] and 0 <= rep["macro_f_mean"] <= 1
+    assert rep["selected"] == ["f0"]
+    run = rep["runs"][0]
+    cm = np.array(run["confusion"])  # the F-score is the confusion matrix's 2TP/(2TP+FP+FN)
+    tp, fp, fn = np.diag(cm), cm.sum(0) - np.diag(cm), cm.sum(1) - np.diag(cm)
+    assert run["macro_f"] == pytest.approx(np.mean(2 * tp / np.maximum(2 * tp + fp + fn, 1)))
+    assert rep["macro_f_mean"] == pytest.approx(run["macro_f"])
     assert set(rep["runs"][0]) >= {"macro_f", "per_label_f", "accuracy", "confusion"}

@@ -115,7 +115,8 @@ def test_grid_parse_errors():
 
 
 def test_two_devices_match_one(tmp_path):
-    """Sharding the agents over 2 CPU devices gives the same result as 1 device."""
+    """Sharding the agents over 2 CPU devices gives the same result as 1 device, and a grid
+    that does not split evenly over them is refused."""
     code = textwrap.dedent(
         """
         import json, sys
@@ -131,6 +132,10 @@ def test_two_devices_match_one(tmp_path):
             cfg = TrainConfig(**{**TINY.__dict__, "total_steps": 16 * 8 * 2 * 2, "calibrate_every": 0})
             doc = T.train_run(ds, spec(cfg, grid=["lr=1e-3,3e-3"], devices=n), progress=False)
             out[n] = {"selected": doc["selected"], "scores": doc["feature_scores"], "agents": doc["agents"]}
+        try:
+            T.train_run(ds, spec(cfg, grid=["lr=1e-3,2e-3,3e-3"], devices=2), progress=False)
+        except Exception as exc:
+            out["uneven"] = str(exc)
         print(json.dumps(out))
         """
     )
@@ -144,6 +149,7 @@ def test_two_devices_match_one(tmp_path):
     )
     assert res.returncode == 0, res.stderr[-2000:]
     out = json.loads(res.stdout.strip().splitlines()[-1])
+    assert "3 agents do not split evenly over 2 devices" in out.get("uneven", "")
     assert out["1"]["selected"] == out["2"]["selected"]
     for a, b in zip(out["1"]["agents"], out["2"]["agents"], strict=True):
         assert a["selected"] == b["selected"]
@@ -156,10 +162,92 @@ def test_two_devices_match_one(tmp_path):
     )
 
 
-def test_devices_must_divide_agents(xor):
-    if len(jax.devices()) < 2:
-        with pytest.raises(JaxselError, match="device"):
-            T.train_run(xor, spec(devices=2), progress=False)
+def test_more_devices_than_visible_are_refused(xor):
+    n = len(jax.devices())
+    with pytest.raises(JaxselError, match=f"only {n} device"):
+        T.train_run(xor, spec(devices=n + 1), progress=False)
+
+
+def _np_gae(rewards, values, dones, last_value, gamma, lam):
+    adv = np.zeros_like(rewards)
+    next_adv, next_value = np.zeros_like(last_value), last_value
+    for t in reversed(range(len(rewards))):
+        nonterminal = 1.0 - dones[t]
+        delta = rewards[t] + gamma * next_value * nonterminal - values[t]
+        next_adv = delta + gamma * lam * nonterminal * next_adv
+        adv[t], next_value = next_adv, values[t]
+    return adv
+
+
+def test_gae_matches_a_numpy_reference():
+    from jaxsel.ppo import gae
+
+    rng = np.random.default_rng(0)
+    T_, E_ = 12, 5
+    rewards = rng.normal(size=(T_, E_)).astype(np.float32)
+    values = rng.normal(size=(T_, E_)).astype(np.float32)
+    dones = rng.random((T_, E_)) < 0.25
+    last = rng.normal(size=E_).astype(np.float32)
+    got = gae(rewards, values, dones, last, 0.9, 0.8)
+    want = _np_gae(rewards, values, dones.astype(np.float32), last, 0.9, 0.8)
+    np.testing.assert_allclose(np.asarray(got), want, rtol=1e-5, atol=1e-5)
+
+
+def test_ppo_loss_matches_a_numpy_reference():
+    from jaxsel.ppo import Transition, ppo_loss
+
+    rng = np.random.default_rng(1)
+    n, a = 32, 6
+    logits = rng.normal(size=(n, a)).astype(np.float32)
+    mask = rng.random((n, a)) < 0.7
+    mask[:, 0] = True
+    action = np.array([rng.choice(np.flatnonzero(m)) for m in mask])
+    old_logp = rng.normal(-1.5, 0.5, n).astype(np.float32)
+    value = rng.normal(size=n).astype(np.float32)
+    old_value = value + rng.normal(0, 0.5, n).astype(np.float32)
+    adv = rng.normal(size=n).astype(np.float32)
+    targets = rng.normal(size=n).astype(np.float32)
+    hp, clip = Hyperparams(vf_coef=0.5, ent_coef=0.01), 0.2
+    t = Transition(None, action, mask, old_logp, old_value, None, None)
+    total, (v_loss, pg, entropy, _, clip_frac) = ppo_loss(logits, value, t, adv, targets, clip, hp)
+
+    z = np.where(mask, logits.astype(np.float64), -np.inf)
+    logp_all = z - np.log(np.exp(z - z.max(1, keepdims=True)).sum(1, keepdims=True))
+    logp_all -= z.max(1, keepdims=True)
+    logp = logp_all[np.arange(n), action]
+    ratio = np.exp(logp - old_logp)
+    a_norm = (adv - adv.mean()) / (adv.std() + 1e-8)
+    want_pg = -np.minimum(ratio * a_norm, np.clip(ratio, 1 - clip, 1 + clip) * a_norm).mean()
+    v_clip = old_value + np.clip(value - old_value, -clip, clip)
+    want_v = 0.5 * np.maximum((value - targets) ** 2, (v_clip - targets) ** 2).mean()
+    p = np.exp(logp_all)
+    want_ent = -np.where(mask, p * np.where(mask, logp_all, 0.0), 0.0).sum(1).mean()
+    np.testing.assert_allclose(float(pg), want_pg, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(float(v_loss), want_v, rtol=1e-5)
+    np.testing.assert_allclose(float(entropy), want_ent, rtol=1e-5)
+    np.testing.assert_allclose(float(total), want_pg + 0.5 * want_v - 0.01 * want_ent, rtol=1e-5)
+    assert float(clip_frac) == pytest.approx((np.abs(ratio - 1) > clip).mean())
+
+
+def test_best_subset_is_rescored_when_the_map_changes(xor):
+    """Across chunks every score is the current map's: after a change that lowers every
+    reward, the best score is the best subset's reward under the new map, not a stale score
+    (kept by the best, or by an episode in progress that then ends) no new subset can reach."""
+    from jaxsel import env as E
+    from jaxsel.config import expand_grid
+    from jaxsel.reward import Reward, reward_of_words
+
+    reward = Reward(xor)
+    hps, seeds, _ = expand_grid(Hyperparams(), {}, [0])
+    before = E.EnvParams(reward=reward.params)
+    init_v, chunk_v = T.compiled_train(TINY)
+    rs = init_v(jax.numpy.stack([jax.random.PRNGKey(0)]), hps, before)
+    rs, _ = chunk_v(rs, hps, before)
+    harsher = reward.params.weights.replace(count_penalty=0.2)
+    after = before.replace(reward=reward.params.replace(weights=harsher))
+    rs, _ = chunk_v(rs, hps, after)
+    want = jax.vmap(reward_of_words, in_axes=(None, 0))(after.reward, rs.best_words)
+    np.testing.assert_allclose(np.asarray(rs.best_score), np.asarray(want), atol=1e-5)
 
 
 def test_orthogonal_init_without_lapack():

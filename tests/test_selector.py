@@ -58,10 +58,15 @@ def test_grid_search_over_lr():
     X, y = xor_data(400)
     gs = GridSearchCV(
         make_pipeline(PPOSelector(**FAST), RandomForestClassifier(n_estimators=10, random_state=0)),
-        {"pposelector__lr": [1e-3, 3e-3]},
+        {"pposelector__lr": [2e-3, 3e-3]},
         cv=2,
     ).fit(X, y)
-    assert gs.best_params_["pposelector__lr"] in (1e-3, 3e-3)
+    # The refit trained with the winner's lr (a clone that ignored set_params would have
+    # trained with the default 1e-3 and recorded it).
+    refit_lr = gs.best_estimator_[0].mask_document_["config"]["ppo"]["lr"]
+    assert refit_lr == gs.best_params_["pposelector__lr"]
+    assert list(gs.cv_results_["param_pposelector__lr"]) == [2e-3, 3e-3]
+    assert np.isfinite(gs.cv_results_["mean_test_score"]).all()
 
 
 def test_json_round_trip(tmp_path):
@@ -74,6 +79,26 @@ def test_json_round_trip(tmp_path):
     np.testing.assert_array_equal(back.transform(X), sel.transform(X))
     assert back.n_features_in_ == 8
     np.testing.assert_allclose(back.feature_scores_, sel.feature_scores_, equal_nan=True)
+
+
+def test_from_json_restores_every_parameter(tmp_path):
+    X, y = xor_data(400)
+    params = {
+        **FAST,
+        "lr": 2e-3,
+        "clip": 0.3,
+        "ent_coef": 0.02,
+        "gamma": 0.9,
+        "count_penalty": 0.006,
+        "corr_penalty": 0.03,
+        "test_size": 0.25,
+        "block_rows": 20,
+        "random_state": 3,
+    }
+    sel = PPOSelector(**params).fit(X, y)
+    sel.to_json(tmp_path / "mask.json")
+    back = PPOSelector.from_json(tmp_path / "mask.json")
+    assert back.get_params() == sel.get_params()
 
 
 def test_pandas_names_are_kept():
