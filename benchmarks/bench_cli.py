@@ -29,7 +29,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 
 from machine import machine_line  # noqa: E402
 
-from jaxsel.atomic import write_json  # noqa: E402
+from jaxsel.io.atomic import write_json  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 

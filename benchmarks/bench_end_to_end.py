@@ -30,9 +30,10 @@ from gym_env import FeatureSelectionEnv  # noqa: E402
 from machine import machine_line  # noqa: E402
 
 from jaxsel import bitmask, data  # noqa: E402
-from jaxsel.atomic import write_json  # noqa: E402
-from jaxsel.config import Hyperparams, TrainConfig  # noqa: E402
-from jaxsel.reward import Reward, RewardConfig, RewardWeights  # noqa: E402
+from jaxsel.agents.config import Hyperparams, TrainConfig  # noqa: E402
+from jaxsel.io.atomic import write_json  # noqa: E402
+from jaxsel.reward import RewardConfig, RewardWeights  # noqa: E402
+from jaxsel.reward.host import Reward  # noqa: E402
 from jaxsel.train import RunSpec, train_run  # noqa: E402
 
 
@@ -70,7 +71,7 @@ def run_sb3_rf(ds, target_f1: float, target_reward: float, cap_s: float, n_envs:
 
     class Watch(BaseCallback):
         def _on_step(self) -> bool:
-            cache = reward.rf_cache
+            cache = reward.judge.cache
             if len(cache) != state["seen"]:
                 keys = list(cache)[state["seen"] :]
                 state["seen"] = len(cache)
@@ -97,8 +98,8 @@ def run_sb3_rf(ds, target_f1: float, target_reward: float, cap_s: float, n_envs:
     return state | {
         "seconds": seconds,
         "env_steps": int(model.num_timesteps),
-        "rf_fits": len(reward.rf_cache),
-        "rf_seconds": reward.rf_seconds,
+        "rf_fits": len(reward.judge.cache),
+        "rf_seconds": reward.judge.seconds,
         "capped": state["t_f1"] is None or state["t_reward"] is None,
     }
 

@@ -26,9 +26,9 @@ from machine import machine_line  # noqa: E402
 from program_timing import time_chunks  # noqa: E402
 
 from jaxsel import data  # noqa: E402
-from jaxsel.atomic import write_json  # noqa: E402
-from jaxsel.config import Hyperparams, TrainConfig, expand_grid  # noqa: E402
-from jaxsel.reward import Reward  # noqa: E402
+from jaxsel.agents.config import Hyperparams, TrainConfig, expand_grid  # noqa: E402
+from jaxsel.io.atomic import write_json  # noqa: E402
+from jaxsel.reward.host import Reward  # noqa: E402
 
 GRID = {"lr": [1e-4, 1e-3, 1e-2], "clip_eps": [0.2, 0.3, 0.4]}
 SEEDS = [0, 1, 2]

@@ -22,10 +22,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsel import calibration, data
-from jaxsel import incremental as inc
-from jaxsel import reward as R
-from jaxsel.atomic import write_json
+from jaxsel import data
+from jaxsel.io.atomic import write_json
+from jaxsel.reward import RewardConfig, calibration, evaluate
+from jaxsel.reward import agreement as rank_agreement
+from jaxsel.reward import incremental as inc
+from jaxsel.reward.host import Reward
+from jaxsel.reward.metrics import classification_metrics
 
 
 def synthetic(d, n=4000, n_classes=3, seed=0):
@@ -62,14 +65,14 @@ def best_rate(f, args, batch, min_seconds, windows: int = 5):
 
 def soft_map_params(reward):
     """The reward params as ``RewardConfig(soft_map=True)`` builds them, with a map that reads
-    the soft accuracy (as one fitted on ``calibration.MIN_SOFT_ROWS`` or more judged subsets
+    the soft accuracy (as one fitted on ``calibration_fit.MIN_SOFT_ROWS`` or more judged subsets
     does; its knot values do not change the work)."""
     cal = reward.params.calibration.replace(reads_soft=jnp.float32(1.0))
     return reward.params.replace(calibration=cal, soft_map=True)
 
 
 def throughput(reward, batch, min_seconds, params=None):
-    f = jax.jit(lambda p, m: R.evaluate(p, m)["reward"])
+    f = jax.jit(lambda p, m: evaluate(p, m)["reward"])
     masks = jnp.asarray(np.random.default_rng(batch).random((batch, reward.n_features)) < 0.5)
     return best_rate(f, (params or reward.params, masks), batch, min_seconds)
 
@@ -90,7 +93,7 @@ def ridge_reference(reward, batch, min_seconds, alpha=1.0):
         mm = m[:, None] * m[None, :]
         w = jnp.linalg.solve(gram * mm + jnp.diag(1.0 - m), xty * m[:, None])
         pred = jnp.argmax(xv @ w + bias, axis=-1)
-        return R.classification_metrics(yv, pred, reward.n_classes) @ jnp.full(4, 0.25)
+        return classification_metrics(yv, pred, reward.n_classes) @ jnp.full(4, 0.25)
 
     f = jax.jit(jax.vmap(score))
     masks = np.random.default_rng(batch).random((batch, reward.n_features)) < 0.5
@@ -136,7 +139,7 @@ def judge_self_agreement(rw, masks, rf_reward) -> dict:
     ``select.ADD_MARGIN``)."""
     other = rw.rf_reward(masks, second_forest=True)["reward"]
     return {
-        "rf_self_spearman": R.agreement(other, rf_reward)["spearman"],
+        "rf_self_spearman": rank_agreement(other, rf_reward)["spearman"],
         "rf_self_diff_sd": float(np.std(other - rf_reward)),
     }
 
@@ -146,7 +149,7 @@ def agreement(name, ds, n_eval, n_fits, judge_noise=False) -> list:
     the map fitted on the first n of one draw of random subsets (nested, so the curve is one
     draw's), with GP capacity max(``calibration.CAPACITY``, n) so that every judged subset
     is kept."""
-    rw = R.Reward(ds)
+    rw = Reward(ds)
     rng = np.random.default_rng(0)
     eval_m, fit_m = (
         random_masks(rng, n_eval, ds.n_features),
@@ -155,17 +158,17 @@ def agreement(name, ds, n_eval, n_fits, judge_noise=False) -> list:
     t0 = time.perf_counter()
     rf_eval = rw.rf_reward(eval_m)["reward"]
     rf_s = (time.perf_counter() - t0) / len(eval_m)
-    before = R.agreement(rw.proxy(eval_m)["reward"], rf_eval)
+    before = rank_agreement(rw.proxy(eval_m)["reward"], rf_eval)
     extra = judge_self_agreement(rw, eval_m, rf_eval) if judge_noise else {}
     records = []
     # The soft-map reward has the same rows and judge: it shares the forest's verdicts.
-    rw_soft = R.Reward(ds, config=R.RewardConfig(soft_map=True))
-    rw_soft.rf_cache = rw.rf_cache
+    rw_soft = Reward(ds, config=RewardConfig(soft_map=True))
+    rw_soft.judge.cache = rw.judge.cache
     for n_fit in n_fits:
         capacity = max(calibration.CAPACITY, n_fit)
         for reward in (rw, rw_soft):
             params, info = reward.fit_calibration(fit_m[:n_fit], capacity=capacity)
-            after = R.agreement(reward.proxy(eval_m, params)["reward"], rf_eval)
+            after = rank_agreement(reward.proxy(eval_m, params)["reward"], rf_eval)
             records.append(
                 extra
                 | {
@@ -228,7 +231,7 @@ def main():
         print("\n| path | d | batch | subsets/s | µs/subset | agree |\n|---|---|---|---|---|---|")
     for d in dims:
         ds = data.robot_dataset(seed=0) if d == 23 else synthetic(d)
-        rw = R.Reward(ds)
+        rw = Reward(ds)
         batches = (64, 256, 1024, 4096) if d <= 128 else (64,)
         if args.quick:
             batches = (64, 1024) if d <= 128 else (64,)

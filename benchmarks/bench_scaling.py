@@ -30,9 +30,9 @@ from machine import machine_line  # noqa: E402
 from program_timing import time_chunks  # noqa: E402
 
 from jaxsel import data  # noqa: E402
-from jaxsel.atomic import atomic_path, write_json  # noqa: E402
-from jaxsel.config import Hyperparams, TrainConfig, expand_grid  # noqa: E402
-from jaxsel.reward import Reward  # noqa: E402
+from jaxsel.agents.config import Hyperparams, TrainConfig, expand_grid  # noqa: E402
+from jaxsel.io.atomic import atomic_path, write_json  # noqa: E402
+from jaxsel.reward.host import Reward  # noqa: E402
 
 
 def rate(

@@ -30,9 +30,9 @@ from program_timing import time_chunks  # noqa: E402
 
 from jaxsel import bitmask, data  # noqa: E402
 from jaxsel import env as E  # noqa: E402
-from jaxsel.atomic import write_json  # noqa: E402
-from jaxsel.config import Hyperparams, TrainConfig, expand_grid  # noqa: E402
-from jaxsel.reward import Reward  # noqa: E402
+from jaxsel.agents.config import Hyperparams, TrainConfig, expand_grid  # noqa: E402
+from jaxsel.io.atomic import write_json  # noqa: E402
+from jaxsel.reward.host import Reward  # noqa: E402
 from jaxsel.train import compiled_train  # noqa: E402
 
 
@@ -100,7 +100,7 @@ def _per_call_us(f, args, per: int, repeats: int = 10) -> float:
 def step_profile(reward, num_envs: int) -> dict:
     """µs per env of the vmapped env step alone, of its rank-1 reward (add a feature and
     score), and the reset pool's batch evaluation spread over an update's steps."""
-    from jaxsel import incremental as inc
+    from jaxsel.reward import incremental as inc
 
     params = E.EnvParams(reward=reward.params, init_p=0.1)
     pooled = E.with_initial_pool(jax.random.PRNGKey(0), params, max(num_envs, 64))

@@ -14,7 +14,7 @@ import gymnasium as gym
 import numpy as np
 from numpy_reward import NumpyProxy
 
-from jaxsel.reward import Reward
+from jaxsel.reward.host import Reward
 
 
 class FeatureSelectionEnv(gym.Env):

@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from jaxsel import calibration
-from jaxsel.reward import classification_metrics_np
+from jaxsel.reward import calibration
+from jaxsel.reward.metrics import classification_metrics_np
 
 
 class NumpyProxy:

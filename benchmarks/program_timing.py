@@ -9,7 +9,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxsel import env as E
-from jaxsel.config import TrainConfig
+from jaxsel.agents.config import TrainConfig
 from jaxsel.train import _agent_sharding, compiled_train
 
 

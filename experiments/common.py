@@ -26,12 +26,13 @@ from machine import cpu_model  # noqa: E402
 
 from jaxsel import baselines as B
 from jaxsel import data
-from jaxsel.atomic import write_json
-from jaxsel.config import Hyperparams, TrainConfig
-from jaxsel.export import load_mask, save_mask
-from jaxsel.models import ClassifierConfig, fit_classifiers
-from jaxsel.reward import Reward, RewardConfig, RewardWeights
-from jaxsel.select import heldout_metrics
+from jaxsel.agents.config import Hyperparams, TrainConfig
+from jaxsel.io.atomic import write_json
+from jaxsel.io.export import load_mask, save_mask
+from jaxsel.models.cnn_lstm import ClassifierConfig, fit_classifiers
+from jaxsel.reward import RewardConfig, RewardWeights
+from jaxsel.reward.host import Reward
+from jaxsel.search.select import heldout_metrics
 from jaxsel.train import RunSpec, train_run
 
 HERE = Path(__file__).resolve().parent

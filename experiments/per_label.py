@@ -25,7 +25,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from table4 import rows_for  # noqa: E402
 
-from jaxsel.atomic import atomic_path, write_text  # noqa: E402
+from jaxsel.io.atomic import atomic_path, write_text  # noqa: E402
 
 
 def main(argv=None):

@@ -19,7 +19,7 @@ import time
 import numpy as np
 from selection_report import greedy_forward, test_split
 
-from jaxsel.reward import Reward
+from jaxsel.reward.host import Reward
 from jaxsel.train import build_parser, dataset_from_args, spec_from_args, train_run
 
 
@@ -47,7 +47,7 @@ def main():
         reward = Reward(dataset, spec.weights, spec.reward_config)
         t0 = time.perf_counter()
         greedy, _ = greedy_forward(reward)
-        greedy_s, greedy_fits = time.perf_counter() - t0, reward.rf_forest_fits
+        greedy_s, greedy_fits = time.perf_counter() - t0, reward.judge.forest_fits
         row = {}
         for side, mask, fits, sec in (
             ("selected", selected, None, run_s),

@@ -22,9 +22,10 @@ import time
 import numpy as np
 
 from jaxsel import data
-from jaxsel.export import load_mask
-from jaxsel.reward import METRICS, Reward, RewardConfig, RewardWeights
-from jaxsel.select import heldout_metrics
+from jaxsel.io.export import load_mask
+from jaxsel.reward import METRICS, RewardConfig, RewardWeights
+from jaxsel.reward.host import Reward
+from jaxsel.search.select import heldout_metrics
 
 
 def greedy_forward(reward: Reward):
@@ -98,7 +99,7 @@ def main():
     fresh = Reward(ds, weights, RewardConfig(**rows))  # greedy's own judge, its fits counted
     t_g = time.perf_counter()
     g_mask, g_r = greedy_forward(fresh)
-    g_fits, t_g = fresh.rf_forest_fits, time.perf_counter() - t_g
+    g_fits, t_g = fresh.judge.forest_fits, time.perf_counter() - t_g
     all_r = float(reward.rf_reward(np.ones((1, d), bool))["reward"][0])
     noise = [n for n in doc["selected"] if n.startswith("noise_")]
     names = np.array(ds.feature_names)

@@ -21,7 +21,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import common as C  # noqa: E402
 
-from jaxsel.atomic import write_json, write_text  # noqa: E402
+from jaxsel.io.atomic import write_json, write_text  # noqa: E402
 
 
 def rows_for(combo: str, mode: C.Mode, results: Path, cache: C.ScoreCache) -> list[dict]:

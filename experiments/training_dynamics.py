@@ -31,8 +31,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from jaxsel import plots  # noqa: E402
-from jaxsel.atomic import atomic_path, write_text  # noqa: E402
-from jaxsel.config import Hyperparams  # noqa: E402
+from jaxsel.agents.config import Hyperparams  # noqa: E402
+from jaxsel.io.atomic import atomic_path, write_text  # noqa: E402
 from jaxsel.reward import RewardConfig, RewardWeights  # noqa: E402
 from jaxsel.train import RunSpec, train_run  # noqa: E402
 

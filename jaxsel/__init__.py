@@ -6,7 +6,7 @@ __all__ = ["PPOSelector", "__version__"]
 
 def __getattr__(name):
     if name == "PPOSelector":  # imported lazily: it pulls in scikit-learn and the trainer
-        from jaxsel.selector import PPOSelector
+        from jaxsel.sklearn import PPOSelector
 
         return PPOSelector
     raise AttributeError(f"module 'jaxsel' has no attribute {name!r}")

@@ -16,10 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxsel.atomic import atomic_path
 from jaxsel.data import read_columns
 from jaxsel.errors import JaxselError, cli_main
-from jaxsel.export import load_mask
+from jaxsel.io.atomic import atomic_path
+from jaxsel.io.export import load_mask
 
 
 def known_columns(doc: dict) -> list[str]:

@@ -25,11 +25,12 @@ from sklearn.feature_selection import RFE, SequentialFeatureSelector, f_classif
 from sklearn.model_selection import GroupKFold
 
 from jaxsel import __version__
-from jaxsel import select as S
-from jaxsel.atomic import check_writable
 from jaxsel.errors import HelpFormatter, JaxselError, cli_main
-from jaxsel.export import mask_document, save_mask
-from jaxsel.reward import METRICS, Reward, RewardConfig
+from jaxsel.io.atomic import check_writable
+from jaxsel.io.export import mask_document, save_mask
+from jaxsel.reward import METRICS, RewardConfig
+from jaxsel.reward.host import Reward
+from jaxsel.search import select as S
 from jaxsel.train import _jsonable, add_data_arguments, dataset_from_args
 
 METHODS = ("skb", "rfe", "rffi", "mrmr", "boruta", "sfs")

@@ -15,11 +15,11 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxsel.atomic import check_writable, write_json
-from jaxsel.config import parse_seeds
+from jaxsel.agents.config import parse_seeds
 from jaxsel.errors import HelpFormatter, JaxselError, cli_main
-from jaxsel.export import load_mask
-from jaxsel.models import ClassifierConfig, fit_classifiers
+from jaxsel.io.atomic import check_writable, write_json
+from jaxsel.io.export import load_mask
+from jaxsel.models.cnn_lstm import ClassifierConfig, fit_classifiers
 
 
 def check_mask_matches(doc: dict, dataset) -> None:

@@ -5,7 +5,7 @@ Actions 0..d-1 add that feature; action d stops. Chosen features are masked inva
 one anyway is a defined no-op: the subset is unchanged, the reward is 0, and the step still
 counts (so an episode always ends within ``max_steps``). The step reward is R(F′) − R(F), so
 an episode's return telescopes to R(final) − R(initial). The state carries the proxy's cache of
-the current subset (``jaxsel.incremental``), so a step's reward is a rank-1 update, O(d²), not
+the current subset (``jaxsel.reward.incremental``), so a step's reward is a rank-1 update, O(d²), not
 a fresh masked inverse, O(d³). Episodes end on stop, when every
 feature is chosen, or at ``max_steps``, and reset automatically; ``info`` carries the
 finished episode's subset and score.
@@ -18,8 +18,8 @@ import jax.numpy as jnp
 from flax import struct
 
 from jaxsel import bitmask
-from jaxsel import incremental as inc
 from jaxsel.reward import RewardParams
+from jaxsel.reward import incremental as inc
 
 INIT_MODES = ("empty", "fixed", "bernoulli")
 

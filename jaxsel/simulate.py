@@ -12,10 +12,10 @@ import dataclasses
 
 import numpy as np
 
-from jaxsel import sim
-from jaxsel.atomic import atomic_path, check_writable
-from jaxsel.config import check_seed
+from jaxsel.agents.config import check_seed
+from jaxsel.data import sim
 from jaxsel.errors import HelpFormatter, JaxselError, cli_main
+from jaxsel.io.atomic import atomic_path, check_writable
 
 
 def write_npz(path, data):

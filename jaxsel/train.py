@@ -29,10 +29,7 @@ import numpy as np
 
 from jaxsel import __version__, bitmask, data, plots
 from jaxsel import env as E
-from jaxsel import select as S
-from jaxsel.atomic import write_json, write_text
-from jaxsel.checkpoint import Checkpoints
-from jaxsel.config import (
+from jaxsel.agents.config import (
     Hyperparams,
     TrainConfig,
     check_seed,
@@ -41,10 +38,14 @@ from jaxsel.config import (
     parse_grid,
     parse_seeds,
 )
+from jaxsel.agents.ppo import make_train
 from jaxsel.errors import HelpFormatter, JaxselError, cli_main
-from jaxsel.export import mask_document, save_mask
-from jaxsel.ppo import make_train
-from jaxsel.reward import METRICS, Reward, RewardConfig, RewardWeights, agreement
+from jaxsel.io.atomic import write_json, write_text
+from jaxsel.io.checkpoint import Checkpoints
+from jaxsel.io.export import mask_document, save_mask
+from jaxsel.reward import METRICS, RewardConfig, RewardWeights, agreement
+from jaxsel.reward.host import Reward
+from jaxsel.search import select as S
 
 OWN_FILES = {"mask.json", "metrics.jsonl", "run.json", "checkpoints"}
 CURVE_KEYS = ("episodes", "episode_return", "value_loss", "n_features", "jaccard")
@@ -170,18 +171,18 @@ def _calibrate(reward: Reward, visited, best_words, count: int, rng) -> dict:
     d = reward.n_features
     words = np.asarray(visited["words"])[np.asarray(visited["done"])]
     masks = bitmask.unpack_np(np.unique(words.reshape(-1, words.shape[-1]), axis=0), d)
-    new = [m for m in masks if bitmask.key_of(bitmask.pack_np(m)) not in reward.rf_cache]
+    new = [m for m in masks if bitmask.key_of(bitmask.pack_np(m)) not in reward.judge.cache]
     if len(new) > count:
         new = [new[i] for i in np.sort(rng.choice(len(new), count, replace=False))]
     best = bitmask.unpack_np(np.asarray(best_words), d)
-    new += [m for m in best if bitmask.key_of(bitmask.pack_np(m)) not in reward.rf_cache]
+    new += [m for m in best if bitmask.key_of(bitmask.pack_np(m)) not in reward.judge.cache]
     info = {"new_subsets": len(new)}
     if len(new) >= 3:  # out of sample for the current map
         ag = agreement(
             reward.proxy(np.array(new))["reward"], reward.rf_reward(np.array(new))["reward"]
         )
         info.update({f"holdout_{k}": v for k, v in ag.items()})
-    if not new and not reward.rf_cache:
+    if not new and not reward.judge.cache:
         return info
     cached = np.unique(
         np.concatenate([reward.rf_scored_masks(), np.array(new, bool).reshape(-1, d)]), axis=0
@@ -195,11 +196,11 @@ def _calibrate(reward: Reward, visited, best_words, count: int, rng) -> dict:
 
 
 def _rf_cache_json(reward: Reward) -> list:
-    return [[k.hex(), [float(x) for x in v]] for k, v in reward.rf_cache.items()]
+    return [[k.hex(), [float(x) for x in v]] for k, v in reward.judge.cache.items()]
 
 
 def _rf_cache_load(reward: Reward, rows: list) -> None:
-    reward.rf_cache = {bytes.fromhex(k): np.asarray(v, dtype=np.float64) for k, v in rows}
+    reward.judge.cache = {bytes.fromhex(k): np.asarray(v, dtype=np.float64) for k, v in rows}
 
 
 @functools.lru_cache(maxsize=8)
@@ -377,7 +378,7 @@ def train_run(
             "seeds": [int(s) for s in spec.seeds],
             "created": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
             "wall_clock_s": round(time.perf_counter() - t_start, 3),
-            "rf_seconds": round(reward.rf_seconds, 3),
+            "rf_seconds": round(reward.judge.seconds, 3),
             "python": sys.version.split()[0],
             "platform": jax.default_backend(),
         },

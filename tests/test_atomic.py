@@ -7,7 +7,7 @@ import stat
 
 import pytest
 
-from jaxsel.atomic import atomic_path, write_json
+from jaxsel.io.atomic import atomic_path, write_json
 
 
 def test_written_file_has_the_umask_mode(tmp_path):

@@ -12,7 +12,7 @@ from jaxsel import apply as apply_cli
 from jaxsel import data
 from jaxsel import train as train_cli
 from jaxsel.errors import JaxselError
-from jaxsel.export import load_mask
+from jaxsel.io.export import load_mask
 
 from .conftest import xor_table
 
@@ -251,7 +251,7 @@ def test_apply_refuses_mismatched_table(mask_file, tmp_path, capsys):
 
 
 def test_all_checkpoints_corrupt(tmp_path):
-    from jaxsel.checkpoint import Checkpoints
+    from jaxsel.io.checkpoint import Checkpoints
 
     ck = Checkpoints(tmp_path / "ck", keep=2)
     ck.save(1, {"a": np.zeros(3)}, {"chunk": 1})
@@ -327,7 +327,7 @@ def test_unwritable_output_is_refused_before_any_work(tmp_path, capsys):
 
 
 def test_seed_lists_are_checked():
-    from jaxsel.config import parse_seeds
+    from jaxsel.agents.config import parse_seeds
 
     assert parse_seeds("2, 0,1") == [2, 0, 1]
     for text, message in (("0,1,0", "repeats 0"), ("1,-1", "non-negative"), (",", "is empty")):

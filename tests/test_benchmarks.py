@@ -11,7 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from jaxsel import reward as R
+from jaxsel.reward import RewardConfig
+from jaxsel.reward.host import Reward
 
 from .conftest import xor_table
 from .test_reward import table
@@ -27,7 +28,7 @@ def test_numpy_reward_equals_jaxsel(soft_map):
     X, y = xor_table(600)
     rng = np.random.default_rng(0)
     X = np.concatenate([X, rng.standard_normal((600, 6)).astype(np.float32)], axis=1)
-    rw = R.Reward(table(X, y), config=R.RewardConfig(soft_map=soft_map))
+    rw = Reward(table(X, y), config=RewardConfig(soft_map=soft_map))
     masks = rng.random((40, 10)) < 0.4
     masks[0] = False
     params, info = rw.fit_calibration(masks[:24])  # a non-trivial calibration map too
@@ -43,7 +44,7 @@ def test_gym_env_matches_jax_env():
     from gym_env import FeatureSelectionEnv
 
     X, y = xor_table(600)
-    rw = R.Reward(table(X, y))
+    rw = Reward(table(X, y))
     env = FeatureSelectionEnv(rw, init_p=0.0)
     obs, _ = env.reset(seed=0)
     total = 0.0

@@ -10,7 +10,8 @@ import pytest
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import ConstantKernel, RationalQuadratic, WhiteKernel
 
-from jaxsel import calibration as C
+from jaxsel.reward import calibration as C
+from jaxsel.reward import calibration_fit as CF
 
 
 def synthetic(s=120, d=12, seed=0):
@@ -33,8 +34,8 @@ def test_identity_returns_the_raw_score():
 
 def test_fit_matches_the_sklearn_gp_on_the_backfit_residual():
     raw, masks, target = synthetic()
-    cal, info = C.fit(raw, masks, target, capacity=128)
-    iso_raw, iso_n = C.backfit(raw, masks.sum(1), target)
+    cal, info = CF.fit(raw, masks, target, capacity=128)
+    iso_raw, iso_n = CF.backfit(raw, masks.sum(1), target)
     residual = target - iso_raw.predict(raw) - iso_n.predict(masks.sum(1))
     kernel = ConstantKernel(info["gp_amplitude"], "fixed") * RationalQuadratic(
         info["gp_length_scale"], info["gp_power"], "fixed", "fixed"
@@ -65,9 +66,9 @@ def test_fit_reads_only_the_gps_public_attributes(monkeypatch):
             return self
 
     raw, masks, target = synthetic()
-    want, _ = C.fit(raw, masks, target, capacity=128)
-    monkeypatch.setattr(C, "GaussianProcessRegressor", PublicOnly)
-    got, info = C.fit(raw, masks, target, capacity=128)
+    want, _ = CF.fit(raw, masks, target, capacity=128)
+    monkeypatch.setattr(CF, "GaussianProcessRegressor", PublicOnly)
+    got, info = CF.fit(raw, masks, target, capacity=128)
     assert info["gp_rows"] > 0
     for a, b in zip(jax.tree_util.tree_leaves(got), jax.tree_util.tree_leaves(want), strict=True):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
@@ -75,7 +76,7 @@ def test_fit_reads_only_the_gps_public_attributes(monkeypatch):
 
 def test_fitted_map_tracks_the_target_and_jax_equals_numpy():
     raw, masks, target = synthetic()
-    cal, _ = C.fit(raw, masks, target, capacity=128)
+    cal, _ = CF.fit(raw, masks, target, capacity=128)
     m = jnp.asarray(masks, jnp.float32)
     ours = np.asarray(C.apply(cal, jnp.asarray(raw, jnp.float32), m))
     np.testing.assert_allclose(ours, C.apply_np(cal, raw, masks), atol=1e-4)
@@ -96,14 +97,14 @@ def test_refits_keep_shapes_so_a_jitted_reward_does_not_recompile():
     r = jnp.asarray(raw, jnp.float32)
     f(C.Calibration.identity(masks.shape[1], 128), r, m)
     for s in (12, 60, 120):
-        f(C.fit(raw[:s], masks[:s], target[:s], capacity=128)[0], r, m)
+        f(CF.fit(raw[:s], masks[:s], target[:s], capacity=128)[0], r, m)
     assert f._cache_size() == 1
 
 
 def test_over_capacity_keeps_the_best_half_and_is_seeded():
     raw, masks, target = synthetic(s=200)
-    a, info = C.fit(raw, masks, target, capacity=64, seed=3)
-    b, _ = C.fit(raw, masks, target, capacity=64, seed=3)
+    a, info = CF.fit(raw, masks, target, capacity=64, seed=3)
+    b, _ = CF.fit(raw, masks, target, capacity=64, seed=3)
     assert info["gp_rows"] == 64
     np.testing.assert_array_equal(np.asarray(a.gp_masks), np.asarray(b.gp_masks))
     top = masks[np.argsort(-target)[:32]]
@@ -117,7 +118,7 @@ def test_scores_outside_the_fitted_range_keep_their_order():
     rng = np.random.default_rng(4)
     masks = rng.random((6, 10)) < 0.5
     raw = np.linspace(0.50, 0.55, 6)
-    cal, _ = C.fit(raw, masks, raw + 0.1)
+    cal, _ = CF.fit(raw, masks, raw + 0.1)
     out = C.apply_np(cal, np.array([0.2, 0.3, 0.4, 0.7, 0.8]), np.zeros((5, 10), bool))
     np.testing.assert_allclose(np.diff(out)[[0, 1, 3]], 0.1, atol=1e-4)  # slope 1 outside
     assert out[2] < out[3]
@@ -126,13 +127,13 @@ def test_scores_outside_the_fitted_range_keep_their_order():
 def test_the_fitted_map_reads_soft_accuracy_from_enough_subsets():
     raw, masks, target = synthetic()
     soft = 0.5 * raw + 0.2  # another score, on another scale
-    few, _ = C.fit(raw[:12], masks[:12], target[:12], soft=soft[:12])
-    many, info = C.fit(raw, masks, target, capacity=128, soft=soft)
+    few, _ = CF.fit(raw[:12], masks[:12], target[:12], soft=soft[:12])
+    many, info = CF.fit(raw, masks, target, capacity=128, soft=soft)
     assert float(few.reads_soft) == 0.0 and float(many.reads_soft) == 1.0
     assert info["map_input"] == "soft"
     m = jnp.asarray(masks, jnp.float32)
     # the soft map applied to soft accuracies = the same fit on them as its input
-    same, _ = C.fit(soft, masks, target, capacity=128)
+    same, _ = CF.fit(soft, masks, target, capacity=128)
     np.testing.assert_allclose(
         C.apply(many, jnp.asarray(raw, jnp.float32), m, jnp.asarray(soft, jnp.float32)),
         C.apply(same, jnp.asarray(soft, jnp.float32), m),

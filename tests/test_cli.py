@@ -15,7 +15,7 @@ import pytest
 
 from jaxsel import train as train_cli
 from jaxsel.errors import JaxselError
-from jaxsel.export import load_mask
+from jaxsel.io.export import load_mask
 
 from .conftest import xor_table
 

@@ -11,7 +11,9 @@ from hypothesis import strategies as st
 
 from jaxsel import bitmask
 from jaxsel import env as E
-from jaxsel import reward as R
+from jaxsel.reward import reward_of_words
+from jaxsel.reward.composite import evaluate_jit, reward_of_subset
+from jaxsel.reward.host import Reward
 
 from .conftest import xor_table
 from .test_reward import table
@@ -24,7 +26,7 @@ def params():
     X = np.concatenate(
         [X, rng.standard_normal((600, 36)).astype(np.float32)], axis=1
     )  # d = 40: two words
-    return E.EnvParams(reward=R.Reward(table(X, y)).params, init_p=0.2)
+    return E.EnvParams(reward=Reward(table(X, y)).params, init_p=0.2)
 
 
 step_jit = jax.jit(E.step)
@@ -59,8 +61,8 @@ def test_step_never_removes_and_rewards_telescope(params, seed, actions):
         assert (a >= b).all()
         assert a.sum() - b.sum() <= 1
     final, first = states[-1], states[0]
-    r_final = float(R.reward_of_words(params.reward, final.words))
-    r_first = float(R.reward_of_words(params.reward, first.words))
+    r_final = float(reward_of_words(params.reward, final.words))
+    r_first = float(reward_of_words(params.reward, first.words))
     assert sum(rewards) == pytest.approx(r_final - r_first, abs=1e-5)
     assert float(final.episode_return) == pytest.approx(r_final - r_first, abs=1e-5)
 
@@ -100,7 +102,7 @@ def test_episode_ends_within_d_plus_1_steps(params, seed):
 
 
 def test_policy_respecting_mask_never_picks_chosen(params):
-    from jaxsel.ppo import masked_logits
+    from jaxsel.agents.ppo import masked_logits
 
     _, s = reset_jit(jax.random.PRNGKey(3), params)
     mask = E.action_mask(s, params)
@@ -153,7 +155,7 @@ def test_reset_pool_draws_scored_subsets_from_the_pool(params):
     for seed in range(6):
         _, s = jax.jit(E.reset)(jax.random.PRNGKey(seed), pooled)
         assert bytes(np.asarray(s.words).tobytes()) in pool
-        direct = R.evaluate_jit(
+        direct = evaluate_jit(
             params.reward, bitmask.unpack_np(np.asarray(s.words), params.n_features)[None]
         )["reward"][0]
         np.testing.assert_allclose(float(s.score), float(direct), rtol=1e-5, atol=1e-6)
@@ -165,9 +167,9 @@ def test_batched_reward_rule_equals_one_subset_program(params):
     d = params.n_features
     masks = jnp.asarray(np.random.default_rng(2).random((3, 5, d)) < 0.4)
     words = jax.vmap(jax.vmap(bitmask.pack))(masks)
-    inner = jax.vmap(R.reward_of_words, in_axes=(None, 0))
+    inner = jax.vmap(reward_of_words, in_axes=(None, 0))
     batched = jax.jit(jax.vmap(inner, in_axes=(None, 0)))(params.reward, words)
-    one = jax.jit(R._reward_one)
+    one = jax.jit(reward_of_subset)
     single = np.array(
         [[float(one(params.reward, words[i, j])) for j in range(5)] for i in range(3)]
     )

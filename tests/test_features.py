@@ -7,7 +7,7 @@ import pytest
 from scipy import signal as sps
 from scipy import stats
 
-from jaxsel import features as F
+from jaxsel.data import features as F
 
 FS = 100.0
 

@@ -7,8 +7,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxsel import incremental as inc
-from jaxsel import reward as R
+from jaxsel.reward import incremental as inc
+from jaxsel.reward.composite import evaluate_jit
+from jaxsel.reward.host import Reward
+from jaxsel.reward.proxy import component_scores, predict_classes
 
 from .conftest import xor_table
 from .test_reward import table
@@ -19,7 +21,7 @@ def params():
     X, y = xor_table(600)
     rng = np.random.default_rng(1)
     X = np.concatenate([X, rng.standard_normal((600, 20)).astype(np.float32)], axis=1)
-    return R.Reward(table(X, y)).params
+    return Reward(table(X, y)).params
 
 
 score_v = jax.jit(jax.vmap(inc.score, in_axes=(None, 0, 0)))
@@ -33,7 +35,7 @@ def test_cache_of_a_mask_scores_like_evaluate(params):
     cache = jax.jit(inc.caches_of_masks)(params, jnp.asarray(masks))
     np.testing.assert_allclose(
         np.asarray(score_v(params, cache, jnp.asarray(masks))),
-        np.asarray(R.evaluate_jit(params, masks)["reward"]),
+        np.asarray(evaluate_jit(params, masks)["reward"]),
         rtol=1e-6,
         atol=1e-6,
     )
@@ -63,7 +65,7 @@ def test_rank1_growth_matches_the_batch_cache(params):
             np.testing.assert_allclose(np.asarray(got), np.asarray(exp), rtol=2e-4, atol=2e-4)
         pred = [
             np.asarray(
-                R.predict_classes(params.proxy, R.component_scores(params.proxy, c.logdet, c.quad))
+                predict_classes(params.proxy, component_scores(params.proxy, c.logdet, c.quad))
             )
             for c in (cache, want)
         ]
@@ -105,5 +107,5 @@ def test_env_with_a_short_budget_from_the_empty_set_uses_the_factored_cache(para
     assert isinstance(s.cache, inc.FactorCache) and not bool(done)
     mask = bitmask.unpack_np(np.asarray(s.words), p.n_features)
     assert mask.sum() == 4
-    want = float(R.evaluate_jit(params, mask[None])["reward"][0])
+    want = float(evaluate_jit(params, mask[None])["reward"][0])
     assert float(s.score) == pytest.approx(want, abs=1e-5)

@@ -13,9 +13,9 @@ from sklearn.feature_selection import SelectKBest, f_classif
 from jaxsel import baselines as B
 from jaxsel import classify, data, sequences
 from jaxsel.errors import JaxselError
-from jaxsel.export import load_mask, save_mask
-from jaxsel.models import ClassifierConfig, fit_classifier, fscore_report
-from jaxsel.reward import Reward
+from jaxsel.io.export import load_mask, save_mask
+from jaxsel.models.cnn_lstm import ClassifierConfig, fit_classifier, fscore_report
+from jaxsel.reward.host import Reward
 
 TINY = ClassifierConfig(
     seq_len=4,
@@ -105,7 +105,7 @@ def test_fscore_is_the_papers_2tp_over_2tp_fp_fn():
 def test_saved_classifier_loads_back_and_predicts_the_same(temporal, tmp_path):
     """``save`` keeps everything a prediction needs (weights, normalization, config, names):
     the loaded classifier gives the same report as the fitted one."""
-    from jaxsel.models import FittedClassifier
+    from jaxsel.models.cnn_lstm import FittedClassifier
 
     fitted = fit_classifier(temporal, ["f1", "f0"], dataclasses.replace(TINY, max_epochs=1))
     fitted.save(tmp_path / "ckpt")

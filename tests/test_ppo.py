@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from jaxsel import train as T
-from jaxsel.config import Hyperparams, TrainConfig, parse_grid
+from jaxsel.agents.config import Hyperparams, TrainConfig, parse_grid
 from jaxsel.errors import JaxselError
 from jaxsel.reward import RewardConfig, RewardWeights
 
@@ -123,7 +123,7 @@ def test_two_devices_match_one(tmp_path):
         import jax
         sys.path.insert(0, ".")
         from tests.test_ppo import TINY, spec, xor_dataset
-        from jaxsel.config import TrainConfig
+        from jaxsel.agents.config import TrainConfig
         from jaxsel import train as T
         assert len(jax.devices()) == 2
         ds = xor_dataset()
@@ -180,7 +180,7 @@ def _np_gae(rewards, values, dones, last_value, gamma, lam):
 
 
 def test_gae_matches_a_numpy_reference():
-    from jaxsel.ppo import gae
+    from jaxsel.agents.ppo import gae
 
     rng = np.random.default_rng(0)
     T_, E_ = 12, 5
@@ -194,7 +194,7 @@ def test_gae_matches_a_numpy_reference():
 
 
 def test_ppo_loss_matches_a_numpy_reference():
-    from jaxsel.ppo import Transition, ppo_loss
+    from jaxsel.agents.ppo import Transition, ppo_loss
 
     rng = np.random.default_rng(1)
     n, a = 32, 6
@@ -234,8 +234,9 @@ def test_best_subset_is_rescored_when_the_map_changes(xor):
     reward, the best score is the best subset's reward under the new map, not a stale score
     (kept by the best, or by an episode in progress that then ends) no new subset can reach."""
     from jaxsel import env as E
-    from jaxsel.config import expand_grid
-    from jaxsel.reward import Reward, reward_of_words
+    from jaxsel.agents.config import expand_grid
+    from jaxsel.reward import reward_of_words
+    from jaxsel.reward.host import Reward
 
     reward = Reward(xor)
     hps, seeds, _ = expand_grid(Hyperparams(), {}, [0])
@@ -251,7 +252,7 @@ def test_best_subset_is_rescored_when_the_map_changes(xor):
 
 
 def test_orthogonal_init_without_lapack():
-    from jaxsel.ppo import orthogonal
+    from jaxsel.agents.ppo import orthogonal
 
     for shape in ((24, 64), (64, 64), (64, 1)):
         w = np.asarray(orthogonal(2.0)(jax.random.PRNGKey(0), shape))
@@ -271,8 +272,8 @@ def test_training_program_has_no_lapack_calls(xor):
     """LAPACK's batched FFI kernels (potrf, geqrf) deadlocked inside the vmapped training
     program on 2 cores; the compiled init and chunk must not contain any."""
     from jaxsel import env as E
-    from jaxsel.config import expand_grid
-    from jaxsel.reward import Reward
+    from jaxsel.agents.config import expand_grid
+    from jaxsel.reward.host import Reward
 
     reward = Reward(xor)
     hps, seeds, _ = expand_grid(Hyperparams(), parse_grid(["lr=1e-3,3e-3"]), [0])

@@ -15,8 +15,12 @@ from scipy import special
 from sklearn.metrics import accuracy_score, f1_score, precision_score, recall_score
 
 from jaxsel import data
-from jaxsel import reward as R
 from jaxsel.errors import JaxselError
+from jaxsel.reward import RewardConfig, evaluate
+from jaxsel.reward.host import PROXY_CHUNK, Reward
+from jaxsel.reward.metrics import classification_metrics, classification_metrics_np
+from jaxsel.reward.proxy import predict_masks
+from jaxsel.reward.sweep import block_sweep, sweep_inverse
 
 from .conftest import xor_table
 
@@ -41,7 +45,7 @@ def test_metrics_equal_sklearn(case):
         rnd.randrange(c) for _ in range(len(y_pred) - c)
     ]  # every class present
     rnd.shuffle(y_true)
-    got = np.asarray(R.classification_metrics(jnp.asarray(y_true), jnp.asarray(y_pred), c))
+    got = np.asarray(classification_metrics(jnp.asarray(y_true), jnp.asarray(y_pred), c))
     kw = {"average": "macro", "zero_division": 0, "labels": list(range(c))}
     want = [
         accuracy_score(y_true, y_pred),
@@ -57,13 +61,13 @@ def test_sweep_inverse_matches_numpy():
     for d in (1, 5, 23, 40):  # 23: the blocked sweep with a short last block; 40: one pivot a pass
         a = rng.standard_normal((6, d, d + 3))
         a = a @ a.transpose(0, 2, 1) / (d + 3) + 0.2 * np.eye(d)
-        inv, logdet = R.sweep_inverse(jnp.asarray(np.moveaxis(a, 0, -1), jnp.float32))
+        inv, logdet = sweep_inverse(jnp.asarray(np.moveaxis(a, 0, -1), jnp.float32))
         np.testing.assert_allclose(np.moveaxis(np.asarray(inv), -1, 0), np.linalg.inv(a), atol=2e-4)
         np.testing.assert_allclose(np.asarray(logdet), np.linalg.slogdet(a)[1], atol=2e-4)
     a = rng.standard_normal((6, 11, 14))
     a = a @ a.transpose(0, 2, 1) / 14 + 0.2 * np.eye(11)
     for block in (2, 4, 5):  # other block sizes: closed form below 3, a small sweep above
-        neg, logdet = R._block_sweep(jnp.asarray(np.moveaxis(a, 0, -1), jnp.float32), block)
+        neg, logdet = block_sweep(jnp.asarray(np.moveaxis(a, 0, -1), jnp.float32), block)
         np.testing.assert_allclose(
             np.moveaxis(-np.asarray(neg), -1, 0), np.linalg.inv(a), atol=2e-4
         )
@@ -75,13 +79,13 @@ def cancer_reward():
     from sklearn.datasets import load_breast_cancer
 
     X, y = load_breast_cancer(return_X_y=True)
-    return R.Reward(table(X, y))
+    return Reward(table(X, y))
 
 
 def test_a_subsets_proxy_reward_does_not_depend_on_the_call(cancer_reward):
     """Host calls run in fixed chunks: one subset scores the same alone or in a long call."""
     rng = np.random.default_rng(3)
-    masks = rng.random((2 * R.PROXY_CHUNK + 5, cancer_reward.n_features)) < 0.3
+    masks = rng.random((2 * PROXY_CHUNK + 5, cancer_reward.n_features)) < 0.3
     together = cancer_reward.proxy(masks)
     assert together["reward"].shape == (len(masks),)
     for i in range(len(masks)):
@@ -96,7 +100,7 @@ def test_proxy_equals_numpy_qda(cancer_reward):
     rng = np.random.default_rng(1)
     masks = rng.random((40, rw.n_features)) < 0.3
     masks[0] = False
-    got = np.asarray(jax.jit(R._proxy_predict)(p, jnp.asarray(masks, jnp.float32)))
+    got = np.asarray(jax.jit(predict_masks)(p, jnp.asarray(masks, jnp.float32)))
     want_soft = np.empty(len(masks))
     covs, z, lp = (np.asarray(a, np.float64) for a in (p.covs, p.z_val, p.log_prior))
     for i, m in enumerate(masks):
@@ -126,9 +130,9 @@ def test_empty_set_is_majority_predictor(cancer_reward):
     proxy = rw.proxy(empty)
     rf = rw.rf_reward(empty)
     label = np.bincount(rw.y_fit).argmax()
-    want = R.classification_metrics_np(rw.y_val, np.full(len(rw.y_val), label), 2)
+    want = classification_metrics_np(rw.y_val, np.full(len(rw.y_val), label), 2)
     np.testing.assert_allclose(proxy["metrics"][0], want, atol=1e-6)
-    want_rf = R.classification_metrics_np(rw.y_rf_val, np.full(len(rw.y_rf_val), label), 2)
+    want_rf = classification_metrics_np(rw.y_rf_val, np.full(len(rw.y_rf_val), label), 2)
     np.testing.assert_allclose(rf["metrics"][0], want_rf, atol=1e-6)
     assert proxy["n_features"][0] == 0 and proxy["correlation"][0] == 0
 
@@ -148,7 +152,7 @@ def test_reward_composition(cancer_reward):
 
 def test_xor_pair_beats_either_alone():
     X, y = xor_table()
-    rw = R.Reward(table(X, y))
+    rw = Reward(table(X, y))
     masks = np.array([[1, 1, 0, 0], [1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 1]], bool)
     r = rw.proxy(masks)["classification"]
     assert r[0] > r[1] + 0.2 and r[0] > r[2] + 0.2 and r[0] > r[3] + 0.2
@@ -158,7 +162,7 @@ def test_calibration_swaps_in_without_recompiling(cancer_reward):
     rw = cancer_reward
     rng = np.random.default_rng(2)
     masks = rng.random((24, rw.n_features)) < rng.uniform(0.05, 0.6, (24, 1))
-    f = jax.jit(lambda p, m: R.evaluate(p, m)["reward"])
+    f = jax.jit(lambda p, m: evaluate(p, m)["reward"])
     before = f(rw.params, jnp.asarray(masks))
     new_params, info = rw.fit_calibration(masks)
     after = f(new_params, jnp.asarray(masks))
@@ -168,20 +172,20 @@ def test_calibration_swaps_in_without_recompiling(cancer_reward):
     assert info["after_spearman"] >= info["before_spearman"] - 0.05
     from jaxsel import bitmask
 
-    assert all(bitmask.key_of(bitmask.pack_np(m)) in rw.rf_cache for m in masks)
+    assert all(bitmask.key_of(bitmask.pack_np(m)) in rw.judge.cache for m in masks)
 
 
 def test_soft_map_swaps_in_without_recompiling_and_the_env_step_agrees(cancer_reward):
     from sklearn.datasets import load_breast_cancer
 
-    from jaxsel import incremental as inc
+    from jaxsel.reward import incremental as inc
 
     X, y = load_breast_cancer(return_X_y=True)
-    rw = R.Reward(table(X, y), config=R.RewardConfig(soft_map=True))
-    rw.rf_cache = cancer_reward.rf_cache  # same rows, same judge
+    rw = Reward(table(X, y), config=RewardConfig(soft_map=True))
+    rw.judge.cache = cancer_reward.judge.cache  # same rows, same judge
     rng = np.random.default_rng(2)
     masks = rng.random((24, rw.n_features)) < rng.uniform(0.05, 0.6, (24, 1))
-    f = jax.jit(lambda p, m: R.evaluate(p, m)["reward"])
+    f = jax.jit(lambda p, m: evaluate(p, m)["reward"])
     before = f(rw.params, jnp.asarray(masks))
     new_params, info = rw.fit_calibration(masks)
     assert info["map_input"] == "soft" and float(new_params.calibration.reads_soft) == 1.0
@@ -218,7 +222,7 @@ def test_bad_data_is_refused_at_construction(mutate, message):
         feature_names=tuple(f"f{i}" for i in range(X2.shape[1])),
     )
     with pytest.raises(JaxselError, match=message):
-        R.Reward(ds)
+        Reward(ds)
 
 
 def test_missing_class_in_reward_rows_is_refused():
@@ -227,7 +231,7 @@ def test_missing_class_in_reward_rows_is_refused():
     y[:] = 0
     y[:30] = 1  # class 1 only in the first block: the inner validation split cannot hold it
     with pytest.raises(JaxselError, match="class"):
-        R.Reward(table(X, y, block_rows=30))
+        Reward(table(X, y, block_rows=30))
 
 
 def test_wrong_mask_length_is_refused(cancer_reward):
@@ -242,17 +246,17 @@ def test_numpy_metrics_twin_equals_jax():
     y_true = np.concatenate([np.arange(4), rng.integers(0, 4, 96)])
     y_pred = rng.integers(0, 4, 100)
     np.testing.assert_allclose(
-        R.classification_metrics_np(y_true, y_pred, 4),
-        np.asarray(R.classification_metrics(jnp.asarray(y_true), jnp.asarray(y_pred), 4)),
+        classification_metrics_np(y_true, y_pred, 4),
+        np.asarray(classification_metrics(jnp.asarray(y_true), jnp.asarray(y_pred), 4)),
         atol=1e-6,
     )
 
 
 def test_rf_polish_drops_a_noise_column_within_its_budget():
-    from jaxsel.select import rf_polish
+    from jaxsel.search.select import rf_polish
 
     X, y = xor_table(600)
-    rw = R.Reward(table(X, y), config=R.RewardConfig(rf_trees=10))
+    rw = Reward(table(X, y), config=RewardConfig(rf_trees=10))
     start = np.array([True, True, True, False])  # the XOR pair plus a noise column
     before = rw.rf_reward(start[None])["reward"][0]
     mask, fits = rf_polish(rw, start, max_fits=4)
@@ -263,7 +267,7 @@ def test_rf_polish_drops_a_noise_column_within_its_budget():
 
 def test_other_forests_rejudge_on_the_same_rows():
     X, y = xor_table(600)
-    rw = R.Reward(table(X, y), config=R.RewardConfig(rf_trees=10))
+    rw = Reward(table(X, y), config=RewardConfig(rf_trees=10))
     masks = np.array([[True, True, False, False], [False, False, True, False]])
     others = rw.rf_reward_other_forests(masks, 3)
     assert others.shape == (3, 2)
@@ -277,7 +281,7 @@ class _TableJudge:
     forests (the second defaults to the first) and for the screen (defaults to the first),
     scored and cached on request; a verdict costs 100 trees, a screen its own tree count."""
 
-    config = R.RewardConfig(rf_trees=100)
+    config = RewardConfig(rf_trees=100)
 
     def __init__(
         self,
@@ -313,6 +317,9 @@ class _TableJudge:
     def rf_cached(self, mask):
         return tuple(np.asarray(mask, bool).tolist()) in self.rf_cache
 
+    def rf_work(self):
+        return self.rf_trees_grown, self.rf_forest_fits
+
     def rf_scored_masks(self):
         return np.array(list(self.rf_cache), dtype=bool).reshape(len(self.rf_cache), -1)
 
@@ -322,7 +329,7 @@ class _TableJudge:
 
 
 def test_rf_polish_takes_an_add_only_beyond_the_judges_noise():
-    from jaxsel.select import rf_polish
+    from jaxsel.search.select import rf_polish
 
     start, add, drop = (True, True, False), (True, True, True), (True, False, False)
     judge = _TableJudge({start: 0.5, add: 0.501, drop: 0.5005})
@@ -343,7 +350,7 @@ def test_rf_polish_takes_an_add_only_beyond_the_judges_noise():
 
 
 def test_rf_polish_swaps_once_no_flip_gains():
-    from jaxsel.select import rf_polish
+    from jaxsel.search.select import rf_polish
 
     start, swap = (True, False, False), (False, True, False)
     judge = _TableJudge(
@@ -361,7 +368,7 @@ def test_rf_polish_swaps_once_no_flip_gains():
 def test_rf_polish_screens_swaps_the_proxy_ranks_as_well_as_the_flips_sum(monkeypatch):
     """A substitute swap (drop one feature, add a correlated one) scores low by the sum of its
     two flips' screens; the proxy's ranking brings it among the swaps screened."""
-    from jaxsel import select as S
+    from jaxsel.search import select as S
 
     start, substitute = (True, False, False, False), (False, False, False, True)
     flips = {(False,) * 4: 0.3, (True, True, False, False): 0.49}
@@ -380,7 +387,7 @@ def test_rf_polish_screens_swaps_the_proxy_ranks_as_well_as_the_flips_sum(monkey
 def test_rf_polish_drops_an_earlier_add_that_a_later_one_made_redundant():
     """A chance add (f1) taken first, then a real one (f2): f1's drop screens badly and would
     stay unjudged, so without the recheck of its adds the search ends holding f1."""
-    from jaxsel.select import rf_polish
+    from jaxsel.search.select import rf_polish
 
     T, F = True, False
     rewards = {(T, F, F): 0.5, (T, T, F): 0.51, (T, T, T): 0.52, (T, F, T): 0.53}
@@ -396,7 +403,7 @@ def test_rf_polish_drops_an_earlier_add_that_a_later_one_made_redundant():
 
 def test_polish_starts_again_from_a_better_subset_the_judge_already_scored():
     """The better known subset is two swaps from the start, out of the start's search."""
-    from jaxsel.select import polish
+    from jaxsel.search.select import polish
 
     start, known = (True, True, False, False), (False, False, True, True)
     better = (True, False, True, True)  # one add from the known subset
@@ -416,7 +423,7 @@ def test_polish_starts_again_from_a_better_subset_the_judge_already_scored():
 
 
 def test_rf_polish_judges_moves_in_the_screens_order():
-    from jaxsel.select import rf_polish
+    from jaxsel.search.select import rf_polish
 
     start, good, bad = (
         (True, False, False, False),
@@ -443,22 +450,22 @@ def test_rf_screen_is_the_judges_forest_cut_short():
 
     X, y = xor_table(600)
     masks = np.array([[True, True, False, False], [True, False, True, True], [True] * 4])
-    cfg = R.RewardConfig(rf_trees=30)
-    screened, direct = R.Reward(table(X, y), config=cfg), R.Reward(table(X, y), config=cfg)
+    cfg = RewardConfig(rf_trees=30)
+    screened, direct = Reward(table(X, y), config=cfg), Reward(table(X, y), config=cfg)
     s = screened.rf_screen(masks, 10)
-    assert screened.rf_trees_grown == 3 * 10
+    assert screened.judge.trees_grown == 3 * 10
     rf = RandomForestClassifier(n_estimators=10, random_state=cfg.seed, n_jobs=1)
     m = masks[1]
     rf.fit(screened.X_fit[screened.rf_rows][:, m], screened.y_fit[screened.rf_rows])
-    metrics = R.classification_metrics_np(
+    metrics = classification_metrics_np(
         screened.y_rf_val, rf.predict(screened.X_rf_val[:, m]), screened.n_classes
     )
     assert s[1] == pytest.approx(screened.compose_metrics(metrics[None], m[None])["reward"][0])
     np.testing.assert_array_equal(screened.rf_screen(masks, 10), s)  # cached: no refit
-    assert screened.rf_trees_grown == 30
+    assert screened.judge.trees_grown == 30
     np.testing.assert_array_equal(
         screened.rf_reward(masks)["reward"], direct.rf_reward(masks)["reward"]
     )
-    assert screened.rf_trees_grown == 30 + 3 * 20  # the kept partial forests grown, not refit
-    assert direct.rf_trees_grown == 3 * 30
-    assert (screened.rf_forest_fits, direct.rf_forest_fits) == (6, 3)
+    assert screened.judge.trees_grown == 30 + 3 * 20  # the kept partial forests grown, not refit
+    assert direct.judge.trees_grown == 3 * 30
+    assert (screened.judge.forest_fits, direct.judge.forest_fits) == (6, 3)

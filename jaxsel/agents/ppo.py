@@ -18,7 +18,7 @@ from flax import struct
 
 from jaxsel import bitmask
 from jaxsel import env as E
-from jaxsel.config import Hyperparams, TrainConfig
+from jaxsel.agents.config import Hyperparams, TrainConfig
 from jaxsel.reward import reward_of_words
 
 NEG = -1e9

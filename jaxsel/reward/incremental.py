@@ -21,7 +21,8 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from jaxsel import reward as R
+from jaxsel.reward.composite import RewardParams, score_class_scores
+from jaxsel.reward.proxy import chunk_size, class_scores, component_scores, proxy_parts
 
 
 class ProxyCache(struct.PyTreeNode):
@@ -30,7 +31,7 @@ class ProxyCache(struct.PyTreeNode):
     quad: jnp.ndarray  # (G, n_val) z_nᵀ P z_n of the centred validation rows
 
 
-def empty_cache(params: R.RewardParams) -> ProxyCache:
+def empty_cache(params: RewardParams) -> ProxyCache:
     G, n, d = params.proxy.z_val.shape
     return ProxyCache(
         prec=jnp.zeros((G, d, d), jnp.float32),
@@ -39,17 +40,17 @@ def empty_cache(params: R.RewardParams) -> ProxyCache:
     )
 
 
-def caches_of_masks(params: R.RewardParams, masks) -> ProxyCache:
+def caches_of_masks(params: RewardParams, masks) -> ProxyCache:
     """Caches of (B, d) masks (leading B axis) from the batch proxy's sweep inverses, in
     cache-sized chunks."""
     m = jnp.asarray(masks, jnp.float32)
     B, d = m.shape
-    chunk = min(B, R.chunk_size(d, params.proxy.covs.shape[0]))
+    chunk = min(B, chunk_size(d, params.proxy.covs.shape[0]))
     pad = (-B) % chunk
     mp = jnp.concatenate([m, jnp.zeros((pad, d), m.dtype)]) if pad else m
 
     def parts(x):
-        prec, logdet, quad = R.proxy_parts(params.proxy, x)
+        prec, logdet, quad = proxy_parts(params.proxy, x)
         return ProxyCache(
             prec=jnp.transpose(prec, (3, 2, 0, 1)),
             logdet=logdet.T,
@@ -60,7 +61,7 @@ def caches_of_masks(params: R.RewardParams, masks) -> ProxyCache:
     return jax.tree_util.tree_map(lambda a: a.reshape(-1, *a.shape[2:])[:B], out)
 
 
-def _schur_step(params: R.RewardParams, u, j, active):
+def _schur_step(params: RewardParams, u, j, active):
     """Given u = P·Σ_·j, the new precision direction v, log s and 1/s (0 where inactive), and
     the validation rows' projections r = z·v: the part both cache layouts share."""
     p = params.proxy
@@ -73,7 +74,7 @@ def _schur_step(params: R.RewardParams, u, j, active):
     return v, jnp.log(s), inv_s, r
 
 
-def add_feature(params: R.RewardParams, cache: ProxyCache, j, active=True) -> ProxyCache:
+def add_feature(params: RewardParams, cache: ProxyCache, j, active=True) -> ProxyCache:
     """The cache after adding feature ``j`` (not chosen yet); unchanged where ``active`` is
     False (a scaled update rather than a select, so XLA fuses it into one pass over ``prec``)."""
     u = jnp.einsum("gab,gb->ga", cache.prec, params.proxy.covs[:, :, j])  # zero off the block
@@ -97,7 +98,7 @@ class FactorCache(struct.PyTreeNode):
     quad: jnp.ndarray  # (G, n_val)
 
 
-def empty_factor_cache(params: R.RewardParams, capacity: int) -> FactorCache:
+def empty_factor_cache(params: RewardParams, capacity: int) -> FactorCache:
     G, n, d = params.proxy.z_val.shape
     return FactorCache(
         v=jnp.zeros((G, capacity, d), jnp.float32),
@@ -108,7 +109,7 @@ def empty_factor_cache(params: R.RewardParams, capacity: int) -> FactorCache:
     )
 
 
-def add_feature_factored(params: R.RewardParams, cache: FactorCache, j, active=True):
+def add_feature_factored(params: RewardParams, cache: FactorCache, j, active=True):
     """``add_feature`` on a ``FactorCache``: u = Σ_t v_t (v_t·Σ_·j) / s_t, then a new row."""
     col = params.proxy.covs[:, :, j]  # (G, d)
     w = jnp.einsum("gkd,gd->gk", cache.v, col) * cache.inv_s
@@ -128,8 +129,8 @@ def add_feature_factored(params: R.RewardParams, cache: FactorCache, j, active=T
     )
 
 
-def score(params: R.RewardParams, cache: ProxyCache | FactorCache, mask):
+def score(params: RewardParams, cache: ProxyCache | FactorCache, mask):
     """Calibrated composite reward of the (d,) bool ``mask`` whose cache this is."""
-    g = R.component_scores(params.proxy, cache.logdet, cache.quad)  # (G, n)
-    s = R.class_scores(params.proxy, g)[:, None]  # (C, 1, n)
-    return R.score_class_scores(params, s, mask.astype(jnp.float32)[None])["reward"][0]
+    g = component_scores(params.proxy, cache.logdet, cache.quad)  # (G, n)
+    s = class_scores(params.proxy, g)[:, None]  # (C, 1, n)
+    return score_class_scores(params, s, mask.astype(jnp.float32)[None])["reward"][0]

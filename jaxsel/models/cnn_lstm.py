@@ -21,11 +21,11 @@ import numpy as np
 import optax
 from sklearn.metrics import accuracy_score, confusion_matrix, f1_score
 
-from jaxsel import sequences
-from jaxsel.atomic import write_json
+from jaxsel.agents.ppo import orthogonal
 from jaxsel.data import Dataset, block_split
 from jaxsel.errors import JaxselError
-from jaxsel.ppo import orthogonal
+from jaxsel.io.atomic import write_json
+from jaxsel.models import sequences
 
 CLASSIFIER_FILE = "classifier.json"
 

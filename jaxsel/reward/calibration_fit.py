@@ -1,47 +1,20 @@
-"""The proxy→RF map of the classification score, refitted between training chunks.
-
-    cls ≈ f(raw) + g(n) + GP(m)
-
-``f`` is isotonic in the proxy's metric score (or, given its soft accuracies — the mean
-posterior probability of the true class, ``RewardConfig.soft_map`` — and ``MIN_SOFT_ROWS``
-judged subsets, in those), ``g`` isotonic in the subset size (fitted jointly by backfitting),
-and, from ``MIN_GP_ROWS`` RF-scored masks on, a Gaussian-process residual over them
-(rational-quadratic kernel of the Hamming distance, hyperparameters by marginal likelihood)
-corrects what neither sees: which features a forest can use that the Gaussian proxy
-undervalues, and the reverse. Far from every scored mask the GP term decays to zero, so the
-map extrapolates like the two additive curves.
-
-Why the size curve: on random subsets the forest's score saturates with the subset size (robot
-data: 0.60 at 6 features, 0.69 at 23) while the proxy's keeps rising, so a single map of the raw
-score ranks large subsets wrongly once the count penalty is added. On 500 random robot subsets
-with 150 calibration subsets, Spearman of the composite rewards: 0.57 with f alone, 0.74 with
-f + g (both offline), 0.84 with the GP term (``benchmarks/bench_reward.py --only agreement``;
-these with f of the metric score). Why soft accuracy: it ranks subsets like the forest more
-than the argmax metrics do (Spearman with the RF's classification score 0.931 vs 0.887), and
-the fitted map's agreement rises with it (``bench_reward.py --only agreement --calibration
-150,500,1000``): 150 → 0.858 (0.824 with the metric score), 500 → 0.908 (0.871), 1,000 with
-capacity 1,024 → 0.922 (0.898).
-
-Everything lives in fixed-shape arrays (knots, and ``capacity`` GP rows padded with zero
-weights), so a refitted map swaps into the jitted reward without recompiling.
-"""
+"""Fitting the proxy→RF map (``jaxsel.reward.calibration``) on RF-judged subsets: isotonic
+curves by backfitting, the size curve kept where cross-validation says it helps, and a
+Gaussian-process residual from enough judged subsets on."""
 
 from __future__ import annotations
 
 import warnings
 
-import jax.numpy as jnp
 import numpy as np
-from flax import struct
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import ConstantKernel, RationalQuadratic, WhiteKernel
 from sklearn.isotonic import IsotonicRegression
 from sklearn.model_selection import KFold
 
-N_KNOTS = 16  # knots of the raw-score curve
-MAX_COUNT_KNOTS = 64  # knots of the size curve (every size when d < 64)
-CAPACITY = 512  # GP rows: RF-scored masks the residual remembers
+from jaxsel.reward.calibration import CAPACITY, N_KNOTS, Calibration, as_calibration, count_knots
+
 BACKFIT_ROUNDS = 10
 MIN_SIZE_CURVE_ROWS = 20
 # Fewer judged masks than this and the GP residual is left out: on the 12 of a default run its
@@ -53,83 +26,6 @@ MIN_GP_ROWS = 20
 # 0.6539/0.6663/0.6664/0.6663 (the default seed 0 worst of all runs measured) against
 # 0.6626/0.6588/0.6663/0.6626 with the metric score; from 150 random subsets on it agrees better.
 MIN_SOFT_ROWS = 20
-
-
-class Calibration(struct.PyTreeNode):
-    """f(raw) + g(n) + GP(m) + bias; see the module docstring."""
-
-    knots_x: jnp.ndarray  # (N_KNOTS,)
-    knots_y: jnp.ndarray  # (N_KNOTS,)
-    count_x: jnp.ndarray  # (K,) subset sizes 0..d
-    count_y: jnp.ndarray  # (K,)
-    gp_masks: jnp.ndarray  # (capacity, d) float 0/1
-    gp_sq_norms: jnp.ndarray  # (capacity,) |m|²
-    gp_weights: jnp.ndarray  # (capacity,) 0 on padding rows
-    gp_kernel: jnp.ndarray  # (d + 1,) the kernel at Hamming distance 0..d (a table: exact,
-    # and a gather is cheaper per env step than a power per GP row)
-    bias: jnp.ndarray  # ()
-    reads_soft: jnp.ndarray  # () 1.0 if f reads soft accuracy, 0.0 the metric score (identity)
-
-    @classmethod
-    def identity(cls, d: int, capacity: int = CAPACITY):
-        k = np.linspace(0.0, 1.0, N_KNOTS)
-        count_x = _count_knots(d)
-        return _as_calibration(
-            k,
-            k,
-            count_x,
-            np.zeros_like(count_x),
-            np.zeros((capacity, d)),
-            np.zeros(capacity),
-            kernel=np.zeros(d + 1),
-            bias=0.0,
-            reads_soft=0.0,
-        )
-
-
-def _map_input(cal: Calibration, raw_cls, soft):
-    """What ``f`` reads: the metric score, or (a fitted map) the proxy's soft accuracy."""
-    if soft is None:
-        return raw_cls
-    return jnp.where(cal.reads_soft > 0, soft, raw_cls)
-
-
-def apply(cal: Calibration, raw_cls, m, soft=None):
-    """Calibrated classification score of raw metric scores (...,) and soft accuracies
-    (...,) for float masks (..., d). Without ``soft`` only a map fitted on metric scores
-    applies (the identity, or one fitted on fewer than ``MIN_SOFT_ROWS`` subsets)."""
-    n = m.sum(-1)
-    raw_cls = _map_input(cal, raw_cls, soft)
-    dot = jnp.einsum("...d,sd->...s", m, cal.gp_masks)
-    hamming = jnp.round(n[..., None] + cal.gp_sq_norms - 2.0 * dot).astype(jnp.int32)
-    gp = cal.gp_kernel[jnp.clip(hamming, 0, cal.gp_kernel.shape[0] - 1)] @ cal.gp_weights
-    return (
-        jnp.interp(raw_cls, cal.knots_x, cal.knots_y)
-        + jnp.interp(n, cal.count_x, cal.count_y)
-        + gp
-        + cal.bias
-    )
-
-
-def apply_np(cal: Calibration, raw_cls, masks, soft=None) -> np.ndarray:
-    """Host (float64) twin of :func:`apply`, for numpy reward implementations."""
-    if soft is None and float(cal.reads_soft) != 0.0:
-        raise ValueError("this map reads soft accuracy: pass soft=")
-    raw_cls = soft if float(cal.reads_soft) > 0 else raw_cls
-    m = np.asarray(masks, np.float64)
-    n = m.sum(-1)
-    gm = np.asarray(cal.gp_masks, np.float64)
-    hamming = np.rint(n[..., None] + np.asarray(cal.gp_sq_norms, np.float64) - 2.0 * m @ gm.T)
-    table = np.asarray(cal.gp_kernel, np.float64)
-    gp = table[np.clip(hamming.astype(int), 0, len(table) - 1)] @ np.asarray(
-        cal.gp_weights, np.float64
-    )
-    return (
-        np.interp(raw_cls, np.asarray(cal.knots_x), np.asarray(cal.knots_y))
-        + np.interp(n, np.asarray(cal.count_x), np.asarray(cal.count_y))
-        + gp
-        + float(cal.bias)
-    )
 
 
 def fit(
@@ -150,7 +46,7 @@ def fit(
     f_raw = iso_raw.predict(raw)
     f_n = iso_n.predict(n) if with_size else np.zeros_like(raw)
     knots_x, knots_y = _raw_curve_knots(iso_raw, raw)
-    count_x = _count_knots(d)
+    count_x = count_knots(d)
     residual = target - f_raw - f_n
     rows = _gp_rows(target, capacity, seed)
     gp_masks, weights = np.zeros((capacity, d)), np.zeros(capacity)
@@ -183,7 +79,7 @@ def fit(
             "gp_power": power,
             "gp_noise": float(fitted["k2__noise_level"]),
         }
-    cal = _as_calibration(
+    cal = as_calibration(
         knots_x,
         knots_y,
         count_x,
@@ -239,10 +135,6 @@ def _raw_curve_knots(iso_raw, raw):
     return x, y
 
 
-def _count_knots(d: int) -> np.ndarray:
-    return np.linspace(0.0, float(d), min(d + 1, MAX_COUNT_KNOTS))
-
-
 def _gp_rows(target, capacity: int, seed: int) -> np.ndarray:
     """All rows if they fit; else the best half by RF score (where selection looks) and a
     seeded random half of the rest."""
@@ -253,22 +145,3 @@ def _gp_rows(target, capacity: int, seed: int) -> np.ndarray:
     top, rest = order[: capacity // 2], order[capacity // 2 :]
     rng = np.random.default_rng([seed, 29])
     return np.sort(np.concatenate([top, rng.choice(rest, capacity - len(top), replace=False)]))
-
-
-def _as_calibration(
-    knots_x, knots_y, count_x, count_y, gp_masks, weights, kernel, bias, reads_soft
-):
-    f32 = lambda a: jnp.asarray(a, dtype=jnp.float32)  # noqa: E731
-    gp_masks = np.asarray(gp_masks, np.float64)
-    return Calibration(
-        knots_x=f32(knots_x),
-        knots_y=f32(knots_y),
-        count_x=f32(count_x),
-        count_y=f32(count_y),
-        gp_masks=f32(gp_masks),
-        gp_sq_norms=f32(gp_masks.sum(1)),
-        gp_weights=f32(weights),
-        gp_kernel=f32(kernel),
-        bias=f32(bias),
-        reads_soft=f32(reads_soft),
-    )

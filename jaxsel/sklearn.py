@@ -11,11 +11,11 @@ from sklearn.utils.multiclass import check_classification_targets
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from jaxsel import data
-from jaxsel.config import Hyperparams, TrainConfig, check_seed
+from jaxsel.agents.config import Hyperparams, TrainConfig, check_seed
 from jaxsel.errors import JaxselError
-from jaxsel.export import load_mask, save_mask
+from jaxsel.io.export import load_mask, save_mask
 from jaxsel.reward import RewardConfig, RewardWeights
-from jaxsel.select import POLISH_FITS
+from jaxsel.search.select import POLISH_FITS
 
 
 class PPOSelector(SelectorMixin, BaseEstimator):

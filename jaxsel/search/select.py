@@ -25,8 +25,10 @@ from sklearn.ensemble import RandomForestClassifier
 
 from jaxsel import bitmask
 from jaxsel import env as E
-from jaxsel.ppo import greedy_rollout
-from jaxsel.reward import METRICS, Reward, classification_metrics_np
+from jaxsel.agents.ppo import greedy_rollout
+from jaxsel.reward import METRICS
+from jaxsel.reward.host import Reward
+from jaxsel.reward.metrics import classification_metrics_np
 
 # The polish's budget in RF fits (~0.4 s each on the robot data). Over the winners of agent
 # seeds 0-7 of the default run (`python experiments/polish_sweep.py`): 20 → mean RF reward
@@ -159,11 +161,12 @@ def rf_polish(
     mask = np.array(mask, dtype=bool)
     current = float(reward.rf_reward(mask[None])["reward"][0])
     rejected: set[bytes] = set()
-    trees0, forests0, swaps = reward.rf_trees_grown, reward.rf_forest_fits, False
+    (trees0, forests0), swaps = reward.rf_work(), False
     brought: list[int] = []  # features this search added and still holds, oldest first
 
     def spent() -> float:
-        work = reward.rf_trees_grown - trees0 + FOREST_COST * (reward.rf_forest_fits - forests0)
+        trees, forests = reward.rf_work()
+        work = trees - trees0 + FOREST_COST * (forests - forests0)
         return work / (reward.config.rf_trees + FOREST_COST)
 
     while True:

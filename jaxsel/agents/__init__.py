@@ -1,0 +1,1 @@
+"""The learning agents: hand-written PPO and its typed configuration."""

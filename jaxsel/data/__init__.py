@@ -1,0 +1,31 @@
+"""Data in: the simulated robot, raw signal logs and feature tables, as a ``Dataset`` with a
+leak-free split."""
+
+from jaxsel.data.dataset import Dataset, block_split, contiguous_blocks, from_arrays, validate
+from jaxsel.data.readers import load_signals, load_table, read_columns
+from jaxsel.data.robot import parse_loads, robot_dataset
+from jaxsel.data.signals import (
+    SignalLog,
+    dataset_from_signals,
+    make_label_windows,
+    salt_and_pepper,
+    signal_log_from_simulation,
+)
+
+__all__ = [
+    "Dataset",
+    "SignalLog",
+    "block_split",
+    "contiguous_blocks",
+    "dataset_from_signals",
+    "from_arrays",
+    "load_signals",
+    "load_table",
+    "make_label_windows",
+    "parse_loads",
+    "read_columns",
+    "robot_dataset",
+    "salt_and_pepper",
+    "signal_log_from_simulation",
+    "validate",
+]

@@ -1,0 +1,177 @@
+"""The feature table with labels, groups and its leak-free train/test split.
+
+Splits are by runs or by contiguous blocks of rows, stratified on the block's label, so no
+stretch of signal lands on both sides.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+
+import numpy as np
+
+from jaxsel.errors import JaxselError
+
+
+@dataclasses.dataclass(frozen=True)
+class Dataset:
+    """Feature rows with labels, names, groups and the train/test split."""
+
+    X: np.ndarray  # (n, d) float32
+    y: np.ndarray  # (n,) int32, 0..n_classes-1
+    feature_names: tuple
+    class_names: tuple
+    run: np.ndarray  # (n,) recording id
+    block: np.ndarray  # (n,) id of the contiguous stretch a row belongs to (unique overall)
+    condition: np.ndarray  # (n,) operating-condition id (0 when unknown)
+    is_test: np.ndarray  # (n,) bool
+    meta: dict = dataclasses.field(default_factory=dict)
+
+    @property
+    def n_features(self) -> int:
+        return self.X.shape[1]
+
+    @property
+    def n_classes(self) -> int:
+        return len(self.class_names)
+
+    def rows(self, mask) -> Dataset:
+        mask = np.asarray(mask)
+        return dataclasses.replace(
+            self,
+            X=self.X[mask],
+            y=self.y[mask],
+            run=self.run[mask],
+            block=self.block[mask],
+            condition=self.condition[mask],
+            is_test=self.is_test[mask],
+        )
+
+    def train(self) -> Dataset:
+        return self.rows(~self.is_test)
+
+    def test(self) -> Dataset:
+        return self.rows(self.is_test)
+
+    def columns(self, names) -> Dataset:
+        """Keep the named feature columns, in the given order."""
+        index = {n: i for i, n in enumerate(self.feature_names)}
+        missing = [n for n in names if n not in index]
+        if missing:
+            raise JaxselError(f"features not in the dataset: {', '.join(missing)}")
+        cols = [index[n] for n in names]
+        return dataclasses.replace(self, X=self.X[:, cols], feature_names=tuple(names))
+
+    def fingerprint(self) -> dict:
+        """sha256 over the table, labels, names and split: identifies the data a mask came from."""
+        h = hashlib.sha256()
+        for arr in (self.X, self.y, self.is_test):
+            h.update(np.ascontiguousarray(arr).tobytes())
+        h.update("\x1f".join(self.feature_names).encode())
+        h.update("\x1f".join(self.class_names).encode())
+        return {
+            "sha256": h.hexdigest(),
+            "shape": [int(s) for s in self.X.shape],
+            "classes": list(self.class_names),
+            "n_train": int((~self.is_test).sum()),
+            "n_test": int(self.is_test.sum()),
+        }
+
+
+def validate(ds: Dataset) -> Dataset:
+    """Raise a one-line JaxselError for data no selector can learn from."""
+    if ds.X.ndim != 2:
+        raise JaxselError(f"feature table must be 2-D (rows × features), got shape {ds.X.shape}")
+    n, d = ds.X.shape
+    if d == 0:
+        raise JaxselError("feature table has no feature columns")
+    if n == 0:
+        raise JaxselError("feature table has no rows")
+    if len(ds.feature_names) != d or len(set(ds.feature_names)) != d:
+        raise JaxselError("feature names must be unique and one per column")
+    bad = ~np.isfinite(ds.X)
+    if bad.any():
+        col = ds.feature_names[int(np.flatnonzero(bad.any(axis=0))[0])]
+        raise JaxselError(
+            f"feature column '{col}' holds NaN or inf values ({int(bad.sum())} cells)"
+        )
+    train_X = ds.X[~ds.is_test]
+    if len(train_X):
+        flat = np.flatnonzero(train_X.max(axis=0) == train_X.min(axis=0))
+        if len(flat):
+            names = ", ".join(f"'{ds.feature_names[i]}'" for i in flat[:3])
+            raise JaxselError(f"feature column {names} is constant on the training rows; drop it")
+    classes = np.unique(ds.y)
+    if len(classes) < 2:
+        raise JaxselError(f"need at least 2 classes, found {len(classes)}")
+    for side, rows in (("train", ~ds.is_test), ("test", ds.is_test)):
+        missing = sorted(set(range(ds.n_classes)) - set(np.unique(ds.y[rows]).tolist()))
+        if missing:
+            names = ", ".join(ds.class_names[m] for m in missing)
+            raise JaxselError(
+                f"the {side} split has no rows of class {names}; use more data or another split"
+            )
+    return ds
+
+
+def from_arrays(
+    X, y, block=None, feature_names=None, class_names=None, test_size=0.3, block_rows=20, seed=0
+) -> Dataset:
+    """A Dataset from in-memory arrays (y already coded 0..C−1). Without ``block`` ids, rows
+    are taken in time order and cut into consecutive blocks of ``block_rows``."""
+    X = np.asarray(X, np.float32)
+    y = np.asarray(y, np.int32)
+    n = len(y)
+    block = (
+        np.arange(n, dtype=np.int64) // max(1, block_rows)
+        if block is None
+        else np.asarray(block, np.int64)
+    )
+    return Dataset(
+        X=X,
+        y=y,
+        feature_names=tuple(feature_names or (f"f{i}" for i in range(X.shape[1]))),
+        class_names=tuple(class_names or (str(c) for c in range(int(y.max()) + 1))),
+        run=np.zeros(n, np.int64),
+        block=block,
+        condition=np.zeros(n, np.int64),
+        is_test=block_split(y, block, test_size, seed),
+    )
+
+
+def block_split(y, blocks, test_size: float = 0.3, seed: int = 0) -> np.ndarray:
+    """Boolean is_test: whole blocks go to test, stratified by each block's majority label.
+
+    Every label's blocks are shuffled and taken into the test side until ``test_size`` of that
+    label's rows are there, so each class lands on both sides whenever it has two blocks.
+    """
+    if not 0.0 < test_size < 1.0:
+        raise JaxselError(f"test size must be between 0 and 1, got {test_size}")
+    y = np.asarray(y)
+    blocks = np.asarray(blocks)
+    rng = np.random.default_rng([seed, 7])
+    uniq, inverse, counts = np.unique(blocks, return_inverse=True, return_counts=True)
+    majority = np.array([np.bincount(y[inverse == b]).argmax() for b in range(len(uniq))])
+    test_blocks = np.zeros(len(uniq), dtype=bool)
+    for label in np.unique(majority):
+        members = rng.permutation(np.flatnonzero(majority == label))
+        if len(members) < 2:
+            continue
+        target = test_size * counts[members].sum()
+        taken = np.cumsum(counts[members])
+        n_take = int(np.clip(np.searchsorted(taken, target) + 1, 1, len(members) - 1))
+        test_blocks[members[:n_take]] = True
+    return test_blocks[inverse]
+
+
+def contiguous_blocks(run, block_rows: int) -> np.ndarray:
+    """Block id per row: consecutive runs of ``block_rows`` rows inside each run."""
+    run = np.asarray(run)
+    out = np.empty(len(run), dtype=np.int64)
+    next_id = 0
+    for r in np.unique(run):
+        rows = np.flatnonzero(run == r)
+        out[rows] = next_id + np.arange(len(rows)) // block_rows
+        next_id = out[rows].max() + 1
+    return out

@@ -1,0 +1,1 @@
+"""Files out: atomic writes, ``mask.json`` (export and schema), orbax checkpoints."""

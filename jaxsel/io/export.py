@@ -1,0 +1,105 @@
+"""mask.json: the selected subset for downstream consumers, validated by a shipped schema."""
+
+from __future__ import annotations
+
+import json
+from importlib import resources
+from pathlib import Path
+
+import jsonschema
+import numpy as np
+
+from jaxsel.errors import JaxselError
+from jaxsel.io.atomic import write_json
+
+SCHEMA_VERSION = 1
+
+
+def schema() -> dict:
+    return json.loads(resources.files("jaxsel").joinpath("io/schemas/mask.schema.json").read_text())
+
+
+def _finite_or_none(x):
+    x = float(x)
+    return x if np.isfinite(x) else None
+
+
+def mask_document(
+    feature_names,
+    mask,
+    feature_scores,
+    metrics: dict,
+    reward: dict,
+    config: dict,
+    dataset: dict,
+    provenance: dict,
+    agents: list | None = None,
+) -> dict:
+    """Assemble (and validate) the mask JSON document."""
+    mask = [bool(b) for b in np.asarray(mask, dtype=bool)]
+    names = [str(n) for n in feature_names]
+    if len(mask) != len(names):
+        raise JaxselError(f"mask has {len(mask)} entries for {len(names)} feature names")
+    doc = {
+        "schema_version": SCHEMA_VERSION,
+        "feature_names": names,
+        "mask": mask,
+        "selected": [n for n, m in zip(names, mask, strict=True) if m],
+        "selected_indices": [i for i, m in enumerate(mask) if m],
+        "feature_scores": {
+            n: _finite_or_none(s) for n, s in zip(names, feature_scores, strict=True)
+        },
+        "metrics": metrics,
+        "reward": reward,
+        "config": config,
+        "dataset": dataset,
+        "provenance": provenance,
+    }
+    if agents is not None:
+        doc["agents"] = agents
+    validate_document(doc, "mask document")
+    return doc
+
+
+def validate_document(doc, where) -> dict:
+    try:
+        jsonschema.validate(doc, schema())
+    except jsonschema.ValidationError as exc:
+        path = "/".join(str(p) for p in exc.absolute_path) or "(top level)"
+        raise JaxselError(f"{where} is not a valid jaxsel mask: at {path}: {exc.message}") from None
+    if not isinstance(doc, dict):
+        raise JaxselError(f"{where} is not a JSON object")
+    n = len(doc["feature_names"])
+    if len(doc["mask"]) != n:
+        raise JaxselError(f"{where}: mask has {len(doc['mask'])} entries for {n} feature names")
+    chosen = [nm for nm, m in zip(doc["feature_names"], doc["mask"], strict=True) if m]
+    if chosen != doc["selected"]:
+        raise JaxselError(f"{where}: 'selected' does not match 'mask'")
+    return doc
+
+
+def save_mask(path, doc: dict) -> None:
+    validate_document(doc, "mask document")
+    write_json(path, doc)
+
+
+def load_mask(path) -> dict:
+    """Read and validate a mask JSON; a one-line JaxselError for anything wrong with it."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise JaxselError(f"mask file not found: {path}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise JaxselError(f"cannot read mask file {path}: {exc.__class__.__name__}") from None
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise JaxselError(
+            f"mask file {path} is not valid JSON (line {exc.lineno}: {exc.msg})"
+        ) from None
+    if isinstance(doc, dict) and doc.get("schema_version") != SCHEMA_VERSION:
+        raise JaxselError(
+            f"mask file {path} has schema_version {doc.get('schema_version')!r}; this jaxsel reads version {SCHEMA_VERSION}"
+        )
+    return validate_document(doc, f"mask file {path}")

@@ -1,0 +1,157 @@
+"""The composite reward of paper §3.3.2 on the proxy's held-out metrics, calibrated:
+
+R(F) = λ1·(w1·acc + w2·prec + w3·rec + w4·F1) − λ2·λ·n − λ3·α·mean_{i≠j}|corr(x_i, x_j)|
+
+Empty subset: no features means the classifier can only predict the training prior, so R(∅)
+is the composite score of the majority-class predictor (count and correlation terms are 0).
+The proxy reproduces this exactly (all quadratic forms vanish), and so does the RF judge.
+
+The calibration map (``jaxsel.reward.calibration``) lives in ``RewardParams`` as arrays of
+fixed shape, so a refitted one swaps in without recompiling.
+"""
+
+from __future__ import annotations
+
+import numbers
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+
+from jaxsel import bitmask
+from jaxsel.errors import JaxselError
+from jaxsel.reward import calibration
+from jaxsel.reward.calibration import Calibration
+from jaxsel.reward.metrics import classification_metrics
+from jaxsel.reward.proxy import ProxyModel, proxy_metrics, soft_or_nan
+
+
+class RewardWeights(struct.PyTreeNode):
+    """Weights of the composite reward (all may vary across agents)."""
+
+    metric_weights: jnp.ndarray  # (4,) w1..w4 for accuracy, precision, recall, F1
+    lambda_cls: float = 1.0  # λ1
+    lambda_count: float = 1.0  # λ2
+    count_penalty: float = 0.004  # λ, per selected feature
+    lambda_corr: float = 1.0  # λ3
+    corr_penalty: float = 0.02  # α
+
+    @classmethod
+    def default(cls, **kw):
+        """The paper's weights, with ``kw`` replacing some (checked: a one-line error for a
+        value that is not a non-negative number, or metric weights that are not 4 of them
+        with a positive sum)."""
+        w = kw.pop("metric_weights", (0.25, 0.25, 0.25, 0.25))
+        if (
+            not isinstance(w, list | tuple)
+            or len(w) != 4
+            or not all(_non_negative_number(x) for x in w)
+            or not sum(w) > 0
+        ):
+            raise JaxselError(
+                f"reward metric_weights must be 4 non-negative numbers with a positive sum, got {w!r}"
+            )
+        for name, v in kw.items():
+            if not _non_negative_number(v):
+                raise JaxselError(f"reward {name} must be a non-negative number, got {v!r}")
+        return cls(metric_weights=jnp.asarray(w, dtype=jnp.float32), **kw)
+
+
+def _non_negative_number(v) -> bool:
+    return not isinstance(v, bool) and isinstance(v, numbers.Real) and 0 <= v < np.inf
+
+
+class RewardParams(struct.PyTreeNode):
+    weights: RewardWeights
+    proxy: ProxyModel
+    calibration: Calibration
+    # Static (``RewardConfig.soft_map``): whether every reward also computes the proxy's soft
+    # accuracy, for a map fitted on enough subsets to read (``calibration_fit.MIN_SOFT_ROWS``).
+    soft_map: bool = struct.field(pytree_node=False, default=False)
+
+    @property
+    def n_features(self) -> int:
+        return self.proxy.means.shape[-1]
+
+
+def correlation_term(abs_corr, m):
+    n = m.sum(-1)
+    s = jnp.einsum("bi,ij,bj->b", m, abs_corr, m) - n
+    return jnp.where(n >= 2, s / jnp.maximum(n * (n - 1), 1.0), 0.0)
+
+
+def compose(weights: RewardWeights, cls_score, n, corr):
+    return (
+        weights.lambda_cls * cls_score
+        - weights.lambda_count * weights.count_penalty * n
+        - weights.lambda_corr * weights.corr_penalty * corr
+    )
+
+
+def evaluate(params: RewardParams, masks, with_soft: bool = False):
+    """Score a batch of (B, d) masks (bool or float). Returns a dict of (B,) arrays; its
+    ``soft_accuracy`` is NaN unless ``params.soft_map`` or ``with_soft`` (static) asks for it."""
+    m = jnp.asarray(masks, dtype=jnp.float32)
+    metrics, soft = proxy_metrics(params.proxy, m, with_soft or params.soft_map)
+    return score_metrics(params, metrics, soft, m)
+
+
+def score_class_scores(params: RewardParams, s, m):
+    """The composite reward of (C, B, n_val) class log-scores for the (B, d) float masks."""
+    pred = jnp.argmax(s, axis=0)
+    metrics = classification_metrics(params.proxy.y_val, pred, params.proxy.n_classes)
+    return score_metrics(params, metrics, soft_or_nan(params.proxy.y_val, s, params.soft_map), m)
+
+
+def score_metrics(params: RewardParams, metrics, soft, m):
+    """The composite reward of (B, 4) held-out metrics and (B,) soft accuracy for the (B, d)
+    float masks ``m``."""
+    raw_cls = metrics @ params.weights.metric_weights
+    cls = calibration.apply(params.calibration, raw_cls, m, soft)
+    n = m.sum(-1)
+    corr = correlation_term(params.proxy.abs_corr, m)
+    return {
+        "reward": compose(params.weights, cls, n, corr),
+        "classification": cls,
+        "raw_classification": raw_cls,
+        "soft_accuracy": soft,
+        "metrics": metrics,
+        "n_features": n,
+        "correlation": corr,
+    }
+
+
+evaluate_jit = jax.jit(evaluate, static_argnames="with_soft")
+# Host calls' batch. Power-of-two buckets compiled a program per size (~2 s each on the robot
+
+
+def reward_of_subset(params: RewardParams, words):
+    m = bitmask.unpack(words, params.n_features)[None]
+    return evaluate(params, m)["reward"][0]
+
+
+@jax.custom_batching.custom_vmap
+def reward_of_words(params: RewardParams, words):
+    """Calibrated reward of one packed subset by the batch proxy (the env's steps use the
+    rank-1 path of ``jaxsel.reward.incremental`` instead; this is for subsets without a parent).
+
+    Under ``vmap`` over subsets it scores the whole batch with one chunked ``evaluate`` call
+    (cache-sized chunks, batch-last sweeps): measured once at 1024 subsets, 30.6k subsets/s
+    against 21.3k for the vmapped one-subset program."""
+    return reward_of_subset(params, words)
+
+
+@reward_of_words.def_vmap
+def _reward_of_words_vmap(axis_size, in_batched, params, words):
+    params_batched, words_batched = in_batched
+    if any(jax.tree_util.tree_leaves(params_batched)):  # per-agent reward params: plain vmap
+        axes = jax.tree_util.tree_map(lambda b: 0 if b else None, params_batched)
+        out = jax.vmap(reward_of_subset, in_axes=(axes, 0 if words_batched else None))(
+            params, words
+        )
+        return out, True
+    if not words_batched:
+        return reward_of_subset(params, words), False
+    masks = jax.vmap(bitmask.unpack, in_axes=(0, None))(words, params.n_features)
+    return evaluate(params, masks)["reward"], True

@@ -1,0 +1,58 @@
+"""How the reward's rows are drawn, the proxy regularized and the judge sized."""
+
+from __future__ import annotations
+
+import dataclasses
+
+from jaxsel.errors import JaxselError
+from jaxsel.reward import calibration
+
+
+@dataclasses.dataclass(frozen=True)
+class RewardConfig:
+    """How the reward rows are drawn and the proxy regularized (static, host-side)."""
+
+    val_fraction: float = 0.3  # of the train split, by blocks, held out for scoring subsets
+    max_fit_rows: int = 20000
+    max_val_rows: int = 1000  # rows the proxy scores every subset on (cost ∝ rows)
+    rf_max_val_rows: int = 8000  # rows the RF judge scores on: more rows, less judge noise
+    components: int = 1  # Gaussian components per class (k-means), for multi-modal classes
+    rda_gamma: float = 0.3  # blend of each component's covariance toward the pooled one
+    shrinkage: float = 0.3  # blend toward the identity (measured: best RF rank agreement)
+    rf_trees: int = 100
+    rf_max_fit_rows: int = 4000
+    calibration_capacity: int = calibration.CAPACITY  # RF-scored masks the map's GP term keeps
+    # Let a map fitted on ``calibration_fit.MIN_SOFT_ROWS`` or more judged subsets read the proxy's
+    # soft accuracy instead of its metric score. Every reward then computes it: at d = 23,
+    # B = 1,024 the batch proxy runs 0.88× and the env's rank-1 step 0.24× (``bench_reward.py
+    # --quick --only throughput``); worth it when many subsets are judged (500 random robot
+    # subsets: Spearman 0.908 vs 0.871 at 500 judged, 0.922 vs 0.898 at 1,000), not on a default
+    # run's dozen, which keep the metric score.
+    soft_map: bool = False
+    seed: int = 0
+
+    def validate(self) -> RewardConfig:
+        """One-line errors for values that would otherwise fail deep inside the fit."""
+        if not 0 < self.val_fraction < 1:
+            raise JaxselError(
+                f"reward_rows.val_fraction must lie in (0, 1), got {self.val_fraction}"
+            )
+        for name in ("rda_gamma", "shrinkage"):
+            v = getattr(self, name)
+            if not 0 <= v <= 1:
+                raise JaxselError(f"reward_rows.{name} must lie in [0, 1], got {v}")
+        for name in (
+            "max_fit_rows",
+            "max_val_rows",
+            "rf_max_val_rows",
+            "components",
+            "rf_trees",
+            "rf_max_fit_rows",
+            "calibration_capacity",
+        ):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise JaxselError(f"reward_rows.{name} must be a positive integer, got {v!r}")
+        if not isinstance(self.soft_map, bool):
+            raise JaxselError(f"reward_rows.soft_map must be true or false, got {self.soft_map!r}")
+        return self

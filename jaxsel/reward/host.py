@@ -1,0 +1,217 @@
+"""``Reward``, the host side of the reward: the reward's rows (an inner block split of the
+training side), the fitted proxy's params with the current calibration map, the RF judge, and
+the refit of the map on judged subsets."""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+
+from jaxsel.data import Dataset, block_split
+from jaxsel.errors import JaxselError
+from jaxsel.reward import calibration_fit
+from jaxsel.reward.calibration import Calibration
+from jaxsel.reward.composite import RewardParams, RewardWeights, evaluate_jit
+from jaxsel.reward.config import RewardConfig
+from jaxsel.reward.judge import ForestJudge
+from jaxsel.reward.metrics import agreement
+from jaxsel.reward.proxy_fit import fit_proxy
+
+# Host calls' batch. Power-of-two buckets compiled a program per size (~2 s each on the robot
+# data) and rounded differently in the last bit (9 of 1,280 random subsets between 64 and
+# 512); one size costs 1.4x per subset on a 512-subset call (2.7 ms per 64).
+PROXY_CHUNK = 64
+
+
+def _subsample(rng, rows, limit):
+    return rows if len(rows) <= limit else np.sort(rng.choice(rows, limit, replace=False))
+
+
+def _check_masks(masks, d):
+    masks = np.asarray(masks)
+    if masks.ndim == 1:
+        masks = masks[None]
+    if masks.ndim != 2 or masks.shape[1] != d:
+        raise JaxselError(f"masks must have {d} entries (one per feature), got shape {masks.shape}")
+    return masks.astype(bool)
+
+
+class Reward:
+    """Host-side owner of the reward: rows, the proxy's params, the RF judge and its cache."""
+
+    def __init__(
+        self,
+        dataset: Dataset,
+        weights: RewardWeights | None = None,
+        config: RewardConfig | None = None,
+    ):
+        self.config = (config or RewardConfig()).validate()
+        cfg = self.config
+        ds = dataset
+        if ds.n_features == 0:
+            raise JaxselError("the dataset has no features (d = 0)")
+        if not np.isfinite(ds.X).all():
+            raise JaxselError("the feature table holds NaN or inf values")
+        if len(np.unique(ds.y)) < 2:
+            raise JaxselError("the labels have only one class; a reward needs at least 2")
+        train = ds.train()
+        inner_test = block_split(train.y, train.block, cfg.val_fraction, cfg.seed)
+        rng = np.random.default_rng([cfg.seed, 11])
+        fit_rows = _subsample(rng, np.flatnonzero(~inner_test), cfg.max_fit_rows)
+        rf_val_rows = _subsample(
+            rng, np.flatnonzero(inner_test), max(cfg.rf_max_val_rows, cfg.max_val_rows)
+        )
+        val_rows = _subsample(rng, rf_val_rows, cfg.max_val_rows)
+        C = ds.n_classes
+        for side, rows in (("fit", fit_rows), ("validation", val_rows)):
+            missing = sorted(set(range(C)) - set(np.unique(train.y[rows]).tolist()))
+            if missing:
+                names = ", ".join(ds.class_names[i] for i in missing)
+                raise JaxselError(
+                    f"the reward's {side} rows have no class {names}; the held-out split is missing a class"
+                )
+        self.dataset = ds
+        self.n_features = ds.n_features
+        self.n_classes = C
+        self.X_fit, self.y_fit = train.X[fit_rows], train.y[fit_rows]
+        self.X_val, self.y_val = train.X[val_rows], train.y[val_rows]
+        self.X_rf_val, self.y_rf_val = train.X[rf_val_rows], train.y[rf_val_rows]
+        # The RF judge's own random sample of the fit rows (a prefix would miss whole runs).
+        self.rf_rows = _subsample(rng, np.arange(len(fit_rows)), cfg.rf_max_fit_rows)
+        self.X_rf_fit, self.y_rf_fit = self.X_fit[self.rf_rows], self.y_fit[self.rf_rows]
+        self.weights = weights or RewardWeights.default()
+        proxy = fit_proxy(self.X_fit, self.y_fit, self.X_val, self.y_val, C, cfg)
+        self.params = RewardParams(
+            weights=self.weights,
+            proxy=proxy,
+            calibration=Calibration.identity(self.n_features, cfg.calibration_capacity),
+            soft_map=cfg.soft_map,
+        )
+        self.judge = ForestJudge(
+            self.X_rf_fit,
+            self.y_rf_fit,
+            self.X_rf_val,
+            self.y_rf_val,
+            C,
+            trees=cfg.rf_trees,
+            seed=cfg.seed,
+            score=lambda metrics, masks: self.compose_metrics(metrics, masks)["reward"],
+            majority=np.bincount(self.y_fit).argmax(),
+        )
+
+    # ------------------------------------------------------------------ scoring
+
+    def proxy(self, masks, params: RewardParams | None = None, with_soft: bool = False) -> dict:
+        """Score (B, d) masks on host, in chunks of ``PROXY_CHUNK`` (the last one padded): one
+        compiled program serves calls of every size, and a subset's reward does not depend on
+        the call it came in. ``with_soft``: compute the soft accuracy even where the map does
+        not read it."""
+        masks = _check_masks(masks, self.n_features)
+        n = len(masks)
+        padded = np.zeros((-(-max(n, 1) // PROXY_CHUNK) * PROXY_CHUNK, self.n_features), bool)
+        padded[:n] = masks
+        params = params or self.params
+        parts = [
+            evaluate_jit(params, jnp.asarray(chunk), with_soft=with_soft)
+            for chunk in np.split(padded, len(padded) // PROXY_CHUNK)
+        ]
+        return {k: np.concatenate([np.asarray(p[k]) for p in parts])[:n] for k in parts[0]}
+
+    def rf_cached(self, mask) -> bool:
+        """Whether the RF judge has already scored this (d,) bool subset."""
+        return self.judge.cached(np.asarray(mask, bool))
+
+    def rf_scored_masks(self) -> np.ndarray:
+        """(S, d) bool: every subset the RF judge has scored so far, in scoring order."""
+        return self.judge.scored_masks(self.n_features)
+
+    def rf_metrics(self, masks, second_forest: bool = False) -> np.ndarray:
+        """(S, 4) RandomForest metrics on the held-out reward rows, cached by bitmask;
+        ``second_forest``: by the same forest with seed + 1 (its own cache)."""
+        return self.judge.metrics(_check_masks(masks, self.n_features), second_forest)
+
+    def rf_screen(self, masks, trees: int) -> np.ndarray:
+        """(S,) rewards by the judge's first ``trees`` trees (``ForestJudge.screen``)."""
+        return self.judge.screen(_check_masks(masks, self.n_features), trees)
+
+    def rf_work(self) -> tuple[int, int]:
+        """(trees grown, forest fits) by the judge so far: what its verdicts have cost."""
+        return self.judge.trees_grown, self.judge.forest_fits
+
+    def rf_reward(self, masks, second_forest: bool = False) -> dict:
+        """The RF judge's composite reward, same weights and penalties as the proxy's."""
+        masks = _check_masks(masks, self.n_features)
+        return self.compose_metrics(self.rf_metrics(masks, second_forest), masks)
+
+    def rf_reward_other_forests(self, masks, forests: int) -> np.ndarray:
+        """(forests, S) RF rewards by the judge with forest seeds + 1 … + ``forests`` on the
+        same rows (uncached, beyond the second forest's): how much of a gap between two
+        subsets is one forest's chance, for reports."""
+        masks = _check_masks(masks, self.n_features)
+        out = []
+        for k in range(1, forests + 1):
+            if k == 1:
+                metrics = self.rf_metrics(masks, second_forest=True)
+            else:
+                metrics = np.stack([self.judge.verdict(m, self.config.seed + k) for m in masks])
+            out.append(self.compose_metrics(metrics, masks)["reward"])
+        return np.stack(out)
+
+    def compose_metrics(self, metrics, masks) -> dict:
+        """The composite reward of (S, 4) classifier metrics for the (S, d) bool ``masks``:
+        the judge's, or a forest's measured on other rows (the test split, in reports), with
+        the same weights and the same correlation penalty (fit rows' correlations)."""
+        w = np.asarray(self.weights.metric_weights)
+        cls = metrics @ w
+        m = masks.astype(np.float64)
+        n = m.sum(-1)
+        abs_corr = np.asarray(self.params.proxy.abs_corr, np.float64)
+        pair_sum = np.einsum("bi,ij,bj->b", m, abs_corr, m) - n
+        corr = np.where(n >= 2, pair_sum / np.maximum(n * (n - 1), 1.0), 0.0)
+        w = self.weights
+        reward = (
+            float(w.lambda_cls) * cls
+            - float(w.lambda_count) * float(w.count_penalty) * n
+            - float(w.lambda_corr) * float(w.corr_penalty) * corr
+        )
+        return {
+            "reward": reward,
+            "classification": cls,
+            "metrics": metrics,
+            "n_features": n,
+            "correlation": corr,
+        }
+
+    # ------------------------------------------------------------------ calibration
+
+    def fit_calibration(
+        self, masks, params: RewardParams | None = None, capacity: int | None = None
+    ) -> tuple[RewardParams, dict]:
+        """Fit the proxy→RF map on ``masks`` (RF-scored, cached); return new params and agreement.
+
+        ``before`` is the current map on these masks (out of sample for it); ``after`` is the
+        refitted map on the same masks (in sample). ``capacity``: GP rows of the new map
+        (default the config's; another value changes the map's shapes, so programs that take
+        it compile once more).
+        """
+        params = params or self.params
+        masks = _check_masks(masks, self.n_features)
+        rf = self.rf_reward(masks)
+        before = self.proxy(masks, params)
+        cal, fit_info = calibration_fit.fit(
+            before["raw_classification"],
+            masks,
+            rf["classification"],
+            capacity=capacity or self.config.calibration_capacity,
+            seed=self.config.seed,
+            soft=before["soft_accuracy"] if params.soft_map else None,
+        )
+        new_params = params.replace(calibration=cal)
+        after = self.proxy(masks, new_params)
+        stats_ = {
+            "n_subsets": int(len(masks)),
+            **fit_info,
+            **{f"before_{k}": v for k, v in agreement(before["reward"], rf["reward"]).items()},
+            **{f"after_{k}": v for k, v in agreement(after["reward"], rf["reward"]).items()},
+        }
+        return new_params, stats_

@@ -1,0 +1,118 @@
+"""The random-forest judge: RandomForest(``trees``) fitted on the reward's fit rows with a
+subset's columns, scored on its held-out rows. Verdicts are cached by bitmask; a second forest
+(seed + 1) gives a second opinion; the first trees of the same forest, cut short, screen
+subsets cheaply, and the best partial forests are grown on to a full verdict instead of refit.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from sklearn.ensemble import RandomForestClassifier
+
+from jaxsel import bitmask
+from jaxsel.reward.metrics import classification_metrics_np
+
+# Partial forests kept for a later full verdict (~1.4 MB each at 10 trees on the robot data).
+KEEP_PARTIAL = 8
+
+
+def _key(mask) -> bytes:
+    return bitmask.key_of(bitmask.pack_np(mask))
+
+
+class ForestJudge:
+    """Verdicts (4 metrics) of the forest on (d,) bool subsets; ``score`` turns (S, 4) metrics
+    of (S, d) subsets into the rewards that rank screened subsets."""
+
+    def __init__(self, X_fit, y_fit, X_val, y_val, n_classes, trees, seed, score, majority):
+        self.X_fit, self.y_fit, self.X_val, self.y_val = X_fit, y_fit, X_val, y_val
+        self.n_classes, self.trees, self.seed = n_classes, trees, seed
+        self.score = score
+        self.majority = majority  # the empty subset's prediction: the fit rows' majority class
+        self.cache: dict[bytes, np.ndarray] = {}  # packed subset → metrics (4,)
+        # The second opinion, asked only to confirm a selection step; recomputed, not
+        # checkpointed (deterministic).
+        self.second_cache: dict[bytes, np.ndarray] = {}
+        self.screen_cache: dict[tuple[int, bytes], float] = {}  # (trees, subset) → reward
+        self._partial: dict[bytes, tuple[float, RandomForestClassifier]] = {}
+        self.seconds = 0.0
+        self.trees_grown = 0  # every tree fitted, and in how many fit calls: the cost counters
+        self.forest_fits = 0
+
+    def cached(self, mask) -> bool:
+        return _key(mask) in self.cache
+
+    def scored_masks(self, d: int) -> np.ndarray:
+        """(S, d) bool: every subset judged so far, in judging order."""
+        rows = [bitmask.unpack_np(np.frombuffer(k, np.uint32), d) for k in self.cache]
+        return np.array(rows, dtype=bool).reshape(len(rows), d)
+
+    def metrics(self, masks, second_forest: bool = False) -> np.ndarray:
+        """(S, 4) verdicts, cached; ``second_forest``: by the forest with seed + 1."""
+        cache = self.second_cache if second_forest else self.cache
+        out = np.empty((len(masks), 4))
+        for i, m in enumerate(masks):
+            key = _key(m)
+            if key not in cache:
+                t0 = time.perf_counter()
+                cache[key] = self.verdict(m, self.seed + int(second_forest))
+                self.seconds += time.perf_counter() - t0
+            out[i] = cache[key]
+        return out
+
+    def verdict(self, m, forest_seed: int) -> np.ndarray:
+        """One uncached verdict by the forest with ``forest_seed``."""
+        if not m.any():
+            pred = np.full(len(self.y_val), self.majority)
+            return classification_metrics_np(self.y_val, pred, self.n_classes)
+        partial = self._partial.pop(_key(m), None) if forest_seed == self.seed else None
+        rf = partial[1] if partial else self._forest(self.trees, forest_seed)
+        return self._grow(rf, m, self.trees)
+
+    def screen(self, masks, trees: int) -> np.ndarray:
+        """(S,) rewards by the forest's first ``trees`` trees: a cheap and noisier ranking for
+        the full judge to decide among (robot data, the 113 flips and swaps of a 5-feature
+        subset: Spearman with the full judge 0.87 at 10 of 100 trees, 0.94 at 20, at 0.15× and
+        0.24× of its time; the calibrated proxy: 0.68). Cached; the best ``KEEP_PARTIAL``
+        forests are kept and grown by a later full verdict."""
+        if trees >= self.trees:
+            return self.score(self.metrics(masks), masks)
+        out = np.empty(len(masks))
+        for i, m in enumerate(masks):
+            key = _key(m)
+            if (trees, key) not in self.screen_cache:
+                t0 = time.perf_counter()
+                rf = self._forest(trees, self.seed) if m.any() else None
+                metrics = self._grow(rf, m, trees) if rf is not None else self.verdict(m, self.seed)
+                r = float(self.score(metrics[None], m[None])[0])
+                self.seconds += time.perf_counter() - t0
+                self.screen_cache[trees, key] = r
+                if rf is not None:
+                    self._keep_partial(key, r, rf)
+            out[i] = self.screen_cache[trees, key]
+        return out
+
+    def _forest(self, trees: int, forest_seed: int) -> RandomForestClassifier:
+        # warm_start: a forest grown to more trees later equals one fitted with them at once
+        # (sklearn draws the tree seeds in the same order), so a screen's trees are reused.
+        return RandomForestClassifier(
+            n_estimators=trees, random_state=forest_seed, n_jobs=-1, warm_start=True
+        )
+
+    def _grow(self, rf: RandomForestClassifier, m, trees: int) -> np.ndarray:
+        """Grow ``rf`` to ``trees`` trees on the fit rows; its held-out metrics."""
+        done = len(getattr(rf, "estimators_", ()))
+        rf.set_params(n_estimators=trees)
+        rf.fit(self.X_fit[:, m], self.y_fit)
+        self.trees_grown += trees - done
+        self.forest_fits += 1
+        pred = rf.predict(self.X_val[:, m])
+        return classification_metrics_np(self.y_val, pred, self.n_classes)
+
+    def _keep_partial(self, key: bytes, screen: float, rf) -> None:
+        self._partial[key] = (screen, rf)
+        if len(self._partial) > KEEP_PARTIAL:
+            worst = min(self._partial, key=lambda k: self._partial[k][0])
+            del self._partial[worst]

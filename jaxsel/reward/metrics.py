@@ -1,0 +1,60 @@
+"""Classification metrics of the reward: accuracy and macro precision / recall / F1, jitted
+for the proxy's batches and in NumPy for the judge, and the rank agreement of two rewards."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from scipy import stats
+
+METRICS = ("accuracy", "precision", "recall", "f1")
+
+
+def classification_metrics(y_true, y_pred, n_classes: int):
+    """accuracy and macro precision / recall / F1 (zero_division=0), as scikit-learn computes
+    them when every class occurs in ``y_true``. ``y_true`` is (n,); ``y_pred`` may carry
+    leading batch axes. Rows whose true label is −1 are padding and count nowhere. The counts
+    are one small matrix product per predicted class (measured ~8× faster than a one-hot
+    (…, n, C) reduction inside the vmapped env step)."""
+    true_1h = jax.nn.one_hot(y_true, n_classes)  # padding rows (label −1) are all zero
+    valid = (y_true >= 0).astype(jnp.float32)
+    counts_of = jnp.concatenate([true_1h, valid[:, None]], axis=1)  # (n, C + 1)
+    counts = [
+        jnp.einsum("...n,nk->...k", (y_pred == c).astype(jnp.float32), counts_of)
+        for c in range(n_classes)
+    ]
+    tp = jnp.stack([k[..., c] for c, k in enumerate(counts)], axis=-1)
+    n_pred = jnp.stack([k[..., n_classes] for k in counts], axis=-1)
+    n_true = true_1h.sum(axis=0)
+    acc = tp.sum(axis=-1) / jnp.maximum(valid.sum(), 1.0)
+    prec = jnp.where(n_pred > 0, tp / jnp.maximum(n_pred, 1), 0.0).mean(axis=-1)
+    rec = jnp.where(n_true > 0, tp / jnp.maximum(n_true, 1), 0.0).mean(axis=-1)
+    denom = n_pred + n_true
+    f1 = jnp.where(denom > 0, 2 * tp / jnp.maximum(denom, 1), 0.0).mean(axis=-1)
+    return jnp.stack([acc, prec, rec, f1], axis=-1)
+
+
+def classification_metrics_np(y_true, y_pred, n_classes: int) -> np.ndarray:
+    """NumPy twin of ``classification_metrics`` for host-side scoring (the RF judge): no
+    per-shape compilation."""
+    y_true, y_pred = np.asarray(y_true), np.asarray(y_pred)
+    cm = np.zeros((n_classes, n_classes))
+    np.add.at(cm, (y_true, y_pred), 1.0)
+    tp, n_pred, n_true = np.diag(cm), cm.sum(0), cm.sum(1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        prec = np.where(n_pred > 0, tp / np.maximum(n_pred, 1), 0.0).mean()
+        rec = np.where(n_true > 0, tp / np.maximum(n_true, 1), 0.0).mean()
+        f1 = np.where(n_pred + n_true > 0, 2 * tp / np.maximum(n_pred + n_true, 1), 0.0).mean()
+    return np.array([tp.sum() / max(len(y_true), 1), prec, rec, f1])
+
+
+def agreement(proxy_reward, rf_reward) -> dict:
+    """Spearman rank correlation and mean absolute error between two reward vectors."""
+    p, r = np.asarray(proxy_reward, np.float64), np.asarray(rf_reward, np.float64)
+    rho = (
+        stats.spearmanr(p, r).statistic
+        if len(p) > 2 and p.std() > 0 and r.std() > 0
+        else float("nan")
+    )
+    return {"spearman": float(rho), "mae": float(np.abs(p - r).mean())}

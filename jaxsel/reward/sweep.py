@@ -1,0 +1,89 @@
+"""Inverse and log-determinant of batches of SPD matrices by the sweep operator, in plain
+elementwise ops (no LAPACK custom call), batch-last."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+SWEEP_BLOCK = 3  # pivots per pass of the blocked sweep (d = 23: 3 and 4 best of 2-12; 3 has
+# a closed-form block inverse)
+
+
+def _scalar_sweep(a):
+    """One pivot per pass: (d, d, N) SPD → (−A⁻¹, logdet)."""
+    d = a.shape[0]
+    eye = jnp.eye(d, dtype=a.dtype)
+
+    def body(k, carry):
+        a, logdet = carry
+        e = eye[k]
+        col, row, p = a[:, k, :], a[k, :, :], a[k, k, :]
+        inv_p = 1.0 / p
+        a = a - col[:, None, :] * (row * inv_p)[None, :, :]
+        a = a + (e[:, None, None] * row[None, :, :] + col[:, None, :] * e[None, :, None]) * inv_p
+        a = a - (e[:, None] * e[None, :])[:, :, None] * (inv_p + 2.0)
+        return a, logdet + jnp.log(p)
+
+    init = (a, jnp.zeros(a.shape[-1], a.dtype))
+    return jax.lax.fori_loop(0, d, body, init, unroll=d <= 32)
+
+
+def _small_neg_inverse(a):
+    """(s, s, N) SPD blocks → (−A⁻¹, logdet): in closed form (cofactors over the determinant)
+    for s ≤ 3, by a scalar sweep beyond. A scalar sweep of a 3 × 3 block is a chain of tiny
+    kernels: the whole d = 23 inverse ran ~1.5× faster in closed form (1,536 matrices)."""
+    s = a.shape[0]
+    if s > 3:
+        return _scalar_sweep(a)
+    if s == 1:
+        return -1.0 / a, jnp.log(a[0, 0])
+    if s == 2:
+        det = a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]
+        adj = jnp.stack([jnp.stack([a[1, 1], -a[0, 1]]), jnp.stack([-a[1, 0], a[0, 0]])])
+        return -adj / det, jnp.log(det)
+    c00 = a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1]
+    c01 = a[1, 2] * a[2, 0] - a[1, 0] * a[2, 2]
+    c02 = a[1, 0] * a[2, 1] - a[1, 1] * a[2, 0]
+    c11 = a[0, 0] * a[2, 2] - a[0, 2] * a[2, 0]
+    c12 = a[0, 1] * a[2, 0] - a[0, 0] * a[2, 1]
+    c22 = a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]
+    det = a[0, 0] * c00 + a[0, 1] * c01 + a[0, 2] * c02
+    adj = jnp.stack(
+        [jnp.stack([c00, c01, c02]), jnp.stack([c01, c11, c12]), jnp.stack([c02, c12, c22])]
+    )
+    return -adj / det, jnp.log(det)
+
+
+def block_sweep(a, block: int):
+    """``block`` pivots S per pass over the whole matrix, so the (d, d, N) array streams
+    through memory d/block times instead of d: A_RR ← A_RR − A_RS A_SS⁻¹ A_SR,
+    A_SR ← A_SS⁻¹ A_SR (and its transpose), A_SS ← −A_SS⁻¹, with A_SS⁻¹ in closed form. Uses
+    symmetry: the block's columns are its rows. An unchosen feature's identity row and column
+    stay exact (its cofactors hold exact zeros)."""
+    d = a.shape[0]
+    logdet = jnp.zeros(a.shape[-1], a.dtype)
+    for k0 in range(0, d, block):
+        k1 = min(k0 + block, d)
+        neg_w, ld = _small_neg_inverse(a[k0:k1, k0:k1])  # −A_SS⁻¹, log det A_SS
+        rows = a[k0:k1]  # (s, d, N) = A_S·
+        w_rows = -sum(neg_w[:, t][:, None] * rows[t][None] for t in range(k1 - k0))
+        a = a - sum(rows[t][:, None] * w_rows[t][None] for t in range(k1 - k0))
+        w_rows = w_rows.at[:, k0:k1].set(neg_w)
+        a = a.at[k0:k1].set(w_rows).at[:, k0:k1].set(jnp.transpose(w_rows, (1, 0, 2)))
+        logdet = logdet + ld
+    return a, logdet
+
+
+def sweep_inverse(a):
+    """Inverse and log-determinant of SPD matrices stored batch-last, ``a``: (d, d, N).
+
+    The sweep operator in plain elementwise ops, not a LAPACK custom call: XLA:CPU's batched
+    ``potrf`` shares the enclosing program's thread pool and deadlocked inside the vmapped PPO
+    scan on 2 cores (jaxlib 0.10.2). Batch-last keeps the vector lanes on the batch. SPD input
+    needs no pivoting. Up to d = 32 (unrolled) the pivots go ``SWEEP_BLOCK`` at a time.
+    Returns (inverse (d, d, N), logdet (N,)).
+    """
+    d = a.shape[0]
+    swept, logdet = block_sweep(a, SWEEP_BLOCK) if d <= 32 else _scalar_sweep(a)
+    return -swept, logdet

@@ -1,0 +1,1 @@
+"""From trained policies to one subset: candidates, the RF-verified polish, held-out scores."""
