@@ -34,7 +34,7 @@ from jaxsel.agents.config import Hyperparams, TrainConfig  # noqa: E402
 from jaxsel.io.atomic import write_json  # noqa: E402
 from jaxsel.reward import RewardConfig, RewardWeights  # noqa: E402
 from jaxsel.reward.host import Reward  # noqa: E402
-from jaxsel.train import RunSpec, train_run  # noqa: E402
+from jaxsel.run import RunSpec, train_run  # noqa: E402
 
 
 def run_jaxsel(ds, total_steps: int) -> dict:

@@ -136,7 +136,7 @@ def judge_self_agreement(rw, masks, rf_reward) -> dict:
     """The RF judge against the same judge with another forest seed on the same rows and
     subsets: Spearman (the ceiling any proxy's agreement with one forest can expect) and the
     standard deviation of their reward differences (the judge's own noise, which sets
-    ``select.ADD_MARGIN``)."""
+    ``PolishConfig.add_margin``)."""
     other = rw.rf_reward(masks, second_forest=True)["reward"]
     return {
         "rf_self_spearman": rank_agreement(other, rf_reward)["spearman"],

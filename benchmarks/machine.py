@@ -37,4 +37,4 @@ def machine_line() -> str:
         versions += f" · SB3 {stable_baselines3.__version__} · torch {torch.__version__}"
     except ImportError:
         pass
-    return f"# {time.strftime('%Y-%m-%d %H:%M')} · {cpu} · {os.cpu_count()} CPUs · {versions}"
+    return f"# {time.strftime('%Y-%m-%d')} · {cpu} · {os.cpu_count()} CPUs · {versions}"

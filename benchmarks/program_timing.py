@@ -10,7 +10,7 @@ import jax.numpy as jnp
 
 from jaxsel import env as E
 from jaxsel.agents.config import TrainConfig
-from jaxsel.train import _agent_sharding, compiled_train
+from jaxsel.run import agent_sharding, compiled_train
 
 
 def time_chunks(
@@ -32,7 +32,7 @@ def time_chunks(
     keys = jnp.stack([jax.random.PRNGKey(int(s)) for s in seeds])
     t0 = time.perf_counter()
     rs = init_v(keys, hps, env_params)
-    sharding = _agent_sharding(devices, len(seeds))
+    sharding = agent_sharding(devices, len(seeds))
     if sharding is not None:
         rs, hps = jax.device_put((rs, hps), sharding)
     rs, out = chunk_v(rs, hps, env_params)

@@ -32,8 +32,8 @@ from jaxsel.io.export import load_mask, save_mask
 from jaxsel.models.cnn_lstm import ClassifierConfig, fit_classifiers
 from jaxsel.reward import RewardConfig, RewardWeights
 from jaxsel.reward.host import Reward
+from jaxsel.run import RunSpec, train_run
 from jaxsel.search.select import heldout_metrics
-from jaxsel.train import RunSpec, train_run
 
 HERE = Path(__file__).resolve().parent
 COMBOS = {"1": (1.0,), "1+2": (1.0, 2.0), "1+2+3": (1.0, 2.0, 3.0), "1+2+3+5": (1.0, 2.0, 3.0, 5.0)}

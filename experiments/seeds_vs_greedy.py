@@ -20,7 +20,8 @@ import numpy as np
 from selection_report import greedy_forward, test_split
 
 from jaxsel.reward.host import Reward
-from jaxsel.train import build_parser, dataset_from_args, spec_from_args, train_run
+from jaxsel.run import train_run
+from jaxsel.train import build_parser, dataset_from_args, spec_from_args
 
 
 def main():

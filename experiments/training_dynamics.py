@@ -34,7 +34,7 @@ from jaxsel import plots  # noqa: E402
 from jaxsel.agents.config import Hyperparams  # noqa: E402
 from jaxsel.io.atomic import atomic_path, write_text  # noqa: E402
 from jaxsel.reward import RewardConfig, RewardWeights  # noqa: E402
-from jaxsel.train import RunSpec, train_run  # noqa: E402
+from jaxsel.run import RunSpec, train_run  # noqa: E402
 
 LRS = (1e-4, 1e-3, 1e-2)
 CLIPS = (0.2, 0.3, 0.4)

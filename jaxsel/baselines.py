@@ -25,13 +25,14 @@ from sklearn.feature_selection import RFE, SequentialFeatureSelector, f_classif
 from sklearn.model_selection import GroupKFold
 
 from jaxsel import __version__
+from jaxsel.cli.data_args import add_data_arguments, dataset_from_args
 from jaxsel.errors import HelpFormatter, JaxselError, cli_main
 from jaxsel.io.atomic import check_writable
 from jaxsel.io.export import mask_document, save_mask
 from jaxsel.reward import METRICS, RewardConfig
 from jaxsel.reward.host import Reward
+from jaxsel.run import jsonable
 from jaxsel.search import select as S
-from jaxsel.train import _jsonable, add_data_arguments, dataset_from_args
 
 METHODS = ("skb", "rfe", "rffi", "mrmr", "boruta", "sfs")
 MAX_ROWS = 6000  # training rows the slower selectors fit on (a random sample, fixed seed)
@@ -185,7 +186,7 @@ def mask_doc(method: str, dataset, reward: Reward, mask, k, seed: int, seconds: 
             "selector": method,
             "k": None if k is None else int(k),
             "seed": seed,
-            "dataset_meta": _jsonable(dataset.meta),
+            "dataset_meta": jsonable(dataset.meta),
         },
         dataset=dataset.fingerprint(),
         provenance={

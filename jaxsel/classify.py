@@ -51,7 +51,7 @@ def _defaults_from_mask(args, doc) -> None:
 
 @cli_main
 def main(argv=None):
-    from jaxsel.train import add_data_arguments, dataset_from_args
+    from jaxsel.cli.data_args import add_data_arguments, dataset_from_args
 
     ap = argparse.ArgumentParser(
         prog="python -m jaxsel.classify",

@@ -67,7 +67,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         self.random_state = random_state
 
     def _spec(self):
-        from jaxsel.train import RunSpec
+        from jaxsel.run import RunSpec
 
         config = TrainConfig(
             num_envs=self.num_envs,
@@ -97,7 +97,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
 
     def fit(self, X, y, groups=None):
         """Train the agent on (X, y) and keep the selected subset. Returns self."""
-        from jaxsel.train import train_run
+        from jaxsel.run import train_run
 
         spec = self._spec()  # the parameters are checked before the data
         X, y = validate_data(self, X, y, dtype=np.float64, ensure_min_samples=2)

@@ -21,7 +21,8 @@ if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from jaxsel import data, sim  # noqa: E402
+from jaxsel import data  # noqa: E402
+from jaxsel.data import sim  # noqa: E402
 
 SMALL = dataclasses.replace(sim.RobotParams(), samples_per_run=12_000, repeats=2)
 

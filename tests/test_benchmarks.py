@@ -1,5 +1,6 @@
 """The benchmarks' own pieces: the NumPy twin of the reward equals jaxsel's, and each
-benchmark script runs with --quick (skipped where its extra is not installed)."""
+benchmark script runs with --smoke (those that need the bench extra, SB3 and torch, are
+marked slow)."""
 
 from __future__ import annotations
 
@@ -40,7 +41,6 @@ def test_numpy_reward_equals_jaxsel(soft_map):
 
 
 def test_gym_env_matches_jax_env():
-    pytest.importorskip("gymnasium")
     from gym_env import FeatureSelectionEnv
 
     X, y = xor_table(600)
@@ -59,6 +59,7 @@ def test_gym_env_matches_jax_env():
     assert total == pytest.approx(want, abs=1e-4)
 
 
+@pytest.mark.slow  # ~30 s of compiles and RF fits on 2 cores; run with -m slow
 def test_bench_reward_quick(tmp_path):
     out = tmp_path / "b.json"
     _run("bench_reward.py", "--judge-noise", "--json", out)
@@ -72,6 +73,7 @@ def test_bench_reward_quick(tmp_path):
         assert rank1 and all(r["agree"] >= 0.99 for r in rank1), path
 
 
+@pytest.mark.slow  # needs the bench extra (SB3, torch); ~50 s on 2 cores; run with -m slow
 def test_bench_vs_sb3_quick(tmp_path):
     pytest.importorskip("stable_baselines3")
     out = tmp_path / "s.json"
@@ -109,6 +111,7 @@ def test_bench_scaling_smoke(tmp_path):
     assert all(r["steps_per_s"] > 0 for r in recs) and png.stat().st_size > 1000
 
 
+@pytest.mark.slow  # needs the bench extra (SB3, torch); ~50 s on 2 cores; run with -m slow
 def test_bench_end_to_end_smoke(tmp_path):
     pytest.importorskip("stable_baselines3")
     out = tmp_path / "e.json"

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from jaxsel import data, features, sim
+from jaxsel import data
+from jaxsel.data import features, sim
 from jaxsel.errors import JaxselError
 
 from .conftest import SMALL

@@ -174,3 +174,14 @@ def test_batched_reward_rule_equals_one_subset_program(params):
         [[float(one(params.reward, words[i, j])) for j in range(5)] for i in range(3)]
     )
     np.testing.assert_allclose(np.asarray(batched), single, rtol=1e-5, atol=1e-6)
+
+
+def test_the_env_and_the_agents_import_without_scikit_learn():
+    """The JAX side (env, reward, PPO) stands alone; only the host side fits with sklearn."""
+    import subprocess
+    import sys
+
+    code = "import sys, jaxsel.env, jaxsel.agents.ppo; print(sorted(m for m in sys.modules if m.split('.')[0] == 'sklearn'))"
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert res.stdout.strip() == "[]"

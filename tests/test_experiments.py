@@ -12,6 +12,7 @@ EXPERIMENTS = Path(__file__).parent.parent / "experiments"
 sys.path.insert(0, str(EXPERIMENTS))
 
 
+@pytest.mark.slow  # three scripts end to end, ~40 s on 2 cores; run with -m slow
 def test_experiment_scripts_run_and_write_their_outputs(tmp_path):
     import noise_robustness
     import per_label

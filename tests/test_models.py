@@ -11,9 +11,10 @@ from sklearn.ensemble import RandomForestClassifier
 from sklearn.feature_selection import SelectKBest, f_classif
 
 from jaxsel import baselines as B
-from jaxsel import classify, data, sequences
+from jaxsel import classify, data
 from jaxsel.errors import JaxselError
 from jaxsel.io.export import load_mask, save_mask
+from jaxsel.models import sequences
 from jaxsel.models.cnn_lstm import ClassifierConfig, fit_classifier, fscore_report
 from jaxsel.reward.host import Reward
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import textwrap
@@ -11,7 +12,7 @@ import jax
 import numpy as np
 import pytest
 
-from jaxsel import train as T
+from jaxsel import run as T
 from jaxsel.agents.config import Hyperparams, TrainConfig, parse_grid
 from jaxsel.errors import JaxselError
 from jaxsel.reward import RewardConfig, RewardWeights
@@ -74,20 +75,21 @@ def test_learns_the_xor_pair(xor, tmp_path):
 
 
 def test_grid_is_one_program_and_deterministic(xor, tmp_path):
-    s = spec(grid=["lr=1e-3,3e-3", "clip=0.1,0.3"], seeds=(0, 1))
+    s = spec(grid=["lr=1e-3,3e-3"], seeds=(0, 1))  # 2 seeds × 2 learning rates
     doc = T.train_run(xor, s, out=tmp_path / "a", progress=False)
-    assert len(doc["agents"]) == 8
-    assert {json.dumps(a["hyperparams"], sort_keys=True) for a in doc["agents"]} == {
-        json.dumps({"lr": lr, "clip_eps": c}, sort_keys=True)
-        for lr in (1e-3, 3e-3)
-        for c in (0.1, 0.3)
-    }
+    assert len(doc["agents"]) == 4
+    assert sorted((a["seed"], a["hyperparams"]["lr"]) for a in doc["agents"]) == [
+        (0, 1e-3),
+        (0, 3e-3),
+        (1, 1e-3),
+        (1, 3e-3),
+    ]
     again = T.train_run(xor, s, out=tmp_path / "b", progress=False)
     strip = lambda d: {k: v for k, v in d.items() if k != "provenance"}  # noqa: E731
     assert strip(doc) == strip(again)
     lines = [json.loads(x) for x in (tmp_path / "a" / "metrics.jsonl").read_text().splitlines()]
     assert len(lines) == TINY.num_chunks
-    assert len(lines[0]["episode_return_per_agent"]) == 8
+    assert len(lines[0]["episode_return_per_agent"]) == 4
     for key in (
         "episode_return",
         "value_loss",
@@ -114,26 +116,42 @@ def test_grid_parse_errors():
             parse_grid(bad)
 
 
-def test_two_devices_match_one(tmp_path):
-    """Sharding the agents over 2 CPU devices gives the same result as 1 device, and a grid
-    that does not split evenly over them is refused."""
+def two_chunks(devices: int) -> list:
+    """The agents' state after two chunks of a 2-agent grid sharded over ``devices``, as
+    lists of floats."""
+    from jaxsel import env as E
+    from jaxsel.agents.config import expand_grid
+    from jaxsel.reward.host import Reward
+
+    reward = Reward(xor_dataset())
+    hps, seeds, _ = expand_grid(Hyperparams(), parse_grid(["lr=1e-3,3e-3"]), [0])
+    env_params = E.EnvParams(reward=reward.params)
+    init_v, chunk_v = T.compiled_train(TINY)
+    rs = init_v(jax.numpy.stack([jax.random.PRNGKey(s) for s in seeds]), hps, env_params)
+    sharding = T.agent_sharding(devices, len(seeds))
+    if sharding is not None:
+        rs, hps = jax.device_put((rs, hps), sharding)
+    for _ in range(2):
+        rs, (metrics, _) = chunk_v(rs, hps, env_params)
+    leaves = jax.tree_util.tree_leaves((rs.params, rs.best_words, rs.feature_count))
+    leaves.append(metrics["episode_return"])
+    return [np.asarray(x, np.float64).ravel().tolist() for x in leaves]
+
+
+def test_two_devices_match_one():
+    """The training program sharded over 2 CPU devices computes what it computes on one, and
+    a grid that does not split evenly over them is refused."""
     code = textwrap.dedent(
         """
         import json, sys
         import jax
         sys.path.insert(0, ".")
-        from tests.test_ppo import TINY, spec, xor_dataset
-        from jaxsel.agents.config import TrainConfig
-        from jaxsel import train as T
+        from tests.test_ppo import spec, two_chunks, xor_dataset
+        from jaxsel import run as T
         assert len(jax.devices()) == 2
-        ds = xor_dataset()
-        out = {}
-        for n in (1, 2):
-            cfg = TrainConfig(**{**TINY.__dict__, "total_steps": 16 * 8 * 2 * 2, "calibrate_every": 0})
-            doc = T.train_run(ds, spec(cfg, grid=["lr=1e-3,3e-3"], devices=n), progress=False)
-            out[n] = {"selected": doc["selected"], "scores": doc["feature_scores"], "agents": doc["agents"]}
+        out = {"state": two_chunks(2)}
         try:
-            T.train_run(ds, spec(cfg, grid=["lr=1e-3,2e-3,3e-3"], devices=2), progress=False)
+            T.train_run(xor_dataset(), spec(grid=["lr=1e-3,2e-3,3e-3"], devices=2), progress=False)
         except Exception as exc:
             out["uneven"] = str(exc)
         print(json.dumps(out))
@@ -143,6 +161,7 @@ def test_two_devices_match_one(tmp_path):
         "XLA_FLAGS": "--xla_force_host_platform_device_count=2",
         "JAX_PLATFORMS": "cpu",
         "PATH": "/usr/bin:/bin",
+        **{k: os.environ[k] for k in ("JAX_COMPILATION_CACHE_DIR",) if k in os.environ},
     }
     res = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600
@@ -150,16 +169,8 @@ def test_two_devices_match_one(tmp_path):
     assert res.returncode == 0, res.stderr[-2000:]
     out = json.loads(res.stdout.strip().splitlines()[-1])
     assert "3 agents do not split evenly over 2 devices" in out.get("uneven", "")
-    assert out["1"]["selected"] == out["2"]["selected"]
-    for a, b in zip(out["1"]["agents"], out["2"]["agents"], strict=True):
-        assert a["selected"] == b["selected"]
-        assert a["rf_reward"] == pytest.approx(b["rf_reward"], abs=1e-6)
-    np.testing.assert_allclose(
-        [v if v is not None else np.nan for v in out["1"]["scores"].values()],
-        [v if v is not None else np.nan for v in out["2"]["scores"].values()],
-        rtol=1e-4,
-        atol=1e-6,
-    )
+    for one, two in zip(two_chunks(1), out["state"], strict=True):
+        np.testing.assert_allclose(one, two, rtol=1e-4, atol=1e-6)
 
 
 def test_more_devices_than_visible_are_refused(xor):

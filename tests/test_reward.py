@@ -21,6 +21,7 @@ from jaxsel.reward.host import PROXY_CHUNK, Reward
 from jaxsel.reward.metrics import classification_metrics, classification_metrics_np
 from jaxsel.reward.proxy import predict_masks
 from jaxsel.reward.sweep import block_sweep, sweep_inverse
+from jaxsel.search.select import PolishConfig
 
 from .conftest import xor_table
 
@@ -259,7 +260,7 @@ def test_rf_polish_drops_a_noise_column_within_its_budget():
     rw = Reward(table(X, y), config=RewardConfig(rf_trees=10))
     start = np.array([True, True, True, False])  # the XOR pair plus a noise column
     before = rw.rf_reward(start[None])["reward"][0]
-    mask, fits = rf_polish(rw, start, max_fits=4)
+    mask, fits = rf_polish(rw, start, PolishConfig(max_fits=4))
     assert fits <= 4
     assert rw.rf_reward(mask[None])["reward"][0] >= before
     assert mask.tolist() == [True, True, False, False]
@@ -333,10 +334,10 @@ def test_rf_polish_takes_an_add_only_beyond_the_judges_noise():
 
     start, add, drop = (True, True, False), (True, True, True), (True, False, False)
     judge = _TableJudge({start: 0.5, add: 0.501, drop: 0.5005})
-    mask, _ = rf_polish(judge, np.array(start), max_fits=6, add_margin=0.002)
+    mask, _ = rf_polish(judge, np.array(start), PolishConfig(max_fits=6, add_margin=0.002))
     assert mask.tolist() == list(drop)  # the drop's small gain counts, the add's does not
     judge = _TableJudge({start: 0.5, add: 0.503})
-    mask, fits = rf_polish(judge, np.array(start), max_fits=6, add_margin=0.002)
+    mask, fits = rf_polish(judge, np.array(start), PolishConfig(max_fits=6, add_margin=0.002))
     assert mask.tolist() == list(add)
     # The 3 flips and the subset screened (10 trees: 15/105 of a fit each with a forest's
     # fixed cost); only the add is within the screen's tolerance: judged, then confirmed by the
@@ -345,7 +346,7 @@ def test_rf_polish_takes_an_add_only_beyond_the_judges_noise():
     assert fits == pytest.approx(3 + 6 * 15 / 105)
     # A second forest that does not see the add's gain vetoes it.
     judge = _TableJudge({start: 0.5, add: 0.503}, second={start: 0.5, add: 0.499})
-    mask, _ = rf_polish(judge, np.array(start), max_fits=6, add_margin=0.002)
+    mask, _ = rf_polish(judge, np.array(start), PolishConfig(max_fits=6, add_margin=0.002))
     assert mask.tolist() == list(start)
 
 
@@ -356,16 +357,16 @@ def test_rf_polish_swaps_once_no_flip_gains():
     judge = _TableJudge(
         {start: 0.5, (True, True, False): 0.45, (True, False, True): 0.45, swap: 0.6}
     )
-    mask, fits = rf_polish(judge, np.array(start), max_fits=20, add_margin=0.002)
+    mask, fits = rf_polish(judge, np.array(start), PolishConfig(max_fits=20, add_margin=0.002))
     assert mask.tolist() == list(swap)
     assert fits <= 20
     # a swap, like an add, brings a feature in: the second forest must back it
     judge = _TableJudge({start: 0.5, swap: 0.6}, second={start: 0.5, swap: 0.4})
-    mask, _ = rf_polish(judge, np.array(start), max_fits=20, add_margin=0.002)
+    mask, _ = rf_polish(judge, np.array(start), PolishConfig(max_fits=20, add_margin=0.002))
     assert mask.tolist() == list(start)
 
 
-def test_rf_polish_screens_swaps_the_proxy_ranks_as_well_as_the_flips_sum(monkeypatch):
+def test_rf_polish_screens_swaps_the_proxy_ranks_as_well_as_the_flips_sum():
     """A substitute swap (drop one feature, add a correlated one) scores low by the sum of its
     two flips' screens; the proxy's ranking brings it among the swaps screened."""
     from jaxsel.search import select as S
@@ -375,12 +376,12 @@ def test_rf_polish_screens_swaps_the_proxy_ranks_as_well_as_the_flips_sum(monkey
     flips |= {(True, False, True, False): 0.48, (True, False, False, True): 0.40}
     rewards = flips | {start: 0.5, substitute: 0.6}
     judge = _TableJudge(rewards, proxy={substitute: 1.0})
-    monkeypatch.setattr(S, "SWAPS", 1)  # the sum's best swap only: adds feature 1
-    mask, _ = S.rf_polish(judge, np.array(start), max_fits=20, add_margin=0.002)
+    one = PolishConfig(max_fits=20, add_margin=0.002, swaps=1)  # the sum's best swap only:
+    mask, _ = S.rf_polish(judge, np.array(start), one)  # adds feature 1
     assert mask.tolist() == list(start)
-    monkeypatch.setattr(S, "SWAPS", 2)  # the sum's best and the proxy's best, in turn
+    two = PolishConfig(max_fits=20, add_margin=0.002, swaps=2)  # the sum's and the proxy's best
     judge = _TableJudge(rewards, proxy={substitute: 1.0})
-    mask, _ = S.rf_polish(judge, np.array(start), max_fits=20, add_margin=0.002)
+    mask, _ = S.rf_polish(judge, np.array(start), two)
     assert mask.tolist() == list(substitute)
 
 
@@ -395,7 +396,9 @@ def test_rf_polish_drops_an_earlier_add_that_a_later_one_made_redundant():
     for recheck, end in ((False, (T, T, T)), (True, (T, F, T))):
         judge = _TableJudge(rewards, screen=screen)
         mask, _ = rf_polish(
-            judge, np.array((T, F, F)), max_fits=20, add_margin=0.002, recheck_adds=recheck
+            judge,
+            np.array((T, F, F)),
+            PolishConfig(max_fits=20, add_margin=0.002, recheck_adds=recheck),
         )
         assert tuple(mask.tolist()) == end
         assert judge.rf_cached(np.array((T, F, T))) == recheck
@@ -410,16 +413,16 @@ def test_polish_starts_again_from_a_better_subset_the_judge_already_scored():
     rewards = {start: 0.5, known: 0.55, better: 0.7}
     judge = _TableJudge(rewards)
     judge.rf_reward(np.array([start, known]))  # scored in training
-    mask, fits, starts = polish(judge, np.array(start), max_fits=20)
+    mask, fits, starts = polish(judge, np.array(start), PolishConfig(max_fits=20))
     assert (starts, mask.tolist()) == (2, list(better))
     assert 0 < fits <= 40
     judge = _TableJudge(rewards)  # nothing else scored: one search, which stays put
-    mask, _, starts = polish(judge, np.array(start), max_fits=20)
+    mask, _, starts = polish(judge, np.array(start), PolishConfig(max_fits=20))
     assert (starts, mask.tolist()) == (1, list(start))
     judge = _TableJudge(rewards | {known: 0.4})  # a worse known subset is no second start
     judge.rf_reward(np.array([start, known]))
-    assert polish(judge, np.array(start), max_fits=20)[2] == 1
-    assert polish(_TableJudge(rewards), np.array(start), max_fits=0)[1:] == (0.0, 1)
+    assert polish(judge, np.array(start), PolishConfig(max_fits=20))[2] == 1
+    assert polish(_TableJudge(rewards), np.array(start), PolishConfig(max_fits=0))[1:] == (0.0, 1)
 
 
 def test_rf_polish_judges_moves_in_the_screens_order():
@@ -434,12 +437,12 @@ def test_rf_polish_judges_moves_in_the_screens_order():
     # 5 screens (0.7 fit), then one judged move (1 fit) and, if it is the good add, its
     # confirmation: within a budget of 2.5 only the move the screen ranks first is judged.
     judge = _TableJudge(rewards, screen={good: 0.55, bad: 0.35})
-    mask, _ = rf_polish(judge, np.array(start), max_fits=2.5, per_round=1)
+    mask, _ = rf_polish(judge, np.array(start), PolishConfig(max_fits=2.5, per_round=1))
     assert mask.tolist() == list(good)
     # A screen that prefers the bad add spends the budget on it; the good add, judged next,
     # finds no budget left for its confirmation.
     judge = _TableJudge(rewards, screen={good: 0.35, bad: 0.55})
-    mask, _ = rf_polish(judge, np.array(start), max_fits=2.5, per_round=1)
+    mask, _ = rf_polish(judge, np.array(start), PolishConfig(max_fits=2.5, per_round=1))
     assert mask.tolist() == list(start)
 
 

@@ -7,7 +7,7 @@ import pytest
 from sklearn.ensemble import RandomForestClassifier
 from sklearn.model_selection import GridSearchCV
 from sklearn.pipeline import make_pipeline
-from sklearn.utils.estimator_checks import parametrize_with_checks
+from sklearn.utils.estimator_checks import estimator_checks_generator
 
 from jaxsel import PPOSelector
 
@@ -35,9 +35,36 @@ def xor_data(n=600):
     return np.concatenate([X, rng.standard_normal((n, 4))], axis=1), y
 
 
-@parametrize_with_checks(
-    [PPOSelector(**FAST)], expected_failed_checks=lambda est: EXPECTED_FAILURES
-)
+# Checks that fit on data of a new shape: each compiles the training program afresh (~10 s on
+# 2 cores), so they run with -m slow; every other check runs by default.
+NEW_SHAPE_CHECKS = {
+    "check_dtype_object",
+    "check_estimators_dtypes",
+    "check_fit_score_takes_y",
+    "check_pipeline_consistency",
+    "check_n_features_in_after_fitting",
+    "check_estimators_overwrite_params",
+    "check_fit_idempotent",
+    "check_fit2d_1feature",
+}
+
+
+def _check_name(check) -> str:
+    return getattr(check, "func", check).__name__
+
+
+def _estimator_checks():
+    checks = estimator_checks_generator(
+        PPOSelector(**FAST), expected_failed_checks=EXPECTED_FAILURES, mark="xfail"
+    )
+    for estimator, check in checks:
+        if _check_name(check) == "check_array_api_input":  # needs SCIPY_ARRAY_API; no arrays API
+            continue
+        slow = [pytest.mark.slow] if _check_name(check) in NEW_SHAPE_CHECKS else []
+        yield pytest.param(estimator, check, marks=slow, id=_check_name(check))
+
+
+@pytest.mark.parametrize(("estimator", "check"), list(_estimator_checks()))
 def test_sklearn_estimator_checks(estimator, check):
     check(estimator)
 
@@ -70,18 +97,8 @@ def test_grid_search_over_lr():
 
 
 def test_json_round_trip(tmp_path):
-    X, y = xor_data(400)
-    sel = PPOSelector(**FAST).fit(X, y)
-    path = tmp_path / "mask.json"
-    sel.to_json(path)
-    back = PPOSelector.from_json(path)
-    np.testing.assert_array_equal(back.get_support(), sel.get_support())
-    np.testing.assert_array_equal(back.transform(X), sel.transform(X))
-    assert back.n_features_in_ == 8
-    np.testing.assert_allclose(back.feature_scores_, sel.feature_scores_, equal_nan=True)
-
-
-def test_from_json_restores_every_parameter(tmp_path):
+    """``from_json`` gives back the fitted selector: its support, scores and transform, and
+    every parameter it was fitted with."""
     X, y = xor_data(400)
     params = {
         **FAST,
@@ -96,13 +113,19 @@ def test_from_json_restores_every_parameter(tmp_path):
         "random_state": 3,
     }
     sel = PPOSelector(**params).fit(X, y)
-    sel.to_json(tmp_path / "mask.json")
-    back = PPOSelector.from_json(tmp_path / "mask.json")
+    path = tmp_path / "mask.json"
+    sel.to_json(path)
+    back = PPOSelector.from_json(path)
     assert back.get_params() == sel.get_params()
+    np.testing.assert_array_equal(back.get_support(), sel.get_support())
+    np.testing.assert_array_equal(back.transform(X), sel.transform(X))
+    assert back.n_features_in_ == 8
+    np.testing.assert_allclose(back.feature_scores_, sel.feature_scores_, equal_nan=True)
 
 
 def test_pandas_names_are_kept():
-    pd = pytest.importorskip("pandas")
+    import pandas as pd
+
     X, y = xor_data(400)
     df = pd.DataFrame(X, columns=["a", "b", "n1", "n2", "n3", "n4", "n5", "n6"])
     sel = PPOSelector(**FAST).fit(df, y)

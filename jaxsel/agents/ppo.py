@@ -153,7 +153,116 @@ def ppo_loss(logits, value, t: Transition, adv, targets, clip, hp: Hyperparams):
     return total, (v_loss, pg, entropy, approx_kl, clip_frac)
 
 
+def _collect(rs: RunnerState, net, env_params: E.EnvParams, num_steps: int):
+    """``num_steps`` steps of every env under the current policy (one ``lax.scan``), with the
+    per-feature step-reward sums and the best finished subset kept up to date. Returns the
+    state, the transitions and per-step episode facts, both (T, E, ...)."""
+    d = env_params.n_features
+    num_envs = rs.obs.shape[0]
+
+    def env_step(rs, _):
+        key, k_act, k_step = jax.random.split(rs.key, 3)
+        mask = jax.vmap(E.action_mask, in_axes=(0, None))(rs.env_state, env_params)
+        logits, value = net.apply(rs.params, rs.obs)
+        logp_all = log_softmax_masked(logits, mask)
+        action = jax.random.categorical(k_act, masked_logits(logits, mask))
+        logp = jnp.take_along_axis(logp_all, action[:, None], axis=1)[:, 0]
+        obs, env_state, reward, done, info = jax.vmap(E.step, in_axes=(0, 0, 0, None))(
+            jax.random.split(k_step, num_envs), rs.env_state, action, env_params
+        )
+        added = info["added"]
+        onehot = jax.nn.one_hot(added, d) * (added >= 0)[:, None]
+        score = jnp.where(done, info["final_score"], -jnp.inf)
+        best_i = jnp.argmax(score)
+        better = score[best_i] > rs.best_score
+        ep = {
+            "done": done,
+            "episode_return": info["episode_return"],
+            "n_features": jax.lax.population_count(info["final_words"]).sum(-1),
+            "jaccard": _jaccard(rs.prev_final, info["final_words"]),
+            "jaccard_valid": done & rs.has_prev,
+            "final_words": info["final_words"],
+            "final_score": info["final_score"],
+        }
+        tr = Transition(rs.obs, action, mask, logp, value, reward, done)
+        rs = rs.replace(
+            env_state=env_state,
+            obs=obs,
+            key=key,
+            feature_reward_sum=rs.feature_reward_sum + (onehot * reward[:, None]).sum(0),
+            feature_count=rs.feature_count + onehot.sum(0),
+            prev_final=jnp.where(done[:, None], info["final_words"], rs.prev_final),
+            has_prev=rs.has_prev | done,
+            best_score=jnp.where(better, score[best_i], rs.best_score),
+            best_words=jnp.where(better, info["final_words"][best_i], rs.best_words),
+        )
+        return rs, (tr, ep)
+
+    rs, (traj, ep) = jax.lax.scan(env_step, rs, None, num_steps)
+    return rs, traj, ep
+
+
+def _learn(config: TrainConfig, net, tx, hp: Hyperparams, params, opt_state, key, batch, clip):
+    """``update_epochs`` passes over the rollout ``batch`` = (transitions, advantages,
+    targets), each in ``num_minibatches`` shuffled minibatches. Returns the new params and
+    optimizer state and the per-minibatch loss parts."""
+
+    def loss_fn(params, minibatch):
+        t, adv, targets = minibatch
+        logits, value = net.apply(params, t.obs)
+        return ppo_loss(logits, value, t, adv, targets, clip, hp)
+
+    def minibatch_step(carry, minibatch):
+        params, opt_state = carry
+        (_, aux), grads = jax.value_and_grad(loss_fn, has_aux=True)(params, minibatch)
+        updates, opt_state = tx.update(grads, opt_state, params)
+        return (optax.apply_updates(params, updates), opt_state), aux
+
+    def epoch(carry, _):
+        params, opt_state, key = carry
+        key, k_perm = jax.random.split(key)
+        n = config.num_steps * config.num_envs
+        flat = jax.tree_util.tree_map(lambda x: x.reshape(n, *x.shape[2:]), batch)
+        perm = jax.random.permutation(k_perm, n)
+        mbs = jax.tree_util.tree_map(
+            lambda x: x[perm].reshape(config.num_minibatches, -1, *x.shape[1:]), flat
+        )
+        (params, opt_state), aux = jax.lax.scan(minibatch_step, (params, opt_state), mbs)
+        return (params, opt_state, key), aux
+
+    (params, opt_state, _), aux = jax.lax.scan(
+        epoch, (params, opt_state, key), None, config.update_epochs
+    )
+    return params, opt_state, aux
+
+
+def _update_metrics(traj: Transition, ep: dict, aux) -> dict:
+    """One update's figures: episode means over the episodes that ended in it, loss parts."""
+    v_loss, pg, entropy, kl, cf = (x.mean() for x in aux)
+    n_done = jnp.maximum(ep["done"].sum(), 1)
+    n_jac = ep["jaccard_valid"].sum()
+    return {
+        "episodes": ep["done"].sum(),
+        "episode_return": (ep["episode_return"] * ep["done"]).sum() / n_done,
+        "final_score": (ep["final_score"] * ep["done"]).sum() / n_done,
+        "n_features": (ep["n_features"] * ep["done"]).sum() / n_done,
+        "jaccard": jnp.where(
+            n_jac > 0,
+            (ep["jaccard"] * ep["jaccard_valid"]).sum() / jnp.maximum(n_jac, 1),
+            jnp.nan,
+        ),
+        "value_loss": v_loss,
+        "policy_loss": pg,
+        "entropy": entropy,
+        "approx_kl": kl,
+        "clip_frac": cf,
+        "step_reward": traj.reward.mean(),
+    }
+
+
 def make_train(config: TrainConfig):
+    """``(init, run_chunk)`` for a static config: pure functions of (state or key,
+    hyperparameters, env params), to be vmapped over agents and jitted."""
     config.validate()
 
     def setup(env_params, hp):
@@ -165,14 +274,13 @@ def make_train(config: TrainConfig):
         d = env_params.n_features
         k_net, k_env, k_run = jax.random.split(key, 3)
         params = net.init(k_net, jnp.zeros(d + 1))
-        opt_state = _optimizer(config, hp).init(params)
         obs, env_state = jax.vmap(E.reset, in_axes=(0, None))(
             jax.random.split(k_env, config.num_envs), env_params
         )
         w = bitmask.n_words(d)
         return RunnerState(
             params=params,
-            opt_state=opt_state,
+            opt_state=_optimizer(config, hp).init(params),
             env_state=env_state,
             obs=obs,
             key=k_run,
@@ -186,115 +294,26 @@ def make_train(config: TrainConfig):
         )
 
     def update_step(rs: RunnerState, hp: Hyperparams, env_params: E.EnvParams):
+        """Collect a rollout, then learn from it: one PPO update."""
         env_params, net = setup(env_params, hp)
-        d = env_params.n_features
-        tx = _optimizer(config, hp)
         if config.reset_pool and env_params.init_mode != "empty":  # empty resets cost nothing
             key, k_pool = jax.random.split(rs.key)
             rs = rs.replace(key=key)
             env_params = E.with_initial_pool(k_pool, env_params, max(config.num_envs, 64))
-
-        def env_step(carry, _):
-            rs = carry
-            key, k_act, k_step = jax.random.split(rs.key, 3)
-            mask = jax.vmap(E.action_mask, in_axes=(0, None))(rs.env_state, env_params)
-            logits, value = net.apply(rs.params, rs.obs)
-            logp_all = log_softmax_masked(logits, mask)
-            action = jax.random.categorical(k_act, masked_logits(logits, mask))
-            logp = jnp.take_along_axis(logp_all, action[:, None], axis=1)[:, 0]
-            obs, env_state, reward, done, info = jax.vmap(E.step, in_axes=(0, 0, 0, None))(
-                jax.random.split(k_step, config.num_envs), rs.env_state, action, env_params
-            )
-            added = info["added"]
-            onehot = jax.nn.one_hot(added, d) * (added >= 0)[:, None]
-            jac = _jaccard(rs.prev_final, info["final_words"])
-            score = jnp.where(done, info["final_score"], -jnp.inf)
-            best_i = jnp.argmax(score)
-            better = score[best_i] > rs.best_score
-            rs = rs.replace(
-                env_state=env_state,
-                obs=obs,
-                key=key,
-                feature_reward_sum=rs.feature_reward_sum + (onehot * reward[:, None]).sum(0),
-                feature_count=rs.feature_count + onehot.sum(0),
-                prev_final=jnp.where(done[:, None], info["final_words"], rs.prev_final),
-                has_prev=rs.has_prev | done,
-                best_score=jnp.where(better, score[best_i], rs.best_score),
-                best_words=jnp.where(better, info["final_words"][best_i], rs.best_words),
-            )
-            tr = Transition(carry.obs, action, mask, logp, value, reward, done)
-            ep = {
-                "done": done,
-                "episode_return": info["episode_return"],
-                "n_features": jax.lax.population_count(info["final_words"]).sum(-1),
-                "jaccard": jac,
-                "jaccard_valid": done & carry.has_prev,
-                "final_words": info["final_words"],
-                "final_score": info["final_score"],
-            }
-            return rs, (tr, ep)
-
-        rs, (traj, ep) = jax.lax.scan(env_step, rs, None, config.num_steps)
+        rs, traj, ep = _collect(rs, net, env_params, config.num_steps)
         _, last_value = net.apply(rs.params, rs.obs)
-
         adv = gae(traj.reward, traj.value, traj.done, last_value, hp.gamma, hp.gae_lambda)
-        targets = adv + traj.value
         progress = rs.update.astype(jnp.float32) / config.num_updates
         clip = hp.clip_eps * (1.0 - (1.0 - hp.clip_final_frac) * progress)
-
-        def loss_fn(params, batch):
-            t, a, tgt = batch
-            logits, value = net.apply(params, t.obs)
-            return ppo_loss(logits, value, t, a, tgt, clip, hp)
-
-        def epoch(carry, _):
-            params, opt_state, key = carry
-            key, k_perm = jax.random.split(key)
-            n = config.num_steps * config.num_envs
-            flat = jax.tree_util.tree_map(
-                lambda x: x.reshape(n, *x.shape[2:]), (traj, adv, targets)
-            )
-            perm = jax.random.permutation(k_perm, n)
-            mbs = jax.tree_util.tree_map(
-                lambda x: x[perm].reshape(config.num_minibatches, -1, *x.shape[1:]), flat
-            )
-
-            def minibatch(carry, batch):
-                params, opt_state = carry
-                (_, aux), grads = jax.value_and_grad(loss_fn, has_aux=True)(params, batch)
-                updates, opt_state = tx.update(grads, opt_state, params)
-                return (optax.apply_updates(params, updates), opt_state), aux
-
-            (params, opt_state), aux = jax.lax.scan(minibatch, (params, opt_state), mbs)
-            return (params, opt_state, key), aux
-
         key, k_epochs = jax.random.split(rs.key)
-        (params, opt_state, _), aux = jax.lax.scan(
-            epoch, (rs.params, rs.opt_state, k_epochs), None, config.update_epochs
+        tx = _optimizer(config, hp)
+        batch = (traj, adv, adv + traj.value)
+        params, opt_state, aux = _learn(
+            config, net, tx, hp, rs.params, rs.opt_state, k_epochs, batch, clip
         )
         rs = rs.replace(params=params, opt_state=opt_state, key=key, update=rs.update + 1)
-        v_loss, pg, entropy, kl, cf = (x.mean() for x in aux)
-        n_done = jnp.maximum(ep["done"].sum(), 1)
-        n_jac = ep["jaccard_valid"].sum()
-        metrics = {
-            "episodes": ep["done"].sum(),
-            "episode_return": (ep["episode_return"] * ep["done"]).sum() / n_done,
-            "final_score": (ep["final_score"] * ep["done"]).sum() / n_done,
-            "n_features": (ep["n_features"] * ep["done"]).sum() / n_done,
-            "jaccard": jnp.where(
-                n_jac > 0,
-                (ep["jaccard"] * ep["jaccard_valid"]).sum() / jnp.maximum(n_jac, 1),
-                jnp.nan,
-            ),
-            "value_loss": v_loss,
-            "policy_loss": pg,
-            "entropy": entropy,
-            "approx_kl": kl,
-            "clip_frac": cf,
-            "step_reward": traj.reward.mean(),
-        }
         visited = {"done": ep["done"], "words": ep["final_words"]}
-        return rs, (metrics, visited)
+        return rs, (_update_metrics(traj, ep, aux), visited)
 
     def run_chunk(rs: RunnerState, hp: Hyperparams, env_params: E.EnvParams):
         """``updates_per_chunk`` updates; returns state, per-update metrics and visited subsets.

@@ -30,20 +30,6 @@ from jaxsel.reward import METRICS
 from jaxsel.reward.host import Reward
 from jaxsel.reward.metrics import classification_metrics_np
 
-# The polish's budget in RF fits (~0.4 s each on the robot data). Over the winners of agent
-# seeds 0-7 of the default run (`python experiments/polish_sweep.py`): 20 → mean RF reward
-# 0.6655 in 22.2 fits, 11.4 s; 25 → 0.6655 in 26.4, 14.1 s; 30 → 0.6655 in 30.6; 40 → the same
-# subsets in 37.7 (greedy forward selection on the RF reward: 0.6648); the proxy-ordered
-# polish before the screen (40 fits, session 8): 0.6628.
-POLISH_FITS = 20
-# An add must beat the current RF reward by this much to be taken (and a second forest must
-# back it): below one standard deviation of the difference between two forests' verdicts on
-# one subset, 0.0027 over 10 robot subsets of 4-8 real features and 0.0038 over 60 random
-# ones (`bench_reward.py --quick --only agreement --datasets robot --judge-noise`). Without
-# it a noise column entered the default run's subset on a chance gain of 0.0015 that a
-# second forest reversed.
-ADD_MARGIN = 0.0025
-
 
 @dataclasses.dataclass
 class Selection:
@@ -108,28 +94,31 @@ def hill_climb(reward: Reward, masks, max_rounds: int | None = None) -> np.ndarr
 # A forest's fixed cost (fit set-up, prediction), in trees: robot data, fit + predict of 10,
 # 20 and 100 trees took 0.059, 0.096 and 0.406 s, 0.15× and 0.24× of the full forest.
 FOREST_COST = 5
-# Trees of the judge's forest that screen a move before the full judge scores it. Over the
-# same 8 winners at 40 fits: 10 trees → mean RF reward 0.6655 in 37.7 fits, 20 → 0.6644 in
-# 31.5 (a cheaper screen lets more moves be judged).
-SCREEN_TREES = 10
-# A move is judged only if its screen is within this of the current subset's screen, so a
-# search at a local optimum ends instead of judging every move. Robot data, the 113 flips and
-# swaps of a 5-feature subset at 10 trees: the screen's gain exceeds the judge's by 0.014 on
-# average (sd 0.008), and the 59 moves kept at −0.01 hold all 6 that the judge scores above
-# the subset. Over the 8 winners (10 trees, 40 fits): 0.01 → 0.6655, 0.005 → 0.6651.
-SCREEN_TOLERANCE = 0.01
-SWAPS = 16  # swaps screened once no flip gains
+
+
+@dataclasses.dataclass(frozen=True)
+class PolishConfig:
+    """The RF-verified polish's settings (``rf_polish``); the defaults and the measurements
+    behind them are in ``docs/decisions.md``."""
+
+    max_fits: float = 20  # budget in full RF fits (~0.4 s each on the robot data); 0: off
+    per_round: int = 2  # moves judged in full per round, best screen first
+    # An add must beat the current RF reward by this much (and a second forest must back it):
+    # below one standard deviation of the difference between two forests' verdicts on one
+    # subset (0.0027–0.0038 on robot subsets).
+    add_margin: float = 0.0025
+    screen_trees: int = 10  # trees of the judge's forest that screen a move
+    screen_tolerance: float = 0.01  # judge a move only if its screen is this close
+    swaps: int = 16  # swaps searched once no flip gains
+    recheck_adds: bool = True  # at the end, judge a drop of each feature the search added
+
+
+POLISH_FITS = int(PolishConfig.max_fits)
 _DROP, _ADD, _SWAP = 0, 1, 2
 
 
 def rf_polish(
-    reward: Reward,
-    mask,
-    max_fits: float,
-    per_round: int = 2,
-    add_margin: float = ADD_MARGIN,
-    screen_trees: int = SCREEN_TREES,
-    recheck_adds: bool = True,
+    reward: Reward, mask, config: PolishConfig = PolishConfig()
 ) -> tuple[np.ndarray, float]:
     """RF-verified local search from ``mask`` over single-feature flips (add or drop), then
     swaps once no flip gains.
@@ -137,12 +126,12 @@ def rf_polish(
     Moves the judge has already scored are free and taken first when they beat the current RF
     reward. Otherwise every unscored move is screened by the judge's first ``screen_trees``
     trees (``Reward.rf_screen``), and those whose screen, less the margin they must clear, is
-    within ``SCREEN_TOLERANCE`` of the current subset's are grown to the full judge, best
+    within ``screen_tolerance`` of the current subset's are grown to the full judge, best
     first, ``per_round`` at a time; the search moves to the best judged move that beats the
     current subset, until ``max_fits`` are spent or no unjudged move is within the tolerance.
     The cost is counted in full fits, by trees grown plus ``FOREST_COST`` per forest: a screen
     of 10 of 100 trees costs 15/105 of a fit, and the round that crosses the budget finishes.
-    When no flip is left to judge, the ``SWAPS`` most promising swaps (drop one chosen
+    When no flip is left to judge, the ``swaps`` most promising swaps (drop one chosen
     feature, add one other) are searched the same way: a single-flip optimum of the judge can
     be one swap from a better one. An add or a swap must win by more than ``add_margin`` and be
     confirmed by a second forest (seed + 1) on the same rows, or it is set aside: one forest's
@@ -158,6 +147,7 @@ def rf_polish(
     columns first among adds (an uncorrelated column dilutes the correlation penalty more than
     it costs the proxy's score, not the forest's), so a proxy-ordered search spent a quarter of
     its fits judging them."""
+    cfg = config
     mask = np.array(mask, dtype=bool)
     current = float(reward.rf_reward(mask[None])["reward"][0])
     rejected: set[bytes] = set()
@@ -170,10 +160,10 @@ def rf_polish(
         return work / (reward.config.rf_trees + FOREST_COST)
 
     while True:
-        neigh, kind = _moves(reward, mask, swaps, screen_trees)
+        neigh, kind = _moves(reward, mask, cfg.swaps if swaps else 0, cfg.screen_trees)
         keys = [bitmask.key_of(bitmask.pack_np(m)) for m in neigh]
         known = np.array([reward.rf_cached(m) for m in neigh])
-        margin = np.where(kind == _DROP, 1e-9, add_margin)
+        margin = np.where(kind == _DROP, 1e-9, cfg.add_margin)
         if known.any():
             judged = np.full(len(neigh), -np.inf)
             judged[known] = reward.rf_reward(neigh[known])["reward"]
@@ -182,7 +172,7 @@ def rf_polish(
             if passed.any():
                 b = int(np.argmax(np.where(passed, judged, -np.inf)))
                 if kind[b] == _DROP or (
-                    spent() < max_fits and _second_forest_agrees(reward, mask, neigh[b])
+                    spent() < cfg.max_fits and _second_forest_agrees(reward, mask, neigh[b])
                 ):
                     kept = [f for f in brought if neigh[b][f]]
                     brought = kept + np.flatnonzero(neigh[b] & ~mask).tolist()
@@ -190,21 +180,22 @@ def rf_polish(
                 else:  # a new feature the second forest does not back, or no budget to ask
                     rejected.add(keys[b])
                 continue
-        if spent() >= max_fits:
+        if spent() >= cfg.max_fits:
             break
         fresh = np.flatnonzero(~known)
         if len(fresh):
-            gain = reward.rf_screen(neigh[fresh], screen_trees) - margin[fresh]
-            gain -= reward.rf_screen(mask[None], screen_trees)[0]
-            fresh, gain = fresh[gain > -SCREEN_TOLERANCE], gain[gain > -SCREEN_TOLERANCE]
+            gain = reward.rf_screen(neigh[fresh], cfg.screen_trees) - margin[fresh]
+            gain -= reward.rf_screen(mask[None], cfg.screen_trees)[0]
+            near = gain > -cfg.screen_tolerance
+            fresh, gain = fresh[near], gain[near]
         if not len(fresh):  # every promising move judged, none gains
             if swaps or not mask.any() or mask.all():
                 break
             swaps = True
             continue
-        pick = fresh[np.argsort(-gain, kind="stable")[:per_round]]
+        pick = fresh[np.argsort(-gain, kind="stable")[: cfg.per_round]]
         reward.rf_reward(neigh[pick])  # judged and cached
-    if recheck_adds:
+    if cfg.recheck_adds:
         mask = _drop_redundant_adds(reward, mask, current, brought)
     return mask, spent()
 
@@ -223,8 +214,8 @@ def _drop_redundant_adds(reward: Reward, mask, current: float, brought: list[int
     return mask
 
 
-def _moves(reward: Reward, mask, swaps: bool, screen_trees: int):
-    """Neighbours of ``mask`` and their kinds: every single flip, plus (``swaps``) ``SWAPS``
+def _moves(reward: Reward, mask, swaps: int, screen_trees: int):
+    """Neighbours of ``mask`` and their kinds: every single flip, plus ``swaps``
     swaps (drop one chosen feature, add one other), taken in turn from two rankings: the sum
     of the two flips' screens (the screens the flips already had, so wide tables stay cheap;
     robot data, seed 0's polish: the best of 90 swaps by the full judge ranks 7th by it) and
@@ -243,30 +234,25 @@ def _moves(reward: Reward, mask, swaps: bool, screen_trees: int):
     by_sum = np.argsort(-(screen[drops][:, None] + screen[adds][None, :]), axis=None, kind="stable")
     every = (neigh[drops][:, None, :] ^ flips[adds][None, :, :]).reshape(-1, len(mask))
     by_proxy = np.argsort(-reward.proxy(every)["reward"], kind="stable")
-    best = list(dict.fromkeys(np.stack([by_sum, by_proxy], axis=1).ravel().tolist()))[:SWAPS]
+    best = list(dict.fromkeys(np.stack([by_sum, by_proxy], axis=1).ravel().tolist()))[:swaps]
     i, j = np.unravel_index(best, (len(drops), len(adds)))
     swapped = neigh[drops[i]] ^ flips[adds[j]]
     return np.concatenate([neigh, swapped]), np.concatenate([kind, np.full(len(swapped), _SWAP)])
 
 
-def polish(reward: Reward, start, max_fits: float, **kwargs) -> tuple[np.ndarray, float, int]:
+def polish(reward: Reward, start, config: PolishConfig) -> tuple[np.ndarray, float, int]:
     """``rf_polish`` from ``start`` and, when the judge has already scored a better subset
-    (calibration during training), from that one too, each with ``max_fits``; the better end
-    wins. Returns (subset, fits spent, starts polished). Where the search ends depends on
-    where it starts: over whole-run seeds 0-7 of the default run (``python
-    experiments/polish_sweep.py --run-seeds 0,...,7``) the mean RF reward is 0.6445 in 35.0
-    fits with the second start (37.0 since the recheck of adds, same subsets), 0.6431 in 22.0
-    from the one start and 0.6440 in 34.2 with 40 fits from it (seed 6: 0.6196, greedy
-    forward's subset, against 0.6087 at either budget). With ``--seed 0``, 7 of agent seeds 0-7 have no better judged subset and pay
-    nothing for it."""
-    if not max_fits:
+    (calibration during training), from that one too, each with the full budget; the better
+    end wins (where the search ends depends on where it starts). Returns (subset, fits spent,
+    starts polished)."""
+    if not config.max_fits:
         return np.array(start, dtype=bool), 0.0, 1
     first = float(reward.rf_reward(np.asarray(start, bool)[None])["reward"][0])
     known = best_judged(reward, exclude=start)
     starts = [start] if known is None or known[0] <= first else [start, known[1]]
     ends, fits = [], 0.0
     for s in starts:
-        end, spent = rf_polish(reward, s, max_fits, **kwargs)
+        end, spent = rf_polish(reward, s, config)
         ends.append(end)
         fits += spent
     return ends[int(np.argmax(reward.rf_reward(np.stack(ends))["reward"]))], fits, len(starts)
@@ -332,7 +318,7 @@ def select(
         if winner is None or rf["reward"][i] > winner[0]:
             winner = (float(rf["reward"][i]), a, top[i])
     before, agent, start = winner
-    mask, fits, starts = polish(reward, start, polish_fits)
+    mask, fits, starts = polish(reward, start, PolishConfig(max_fits=polish_fits))
     rf = reward.rf_reward(mask[None])
     proxy = reward.proxy(mask[None])
     scores = feature_scores(runner.feature_reward_sum[agent], runner.feature_count[agent])

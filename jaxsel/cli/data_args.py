@@ -1,0 +1,95 @@
+"""The data options shared by the CLIs (train, classify, baselines), and the dataset they name."""
+
+from __future__ import annotations
+
+import argparse
+
+from jaxsel import data
+from jaxsel.agents.config import check_seed
+from jaxsel.errors import JaxselError
+
+
+def add_data_arguments(ap: argparse.ArgumentParser) -> None:
+    """The data options shared by train, classify and baselines (read by dataset_from_args)."""
+    src = ap.add_argument_group("data")
+    src.add_argument(
+        "--data",
+        default="robot",
+        help="'robot' (the embedded simulated robot) or a feature-table CSV/NPZ",
+    )
+    src.add_argument(
+        "--signals", help="a raw signal log CSV/NPZ (one row a sample) instead of --data"
+    )
+    src.add_argument("--target", help="label column of --data / --signals (default: label)")
+    src.add_argument(
+        "--group", help="run/recording id column of --data (split keeps each group on one side)"
+    )
+    src.add_argument("--run-column", help="recording id column of --signals (default: run)")
+    src.add_argument("--sample-rate", type=float, help="sampling rate in Hz of --signals")
+    src.add_argument(
+        "--channels", help="comma-separated channel columns of --signals (default: all others)"
+    )
+    src.add_argument(
+        "--conditions", help="robot loads in kg, e.g. 1+2+3 (default: all of 1, 2, 3, 5)"
+    )
+    src.add_argument(
+        "--split", choices=["block", "run"], default="block", help="robot/signals split unit"
+    )
+    src.add_argument("--test-size", type=float, default=0.3, help="held-out fraction")
+
+
+# Data options and the sources they apply to: one given for another source is refused, not
+# silently ignored.
+_DATA_OPTIONS = {
+    "target": ("table", "signals"),
+    "group": ("table",),
+    "run_column": ("signals",),
+    "sample_rate": ("signals",),
+    "channels": ("signals",),
+    "conditions": ("robot",),
+}
+_SOURCE_NAMES = {"robot": "--data robot", "table": "--data FILE", "signals": "--signals"}
+
+
+def _check_data_options(args) -> str:
+    """The data source the arguments name ('robot', 'table' or 'signals'); a one-line error for
+    an option that does not apply to it."""
+    if args.signals and args.data != "robot":
+        raise JaxselError("give --data FILE or --signals, not both")
+    source = "signals" if args.signals else "robot" if args.data == "robot" else "table"
+    for name, sources in _DATA_OPTIONS.items():
+        if getattr(args, name, None) is not None and source not in sources:
+            flag = "--" + name.replace("_", "-")
+            where = " or ".join(_SOURCE_NAMES[s] for s in sources)
+            raise JaxselError(f"{flag} applies only to {where}, not {_SOURCE_NAMES[source]}")
+    return source
+
+
+def dataset_from_args(args):
+    if not 0 < args.test_size < 1:
+        raise JaxselError(f"--test-size must lie in (0, 1), got {args.test_size}")
+    check_seed(args.seed)
+    source = _check_data_options(args)
+    target = args.target if args.target is not None else "label"
+    if source == "signals":
+        channels = [c.strip() for c in args.channels.split(",")] if args.channels else None
+        log = data.load_signals(
+            args.signals,
+            label=target,
+            run=args.run_column if args.run_column is not None else "run",
+            sample_rate_hz=args.sample_rate,
+            channels=channels,
+        )
+        return data.dataset_from_signals(
+            log, split=args.split, test_size=args.test_size, seed=args.seed
+        )
+    if source == "robot":
+        return data.robot_dataset(
+            data.parse_loads(args.conditions),
+            seed=args.seed,
+            split=args.split,
+            test_size=args.test_size,
+        )
+    return data.load_table(
+        args.data, target=target, group=args.group, test_size=args.test_size, seed=args.seed
+    )

@@ -1,0 +1,533 @@
+"""The training run: build the reward and the agents, train in jitted chunks with RF
+calibration, metrics and orbax checkpoints between them, select the subset, measure it on the
+test split and write ``mask.json``. ``--resume`` continues from the newest good checkpoint and
+ends with the same mask as an uninterrupted run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime as dt
+import functools
+import hashlib
+import json
+import shutil
+import sys
+import threading
+import time
+from concurrent.futures import Future
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxsel import __version__, bitmask, plots
+from jaxsel import env as E
+from jaxsel.agents.config import Hyperparams, TrainConfig, expand_grid
+from jaxsel.agents.ppo import make_train
+from jaxsel.errors import JaxselError
+from jaxsel.io.atomic import write_json, write_text
+from jaxsel.io.checkpoint import Checkpoints
+from jaxsel.io.export import mask_document, save_mask
+from jaxsel.reward import METRICS, RewardConfig, RewardWeights, agreement
+from jaxsel.reward.host import Reward
+from jaxsel.search import select as S
+from jaxsel.search.select import POLISH_FITS
+
+OWN_FILES = {"mask.json", "metrics.jsonl", "run.json", "checkpoints"}
+CURVE_KEYS = ("episodes", "episode_return", "value_loss", "n_features", "jaccard")
+
+
+@dataclasses.dataclass
+class RunSpec:
+    """Everything that defines a run (and so its identity for --resume)."""
+
+    config: TrainConfig
+    base: Hyperparams
+    grid: dict
+    seeds: list
+    weights: RewardWeights
+    reward_config: RewardConfig
+    devices: int = 1
+    selection_starts: int = 16  # random starts for the greedy rollouts (plus the empty set)
+    verify_top: int = 6  # candidates per agent re-scored by the RF judge
+    polish_fits: int = POLISH_FITS  # RF fits of the local search that polishes the winner
+
+    def resolved(self) -> dict:
+        w = self.weights
+        return {
+            "train": dataclasses.asdict(self.config),
+            "ppo": self.base.as_dict(),
+            "grid": self.grid,
+            "seeds": list(self.seeds),
+            "reward": {
+                "metric_weights": [float(x) for x in np.asarray(w.metric_weights)],
+                **{
+                    k: float(getattr(w, k))
+                    for k in (
+                        "lambda_cls",
+                        "lambda_count",
+                        "count_penalty",
+                        "lambda_corr",
+                        "corr_penalty",
+                    )
+                },
+            },
+            "reward_rows": dataclasses.asdict(self.reward_config),
+            "selection": {
+                "starts": self.selection_starts,
+                "verify_top": self.verify_top,
+                "polish_fits": self.polish_fits,
+            },
+        }
+
+    def identity(self, fingerprint: dict) -> str:
+        blob = json.dumps(
+            {"config": self.resolved(), "data": fingerprint["sha256"]}, sort_keys=True
+        )
+        return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+# --------------------------------------------------------------------------- output folder
+
+
+def prepare_out(out: Path, identity: str, resume: bool) -> None:
+    """Refuse a folder that holds something else; on a fresh start clear this run's own files."""
+    if out.exists() and not out.is_dir():
+        raise JaxselError(f"--out {out} exists and is not a folder")
+    entries = {p.name for p in out.iterdir()} if out.exists() else set()
+    marker = out / "run.json"
+    if entries and not marker.exists():
+        raise JaxselError(
+            f"--out {out} is not empty and holds no jaxsel run; choose another folder"
+        )
+    if marker.exists():
+        try:
+            other = json.loads(marker.read_text()).get("identity")
+        except (json.JSONDecodeError, AttributeError):
+            raise JaxselError(f"--out {out}: run.json is corrupt; choose another folder") from None
+        if other != identity:
+            raise JaxselError(
+                f"--out {out} holds another run (different config or dataset, id {other}); choose another folder"
+            )
+    if resume:
+        if not (out / "checkpoints").exists():
+            raise JaxselError(f"--resume: no checkpoint in {out / 'checkpoints'}")
+        return
+    for name in entries:
+        p = out / name
+        if name in OWN_FILES or name.endswith(".png"):
+            shutil.rmtree(p) if p.is_dir() else p.unlink()
+
+
+# --------------------------------------------------------------------------- the loop
+
+
+@dataclasses.dataclass
+class _Run:
+    """The state a run carries between its steps."""
+
+    spec: RunSpec
+    dataset: object
+    out: Path | None
+    identity: str
+    reward: Reward
+    env_params: E.EnvParams
+    hps: Hyperparams
+    seeds: list
+    grid_rows: list
+    chunk_fn: object
+    runner: object
+    sharding: object
+    ckpt: Checkpoints | None
+    start_chunk: int = 0
+    lines: list = dataclasses.field(default_factory=list)
+    curves: list = dataclasses.field(default_factory=list)
+
+
+def train_run(
+    dataset, spec: RunSpec, out: Path | None = None, resume: bool = False, progress: bool = True
+) -> dict:
+    """Train, select, export. Returns the mask document (also written to ``out``)."""
+    t_start = time.perf_counter()
+    spec.config.validate()
+    fingerprint = dataset.fingerprint()
+    identity = spec.identity(fingerprint)
+    if out is not None:
+        _open_out(out, identity, spec, fingerprint, resume)
+    run = _build(dataset, spec, out, identity)
+    if resume:
+        _resume(run)
+    # The all-features test baseline depends on the data alone: fit it on a spare thread, one
+    # core, while the training loop (mostly on the other) compiles and runs.
+    rc = spec.reward_config
+    test_all_job = _in_background(
+        S.heldout_metrics,
+        dataset,
+        np.ones(dataset.n_features, bool),
+        seed=rc.seed,
+        trees=rc.rf_trees,
+        n_jobs=1,
+    )
+    _train_chunks(run, progress)
+    sel = _select(run)
+    test_job = _in_background(S.heldout_metrics, dataset, sel.mask, seed=rc.seed, trees=rc.rf_trees)
+    judge_all = run.reward.rf_metrics(np.ones((1, dataset.n_features), bool))[0]
+    if out is not None:
+        plots.training_curves(run.curves, out)
+        plots.correlation_heatmap(dataset.train().X[:, sel.mask], _names(dataset, sel.mask), out)
+    metrics = {
+        "rf_test": test_job.result(),
+        "rf_test_all_features": test_all_job.result(),
+        "rf_validation": _named(sel.rf["metrics"]),
+        "rf_validation_all_features": _named(judge_all),
+        "proxy_validation": _named(sel.proxy["metrics"]),
+    }
+    doc = _document(run, sel, metrics, fingerprint, time.perf_counter() - t_start)
+    if out is not None:
+        save_mask(out / "mask.json", doc)
+    return doc
+
+
+def _open_out(out: Path, identity: str, spec: RunSpec, fingerprint: dict, resume: bool) -> None:
+    prepare_out(out, identity, resume)
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(
+        out / "run.json", {"identity": identity, "config": spec.resolved(), "dataset": fingerprint}
+    )
+
+
+def _build(dataset, spec: RunSpec, out: Path | None, identity: str) -> _Run:
+    """The reward, the agents' initial state (sharded if asked) and the checkpointer."""
+    config = spec.config
+    if config.init_mode == "fixed" and not 0 <= config.init_size <= dataset.n_features:
+        raise JaxselError(f"init_size must lie in 0..{dataset.n_features}, got {config.init_size}")
+    reward = Reward(dataset, spec.weights, spec.reward_config)
+    hps, seeds, grid_rows = expand_grid(spec.base, spec.grid, spec.seeds)
+    env_params = E.EnvParams(
+        reward=reward.params,
+        init_p=spec.base.init_p,
+        max_steps=config.max_steps,
+        init_mode=config.init_mode,
+        init_size=config.init_size,
+    )
+    sharding = agent_sharding(spec.devices, len(seeds))  # refused before anything compiles
+    init_v, chunk_v = compiled_train(config)
+    keys = jnp.stack([jax.random.PRNGKey(int(s)) for s in seeds])
+    runner = init_v(keys, hps, env_params)
+    if sharding is not None:
+        runner, hps = jax.device_put((runner, hps), sharding)
+    ckpt = (
+        Checkpoints(out / "checkpoints", config.keep_checkpoints)
+        if out is not None and config.checkpoint_every
+        else None
+    )
+    return _Run(
+        spec, dataset, out, identity, reward, env_params, hps, seeds, grid_rows, chunk_v,
+        runner, sharding, ckpt,
+    )  # fmt: skip
+
+
+def _resume(run: _Run) -> None:
+    """Continue from the newest good checkpoint: agents, map, judged subsets, metrics."""
+    if run.ckpt is None:
+        raise JaxselError("--resume needs checkpoints (checkpoint_every > 0 and --out)")
+    like = {"runner": run.runner, "calibration": run.reward.params.calibration}
+    _, state, host = run.ckpt.restore_latest(like)
+    if host.get("identity") != run.identity:
+        raise JaxselError("--resume: the checkpoint is from a different config or dataset")
+    run.runner = jax.tree_util.tree_map(jnp.asarray, state["runner"])
+    if run.sharding is not None:
+        run.runner = jax.device_put(run.runner, run.sharding)
+    run.reward.params = run.reward.params.replace(
+        calibration=jax.tree_util.tree_map(jnp.asarray, state["calibration"])
+    )
+    _rf_cache_load(run.reward, host["rf_cache"])
+    run.start_chunk = int(host["chunk"])
+    run.lines = _read_metrics(run.out / "metrics.jsonl", run.start_chunk)
+    run.curves = [u for line in run.lines for u in line["updates"]]
+    if host["skipped"]:
+        print(
+            f"warning: skipped unreadable checkpoint(s): {', '.join(host['skipped'])}",
+            file=sys.stderr,
+        )
+
+
+def _train_chunks(run: _Run, progress: bool) -> None:
+    """The jitted chunks of updates, with RF calibration, metrics and checkpoints between."""
+    config = run.spec.config
+    bar = _progress(config.num_chunks, run.start_chunk, progress)
+    for chunk in range(run.start_chunk, config.num_chunks):
+        run.env_params = run.env_params.replace(reward=run.reward.params)
+        t0 = time.perf_counter()
+        run.runner, (metrics, visited) = run.chunk_fn(run.runner, run.hps, run.env_params)
+        line = _chunk_line(run, chunk, _host(metrics), time.perf_counter() - t0)
+        if config.calibrate_every and (chunk + 1) % config.calibrate_every == 0:
+            rng = np.random.default_rng([int(run.spec.seeds[0]), chunk, 5])
+            t1 = time.perf_counter()
+            line["calibration"] = _calibrate(
+                run.reward,
+                _host(visited),
+                _host(run.runner.best_words),
+                config.calibration_subsets,
+                rng,
+            )
+            line["calibration"]["seconds"] = time.perf_counter() - t1
+        run.lines.append(line)
+        if run.out is not None:
+            with open(run.out / "metrics.jsonl", "a") as f:
+                f.write(json.dumps(line) + "\n")
+        if run.ckpt is not None and (
+            (chunk + 1) % config.checkpoint_every == 0 or chunk + 1 == config.num_chunks
+        ):
+            host = {
+                "chunk": chunk + 1,
+                "identity": run.identity,
+                "rf_cache": _rf_cache_json(run.reward),
+            }
+            state = {"runner": run.runner, "calibration": run.reward.params.calibration}
+            run.ckpt.save(chunk + 1, state, host)
+        bar.update(1)
+        bar.set_postfix(ret=f"{line['episode_return']:.3f}", nfeat=f"{line['n_features']:.1f}")
+    bar.close()
+    if run.ckpt is not None:
+        run.ckpt.close()
+
+
+def _chunk_line(run: _Run, chunk: int, metrics: dict, train_s: float) -> dict:
+    """The metrics.jsonl line of one chunk (its per-update curves join the run's)."""
+    config = run.spec.config
+    chunk_curves, summary = _agent_means(metrics)
+    run.curves += chunk_curves
+    steps_per_chunk = config.num_envs * config.num_steps * config.updates_per_chunk
+    best = bitmask.unpack_np(np.asarray(run.runner.best_words), run.dataset.n_features)
+    return {
+        "chunk": chunk,
+        "updates": chunk_curves,
+        "update": (chunk + 1) * config.updates_per_chunk,
+        "env_steps_per_agent": (chunk + 1) * steps_per_chunk,
+        **summary,
+        "best_subset_per_agent": [np.flatnonzero(row).tolist() for row in best],
+        "train_seconds": train_s,
+    }
+
+
+def _select(run: _Run) -> S.Selection:
+    run.env_params = run.env_params.replace(reward=run.reward.params)
+    spec = run.spec
+    return S.select(
+        run.reward,
+        _host(run.runner),
+        run.env_params,
+        spec.config.hidden,
+        run.seeds,
+        n_random=spec.selection_starts,
+        verify_top=spec.verify_top,
+        polish_fits=spec.polish_fits,
+    )
+
+
+def _document(run: _Run, sel: S.Selection, metrics: dict, fingerprint: dict, wall_s: float):
+    spec, dataset = run.spec, run.dataset
+    last = run.lines[-1]["episode_return_per_agent"] if run.lines else None
+    agents = [
+        {
+            "agent": a["agent"],
+            "seed": int(run.seeds[a["agent"]]),
+            "hyperparams": run.grid_rows[a["agent"]],
+            "rf_reward": a["rf_reward"],
+            "rf_f1": a["rf_f1"],
+            "selected": _names(dataset, a["mask"]),
+            "final_episode_return": last[a["agent"]] if last else None,
+        }
+        for a in sel.agents
+    ]
+    return mask_document(
+        dataset.feature_names,
+        sel.mask,
+        sel.feature_scores,
+        metrics=metrics,
+        reward={
+            "rf": _reward_parts(sel.rf),
+            "proxy": _reward_parts(sel.proxy),
+            "weights": spec.resolved()["reward"],
+            "polish": sel.polish,
+        },
+        config=spec.resolved() | {"run_id": run.identity, "dataset_meta": jsonable(dataset.meta)},
+        dataset=fingerprint,
+        provenance={
+            "jaxsel_version": __version__,
+            "jax_version": jax.__version__,
+            "seed": int(spec.seeds[0]),
+            "seeds": [int(s) for s in spec.seeds],
+            "created": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
+            "wall_clock_s": round(wall_s, 3),
+            "rf_seconds": round(run.reward.judge.seconds, 3),
+            "python": sys.version.split()[0],
+            "platform": jax.default_backend(),
+        },
+        agents=agents,
+    )
+
+
+def _host(tree):
+    return jax.tree_util.tree_map(np.asarray, tree)
+
+
+def _agent_means(metrics: dict) -> tuple[list[dict], dict]:
+    """Per-update agent-mean curves and per-chunk summaries from (A, U) metric arrays."""
+    m = {k: np.asarray(v, dtype=np.float64) for k, v in metrics.items()}
+    n_updates = next(iter(m.values())).shape[1]
+    curves = [
+        {
+            k: float(np.nanmean(m[k][:, u])) if np.isfinite(m[k][:, u]).any() else None
+            for k in CURVE_KEYS
+        }
+        for u in range(n_updates)
+    ]
+    summary = {}
+    for k, v in m.items():
+        finite = v[np.isfinite(v)]
+        summary[k] = float(finite.mean()) if finite.size else None
+    summary["episode_return_per_agent"] = [
+        float(x) for x in np.nanmean(m["episode_return"], axis=1)
+    ]
+    if m["episode_return"].shape[0] > 1:  # a grid: each agent's own curves (paper Figs 4, 5)
+        summary["updates_per_agent"] = {
+            k: [[float(x) if np.isfinite(x) else None for x in row] for row in m[k]]
+            for k in CURVE_KEYS
+        }
+    return curves, summary
+
+
+def _calibrate(reward: Reward, visited, best_words, count: int, rng) -> dict:
+    """RF-score new distinct visited subsets (and the best ones), refit the proxy→RF map."""
+    d = reward.n_features
+    words = np.asarray(visited["words"])[np.asarray(visited["done"])]
+    masks = bitmask.unpack_np(np.unique(words.reshape(-1, words.shape[-1]), axis=0), d)
+    new = [m for m in masks if bitmask.key_of(bitmask.pack_np(m)) not in reward.judge.cache]
+    if len(new) > count:
+        new = [new[i] for i in np.sort(rng.choice(len(new), count, replace=False))]
+    best = bitmask.unpack_np(np.asarray(best_words), d)
+    new += [m for m in best if bitmask.key_of(bitmask.pack_np(m)) not in reward.judge.cache]
+    info = {"new_subsets": len(new)}
+    if len(new) >= 3:  # out of sample for the current map
+        ag = agreement(
+            reward.proxy(np.array(new))["reward"], reward.rf_reward(np.array(new))["reward"]
+        )
+        info.update({f"holdout_{k}": v for k, v in ag.items()})
+    if not new and not reward.judge.cache:
+        return info
+    cached = np.unique(
+        np.concatenate([reward.rf_scored_masks(), np.array(new, bool).reshape(-1, d)]), axis=0
+    )
+    if len(cached) < 4:
+        reward.rf_reward(cached)
+        return info
+    reward.params, stats = reward.fit_calibration(cached, reward.params)
+    info.update(stats)
+    return info
+
+
+def _rf_cache_json(reward: Reward) -> list:
+    return [[k.hex(), [float(x) for x in v]] for k, v in reward.judge.cache.items()]
+
+
+def _rf_cache_load(reward: Reward, rows: list) -> None:
+    reward.judge.cache = {bytes.fromhex(k): np.asarray(v, dtype=np.float64) for k, v in rows}
+
+
+@functools.lru_cache(maxsize=8)
+def compiled_train(config: TrainConfig):
+    """Jitted, agent-vmapped ``init`` and ``run_chunk`` for a static config, built once per
+    process so repeated runs (a selector in a grid search, a rerun) reuse compiled programs."""
+    init, run_chunk = make_train(config)
+    return (
+        jax.jit(jax.vmap(init, in_axes=(0, 0, None))),
+        jax.jit(jax.vmap(run_chunk, in_axes=(0, 0, None))),
+    )
+
+
+def _names(dataset, mask) -> list[str]:
+    return [n for n, m in zip(dataset.feature_names, mask, strict=True) if m]
+
+
+def _in_background(fn, *args, **kwargs) -> Future:
+    """``fn(*args, **kwargs)`` on a daemon thread; ``.result()`` waits for it and re-raises.
+    For RF fits, whose tree building releases the GIL. A daemon, not a ThreadPoolExecutor's
+    worker, so that a run that fails elsewhere exits at once instead of waiting for the fit."""
+    job = Future()
+
+    def run():
+        try:
+            job.set_result(fn(*args, **kwargs))
+        except BaseException as e:  # handed to whoever waits on the result
+            job.set_exception(e)
+
+    threading.Thread(target=run, daemon=True).start()
+    return job
+
+
+def _named(vals) -> dict:
+    return {k: float(v) for k, v in zip(METRICS, np.asarray(vals), strict=True)}
+
+
+def _reward_parts(r) -> dict:
+    return {
+        "total": float(r["reward"]),
+        "classification": float(r["classification"]),
+        "n_features": float(r["n_features"]),
+        "correlation": float(r["correlation"]),
+    }
+
+
+def jsonable(obj):
+    """``obj`` as plain JSON types (arrays as lists, anything else as its string)."""
+    return json.loads(
+        json.dumps(obj, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o))
+    )
+
+
+def _read_metrics(path: Path, upto: int) -> list:
+    """Lines of a metrics.jsonl for chunks before ``upto``; a torn last line is dropped. The
+    file is rewritten with exactly those lines, so appends continue cleanly."""
+    lines = []
+    if path.exists():
+        for raw in path.read_text().splitlines():
+            try:
+                line = json.loads(raw)
+            except json.JSONDecodeError:
+                continue
+            if line.get("chunk", upto) < upto:
+                lines.append(line)
+    write_text(path, "".join(json.dumps(x) + "\n" for x in lines))
+    return lines
+
+
+def agent_sharding(devices: int, n_agents: int):
+    if devices <= 1:
+        return None
+    available = jax.devices()
+    if devices > len(available):
+        raise JaxselError(
+            f"--devices {devices}: only {len(available)} device(s) visible "
+            "(on CPU set XLA_FLAGS=--xla_force_host_platform_device_count=N)"
+        )
+    if n_agents % devices:
+        raise JaxselError(f"{n_agents} agents do not split evenly over {devices} devices")
+    mesh = jax.sharding.Mesh(np.array(available[:devices]), ("agents",))
+    return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("agents"))
+
+
+def _progress(total, initial, enabled):
+    from tqdm.auto import tqdm
+
+    return tqdm(
+        total=total,
+        initial=initial,
+        desc="chunks",
+        unit="chunk",
+        file=sys.stderr,
+        disable=not enabled,
+    )
