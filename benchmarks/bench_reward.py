@@ -78,7 +78,7 @@ def throughput(reward, batch, min_seconds, params=None):
 
 
 def ridge_reference(reward, batch, min_seconds, alpha=1.0):
-    """The issue's yardstick: an untuned closed-form ridge proxy on the same fit and val rows
+    """The yardstick: an untuned closed-form ridge proxy on the same fit and val rows
     (masked Gram + LAPACK solve per subset, argmax of the one-hot regression, the same metrics)
     — linear, so blind to the interactions the RDA proxy sees; timed beside it in one run."""
     mu, sd = reward.X_fit.mean(0), reward.X_fit.std(0) + 1e-12

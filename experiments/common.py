@@ -24,7 +24,6 @@ sys.path.insert(0, str(Path(__file__).parent.parent / "benchmarks"))
 
 from machine import cpu_model  # noqa: E402
 
-from jaxsel import baselines as B
 from jaxsel import data
 from jaxsel.agents.config import Hyperparams, TrainConfig
 from jaxsel.io.atomic import write_json
@@ -33,6 +32,7 @@ from jaxsel.models.cnn_lstm import ClassifierConfig, fit_classifiers
 from jaxsel.reward import RewardConfig, RewardWeights
 from jaxsel.reward.host import Reward
 from jaxsel.run import RunSpec, train_run
+from jaxsel.search import classic as B
 from jaxsel.search.select import heldout_metrics
 
 HERE = Path(__file__).resolve().parent

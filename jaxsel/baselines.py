@@ -1,12 +1,5 @@
-"""Classic feature selectors on the same split and judge as PPO, each exporting a mask.json.
-
-The paper's three — SKB (ANOVA F), RFE with a RandomForest(100), RFFI (RF Gini importance) —
-plus mRMR (F-statistic relevance over mean |corr| redundancy, the FCQ scheme of
-``mrmr-selection``), Boruta (``boruta.BorutaPy``) and sequential forward selection
-(scikit-learn's ``SequentialFeatureSelector``). Every selector sees the training split only;
-"its own best k" is the size whose top-k subset has the best RF-judged composite reward on
-the reward's held-out rows (the same reward PPO maximizes), except where the method decides
-its own size (Boruta's confirmed set, SFS stopping when a feature adds < ``tol``).
+"""``python -m jaxsel.baselines``: run a classic feature selector (``jaxsel.search.classic``)
+on the same split and judge as PPO and write its mask.json.
 
     python -m jaxsel.baselines --method rfe --k 8 --out runs/rfe/mask.json
 """
@@ -14,190 +7,15 @@ its own size (Boruta's confirmed set, SFS stopping when a feature adds < ``tol``
 from __future__ import annotations
 
 import argparse
-import datetime as dt
-import sys
 import time
 
-import jax
-import numpy as np
-from sklearn.ensemble import RandomForestClassifier
-from sklearn.feature_selection import RFE, SequentialFeatureSelector, f_classif
-from sklearn.model_selection import GroupKFold
-
-from jaxsel import __version__
 from jaxsel.cli.data_args import add_data_arguments, dataset_from_args
-from jaxsel.errors import HelpFormatter, JaxselError, cli_main
+from jaxsel.errors import HelpFormatter, cli_main
 from jaxsel.io.atomic import check_writable
-from jaxsel.io.export import mask_document, save_mask
-from jaxsel.reward import METRICS, RewardConfig
+from jaxsel.io.export import save_mask
+from jaxsel.reward import RewardConfig
 from jaxsel.reward.host import Reward
-from jaxsel.run import jsonable
-from jaxsel.search import select as S
-
-METHODS = ("skb", "rfe", "rffi", "mrmr", "boruta", "sfs")
-MAX_ROWS = 6000  # training rows the slower selectors fit on (a random sample, fixed seed)
-
-
-def _rows(train, seed: int, limit: int = MAX_ROWS):
-    rng = np.random.default_rng([seed, 23])
-    n = len(train.y)
-    rows = np.sort(rng.choice(n, limit, replace=False)) if n > limit else np.arange(n)
-    return train.X[rows], train.y[rows], train.block[rows]
-
-
-def _forest(seed: int, trees: int = 100) -> RandomForestClassifier:
-    return RandomForestClassifier(n_estimators=trees, random_state=seed, n_jobs=-1)
-
-
-def ranking(method: str, train, seed: int = 0) -> np.ndarray:
-    """Feature indices, best first, by the method's own criterion (train split only)."""
-    X, y, _ = _rows(train, seed)
-    if method == "skb":
-        f, _ = f_classif(X, y)
-        return np.argsort(-np.nan_to_num(f, nan=-np.inf), kind="stable")
-    if method == "rffi":
-        imp = _forest(seed).fit(X, y).feature_importances_
-        return np.argsort(-imp, kind="stable")
-    if method == "rfe":
-        rfe = RFE(_forest(seed), n_features_to_select=1, step=1).fit(X, y)
-        return np.argsort(rfe.ranking_, kind="stable")
-    if method == "mrmr":
-        return mrmr_order(X, y)
-    if method == "boruta":
-        return boruta_fit(X, y, seed)[1]
-    raise JaxselError(f"method '{method}' has no ranking; methods: {', '.join(METHODS)}")
-
-
-def mrmr_order(X, y) -> np.ndarray:
-    """Greedy mRMR: next feature maximizes F-statistic / mean |corr| with those chosen."""
-    f, _ = f_classif(X, y)
-    f = np.nan_to_num(f, nan=0.0)
-    corr = np.abs(np.nan_to_num(np.corrcoef(X, rowvar=False)))
-    d = X.shape[1]
-    chosen = [int(np.argmax(f))]
-    while len(chosen) < d:
-        rest = np.setdiff1d(np.arange(d), chosen)
-        redundancy = np.maximum(corr[np.ix_(rest, chosen)].mean(axis=1), 1e-6)
-        chosen.append(int(rest[np.argmax(f[rest] / redundancy)]))
-    return np.asarray(chosen)
-
-
-def boruta_fit(X, y, seed: int, max_iter: int = 50):
-    """Boruta's confirmed set and a full order (confirmed, tentative, rejected; RF importance
-    breaks ties within a Boruta rank)."""
-    from boruta import BorutaPy
-
-    forest = RandomForestClassifier(n_jobs=-1, max_depth=7, random_state=seed)
-    b = BorutaPy(forest, n_estimators="auto", max_iter=max_iter, random_state=seed).fit(X, y)
-    imp = _forest(seed).fit(X, y).feature_importances_
-    order = np.lexsort((-imp, b.ranking_))
-    return np.asarray(b.support_, dtype=bool), order
-
-
-def sfs_mask(train, k, seed: int = 0, tol: float = 0.002) -> np.ndarray:
-    """scikit-learn's forward SequentialFeatureSelector, RF(25) scored by macro-F1 with
-    block-grouped 3-fold CV; ``k=None`` stops when a feature adds less than ``tol``."""
-    X, y, groups = _rows(train, seed, limit=3000)
-    d = X.shape[1]
-    if k is not None and k >= d:
-        return np.ones(d, dtype=bool)
-    cv = list(GroupKFold(n_splits=3).split(X, y, groups))
-    sfs = SequentialFeatureSelector(
-        _forest(seed, trees=25),
-        n_features_to_select="auto" if k is None else int(k),
-        tol=tol if k is None else None,
-        direction="forward",
-        scoring="f1_macro",
-        cv=cv,
-        n_jobs=1,
-    ).fit(X, y)
-    return sfs.get_support()
-
-
-def _top_k(order, k, d) -> np.ndarray:
-    mask = np.zeros(d, dtype=bool)
-    mask[np.asarray(order)[:k]] = True
-    return mask
-
-
-def best_k_mask(order, reward: Reward) -> np.ndarray:
-    """The top-k prefix of ``order`` with the best RF-judged reward on the reward rows."""
-    d = len(order)
-    masks = np.stack([_top_k(order, k, d) for k in range(1, d + 1)])
-    r = reward.rf_reward(masks)["reward"]
-    return masks[int(np.argmax(r))]
-
-
-def selector_mask(method: str, dataset, reward: Reward, k=None, seed: int = 0) -> np.ndarray:
-    """The method's subset at size ``k`` (None: its own best size)."""
-    if method not in METHODS:
-        raise JaxselError(f"unknown selector '{method}'; choose one of {', '.join(METHODS)}")
-    d = dataset.n_features
-    if k is not None and not 1 <= k <= d:
-        raise JaxselError(f"k must lie in 1..{d}, got {k}")
-    train = dataset.train()
-    if method == "sfs":
-        return sfs_mask(train, k, seed)
-    if method == "boruta" and k is None:
-        X, y, _ = _rows(train, seed)
-        support, order = boruta_fit(X, y, seed)
-        return support if support.any() else _top_k(order, 1, d)
-    order = ranking(method, train, seed)
-    return _top_k(order, k, d) if k is not None else best_k_mask(order, reward)
-
-
-def mask_doc(method: str, dataset, reward: Reward, mask, k, seed: int, seconds: float) -> dict:
-    """The mask.json document of a classic selector, the same schema as PPO's."""
-    mask = np.asarray(mask, dtype=bool)
-    rf = {key: np.asarray(v)[0] for key, v in reward.rf_reward(mask[None]).items()}
-    proxy = {key: np.asarray(v)[0] for key, v in reward.proxy(mask[None]).items()}
-
-    def named(vals):
-        return {n: float(v) for n, v in zip(METRICS, np.asarray(vals), strict=True)}
-
-    def parts(r):
-        return {
-            "total": float(r["reward"]),
-            "classification": float(r["classification"]),
-            "n_features": float(r["n_features"]),
-            "correlation": float(r["correlation"]),
-        }
-
-    w = reward.weights
-    return mask_document(
-        dataset.feature_names,
-        mask,
-        mask.astype(float),  # a classic selector's score: chosen or not
-        metrics={
-            "rf_test": S.heldout_metrics(dataset, mask, seed=seed),
-            "rf_validation": named(rf["metrics"]),
-            "proxy_validation": named(proxy["metrics"]),
-        },
-        reward={
-            "rf": parts(rf),
-            "proxy": parts(proxy),
-            "weights": {
-                "metric_weights": [float(x) for x in np.asarray(w.metric_weights)],
-                "count_penalty": float(w.count_penalty),
-                "corr_penalty": float(w.corr_penalty),
-            },
-        },
-        config={
-            "selector": method,
-            "k": None if k is None else int(k),
-            "seed": seed,
-            "dataset_meta": jsonable(dataset.meta),
-        },
-        dataset=dataset.fingerprint(),
-        provenance={
-            "jaxsel_version": __version__,
-            "jax_version": jax.__version__,
-            "seed": int(seed),
-            "created": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
-            "wall_clock_s": round(seconds, 3),
-            "python": sys.version.split()[0],
-        },
-    )
+from jaxsel.search.classic import METHODS, mask_doc, selector_mask
 
 
 @cli_main

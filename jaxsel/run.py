@@ -25,12 +25,12 @@ import numpy as np
 from jaxsel import __version__, bitmask, plots
 from jaxsel import env as E
 from jaxsel.agents.config import Hyperparams, TrainConfig, expand_grid
-from jaxsel.agents.ppo import make_train
+from jaxsel.agents.ppo import make_train, rescore
 from jaxsel.errors import JaxselError
 from jaxsel.io.atomic import write_json, write_text
 from jaxsel.io.checkpoint import Checkpoints
-from jaxsel.io.export import mask_document, save_mask
-from jaxsel.reward import METRICS, RewardConfig, RewardWeights, agreement
+from jaxsel.io.export import jsonable, mask_document, named_metrics, reward_parts, save_mask
+from jaxsel.reward import RewardConfig, RewardWeights, agreement
 from jaxsel.reward.host import Reward
 from jaxsel.search import select as S
 from jaxsel.search.select import POLISH_FITS
@@ -180,9 +180,9 @@ def train_run(
     metrics = {
         "rf_test": test_job.result(),
         "rf_test_all_features": test_all_job.result(),
-        "rf_validation": _named(sel.rf["metrics"]),
-        "rf_validation_all_features": _named(judge_all),
-        "proxy_validation": _named(sel.proxy["metrics"]),
+        "rf_validation": named_metrics(sel.rf["metrics"]),
+        "rf_validation_all_features": named_metrics(judge_all),
+        "proxy_validation": named_metrics(sel.proxy["metrics"]),
     }
     doc = _document(run, sel, metrics, fingerprint, time.perf_counter() - t_start)
     if out is not None:
@@ -273,6 +273,8 @@ def _train_chunks(run: _Run, progress: bool) -> None:
                 config.calibration_subsets,
                 rng,
             )
+            run.env_params = run.env_params.replace(reward=run.reward.params)
+            run.runner = compiled_rescore()(run.runner, run.env_params)
             line["calibration"]["seconds"] = time.perf_counter() - t1
         run.lines.append(line)
         if run.out is not None:
@@ -349,8 +351,8 @@ def _document(run: _Run, sel: S.Selection, metrics: dict, fingerprint: dict, wal
         sel.feature_scores,
         metrics=metrics,
         reward={
-            "rf": _reward_parts(sel.rf),
-            "proxy": _reward_parts(sel.proxy),
+            "rf": reward_parts(sel.rf),
+            "proxy": reward_parts(sel.proxy),
             "weights": spec.resolved()["reward"],
             "polish": sel.polish,
         },
@@ -438,6 +440,12 @@ def _rf_cache_load(reward: Reward, rows: list) -> None:
     reward.judge.cache = {bytes.fromhex(k): np.asarray(v, dtype=np.float64) for k, v in rows}
 
 
+@functools.lru_cache(maxsize=1)
+def compiled_rescore():
+    """Jitted, agent-vmapped ``ppo.rescore``: run after each refit of the calibration map."""
+    return jax.jit(jax.vmap(rescore, in_axes=(0, None)))
+
+
 @functools.lru_cache(maxsize=8)
 def compiled_train(config: TrainConfig):
     """Jitted, agent-vmapped ``init`` and ``run_chunk`` for a static config, built once per
@@ -467,26 +475,6 @@ def _in_background(fn, *args, **kwargs) -> Future:
 
     threading.Thread(target=run, daemon=True).start()
     return job
-
-
-def _named(vals) -> dict:
-    return {k: float(v) for k, v in zip(METRICS, np.asarray(vals), strict=True)}
-
-
-def _reward_parts(r) -> dict:
-    return {
-        "total": float(r["reward"]),
-        "classification": float(r["classification"]),
-        "n_features": float(r["n_features"]),
-        "correlation": float(r["correlation"]),
-    }
-
-
-def jsonable(obj):
-    """``obj`` as plain JSON types (arrays as lists, anything else as its string)."""
-    return json.loads(
-        json.dumps(obj, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o))
-    )
 
 
 def _read_metrics(path: Path, upto: int) -> list:

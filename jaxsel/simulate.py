@@ -10,43 +10,11 @@ from __future__ import annotations
 import argparse
 import dataclasses
 
-import numpy as np
-
 from jaxsel.agents.config import check_seed
 from jaxsel.data import sim
 from jaxsel.errors import HelpFormatter, JaxselError, cli_main
-from jaxsel.io.atomic import atomic_path, check_writable
-
-
-def write_npz(path, data):
-    with atomic_path(path) as tmp, open(tmp, "wb") as f:  # a file object: savez adds no suffix
-        np.savez_compressed(f, **data)
-
-
-def write_csv(path, data):
-    n_runs, n, _ = data["signals"].shape
-    per_run = {k: np.repeat(data[k], n) for k in ("run", "condition", "load_kg", "wall_angle_deg")}
-    labels = np.asarray(data["class_names"])[data["labels"].reshape(-1)]
-    sig = data["signals"].reshape(-1, 3)
-    with atomic_path(path, suffix=".csv") as tmp, open(tmp, "w") as f:
-        f.write("run,condition,load_kg,wall_angle_deg,label,ax,ay,az\n")
-        for i in range(0, len(sig), 100_000):
-            sl = slice(i, i + 100_000)
-            rows = zip(
-                per_run["run"][sl],
-                per_run["condition"][sl],
-                per_run["load_kg"][sl],
-                per_run["wall_angle_deg"][sl],
-                labels[sl],
-                sig[sl, 0],
-                sig[sl, 1],
-                sig[sl, 2],
-                strict=True,
-            )
-            f.writelines(
-                f"{r},{c},{lo:g},{a:g},{lab},{x:.4f},{y:.4f},{z:.4f}\n"
-                for r, c, lo, a, lab, x, y, z in rows
-            )
+from jaxsel.io.atomic import check_writable
+from jaxsel.io.tables import write_simulation_csv, write_simulation_npz
 
 
 @cli_main
@@ -84,7 +52,7 @@ def main(argv=None):
         sim.RobotParams(), samples_per_run=args.samples_per_run, repeats=args.repeats
     )
     data = sim.simulate(args.seed, params)
-    (write_csv if fmt == "csv" else write_npz)(args.out, data)
+    (write_simulation_csv if fmt == "csv" else write_simulation_npz)(args.out, data)
     print(
         f"wrote {args.out}: {data['signals'].shape[0]} runs × {data['signals'].shape[1]} samples × 3 axes"
     )

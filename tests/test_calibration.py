@@ -92,13 +92,19 @@ def test_fitted_map_tracks_the_target_and_jax_equals_numpy():
 
 def test_refits_keep_shapes_so_a_jitted_reward_does_not_recompile():
     raw, masks, target = synthetic()
-    f = jax.jit(lambda cal, r, m: C.apply(cal, r, m))
+    traces = []  # the body runs once per trace: a second entry would be a recompile
+
+    def apply(cal, r, m):
+        traces.append(1)
+        return C.apply(cal, r, m)
+
+    f = jax.jit(apply)
     m = jnp.asarray(masks, jnp.float32)
     r = jnp.asarray(raw, jnp.float32)
     f(C.Calibration.identity(masks.shape[1], 128), r, m)
     for s in (12, 60, 120):
         f(CF.fit(raw[:s], masks[:s], target[:s], capacity=128)[0], r, m)
-    assert f._cache_size() == 1
+    assert len(traces) == 1
 
 
 def test_over_capacity_keeps_the_best_half_and_is_seeded():

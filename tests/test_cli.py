@@ -138,7 +138,7 @@ def test_apply_keeps_selected_columns(finished, files, tmp_path):
 def test_apply_carries_the_target_and_group_the_mask_records(finished, files, tmp_path):
     """Without --keep, the training table's label and run columns (mask.json records them as
     target and group) come along; a column the mask does not know is still refused."""
-    from jaxsel.apply import select_columns
+    from jaxsel.io.tables import select_columns
 
     _, table, _ = files
     out = tmp_path / "sel.csv"
@@ -277,3 +277,34 @@ def test_config_file_sets_reward_rows_and_selection(tmp_path):
     assert spec.polish_fits == 2
     default = train_cli.spec_from_args(parse([]))
     assert default.polish_fits == train_cli.RunSpec.polish_fits
+
+
+def test_train_on_a_raw_signal_log(files, tmp_path, capsys):
+    """``--signals``: a 3-axis log becomes its magnitude's 17 + 6 features; the run writes a
+    valid mask over them and picks the informative one among them."""
+    d, _, cfg = files
+    rng = np.random.default_rng(0)
+    n_runs, n = 4, 3200  # samples per run: 100 slices of 32
+    label = np.tile(np.repeat(["calm", "shaky"], 320), n // 640)  # 10-slice stretches
+    path = tmp_path / "log.csv"
+    with open(path, "w") as f:
+        f.write("run,label,ax,ay,az\n")
+        for r in range(n_runs):
+            shaky = label == "shaky"
+            az = 9.81 + rng.normal(0, 1, n) * np.where(shaky, 3.0, 1.0)
+            for i in range(n):
+                ax, ay = rng.normal(0, 0.1, 2)
+                f.write(f"{r},{label[i]},{ax:.4f},{ay:.4f},{az[i]:.4f}\n")
+    out = tmp_path / "run"
+    train_cli.main(["--signals", str(path), "--sample-rate", "100", "--split", "run",
+                    "--config", str(cfg), "--polish-fits", "0", "--out", str(out),
+                    "--no-progress"])  # fmt: skip
+    doc = load_mask(out / "mask.json")
+    assert len(doc["feature_names"]) == 23 and "noise_random_gaussian" in doc["feature_names"]
+    assert doc["config"]["dataset_meta"]["source"] == "signals"
+    assert doc["selected"] and "selected" in capsys.readouterr().out
+    # The label changes the signal's spread: a spread feature is chosen, no noise feature.
+    assert {"std", "l2_norm", "energy", "total_power", "max_psd", "max", "min"} & set(
+        doc["selected"]
+    )
+    assert not any(name.startswith("noise_") for name in doc["selected"])

@@ -10,13 +10,13 @@ import pytest
 from sklearn.ensemble import RandomForestClassifier
 from sklearn.feature_selection import SelectKBest, f_classif
 
-from jaxsel import baselines as B
-from jaxsel import classify, data
+from jaxsel import baselines, classify, data
 from jaxsel.errors import JaxselError
 from jaxsel.io.export import load_mask, save_mask
 from jaxsel.models import sequences
 from jaxsel.models.cnn_lstm import ClassifierConfig, fit_classifier, fscore_report
 from jaxsel.reward.host import Reward
+from jaxsel.search import classic as B
 
 TINY = ClassifierConfig(
     seq_len=4,
@@ -141,7 +141,7 @@ def informative_reward(informative):
 def test_skb_and_rffi_equal_scikit_learn(informative):
     train = informative.train()
     want = SelectKBest(f_classif, k=2).fit(train.X, train.y).get_support()
-    assert (B._top_k(B.ranking("skb", train), 2, 6) == want).all()
+    assert (B.top_k(B.ranking("skb", train), 2, 6) == want).all()
     imp = RandomForestClassifier(100, random_state=0, n_jobs=-1).fit(train.X, train.y)
     assert list(B.ranking("rffi", train)[:3]) == list(np.argsort(-imp.feature_importances_)[:3])
 
@@ -213,7 +213,7 @@ def test_classify_cli_reports_and_refuses(temporal, tmp_path, capsys):
     table = tmp_path / "t.csv"
     _write_table(table, temporal)
     src = ["--data", str(table), "--target", "label", "--group", "run"]
-    B.main(["--method", "skb", "--k", "1", "--out", str(tmp_path / "m.json"), *src])
+    baselines.main(["--method", "skb", "--k", "1", "--out", str(tmp_path / "m.json"), *src])
     capsys.readouterr()
     with pytest.raises(SystemExit) as exc:
         classify.main(["--mask", str(tmp_path / "m.json"), "--seq-len", "500", *src])

@@ -74,22 +74,29 @@ def test_learns_the_xor_pair(xor, tmp_path):
     )
 
 
-def test_grid_is_one_program_and_deterministic(xor, tmp_path):
-    s = spec(grid=["lr=1e-3,3e-3"], seeds=(0, 1))  # 2 seeds × 2 learning rates
+def test_grid_expands_seeds_times_hyperparameters():
+    from jaxsel.agents.config import expand_grid
+
+    hps, seeds, rows = expand_grid(Hyperparams(), parse_grid(["lr=1e-3,3e-3", "clip=0.1"]), [0, 1])
+    assert seeds == [0, 0, 1, 1]
+    assert rows == [{"lr": 1e-3, "clip_eps": 0.1}, {"lr": 3e-3, "clip_eps": 0.1}] * 2
+    np.testing.assert_allclose(np.asarray(hps.lr), [1e-3, 3e-3, 1e-3, 3e-3])
+    np.testing.assert_allclose(np.asarray(hps.clip_eps), 0.1)
+
+
+def test_grid_trains_every_combination_in_one_program(xor, tmp_path):
+    """A grid as one vmapped program: every agent reported, with its own curves (the 2-agent
+    program the other tests here compile; same-seed determinism of a whole run:
+    ``test_cli.py``)."""
+    s = spec(grid=["lr=1e-3,3e-3"])
     doc = T.train_run(xor, s, out=tmp_path / "a", progress=False)
-    assert len(doc["agents"]) == 4
     assert sorted((a["seed"], a["hyperparams"]["lr"]) for a in doc["agents"]) == [
         (0, 1e-3),
         (0, 3e-3),
-        (1, 1e-3),
-        (1, 3e-3),
     ]
-    again = T.train_run(xor, s, out=tmp_path / "b", progress=False)
-    strip = lambda d: {k: v for k, v in d.items() if k != "provenance"}  # noqa: E731
-    assert strip(doc) == strip(again)
     lines = [json.loads(x) for x in (tmp_path / "a" / "metrics.jsonl").read_text().splitlines()]
     assert len(lines) == TINY.num_chunks
-    assert len(lines[0]["episode_return_per_agent"]) == 4
+    assert len(lines[0]["episode_return_per_agent"]) == 2
     for key in (
         "episode_return",
         "value_loss",
@@ -138,6 +145,7 @@ def two_chunks(devices: int) -> list:
     return [np.asarray(x, np.float64).ravel().tolist() for x in leaves]
 
 
+@pytest.mark.slow  # a fresh process with 2 forced CPU devices, ~40 s on 2 cores; -m slow
 def test_two_devices_match_one():
     """The training program sharded over 2 CPU devices computes what it computes on one, and
     a grid that does not split evenly over them is refused."""
@@ -250,13 +258,14 @@ def test_best_subset_is_rescored_when_the_map_changes(xor):
     from jaxsel.reward.host import Reward
 
     reward = Reward(xor)
-    hps, seeds, _ = expand_grid(Hyperparams(), {}, [0])
+    hps, seeds, _ = expand_grid(Hyperparams(), parse_grid(["lr=1e-3,3e-3"]), [0])
     before = E.EnvParams(reward=reward.params)
-    init_v, chunk_v = T.compiled_train(TINY)
-    rs = init_v(jax.numpy.stack([jax.random.PRNGKey(0)]), hps, before)
+    init_v, chunk_v = T.compiled_train(TINY)  # the 2-agent program other tests compile too
+    rs = init_v(jax.numpy.stack([jax.random.PRNGKey(s) for s in seeds]), hps, before)
     rs, _ = chunk_v(rs, hps, before)
     harsher = reward.params.weights.replace(count_penalty=0.2)
     after = before.replace(reward=reward.params.replace(weights=harsher))
+    rs = T.compiled_rescore()(rs, after)  # what the run does after each refit of the map
     rs, _ = chunk_v(rs, hps, after)
     want = jax.vmap(reward_of_words, in_axes=(None, 0))(after.reward, rs.best_words)
     np.testing.assert_allclose(np.asarray(rs.best_score), np.asarray(want), atol=1e-5)

@@ -163,11 +163,17 @@ def test_calibration_swaps_in_without_recompiling(cancer_reward):
     rw = cancer_reward
     rng = np.random.default_rng(2)
     masks = rng.random((24, rw.n_features)) < rng.uniform(0.05, 0.6, (24, 1))
-    f = jax.jit(lambda p, m: evaluate(p, m)["reward"])
+    traces = []  # the body runs once per trace: a second entry would be a recompile
+
+    def reward_of(p, m):
+        traces.append(1)
+        return evaluate(p, m)["reward"]
+
+    f = jax.jit(reward_of)
     before = f(rw.params, jnp.asarray(masks))
     new_params, info = rw.fit_calibration(masks)
     after = f(new_params, jnp.asarray(masks))
-    assert f._cache_size() == 1
+    assert len(traces) == 1
     assert not np.allclose(before, after)
     assert info["after_mae"] <= info["before_mae"] + 1e-9
     assert info["after_spearman"] >= info["before_spearman"] - 0.05
@@ -186,12 +192,18 @@ def test_soft_map_swaps_in_without_recompiling_and_the_env_step_agrees(cancer_re
     rw.judge.cache = cancer_reward.judge.cache  # same rows, same judge
     rng = np.random.default_rng(2)
     masks = rng.random((24, rw.n_features)) < rng.uniform(0.05, 0.6, (24, 1))
-    f = jax.jit(lambda p, m: evaluate(p, m)["reward"])
+    traces = []  # the body runs once per trace: a second entry would be a recompile
+
+    def reward_of(p, m):
+        traces.append(1)
+        return evaluate(p, m)["reward"]
+
+    f = jax.jit(reward_of)
     before = f(rw.params, jnp.asarray(masks))
     new_params, info = rw.fit_calibration(masks)
     assert info["map_input"] == "soft" and float(new_params.calibration.reads_soft) == 1.0
     after = f(new_params, jnp.asarray(masks))
-    assert f._cache_size() == 1
+    assert len(traces) == 1
     assert not np.allclose(before, after)
     # the identity map still reads the metric score: the same reward as without soft_map
     np.testing.assert_allclose(before, cancer_reward.proxy(masks)["reward"], atol=1e-6)

@@ -97,9 +97,13 @@ def test_grid_search_over_lr():
 
 
 def test_json_round_trip(tmp_path):
-    """``from_json`` gives back the fitted selector: its support, scores and transform, and
-    every parameter it was fitted with."""
+    """Fitted on a DataFrame, the selector keeps its column names; ``from_json`` gives back
+    the fitted selector: its support, scores, names and transform, and every parameter it was
+    fitted with."""
+    import pandas as pd
+
     X, y = xor_data(400)
+    df = pd.DataFrame(X, columns=["a", "b", "n1", "n2", "n3", "n4", "n5", "n6"])
     params = {
         **FAST,
         "lr": 2e-3,
@@ -112,22 +116,15 @@ def test_json_round_trip(tmp_path):
         "block_rows": 20,
         "random_state": 3,
     }
-    sel = PPOSelector(**params).fit(X, y)
+    sel = PPOSelector(**params).fit(df, y)
+    assert list(sel.feature_names_in_) == list(df.columns)
+    assert set(sel.get_feature_names_out()) <= set(df.columns)
     path = tmp_path / "mask.json"
     sel.to_json(path)
     back = PPOSelector.from_json(path)
     assert back.get_params() == sel.get_params()
+    assert list(back.feature_names_in_) == list(df.columns)
     np.testing.assert_array_equal(back.get_support(), sel.get_support())
-    np.testing.assert_array_equal(back.transform(X), sel.transform(X))
+    np.testing.assert_array_equal(back.transform(df), sel.transform(df))
     assert back.n_features_in_ == 8
     np.testing.assert_allclose(back.feature_scores_, sel.feature_scores_, equal_nan=True)
-
-
-def test_pandas_names_are_kept():
-    import pandas as pd
-
-    X, y = xor_data(400)
-    df = pd.DataFrame(X, columns=["a", "b", "n1", "n2", "n3", "n4", "n5", "n6"])
-    sel = PPOSelector(**FAST).fit(df, y)
-    assert list(sel.feature_names_in_) == list(df.columns)
-    assert set(sel.get_feature_names_out()) <= set(df.columns)

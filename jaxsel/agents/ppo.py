@@ -29,7 +29,7 @@ def orthogonal(scale: float = 1.0):
 
     ``flax.linen.initializers.orthogonal`` calls LAPACK's QR, whose batched FFI kernel
     deadlocked on 2 CPU cores when the init is vmapped over a grid of agents (jaxlib 0.10.2,
-    as ``potrf`` did; see ``reward.sweep_inverse``)."""
+    as ``potrf`` did; see ``reward.sweep.sweep_inverse``)."""
 
     def init(key, shape, dtype=jnp.float32):
         rows, cols = shape
@@ -316,20 +316,25 @@ def make_train(config: TrainConfig):
         return rs, (_update_metrics(traj, ep, aux), visited)
 
     def run_chunk(rs: RunnerState, hp: Hyperparams, env_params: E.EnvParams):
-        """``updates_per_chunk`` updates; returns state, per-update metrics and visited subsets.
-        The episodes in progress and the best subset so far are rescored first: the map may
-        have been refitted since they were scored, and every score of this chunk is then one
-        map's."""
-        rescored = reward_of_words(env_params.reward, rs.best_words)
-        rs = rs.replace(
-            env_state=jax.vmap(E.rescore, in_axes=(0, None))(rs.env_state, env_params),
-            best_score=jnp.where(jnp.isfinite(rs.best_score), rescored, -jnp.inf),
-        )
+        """``updates_per_chunk`` updates; returns state, per-update metrics and visited subsets."""
         return jax.lax.scan(
             lambda s, _: update_step(s, hp, env_params), rs, None, config.updates_per_chunk
         )
 
     return init, run_chunk
+
+
+def rescore(rs: RunnerState, env_params: E.EnvParams) -> RunnerState:
+    """The episodes in progress and the best subset so far scored under ``env_params``'
+    reward. After the calibration map is refitted, an episode's next step reward and the best
+    subset's comparisons must be the new map's, not a mix of two maps (the proxy caches do not
+    depend on the map). The best subset is scored by the batch proxy, O(d³): once per refit,
+    not per chunk."""
+    rescored = reward_of_words(env_params.reward, rs.best_words)
+    return rs.replace(
+        env_state=jax.vmap(E.rescore, in_axes=(0, None))(rs.env_state, env_params),
+        best_score=jnp.where(jnp.isfinite(rs.best_score), rescored, -jnp.inf),
+    )
 
 
 def greedy_rollout(params, net_hidden, env_params: E.EnvParams, start_words):

@@ -72,7 +72,8 @@ def dataset_from_signals(
     seed: int = 0,
     test_salt_pepper: float = 0.0,
 ) -> Dataset:
-    """Magnitude → Butterworth low-pass → split → normalize (train) → slices → features.
+    """Magnitude → slices → split → low-pass (each side on its own) → normalize (train) →
+    features.
 
     ``test_salt_pepper`` > 0 corrupts the raw test-side signal with that fraction of
     salt-and-pepper samples (robustness experiments): the split, the normalization and the
@@ -85,82 +86,36 @@ def dataset_from_signals(
     fs = log.sample_rate_hz
     if not fs > 0:
         raise JaxselError(f"sample rate must be positive, got {fs}")
-    groups = log.channel_groups()
     sos = None
     if cutoff_hz is not None:
         if not 0 < cutoff_hz < fs / 2:
             raise JaxselError(f"low-pass cutoff {cutoff_hz} Hz must lie in (0, {fs / 2}) Hz")
         sos = sps.butter(filter_order, cutoff_hz, btype="low", fs=fs, output="sos")
-    per_run = []  # (run, condition, [signal per group], slice starts, labels, [noisy signal])
-    for sig, lab, run, cond in zip(
-        log.signals, log.labels, log.run_ids, log.conditions, strict=True
-    ):
-        if len(sig) < slice_len:
-            raise JaxselError(
-                f"recording {run} has {len(sig)} samples, fewer than one slice of {slice_len}"
-            )
-        chans = _channel_signals(sig, groups)
-        if test_salt_pepper > 0:
-            rng = np.random.default_rng([seed, 977, int(run)])
-            noisy = _channel_signals(salt_and_pepper(sig, test_salt_pepper, rng), groups)
-        else:
-            noisy = chans
-        starts = feat.slice_starts(len(sig), slice_len, stride)
-        win = make_label_windows(lab, starts, slice_len)
-        keep = win >= 0  # slices that straddle a label change are dropped, as in §4.1
-        per_run.append((run, cond, chans, starts[keep], win[keep], noisy))
-    run_col = np.concatenate([np.full(len(p[3]), p[0]) for p in per_run])
-    cond_col = np.concatenate([np.full(len(p[3]), p[1]) for p in per_run])
-    y = np.concatenate([p[4] for p in per_run]).astype(np.int32)
-    if split == "run":
-        block = run_col.astype(np.int64)
-    else:
-        block = contiguous_blocks(run_col, block_slices)
+    groups = log.channel_groups()
+    runs = _sliced_runs(log, groups, slice_len, stride, seed, test_salt_pepper)
+    run_col = np.concatenate([np.full(len(r.starts), r.run) for r in runs]).astype(np.int64)
+    y = np.concatenate([r.labels for r in runs]).astype(np.int32)
+    block = run_col if split == "run" else contiguous_blocks(run_col, block_slices)
     is_test = block_split(y, block, test_size, seed)
-    # Slices per group, low-passed after the split; then normalization from the train slices.
-    slices, noisy_slices, offset = [[] for _ in groups], [[] for _ in groups], 0
-    for _, _, chans, starts, _, noisy in per_run:
-        side = is_test[offset : offset + len(starts)]
-        offset += len(starts)
-        for g, sl in enumerate(_filtered_slices(chans, starts, side, slice_len, sos)):
-            slices[g].append(sl)
-        if test_salt_pepper > 0:
-            for g, sl in enumerate(_filtered_slices(noisy, starts, side, slice_len, sos)):
-                noisy_slices[g].append(sl)
-    slices = [np.concatenate(s) for s in slices]
-    blocks_of_features = []
-    for g in range(len(groups)):
-        train_samples = slices[g][~is_test]
-        mu = train_samples.mean() if len(train_samples) else 0.0
-        sd = (
-            np.sqrt(max(float((train_samples**2).mean() - mu**2), 1e-24))
-            if len(train_samples)
-            else 1.0
-        )
-        clean = feat.slice_features((slices[g] - mu) / sd, fs)
-        if test_salt_pepper > 0:
-            noisy_features = feat.slice_features((np.concatenate(noisy_slices[g]) - mu) / sd, fs)
-            clean = np.where(is_test[:, None], noisy_features, clean)
-        blocks_of_features.append(clean)
-    names: list[str] = []
-    cols = []
-    multi = len(groups) > 1
-    for (gname, _), real in zip(groups, blocks_of_features, strict=True):
-        prefix = f"{gname}_" if multi else ""
+    slices = _group_slices(runs, is_test, slice_len, sos, noisy=False)
+    noisy = _group_slices(runs, is_test, slice_len, sos, noisy=True) if test_salt_pepper else None
+    names, cols = [], []
+    for g, (gname, _) in enumerate(groups):
+        real = _normalized_features(slices[g], None if noisy is None else noisy[g], is_test, fs)
+        prefix = f"{gname}_" if len(groups) > 1 else ""
         names += [prefix + n for n in feat.REAL_FEATURES]
         cols.append(real)
         if noise:
             names += [prefix + n for n in feat.NOISE_FEATURES]
             cols.append(feat.noise_features(real, ~is_test, seed))
-    X = np.concatenate(cols, axis=1).astype(np.float32)
     ds = Dataset(
-        X=X,
+        X=np.concatenate(cols, axis=1).astype(np.float32),
         y=y,
         feature_names=tuple(names),
         class_names=tuple(log.class_names),
-        run=run_col.astype(np.int64),
+        run=run_col,
         block=block,
-        condition=cond_col.astype(np.int64),
+        condition=np.concatenate([np.full(len(r.starts), r.condition) for r in runs]),
         is_test=is_test,
         meta={
             "source": "signals",
@@ -174,6 +129,63 @@ def dataset_from_signals(
         },
     )
     return validate(ds)
+
+
+@dataclasses.dataclass(frozen=True)
+class _SlicedRun:
+    run: int
+    condition: int
+    signals: list  # per channel group, the whole recording
+    noisy: list  # the same with test-time salt-and-pepper (``signals`` when there is none)
+    starts: np.ndarray  # kept slices' first samples
+    labels: np.ndarray  # kept slices' labels
+
+
+def _sliced_runs(log: SignalLog, groups, slice_len, stride, seed, salt_pepper) -> list:
+    """Per recording: its group signals and the slices whose samples share one label."""
+    runs = []
+    for sig, lab, run, cond in zip(
+        log.signals, log.labels, log.run_ids, log.conditions, strict=True
+    ):
+        if len(sig) < slice_len:
+            raise JaxselError(
+                f"recording {run} has {len(sig)} samples, fewer than one slice of {slice_len}"
+            )
+        chans = _channel_signals(sig, groups)
+        noisy = chans
+        if salt_pepper > 0:
+            rng = np.random.default_rng([seed, 977, int(run)])
+            noisy = _channel_signals(salt_and_pepper(sig, salt_pepper, rng), groups)
+        starts = feat.slice_starts(len(sig), slice_len, stride)
+        win = make_label_windows(lab, starts, slice_len)
+        keep = win >= 0  # slices that straddle a label change are dropped, as in §4.1
+        runs.append(_SlicedRun(int(run), int(cond), chans, noisy, starts[keep], win[keep]))
+    return runs
+
+
+def _group_slices(runs, is_test, slice_len: int, sos, noisy: bool) -> list:
+    """Per channel group, every kept slice (n, slice_len), low-passed after the split."""
+    per_run, offset = [], 0
+    for r in runs:
+        side = is_test[offset : offset + len(r.starts)]
+        offset += len(r.starts)
+        per_run.append(
+            _filtered_slices(r.noisy if noisy else r.signals, r.starts, side, slice_len, sos)
+        )
+    return [np.concatenate([parts[g] for parts in per_run]) for g in range(len(per_run[0]))]
+
+
+def _normalized_features(slices, noisy_slices, is_test, fs: float) -> np.ndarray:
+    """The 17 features of z-normalized slices, the normalization fitted on the train slices;
+    test rows from ``noisy_slices`` when given."""
+    train = slices[~is_test]
+    mu = train.mean() if len(train) else 0.0
+    sd = np.sqrt(max(float((train**2).mean() - mu**2), 1e-24)) if len(train) else 1.0
+    features = feat.slice_features((slices - mu) / sd, fs)
+    if noisy_slices is not None:
+        noisy = feat.slice_features((noisy_slices - mu) / sd, fs)
+        features = np.where(is_test[:, None], noisy, features)
+    return features
 
 
 def _channel_signals(sig, groups) -> list:

@@ -1,4 +1,4 @@
-"""mask.json: the selected subset for downstream consumers, validated by a shipped schema."""
+"""mask.json: the selected subset for downstream consumers, validated by the schema in io/schemas."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ import numpy as np
 
 from jaxsel.errors import JaxselError
 from jaxsel.io.atomic import write_json
+from jaxsel.reward.metrics import METRICS
 
 SCHEMA_VERSION = 1
 
@@ -103,3 +104,25 @@ def load_mask(path) -> dict:
             f"mask file {path} has schema_version {doc.get('schema_version')!r}; this jaxsel reads version {SCHEMA_VERSION}"
         )
     return validate_document(doc, f"mask file {path}")
+
+
+def named_metrics(vals) -> dict:
+    """The four classifier metrics (``METRICS`` order) as a name → value dict."""
+    return {k: float(v) for k, v in zip(METRICS, np.asarray(vals), strict=True)}
+
+
+def reward_parts(r) -> dict:
+    """A reward's total and its three parts, for the document's ``reward`` section."""
+    return {
+        "total": float(r["reward"]),
+        "classification": float(r["classification"]),
+        "n_features": float(r["n_features"]),
+        "correlation": float(r["correlation"]),
+    }
+
+
+def jsonable(obj):
+    """``obj`` as plain JSON types (arrays as lists, anything else as its string)."""
+    return json.loads(
+        json.dumps(obj, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o))
+    )

@@ -34,7 +34,7 @@ def chunk_size(d: int, n_components: int) -> int:
     """Masks per chunk. Up to d = 32 (the unrolled blocked sweep) big chunks (~4 MiB of
     matrices) amortize its many small ops: at d = 23, B = 1024, 512 masks per chunk gave
     58k subsets/s against 50-53k with 256 and 53-55k with 1,024 (interleaved best-of-5
-    timings, params as arguments, session 7). Beyond, at least 8 masks per chunk so loop
+    timings, params as arguments). Beyond, at least 8 masks per chunk so loop
     overhead does not dominate (d = 128, B = 256: 8 per chunk 501/s, 21 per chunk 351/s)."""
     if d <= 32:
         return int(max(min(512, 2**22 // (4 * n_components * d * d)), 8))
