@@ -33,7 +33,7 @@ from jaxsel.io.export import jsonable, mask_document, named_metrics, reward_part
 from jaxsel.reward import RewardConfig, RewardWeights, agreement
 from jaxsel.reward.host import Reward
 from jaxsel.search import select as S
-from jaxsel.search.select import POLISH_FITS
+from jaxsel.search.polish import POLISH_FITS
 
 OWN_FILES = {"mask.json", "metrics.jsonl", "run.json", "checkpoints"}
 CURVE_KEYS = ("episodes", "episode_return", "value_loss", "n_features", "jaccard")

@@ -15,7 +15,7 @@ from jaxsel.agents.config import Hyperparams, TrainConfig, check_seed
 from jaxsel.errors import JaxselError
 from jaxsel.io.export import load_mask, save_mask
 from jaxsel.reward import RewardConfig, RewardWeights
-from jaxsel.search.select import POLISH_FITS
+from jaxsel.search.polish import POLISH_FITS
 
 
 class PPOSelector(SelectorMixin, BaseEstimator):

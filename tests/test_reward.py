@@ -21,7 +21,7 @@ from jaxsel.reward.host import PROXY_CHUNK, Reward
 from jaxsel.reward.metrics import classification_metrics, classification_metrics_np
 from jaxsel.reward.proxy import predict_masks
 from jaxsel.reward.sweep import block_sweep, sweep_inverse
-from jaxsel.search.select import PolishConfig
+from jaxsel.search.polish import PolishConfig
 
 from .conftest import xor_table
 
@@ -266,7 +266,7 @@ def test_numpy_metrics_twin_equals_jax():
 
 
 def test_rf_polish_drops_a_noise_column_within_its_budget():
-    from jaxsel.search.select import rf_polish
+    from jaxsel.search.polish import rf_polish
 
     X, y = xor_table(600)
     rw = Reward(table(X, y), config=RewardConfig(rf_trees=10))
@@ -342,7 +342,7 @@ class _TableJudge:
 
 
 def test_rf_polish_takes_an_add_only_beyond_the_judges_noise():
-    from jaxsel.search.select import rf_polish
+    from jaxsel.search.polish import rf_polish
 
     start, add, drop = (True, True, False), (True, True, True), (True, False, False)
     judge = _TableJudge({start: 0.5, add: 0.501, drop: 0.5005})
@@ -363,7 +363,7 @@ def test_rf_polish_takes_an_add_only_beyond_the_judges_noise():
 
 
 def test_rf_polish_swaps_once_no_flip_gains():
-    from jaxsel.search.select import rf_polish
+    from jaxsel.search.polish import rf_polish
 
     start, swap = (True, False, False), (False, True, False)
     judge = _TableJudge(
@@ -381,7 +381,7 @@ def test_rf_polish_swaps_once_no_flip_gains():
 def test_rf_polish_screens_swaps_the_proxy_ranks_as_well_as_the_flips_sum():
     """A substitute swap (drop one feature, add a correlated one) scores low by the sum of its
     two flips' screens; the proxy's ranking brings it among the swaps screened."""
-    from jaxsel.search import select as S
+    from jaxsel.search import polish as S
 
     start, substitute = (True, False, False, False), (False, False, False, True)
     flips = {(False,) * 4: 0.3, (True, True, False, False): 0.49}
@@ -400,7 +400,7 @@ def test_rf_polish_screens_swaps_the_proxy_ranks_as_well_as_the_flips_sum():
 def test_rf_polish_drops_an_earlier_add_that_a_later_one_made_redundant():
     """A chance add (f1) taken first, then a real one (f2): f1's drop screens badly and would
     stay unjudged, so without the recheck of its adds the search ends holding f1."""
-    from jaxsel.search.select import rf_polish
+    from jaxsel.search.polish import rf_polish
 
     T, F = True, False
     rewards = {(T, F, F): 0.5, (T, T, F): 0.51, (T, T, T): 0.52, (T, F, T): 0.53}
@@ -418,7 +418,7 @@ def test_rf_polish_drops_an_earlier_add_that_a_later_one_made_redundant():
 
 def test_polish_starts_again_from_a_better_subset_the_judge_already_scored():
     """The better known subset is two swaps from the start, out of the start's search."""
-    from jaxsel.search.select import polish
+    from jaxsel.search.polish import polish
 
     start, known = (True, True, False, False), (False, False, True, True)
     better = (True, False, True, True)  # one add from the known subset
@@ -438,7 +438,7 @@ def test_polish_starts_again_from_a_better_subset_the_judge_already_scored():
 
 
 def test_rf_polish_judges_moves_in_the_screens_order():
-    from jaxsel.search.select import rf_polish
+    from jaxsel.search.polish import rf_polish
 
     start, good, bad = (
         (True, False, False, False),

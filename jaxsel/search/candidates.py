@@ -1,0 +1,65 @@
+"""Candidate subsets from trained policies: deterministic (argmax) rollouts from the empty set
+and from random starts, each also hill-climbed by single-feature flips on the calibrated proxy
+(batched calls); and the per-feature score, the mean step reward when the policy added that
+feature (the paper's feature score)."""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxsel import bitmask
+from jaxsel import env as E
+from jaxsel.agents.ppo import greedy_rollout
+from jaxsel.reward.host import Reward
+
+
+def feature_scores(reward_sum, count) -> np.ndarray:
+    """Mean step reward when each feature was added; NaN for features never added."""
+    reward_sum = np.asarray(reward_sum, dtype=np.float64)
+    count = np.asarray(count, dtype=np.float64)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(count > 0, reward_sum / np.maximum(count, 1), np.nan)
+
+
+def candidate_words(net_params, hidden, env_params: E.EnvParams, key, n_random: int):
+    """Greedy final subsets from the empty set and ``n_random`` Bernoulli(init_p) starts."""
+    d = env_params.n_features
+    starts = jax.random.bernoulli(key, env_params.init_p, (n_random, d))
+    starts = jnp.concatenate([jnp.zeros((1, d), bool), starts])
+    words = bitmask.pack(starts)
+    roll = jax.vmap(lambda w: greedy_rollout(net_params, hidden, env_params, w)[0])
+    return roll(words)
+
+
+@functools.lru_cache(maxsize=8)
+def candidates_fn(hidden: tuple, n_random: int):
+    """Jitted candidate rollouts for all agents, built once per network shape."""
+    return jax.jit(
+        jax.vmap(
+            lambda p, k, env_params: candidate_words(p, hidden, env_params, k, n_random),
+            in_axes=(0, 0, None),
+        )
+    )
+
+
+def hill_climb(reward: Reward, masks, max_rounds: int | None = None) -> np.ndarray:
+    """Polish subsets by single-feature flips (add or drop) while the calibrated proxy reward
+    rises: one batched proxy call per round for all candidates and all their neighbours."""
+    masks = np.array(masks, dtype=bool)
+    n, d = masks.shape
+    current = reward.proxy(masks)["reward"]
+    flips = np.eye(d, dtype=bool)
+    for _ in range(max_rounds or 2 * d):
+        neigh = masks[:, None, :] ^ flips[None]  # (n, d, d)
+        scores = reward.proxy(neigh.reshape(n * d, d))["reward"].reshape(n, d)
+        best = scores.argmax(axis=1)
+        gain = scores[np.arange(n), best] > current + 1e-7
+        if not gain.any():
+            break
+        masks[gain] = neigh[gain, best[gain]]
+        current = np.where(gain, scores[np.arange(n), best], current)
+    return masks

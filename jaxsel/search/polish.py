@@ -1,0 +1,199 @@
+"""The RF-verified polish of the selected subset: a local search of single-feature flips, then
+swaps, each move first screened by the judge's own first trees and judged in full only when
+promising, within a budget of RF fits; an add must beat the judge's noise and be backed by a
+second forest; at the end each feature the search added is judged once more for a drop."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from jaxsel import bitmask
+from jaxsel.reward.host import Reward
+
+# A forest's fixed cost (fit set-up, prediction), in trees: robot data, fit + predict of 10,
+# 20 and 100 trees took 0.059, 0.096 and 0.406 s, 0.15× and 0.24× of the full forest.
+FOREST_COST = 5
+
+
+@dataclasses.dataclass(frozen=True)
+class PolishConfig:
+    """The RF-verified polish's settings (``rf_polish``); the defaults and the measurements
+    behind them are in ``docs/decisions.md``."""
+
+    max_fits: float = 20  # budget in full RF fits (~0.4 s each on the robot data); 0: off
+    per_round: int = 2  # moves judged in full per round, best screen first
+    # An add must beat the current RF reward by this much (and a second forest must back it):
+    # below one standard deviation of the difference between two forests' verdicts on one
+    # subset (0.0027–0.0038 on robot subsets).
+    add_margin: float = 0.0025
+    screen_trees: int = 10  # trees of the judge's forest that screen a move
+    screen_tolerance: float = 0.01  # judge a move only if its screen is this close
+    swaps: int = 16  # swaps searched once no flip gains
+    recheck_adds: bool = True  # at the end, judge a drop of each feature the search added
+
+
+POLISH_FITS = int(PolishConfig.max_fits)
+_DROP, _ADD, _SWAP = 0, 1, 2
+
+
+def rf_polish(
+    reward: Reward, mask, config: PolishConfig = PolishConfig()
+) -> tuple[np.ndarray, float]:
+    """RF-verified local search from ``mask`` over single-feature flips (add or drop), then
+    swaps once no flip gains.
+
+    Moves the judge has already scored are free and taken first when they beat the current RF
+    reward. Otherwise every unscored move is screened by the judge's first ``screen_trees``
+    trees (``Reward.rf_screen``), and those whose screen, less the margin they must clear, is
+    within ``screen_tolerance`` of the current subset's are grown to the full judge, best
+    first, ``per_round`` at a time; the search moves to the best judged move that beats the
+    current subset, until ``max_fits`` are spent or no unjudged move is within the tolerance.
+    The cost is counted in full fits, by trees grown plus ``FOREST_COST`` per forest: a screen
+    of 10 of 100 trees costs 15/105 of a fit, and the round that crosses the budget finishes.
+    When no flip is left to judge, the ``swaps`` most promising swaps (drop one chosen
+    feature, add one other) are searched the same way: a single-flip optimum of the judge can
+    be one swap from a better one. An add or a swap must win by more than ``add_margin`` and be
+    confirmed by a second forest (seed + 1) on the same rows, or it is set aside: one forest's
+    verdicts on two subsets differ by chance by up to ~0.007 on the robot data, enough to let
+    a noise column in. ``recheck_adds``: when the search ends, each feature it brought in is
+    judged for a drop, past the budget if need be, and a drop that raises the judge's reward
+    is taken (a floating search's conditional exclusion, done once at the end, so the end can
+    only rise): a later add can make an earlier one redundant, and the screen, or the budget's
+    end, may have left that drop unjudged. Returns (subset, fits spent, screens and
+    confirmations included).
+
+    Why a screen and not the calibrated proxy: on the robot data the proxy ranks noise
+    columns first among adds (an uncorrelated column dilutes the correlation penalty more than
+    it costs the proxy's score, not the forest's), so a proxy-ordered search spent a quarter of
+    its fits judging them."""
+    cfg = config
+    mask = np.array(mask, dtype=bool)
+    current = float(reward.rf_reward(mask[None])["reward"][0])
+    rejected: set[bytes] = set()
+    (trees0, forests0), swaps = reward.rf_work(), False
+    brought: list[int] = []  # features this search added and still holds, oldest first
+
+    def spent() -> float:
+        trees, forests = reward.rf_work()
+        work = trees - trees0 + FOREST_COST * (forests - forests0)
+        return work / (reward.config.rf_trees + FOREST_COST)
+
+    while True:
+        neigh, kind = _moves(reward, mask, cfg.swaps if swaps else 0, cfg.screen_trees)
+        keys = [bitmask.key_of(bitmask.pack_np(m)) for m in neigh]
+        known = np.array([reward.rf_cached(m) for m in neigh])
+        margin = np.where(kind == _DROP, 1e-9, cfg.add_margin)
+        if known.any():
+            judged = np.full(len(neigh), -np.inf)
+            judged[known] = reward.rf_reward(neigh[known])["reward"]
+            judged[[k in rejected for k in keys]] = -np.inf
+            passed = judged > current + margin
+            if passed.any():
+                b = int(np.argmax(np.where(passed, judged, -np.inf)))
+                if kind[b] == _DROP or (
+                    spent() < cfg.max_fits and _second_forest_agrees(reward, mask, neigh[b])
+                ):
+                    kept = [f for f in brought if neigh[b][f]]
+                    brought = kept + np.flatnonzero(neigh[b] & ~mask).tolist()
+                    mask, current, swaps = neigh[b], float(judged[b]), False
+                else:  # a new feature the second forest does not back, or no budget to ask
+                    rejected.add(keys[b])
+                continue
+        if spent() >= cfg.max_fits:
+            break
+        fresh = np.flatnonzero(~known)
+        if len(fresh):
+            gain = reward.rf_screen(neigh[fresh], cfg.screen_trees) - margin[fresh]
+            gain -= reward.rf_screen(mask[None], cfg.screen_trees)[0]
+            near = gain > -cfg.screen_tolerance
+            fresh, gain = fresh[near], gain[near]
+        if not len(fresh):  # every promising move judged, none gains
+            if swaps or not mask.any() or mask.all():
+                break
+            swaps = True
+            continue
+        pick = fresh[np.argsort(-gain, kind="stable")[: cfg.per_round]]
+        reward.rf_reward(neigh[pick])  # judged and cached
+    if cfg.recheck_adds:
+        mask = _drop_redundant_adds(reward, mask, current, brought)
+    return mask, spent()
+
+
+def _drop_redundant_adds(reward: Reward, mask, current: float, brought: list[int]):
+    """Drop, best first, each of the ``brought`` features whose drop raises the judge's reward
+    of ``mask`` (``current``), until none does."""
+    while brought:
+        drops = mask[None] ^ np.eye(len(mask), dtype=bool)[brought]
+        judged = reward.rf_reward(drops)["reward"]
+        b = int(np.argmax(judged))
+        if judged[b] <= current + 1e-9:
+            break
+        mask, current = drops[b], float(judged[b])
+        brought = brought[:b] + brought[b + 1 :]
+    return mask
+
+
+def _moves(reward: Reward, mask, swaps: int, screen_trees: int):
+    """Neighbours of ``mask`` and their kinds: every single flip, plus ``swaps``
+    swaps (drop one chosen feature, add one other), taken in turn from two rankings: the sum
+    of the two flips' screens (the screens the flips already had, so wide tables stay cheap;
+    robot data, seed 0's polish: the best of 90 swaps by the full judge ranks 7th by it) and
+    the calibrated proxy, one batched call for every swap. The sum misranks substitutes, one
+    power feature for another: on the robot data with ``--seed 2`` the judge rates
+    − max_psd + total_power +0.0063 over the subset (the second forest +0.0137), yet it is
+    not among the sum's 16 (the polish ends without judging it, even at 40 fits); with the
+    proxy's ranking joined the polish takes it (0.6313 → 0.6376)."""
+    flips = np.eye(len(mask), dtype=bool)
+    neigh = mask[None] ^ flips
+    kind = np.where(mask, _DROP, _ADD)
+    if not swaps:
+        return neigh, kind
+    drops, adds = np.flatnonzero(mask), np.flatnonzero(~mask)
+    screen = reward.rf_screen(neigh, screen_trees)
+    by_sum = np.argsort(-(screen[drops][:, None] + screen[adds][None, :]), axis=None, kind="stable")
+    every = (neigh[drops][:, None, :] ^ flips[adds][None, :, :]).reshape(-1, len(mask))
+    by_proxy = np.argsort(-reward.proxy(every)["reward"], kind="stable")
+    best = list(dict.fromkeys(np.stack([by_sum, by_proxy], axis=1).ravel().tolist()))[:swaps]
+    i, j = np.unravel_index(best, (len(drops), len(adds)))
+    swapped = neigh[drops[i]] ^ flips[adds[j]]
+    return np.concatenate([neigh, swapped]), np.concatenate([kind, np.full(len(swapped), _SWAP)])
+
+
+def polish(reward: Reward, start, config: PolishConfig) -> tuple[np.ndarray, float, int]:
+    """``rf_polish`` from ``start`` and, when the judge has already scored a better subset
+    (calibration during training), from that one too, each with the full budget; the better
+    end wins (where the search ends depends on where it starts). Returns (subset, fits spent,
+    starts polished)."""
+    if not config.max_fits:
+        return np.array(start, dtype=bool), 0.0, 1
+    first = float(reward.rf_reward(np.asarray(start, bool)[None])["reward"][0])
+    known = best_judged(reward, exclude=start)
+    starts = [start] if known is None or known[0] <= first else [start, known[1]]
+    ends, fits = [], 0.0
+    for s in starts:
+        end, spent = rf_polish(reward, s, config)
+        ends.append(end)
+        fits += spent
+    return ends[int(np.argmax(reward.rf_reward(np.stack(ends))["reward"]))], fits, len(starts)
+
+
+def best_judged(reward: Reward, exclude=None) -> tuple[float, np.ndarray] | None:
+    """(RF reward, subset) of the best subset the judge has scored so far (calibration during
+    training, verification), ``exclude`` aside; None if there is none. Free: every verdict is
+    cached."""
+    masks = reward.rf_scored_masks()
+    if exclude is not None:
+        masks = masks[~(masks == np.asarray(exclude, bool)).all(1)]
+    masks = masks[masks.any(1)]
+    if not len(masks):
+        return None
+    r = reward.rf_reward(masks)["reward"]
+    return float(r.max()), masks[int(np.argmax(r))]
+
+
+def _second_forest_agrees(reward: Reward, mask, candidate) -> bool:
+    """Whether the judge with forest seed + 1 also scores ``candidate`` above ``mask``."""
+    r = reward.rf_reward(np.stack([mask, candidate]), second_forest=True)["reward"]
+    return bool(r[1] > r[0])
