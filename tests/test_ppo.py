@@ -84,12 +84,31 @@ def test_grid_expands_seeds_times_hyperparameters():
     np.testing.assert_allclose(np.asarray(hps.clip_eps), 0.1)
 
 
-def test_grid_trains_every_combination_in_one_program(xor, tmp_path):
+def test_grid_trains_every_combination_in_one_program(xor, tmp_path, monkeypatch):
     """A grid as one vmapped program: every agent reported, with its own curves (the 2-agent
     program the other tests here compile; same-seed determinism of a whole run:
-    ``test_cli.py``)."""
+    ``test_cli.py``). The run ends on a refit of the calibration map, and what selection
+    receives is scored on that map: the best subsets and the episodes in progress."""
+    from jaxsel import env as E
+    from jaxsel.reward import reward_of_words
+
+    seen = {}
+    real_select = T.S.select
+
+    def spy(reward, runner, env_params, *args, **kwargs):
+        seen.update(runner=runner, env_params=env_params)
+        return real_select(reward, runner, env_params, *args, **kwargs)
+
+    monkeypatch.setattr(T.S, "select", spy)
     s = spec(grid=["lr=1e-3,3e-3"])
     doc = T.train_run(xor, s, out=tmp_path / "a", progress=False)
+    runner, params = seen["runner"], seen["env_params"]
+    best = jax.vmap(reward_of_words, in_axes=(None, 0))(params.reward, runner.best_words)
+    np.testing.assert_allclose(runner.best_score, np.asarray(best), atol=1e-5)
+    in_progress = jax.vmap(jax.vmap(E.rescore, in_axes=(0, None)), in_axes=(0, None))(
+        runner.env_state, params
+    )
+    np.testing.assert_allclose(runner.env_state.score, in_progress.score, atol=1e-5)
     assert sorted((a["seed"], a["hyperparams"]["lr"]) for a in doc["agents"]) == [
         (0, 1e-3),
         (0, 3e-3),

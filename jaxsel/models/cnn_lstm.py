@@ -250,17 +250,7 @@ def fit_classifiers(dataset: Dataset, feature_names, config: ClassifierConfig | 
     if not names:
         raise JaxselError("the mask selects no features; a classifier needs at least one")
     ds = dataset.columns(names)
-    sequences.check_length(ds, config.seq_len)
-    train_rows = np.flatnonzero(~ds.is_test)
-    inner = block_split(ds.y[train_rows], ds.block[train_rows], config.val_fraction, config.seed)
-    fit_rows, val_rows = train_rows[~inner], train_rows[inner]
-    fit_idx = fit_rows[sequences.windows(ds.block[fit_rows], config.seq_len, config.train_stride)]
-    val_idx = val_rows[sequences.windows(ds.block[val_rows], config.seq_len)]
-    if len(fit_idx) < config.batch_size or len(val_idx) == 0:
-        raise JaxselError(
-            f"too few training windows of {config.seq_len} slices ({len(fit_idx)} to fit, "
-            f"{len(val_idx)} to validate, batch {config.batch_size})"
-        )
+    fit_rows, fit_idx, val_idx = _training_windows(ds, config)
     mean = ds.X[fit_rows].mean(axis=0)
     std = ds.X[fit_rows].std(axis=0) + 1e-8
     X = jnp.asarray(((ds.X - mean) / std).astype(np.float32))
@@ -316,6 +306,22 @@ def fit_classifiers(dataset: Dataset, feature_names, config: ClassifierConfig | 
         )
         for s, seed in enumerate(seeds)
     ]
+
+
+def _training_windows(ds: Dataset, config: ClassifierConfig):
+    """The inner block split of the train rows: fit rows, fit windows and validation windows."""
+    sequences.check_length(ds, config.seq_len)
+    train_rows = np.flatnonzero(~ds.is_test)
+    inner = block_split(ds.y[train_rows], ds.block[train_rows], config.val_fraction, config.seed)
+    fit_rows, val_rows = train_rows[~inner], train_rows[inner]
+    fit_idx = fit_rows[sequences.windows(ds.block[fit_rows], config.seq_len, config.train_stride)]
+    val_idx = val_rows[sequences.windows(ds.block[val_rows], config.seq_len)]
+    if len(fit_idx) < config.batch_size or len(val_idx) == 0:
+        raise JaxselError(
+            f"too few training windows of {config.seq_len} slices ({len(fit_idx)} to fit, "
+            f"{len(val_idx)} to validate, batch {config.batch_size})"
+        )
+    return fit_rows, fit_idx, val_idx
 
 
 def _predict_many(v_predict, params, idx, chunk: int = 2048) -> np.ndarray:

@@ -103,22 +103,27 @@ def rf_polish(
                 continue
         if spent() >= cfg.max_fits:
             break
-        fresh = np.flatnonzero(~known)
-        if len(fresh):
-            gain = reward.rf_screen(neigh[fresh], cfg.screen_trees) - margin[fresh]
-            gain -= reward.rf_screen(mask[None], cfg.screen_trees)[0]
-            near = gain > -cfg.screen_tolerance
-            fresh, gain = fresh[near], gain[near]
-        if not len(fresh):  # every promising move judged, none gains
+        pick = _promising(reward, mask, neigh[~known], margin[~known], cfg)
+        if not len(pick):  # every promising move judged, none gains
             if swaps or not mask.any() or mask.all():
                 break
             swaps = True
             continue
-        pick = fresh[np.argsort(-gain, kind="stable")[: cfg.per_round]]
-        reward.rf_reward(neigh[pick])  # judged and cached
+        reward.rf_reward(neigh[~known][pick])  # judged and cached
     if cfg.recheck_adds:
         mask = _drop_redundant_adds(reward, mask, current, brought)
     return mask, spent()
+
+
+def _promising(reward: Reward, mask, moves, margin, cfg: PolishConfig) -> np.ndarray:
+    """Indices into ``moves`` worth a full judge, best screen first, at most ``per_round``:
+    those whose screen less their margin is within ``screen_tolerance`` of ``mask``'s."""
+    if not len(moves):
+        return np.zeros(0, dtype=int)
+    gain = reward.rf_screen(moves, cfg.screen_trees) - margin
+    gain -= reward.rf_screen(mask[None], cfg.screen_trees)[0]
+    near = np.flatnonzero(gain > -cfg.screen_tolerance)
+    return near[np.argsort(-gain[near], kind="stable")[: cfg.per_round]]
 
 
 def _drop_redundant_adds(reward: Reward, mask, current: float, brought: list[int]):
