@@ -12,9 +12,10 @@ import time
 from jaxsel.cli.data_args import add_data_arguments, dataset_from_args
 from jaxsel.errors import HelpFormatter, cli_main
 from jaxsel.io.atomic import check_writable
-from jaxsel.io.export import save_mask
+from jaxsel.io.export import save_mask, widen_document
 from jaxsel.reward import RewardConfig
 from jaxsel.reward.host import Reward
+from jaxsel.reward.rows import screen_columns
 from jaxsel.search.classic import METHODS, mask_doc, selector_mask
 
 
@@ -32,11 +33,14 @@ def main(argv=None):
     add_data_arguments(ap)
     args = ap.parse_args(argv)
     check_writable(args.out)
-    dataset = dataset_from_args(args)
-    reward = Reward(dataset, config=RewardConfig(seed=args.seed))
+    full = dataset_from_args(args)
+    config = RewardConfig(seed=args.seed)
+    dataset, dropped = screen_columns(full, config)
+    reward = Reward(dataset, config=config)
     t0 = time.perf_counter()
     mask = selector_mask(args.method, dataset, reward, args.k, args.seed)
     doc = mask_doc(args.method, dataset, reward, mask, args.k, args.seed, time.perf_counter() - t0)
+    doc = widen_document(doc, full.feature_names, dropped, full.fingerprint())
     save_mask(args.out, doc)
     print(f"{args.method}: {', '.join(doc['selected'])}")
     print(f"test macro-F1 {doc['metrics']['rf_test']['f1']:.3f}; wrote {args.out}")

@@ -29,9 +29,17 @@ from jaxsel.agents.ppo import make_train, rescore
 from jaxsel.errors import JaxselError
 from jaxsel.io.atomic import write_json, write_text
 from jaxsel.io.checkpoint import Checkpoints
-from jaxsel.io.export import jsonable, mask_document, named_metrics, reward_parts, save_mask
+from jaxsel.io.export import (
+    jsonable,
+    mask_document,
+    named_metrics,
+    reward_parts,
+    save_mask,
+    widen_document,
+)
 from jaxsel.reward import RewardConfig, RewardWeights, agreement
 from jaxsel.reward.host import Reward
+from jaxsel.reward.rows import screen_columns
 from jaxsel.search import select as S
 from jaxsel.search.polish import POLISH_FITS
 
@@ -53,6 +61,7 @@ class RunSpec:
     selection_starts: int = 16  # random starts for the greedy rollouts (plus the empty set)
     verify_top: int = 6  # candidates per agent re-scored by the RF judge
     polish_fits: int = POLISH_FITS  # RF fits of the local search that polishes the winner
+    constant_columns: str = "drop"  # a column flat on the rows it is fitted on: drop | error
 
     def resolved(self) -> dict:
         w = self.weights
@@ -79,6 +88,7 @@ class RunSpec:
                 "starts": self.selection_starts,
                 "verify_top": self.verify_top,
                 "polish_fits": self.polish_fits,
+                "constant_columns": self.constant_columns,
             },
         }
 
@@ -154,6 +164,8 @@ def train_run(
     spec.config.validate()
     fingerprint = dataset.fingerprint()
     identity = spec.identity(fingerprint)
+    full_names = dataset.feature_names
+    dataset, dropped = screen_columns(dataset, spec.reward_config, spec.constant_columns)
     if out is not None:
         _open_out(out, identity, spec, fingerprint, resume)
     run = _build(dataset, spec, out, identity)
@@ -185,6 +197,7 @@ def train_run(
         "proxy_validation": named_metrics(sel.proxy["metrics"]),
     }
     doc = _document(run, sel, metrics, fingerprint, time.perf_counter() - t_start)
+    doc = widen_document(doc, full_names, dropped)
     if out is not None:
         save_mask(out / "mask.json", doc)
     return doc

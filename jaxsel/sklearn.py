@@ -24,6 +24,9 @@ class PPOSelector(SelectorMixin, BaseEstimator):
     Rows are taken to be in time order: the held-out split uses consecutive blocks of
     ``block_rows`` rows (or the ``groups`` passed to ``fit``), never shuffled rows.
     ``rf_trees`` sizes the random-forest judge (calibration, verification, held-out scores).
+    A column with no variance on the rows it is fitted on is left out with a warning
+    (``constant_columns="drop"``, listed in ``mask_document_["dropped"]``) or refused
+    (``"error"``).
     """
 
     def __init__(
@@ -45,6 +48,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         verify_top: int = 6,
         polish_fits: int = POLISH_FITS,
         rf_trees: int = 100,
+        constant_columns: str = "drop",
         random_state: int = 0,
     ):
         self.total_steps = total_steps
@@ -64,9 +68,11 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         self.verify_top = verify_top
         self.polish_fits = polish_fits
         self.rf_trees = rf_trees
+        self.constant_columns = constant_columns
         self.random_state = random_state
 
-    def _spec(self):
+    def run_spec(self):
+        """The ``RunSpec`` that ``fit`` trains with."""
         from jaxsel.run import RunSpec
 
         config = TrainConfig(
@@ -93,13 +99,14 @@ class PPOSelector(SelectorMixin, BaseEstimator):
             selection_starts=int(self.selection_starts),
             verify_top=int(self.verify_top),
             polish_fits=int(self.polish_fits),
+            constant_columns=self.constant_columns,
         )
 
     def fit(self, X, y, groups=None):
         """Train the agent on (X, y) and keep the selected subset. Returns self."""
         from jaxsel.run import train_run
 
-        spec = self._spec()  # the parameters are checked before the data
+        spec = self.run_spec()  # the parameters are checked before the data
         X, y = validate_data(self, X, y, dtype=np.float64, ensure_min_samples=2)
         check_classification_targets(y)
         self.classes_, y_enc = np.unique(y, return_inverse=True)
@@ -189,6 +196,7 @@ _CONFIG_KEYS = {
     "selection_starts": ("selection", "starts"),
     "verify_top": ("selection", "verify_top"),
     "polish_fits": ("selection", "polish_fits"),
+    "constant_columns": ("selection", "constant_columns"),
     "rf_trees": ("reward_rows", "rf_trees"),
     "random_state": ("reward_rows", "seed"),
 }

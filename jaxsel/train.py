@@ -24,6 +24,7 @@ from jaxsel.agents.config import (
 from jaxsel.cli.data_args import add_data_arguments, dataset_from_args
 from jaxsel.errors import HelpFormatter, JaxselError, cli_main
 from jaxsel.reward import RewardConfig, RewardWeights
+from jaxsel.reward.rows import CONSTANT_COLUMNS
 from jaxsel.run import RunSpec, train_run
 
 __all__ = ["build_parser", "dataset_from_args", "main", "spec_from_args", "summary_text"]
@@ -66,6 +67,13 @@ def build_parser() -> argparse.ArgumentParser:
         "15/105 of one), of the local search that polishes the selected subset; 0: off "
         f"(default {RunSpec.polish_fits})",
     )
+    run.add_argument(
+        "--constant-columns",
+        choices=CONSTANT_COLUMNS,
+        help="a feature column with no variance on the rows it is fitted on (the training "
+        "split or the reward's inner split): leave it out with a warning and list it under "
+        "mask.json's 'dropped', or refuse the table (default drop)",
+    )
     hp = ap.add_argument_group("training (defaults from TrainConfig / Hyperparams)")
     hp.add_argument(
         "--total-steps", type=int, help=f"env steps per agent (default {TrainConfig.total_steps})"
@@ -101,6 +109,13 @@ def spec_from_args(args) -> RunSpec:
         if args.polish_fits < 0:
             raise JaxselError(f"--polish-fits must be at least 0, got {args.polish_fits}")
         selection["polish_fits"] = args.polish_fits
+    if args.constant_columns is not None:
+        selection["constant_columns"] = args.constant_columns
+    if selection.get("constant_columns", "drop") not in CONSTANT_COLUMNS:
+        raise JaxselError(
+            f"selection constant_columns must be one of {', '.join(CONSTANT_COLUMNS)}, "
+            f"got {selection['constant_columns']!r}"
+        )
     for key, least in (("starts", 0), ("verify_top", 1), ("polish_fits", 0)):
         v = selection.get(key, 0 if key == "starts" else least)
         if isinstance(v, bool) or not isinstance(v, int) or v < least:
@@ -132,6 +147,7 @@ def spec_from_args(args) -> RunSpec:
         selection_starts=selection.get("starts", RunSpec.selection_starts),
         verify_top=selection.get("verify_top", RunSpec.verify_top),
         polish_fits=selection.get("polish_fits", RunSpec.polish_fits),
+        constant_columns=selection.get("constant_columns", RunSpec.constant_columns),
     )
 
 

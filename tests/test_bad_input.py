@@ -50,7 +50,6 @@ TABLE_CASES = {
     "nan": (lambda r: r[5].__setitem__(1, "nan"), "NaN"),
     "inf": (lambda r: r[7].__setitem__(2, "inf"), "NaN or inf"),
     "non-numeric": (lambda r: r[9].__setitem__(0, "abc"), "non-numeric value: 'abc'"),
-    "constant column": (lambda r: [x.__setitem__(3, "1.0") for x in r], "'f3' is constant"),
     "one class": (lambda r: [x.__setitem__(4, "a") for x in r], "only one class"),
     "truncated": (lambda r: r[-1].__delitem__(slice(3, None)), "truncated or ragged"),
 }
@@ -66,6 +65,20 @@ def test_bad_table_cli(case, tmp_path, capsys):
     )
     assert message in one_line(err)
     assert not out.exists()
+
+
+def test_constant_column_refused_when_asked(tmp_path, capsys):
+    """``--constant-columns error`` refuses a flat column (by default the run leaves it out:
+    ``test_cli.py``), and so does a table of nothing but flat columns."""
+    for mutate, message in (
+        (lambda r: [x.__setitem__(3, "1.0") for x in r], "'f3' is constant on the training rows"),
+        (lambda r: [x.__setitem__(j, "1.0") for x in r for j in range(4)], "every feature"),
+    ):
+        path = table_csv(tmp_path / "t.csv", mutate=mutate)
+        out = tmp_path / "out"
+        argv = ["--data", path, "--group", "run", "--out", out, "--constant-columns", "error"]
+        assert message in one_line(run_cli(train_cli.main, [*argv, "--no-progress"], capsys))
+        assert not out.exists()
 
 
 @pytest.mark.parametrize(

@@ -34,13 +34,14 @@ calibration_subsets = 3
 
 
 def write_table(path, n=800, seed=0):
+    """The XOR pair, six noise columns and a constant column, which a run leaves out."""
     X, y = xor_table(n, seed)
     rng = np.random.default_rng(seed + 1)
     X = np.concatenate([X, rng.standard_normal((n, 4))], axis=1)
     with open(path, "w") as f:
-        f.write(",".join(f"f{i}" for i in range(X.shape[1])) + ",label,run\n")
+        f.write(",".join(f"f{i}" for i in range(X.shape[1])) + ",const,label,run\n")
         for i in range(n):
-            f.write(",".join(f"{v:.5f}" for v in X[i]) + f",{'ab'[y[i]]},{i // 100}\n")
+            f.write(",".join(f"{v:.5f}" for v in X[i]) + f",1.5,{'ab'[y[i]]},{i // 100}\n")
     return path
 
 
@@ -70,14 +71,19 @@ def train(*args, check=True, **kw):
 
 
 @pytest.fixture(scope="module")
-def finished(files):
+def finished_run(files):
     d, table, cfg = files
     out = d / "run"
-    train(*run_args(table, cfg), "--out", out)
-    return out
+    return out, train(*run_args(table, cfg), "--out", out).stderr
 
 
-def test_outputs_and_schema(finished):
+@pytest.fixture(scope="module")
+def finished(finished_run):
+    return finished_run[0]
+
+
+def test_outputs_and_schema(finished_run):
+    finished, stderr = finished_run
     names = {p.name for p in finished.iterdir()}
     assert {
         "mask.json",
@@ -89,7 +95,12 @@ def test_outputs_and_schema(finished):
         "selected_correlation.png",
     } <= names
     doc = load_mask(finished / "mask.json")
-    assert doc["feature_names"] == [f"f{i}" for i in range(8)]
+    assert doc["feature_names"] == [*(f"f{i}" for i in range(8)), "const"]
+    # The constant column is left out with a one-line warning, unselected and unscored.
+    assert doc["dropped"] == [{"name": "const", "constant_on": "the training rows"}]
+    assert not doc["mask"][-1] and doc["feature_scores"]["const"] is None
+    assert "warning: left out 1 constant feature column(s)" in stderr
+    assert len([x for x in stderr.splitlines() if "const" in x]) == 1
     assert doc["selected"] == [
         n for n, m in zip(doc["feature_names"], doc["mask"], strict=True) if m
     ]
@@ -265,16 +276,22 @@ def test_config_file_sets_reward_rows_and_selection(tmp_path):
     cfg = tmp_path / "c.toml"
     cfg.write_text(
         "[reward_rows]\nrf_max_fit_rows = 9000\nshrinkage = 0.5\n"
-        "[selection]\nstarts = 4\nverify_top = 3\npolish_fits = 7\n"
+        "[selection]\nstarts = 4\nverify_top = 3\npolish_fits = 7\nconstant_columns = 'error'\n"
     )
     parse = train_cli.build_parser().parse_args
     spec = train_cli.spec_from_args(parse(["--config", str(cfg), "--seed", "5"]))
     assert (spec.reward_config.rf_max_fit_rows, spec.reward_config.shrinkage) == (9000, 0.5)
     assert spec.reward_config.seed == 5
     assert (spec.selection_starts, spec.verify_top, spec.polish_fits) == (4, 3, 7)
-    assert spec.resolved()["selection"] == {"starts": 4, "verify_top": 3, "polish_fits": 7}
-    spec = train_cli.spec_from_args(parse(["--config", str(cfg), "--polish-fits", "2"]))
-    assert spec.polish_fits == 2
+    assert spec.resolved()["selection"] == {
+        "starts": 4,
+        "verify_top": 3,
+        "polish_fits": 7,
+        "constant_columns": "error",
+    }
+    flags = ["--polish-fits", "2", "--constant-columns", "drop"]
+    spec = train_cli.spec_from_args(parse(["--config", str(cfg), *flags]))
+    assert (spec.polish_fits, spec.constant_columns) == (2, "drop")
     default = train_cli.spec_from_args(parse([]))
     assert default.polish_fits == train_cli.RunSpec.polish_fits
 

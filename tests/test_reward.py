@@ -15,7 +15,7 @@ from scipy import special
 from sklearn.metrics import accuracy_score, f1_score, precision_score, recall_score
 
 from jaxsel import data
-from jaxsel.errors import JaxselError
+from jaxsel.errors import JaxselError, JaxselWarning
 from jaxsel.reward import RewardConfig, evaluate
 from jaxsel.reward.host import PROXY_CHUNK, Reward
 from jaxsel.reward.metrics import classification_metrics, classification_metrics_np
@@ -245,6 +245,30 @@ def test_missing_class_in_reward_rows_is_refused():
     y[:30] = 1  # class 1 only in the first block: the inner validation split cannot hold it
     with pytest.raises(JaxselError, match="class"):
         Reward(table(X, y, block_rows=30))
+
+
+def test_columns_flat_on_the_rows_they_are_fitted_on_are_screened_out():
+    """A column constant on the training rows, and one that varies on the training rows but is
+    constant on the reward's fit rows (load_digits' px56), are both found and left out with one
+    warning; ``error`` refuses the first; the rest of the table is untouched."""
+    from jaxsel.reward.rows import reward_rows, screen_columns
+
+    X, y = xor_table(400)
+    ds = table(np.concatenate([X, np.zeros((400, 2), np.float32)], axis=1), y)
+    train = np.flatnonzero(~ds.is_test)
+    rows = reward_rows(ds, RewardConfig())
+    off_fit = np.setdiff1d(np.arange(len(train)), rows.fit)
+    ds.X[train[off_fit[:5]], 5] = 1.0  # varies on the training rows, flat on the fit rows
+    with pytest.warns(JaxselWarning, match=r"left out 2 constant .* 'f4', 'f5'"):
+        kept, dropped = screen_columns(ds, RewardConfig())
+    assert kept.feature_names == ds.feature_names[:4]
+    np.testing.assert_array_equal(kept.X, ds.X[:, :4])
+    assert [d["constant_on"].split(" (")[0] for d in dropped] == [
+        "the training rows",
+        "the reward's fit rows",
+    ]
+    with pytest.raises(JaxselError, match="'f4' is constant on the training rows"):
+        screen_columns(ds, RewardConfig(), "error")
 
 
 def test_wrong_mask_length_is_refused(cancer_reward):

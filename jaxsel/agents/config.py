@@ -231,7 +231,7 @@ def _stack(hps):
     )
 
 
-SELECTION_KEYS = ("starts", "verify_top", "polish_fits")
+SELECTION_KEYS = ("starts", "verify_top", "polish_fits", "constant_columns")
 
 
 def load_toml(path) -> dict:

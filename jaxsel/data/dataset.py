@@ -80,7 +80,8 @@ class Dataset:
 
 
 def validate(ds: Dataset) -> Dataset:
-    """Raise a one-line JaxselError for data no selector can learn from."""
+    """Raise a one-line JaxselError for data no selector can learn from. Constant columns pass:
+    a run leaves them out (``jaxsel.reward.rows.flat_columns``)."""
     if ds.X.ndim != 2:
         raise JaxselError(f"feature table must be 2-D (rows × features), got shape {ds.X.shape}")
     n, d = ds.X.shape
@@ -96,12 +97,6 @@ def validate(ds: Dataset) -> Dataset:
         raise JaxselError(
             f"feature column '{col}' holds NaN or inf values ({int(bad.sum())} cells)"
         )
-    train_X = ds.X[~ds.is_test]
-    if len(train_X):
-        flat = np.flatnonzero(train_X.max(axis=0) == train_X.min(axis=0))
-        if len(flat):
-            names = ", ".join(f"'{ds.feature_names[i]}'" for i in flat[:3])
-            raise JaxselError(f"feature column {names} is constant on the training rows; drop it")
     classes = np.unique(ds.y)
     if len(classes) < 2:
         raise JaxselError(f"need at least 2 classes, found {len(classes)}")

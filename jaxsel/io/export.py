@@ -35,6 +35,7 @@ def mask_document(
     dataset: dict,
     provenance: dict,
     agents: list | None = None,
+    dropped: list | None = None,
 ) -> dict:
     """Assemble (and validate) the mask JSON document."""
     mask = [bool(b) for b in np.asarray(mask, dtype=bool)]
@@ -58,8 +59,30 @@ def mask_document(
     }
     if agents is not None:
         doc["agents"] = agents
+    if dropped:
+        doc["dropped"] = dropped
     validate_document(doc, "mask document")
     return doc
+
+
+def widen_document(doc: dict, names, dropped: list, fingerprint: dict | None = None) -> dict:
+    """A document made on the screened columns (``jaxsel.reward.rows.screen_columns``), over
+    all the dataset's columns ``names``: a left-out column is unselected, unscored and listed
+    under ``dropped``; ``fingerprint``, the whole dataset's, replaces the screened one's."""
+    if not dropped:
+        return doc
+    chosen = set(doc["selected"])
+    mask = [n in chosen for n in names]
+    scores = [doc["feature_scores"].get(n) for n in names]
+    return mask_document(
+        names,
+        mask,
+        [np.nan if v is None else v for v in scores],
+        **{k: doc[k] for k in ("metrics", "reward", "config", "provenance")},
+        dataset=fingerprint or doc["dataset"],
+        agents=doc.get("agents"),
+        dropped=dropped,
+    )
 
 
 def validate_document(doc, where) -> dict:

@@ -7,7 +7,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsel.data import Dataset, block_split
+from jaxsel.data import Dataset
 from jaxsel.errors import JaxselError
 from jaxsel.reward import calibration_fit
 from jaxsel.reward.calibration import Calibration
@@ -16,15 +16,12 @@ from jaxsel.reward.config import RewardConfig
 from jaxsel.reward.judge import ForestJudge
 from jaxsel.reward.metrics import agreement
 from jaxsel.reward.proxy_fit import fit_proxy
+from jaxsel.reward.rows import reward_rows
 
 # Host calls' batch. Power-of-two buckets compiled a program per size (~2 s each on the robot
 # data) and rounded differently in the last bit (9 of 1,280 random subsets between 64 and
 # 512); one size costs 1.4x per subset on a 512-subset call (2.7 ms per 64).
 PROXY_CHUNK = 64
-
-
-def _subsample(rng, rows, limit):
-    return rows if len(rows) <= limit else np.sort(rng.choice(rows, limit, replace=False))
 
 
 def _check_masks(masks, d):
@@ -55,29 +52,14 @@ class Reward:
         if len(np.unique(ds.y)) < 2:
             raise JaxselError("the labels have only one class; a reward needs at least 2")
         train = ds.train()
-        inner_test = block_split(train.y, train.block, cfg.val_fraction, cfg.seed)
-        rng = np.random.default_rng([cfg.seed, 11])
-        fit_rows = _subsample(rng, np.flatnonzero(~inner_test), cfg.max_fit_rows)
-        rf_val_rows = _subsample(
-            rng, np.flatnonzero(inner_test), max(cfg.rf_max_val_rows, cfg.max_val_rows)
-        )
-        val_rows = _subsample(rng, rf_val_rows, cfg.max_val_rows)
-        C = ds.n_classes
-        for side, rows in (("fit", fit_rows), ("validation", val_rows)):
-            missing = sorted(set(range(C)) - set(np.unique(train.y[rows]).tolist()))
-            if missing:
-                names = ", ".join(ds.class_names[i] for i in missing)
-                raise JaxselError(
-                    f"the reward's {side} rows have no class {names}; the held-out split is missing a class"
-                )
+        rows = reward_rows(ds, cfg)
         self.dataset = ds
         self.n_features = ds.n_features
-        self.n_classes = C
-        self.X_fit, self.y_fit = train.X[fit_rows], train.y[fit_rows]
-        self.X_val, self.y_val = train.X[val_rows], train.y[val_rows]
-        self.X_rf_val, self.y_rf_val = train.X[rf_val_rows], train.y[rf_val_rows]
-        # The RF judge's own random sample of the fit rows (a prefix would miss whole runs).
-        self.rf_rows = _subsample(rng, np.arange(len(fit_rows)), cfg.rf_max_fit_rows)
+        self.n_classes = C = ds.n_classes
+        self.X_fit, self.y_fit = train.X[rows.fit], train.y[rows.fit]
+        self.X_val, self.y_val = train.X[rows.val], train.y[rows.val]
+        self.X_rf_val, self.y_rf_val = train.X[rows.rf_val], train.y[rows.rf_val]
+        self.rf_rows = rows.rf_fit
         self.X_rf_fit, self.y_rf_fit = self.X_fit[self.rf_rows], self.y_fit[self.rf_rows]
         self.weights = weights or RewardWeights.default()
         proxy = fit_proxy(self.X_fit, self.y_fit, self.X_val, self.y_val, C, cfg)
