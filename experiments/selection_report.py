@@ -25,21 +25,8 @@ from jaxsel import data
 from jaxsel.io.export import load_mask
 from jaxsel.reward import METRICS, RewardConfig, RewardWeights
 from jaxsel.reward.host import Reward
+from jaxsel.search.classic import greedy_forward
 from jaxsel.search.select import heldout_metrics
-
-
-def greedy_forward(reward: Reward):
-    """Add the feature that most raises the RF reward; stop when none does."""
-    d = reward.n_features
-    mask = np.zeros(d, bool)
-    best = float(reward.rf_reward(mask[None])["reward"][0])
-    while not mask.all():
-        cands = np.array([mask | (np.arange(d) == j) for j in np.flatnonzero(~mask)])
-        r = reward.rf_reward(cands)["reward"]
-        if r.max() <= best:
-            break
-        best, mask = float(r.max()), cands[int(np.argmax(r))]
-    return mask, best
 
 
 def test_split(reward: Reward, ds, mask, forests: int) -> tuple[float, np.ndarray]:

@@ -107,6 +107,17 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         from jaxsel.run import train_run
 
         spec = self.run_spec()  # the parameters are checked before the data
+        ds = self.make_dataset(X, y, groups)
+        doc = train_run(ds, spec, out=None, progress=False)
+        params = {k: list(v) if isinstance(v, tuple) else v for k, v in self.get_params().items()}
+        doc["config"]["estimator"] = {"class": type(self).__name__, "params": params}
+        self.mask_document_ = doc
+        self._set_from_document(self.mask_document_)
+        return self
+
+    def make_dataset(self, X, y, groups=None):
+        """The ``Dataset`` that ``fit`` selects on: rows in time order, held-out blocks of
+        ``block_rows`` rows (or ``groups``), labels coded 0..C−1 (``classes_``)."""
         X, y = validate_data(self, X, y, dtype=np.float64, ensure_min_samples=2)
         check_classification_targets(y)
         self.classes_, y_enc = np.unique(y, return_inverse=True)
@@ -132,13 +143,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
             test_size=self.test_size,
             seed=int(self.random_state),
         )
-        data.validate(ds)
-        doc = train_run(ds, spec, out=None, progress=False)
-        params = {k: list(v) if isinstance(v, tuple) else v for k, v in self.get_params().items()}
-        doc["config"]["estimator"] = {"class": type(self).__name__, "params": params}
-        self.mask_document_ = doc
-        self._set_from_document(self.mask_document_)
-        return self
+        return data.validate(ds)
 
     def _set_from_document(self, doc):
         self.support_ = np.asarray(doc["mask"], dtype=bool)

@@ -128,3 +128,30 @@ def test_bench_cli_times_a_fresh_process(tmp_path):
     (run,) = doc["runs"]
     assert doc["args"] == ["--conditions", "1", "--total-steps", "512", "--polish-fits", "0"]
     assert run["process_s"] > run["train_run_s"] > 0 and run["selected"]
+
+
+def test_bench_quality_quick_path_on_a_tiny_dataset(tmp_path):
+    """The protocol end to end on a tiny design: every method judged on every split, the
+    classic fronts at every k, and a judge that tells the known informative columns from as
+    many noise columns."""
+    import bench_quality
+
+    argv = ["--quick", "--datasets", "tiny", "--splits", "2", "--workers", "0"]
+    argv += ["--methods", "jaxsel,jaxsel_no_ppo,skb,rffi", "--jaxsel-steps", "640"]
+    argv += ["--out", str(tmp_path / "runs"), "--json", str(tmp_path / "q.json")]
+    bench_quality.main(argv)
+    doc = json.loads((tmp_path / "q.json").read_text())
+    res = doc["datasets"]["tiny"]
+    assert set(res["methods"]) == {"jaxsel", "jaxsel_no_ppo", "skb", "rffi"}
+    for e in res["methods"].values():
+        assert e["status"] == ["ok", "ok"] and len(e["f1"]) == 2
+        assert all(0 < k <= 6 for k in e["k"])
+    assert sorted(int(k) for k in res["methods"]["skb"]["front"]) == [1, 2, 3, 4, 5, 6]
+    oracle = res["oracle"]
+    assert min(oracle["informative"]) > max(oracle["noise"]) + 0.2
+    assert res["summary"]["vs_jaxsel_no_ppo"]["splits"] == 2
+    assert (tmp_path / "q.md").exists() and (tmp_path / "q_tiny.png").exists()
+    # Results are kept as they finish: a rerun judges from them without running a method.
+    before = (tmp_path / "runs" / "tiny" / "0" / "jaxsel.json").stat().st_mtime_ns
+    bench_quality.main(argv)
+    assert (tmp_path / "runs" / "tiny" / "0" / "jaxsel.json").stat().st_mtime_ns == before

@@ -151,6 +151,23 @@ def test_mrmr_skips_the_redundant_copy(informative):
     assert set(order[:2].tolist()) in ({1, 4}, {5, 4})
 
 
+def test_sfs_path_is_scikit_learns_forward_selection_at_each_size(informative):
+    """One forward pass gives the subset scikit-learn's SequentialFeatureSelector picks at
+    every size along it (the benchmark's front of SFS)."""
+    train = informative.train()
+    order = B.sfs_order(train, 2)
+    for k in (1, 2):
+        np.testing.assert_array_equal(B.top_k(order, k, 6), B.sfs_mask(train, k))
+
+
+def test_greedy_forward_climbs_the_judged_reward(informative_reward):
+    mask, best = B.greedy_forward(informative_reward)
+    assert mask[1] or mask[5]
+    assert best == pytest.approx(float(informative_reward.rf_reward(mask[None])["reward"][0]))
+    adds = np.array([mask | (np.arange(6) == j) for j in np.flatnonzero(~mask)])
+    assert (informative_reward.rf_reward(adds)["reward"] <= best).all()  # it stopped at a top
+
+
 @pytest.mark.parametrize("method", B.METHODS)
 def test_every_selector_finds_the_informative_features(method, informative, informative_reward):
     mask = B.selector_mask(method, informative, informative_reward, k=2)

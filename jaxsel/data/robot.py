@@ -24,8 +24,12 @@ def parse_loads(spec: str | None) -> tuple | None:
         raise JaxselError(f"conditions must be loads in kg like '1+2+3', got '{spec}'") from None
 
 
-def robot_dataset(loads=None, seed: int = 0, params=None, **kwargs) -> Dataset:
-    """The simulated robot's 23-feature dataset, for the given loads (kg; None = all)."""
+def robot_dataset(
+    loads=None, seed: int = 0, params=None, split_seed: int | None = None, **kwargs
+) -> Dataset:
+    """The simulated robot's 23-feature dataset, for the given loads (kg; None = all).
+    ``seed`` draws the simulation and, unless ``split_seed`` is given, the train/test split:
+    repeated splits of one simulation vary ``split_seed`` alone."""
     params = params or sim.RobotParams()
     key = (seed, params)
     if key not in _ROBOT_CACHE:
@@ -41,6 +45,13 @@ def robot_dataset(loads=None, seed: int = 0, params=None, **kwargs) -> Dataset:
         keep = np.isin(raw["load_kg"], np.asarray(loads, dtype=np.float32))
     per_run = ("signals", "labels", "run", "condition", "load_kg", "wall_angle_deg")
     sub = {k: (v[keep] if k in per_run else v) for k, v in raw.items()}
-    ds = dataset_from_signals(signal_log_from_simulation(sub), seed=seed, **kwargs)
-    meta = dict(ds.meta, source="robot", loads_kg=list(loads or params.loads_kg), sim_seed=seed)
+    split = seed if split_seed is None else split_seed
+    ds = dataset_from_signals(signal_log_from_simulation(sub), seed=split, **kwargs)
+    meta = dict(
+        ds.meta,
+        source="robot",
+        loads_kg=list(loads or params.loads_kg),
+        sim_seed=seed,
+        split_seed=split,
+    )
     return dataclasses.replace(ds, meta=meta)

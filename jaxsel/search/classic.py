@@ -20,7 +20,7 @@ import jax
 import numpy as np
 from sklearn.ensemble import RandomForestClassifier
 from sklearn.feature_selection import RFE, SequentialFeatureSelector, f_classif
-from sklearn.model_selection import GroupKFold
+from sklearn.model_selection import GroupKFold, cross_val_score
 
 from jaxsel import __version__
 from jaxsel.errors import JaxselError
@@ -88,6 +88,12 @@ def boruta_fit(X, y, seed: int, max_iter: int = 50):
     return np.asarray(b.support_, dtype=bool), order
 
 
+def boruta(train, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Boruta on the training rows (``MAX_ROWS`` of them): its confirmed set and full order."""
+    X, y, _ = _rows(train, seed)
+    return boruta_fit(X, y, seed)
+
+
 def sfs_mask(train, k, seed: int = 0, tol: float = 0.002) -> np.ndarray:
     """scikit-learn's forward SequentialFeatureSelector, RF(25) scored by macro-F1 with
     block-grouped 3-fold CV; ``k=None`` stops when a feature adds less than ``tol``."""
@@ -106,6 +112,41 @@ def sfs_mask(train, k, seed: int = 0, tol: float = 0.002) -> np.ndarray:
         n_jobs=1,
     ).fit(X, y)
     return sfs.get_support()
+
+
+def greedy_forward(reward: Reward) -> tuple[np.ndarray, float]:
+    """Add the feature that most raises the RF-judged reward; stop when none does. Returns
+    (subset, its RF reward); every step judges all remaining features (d − k forest fits)."""
+    d = reward.n_features
+    mask = np.zeros(d, bool)
+    best = float(reward.rf_reward(mask[None])["reward"][0])
+    while not mask.all():
+        cands = np.array([mask | (np.arange(d) == j) for j in np.flatnonzero(~mask)])
+        r = reward.rf_reward(cands)["reward"]
+        if r.max() <= best:
+            break
+        best, mask = float(r.max()), cands[int(np.argmax(r))]
+    return mask, best
+
+
+def sfs_order(train, k_max: int, seed: int = 0) -> np.ndarray:
+    """The first ``k_max`` features forward selection adds, in order: ``sfs_mask``'s search
+    (RF(25), macro-F1, block-grouped 3-fold CV, the same rows) with its path kept, so one
+    pass gives the subset at every size up to ``k_max`` (columns in table order, as
+    scikit-learn passes them, so the forests are the same)."""
+    X, y, groups = _rows(train, seed, limit=3000)
+    cv = list(GroupKFold(n_splits=3).split(X, y, groups))
+    chosen: list[int] = []
+    while len(chosen) < min(k_max, X.shape[1]):
+        rest = [j for j in range(X.shape[1]) if j not in chosen]
+        scores = [
+            cross_val_score(
+                _forest(seed, trees=25), X[:, sorted([*chosen, j])], y, cv=cv, scoring="f1_macro"
+            ).mean()
+            for j in rest
+        ]
+        chosen.append(rest[int(np.argmax(scores))])
+    return np.asarray(chosen, dtype=int)
 
 
 def top_k(order, k, d) -> np.ndarray:
@@ -134,8 +175,7 @@ def selector_mask(method: str, dataset, reward: Reward, k=None, seed: int = 0) -
     if method == "sfs":
         return sfs_mask(train, k, seed)
     if method == "boruta" and k is None:
-        X, y, _ = _rows(train, seed)
-        support, order = boruta_fit(X, y, seed)
+        support, order = boruta(train, seed)
         return support if support.any() else top_k(order, 1, d)
     order = ranking(method, train, seed)
     return top_k(order, k, d) if k is not None else best_k_mask(order, reward)

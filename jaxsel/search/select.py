@@ -60,22 +60,9 @@ def select(
     winner = None
     for a in range(n_agents):
         masks = bitmask.unpack_np(np.concatenate([cand[a], best[a][None]]), d)
-        masks = np.unique(np.concatenate([masks, hill_climb(reward, masks)]), axis=0)
-        proxy_r = reward.proxy(masks)["reward"]
-        top = masks[np.argsort(-proxy_r, kind="stable")[:verify_top]]
-        rf = reward.rf_reward(top)
-        i = int(np.argmax(rf["reward"]))
-        agents.append(
-            {
-                "agent": a,
-                "rf_reward": float(rf["reward"][i]),
-                "rf_f1": float(rf["metrics"][i, 3]),
-                "mask": top[i],
-                "candidates": int(len(masks)),
-            }
-        )
-        if winner is None or rf["reward"][i] > winner[0]:
-            winner = (float(rf["reward"][i]), a, top[i])
+        agents.append({"agent": a, **verify(reward, masks, verify_top)})
+        if winner is None or agents[-1]["rf_reward"] > winner[0]:
+            winner = (agents[-1]["rf_reward"], a, agents[-1]["mask"])
     before, agent, start = winner
     mask, fits, starts = polish(reward, start, PolishConfig(max_fits=polish_fits))
     rf = reward.rf_reward(mask[None])
@@ -96,6 +83,40 @@ def select(
             "rf_reward_after": float(rf["reward"][0]),
         },
     )
+
+
+def verify(reward: Reward, masks, verify_top: int) -> dict:
+    """Hill-climb the candidate subsets on the calibrated proxy, RF-verify the proxy's top
+    ``verify_top``: the best verified subset, its RF reward and F1, and the candidates seen."""
+    masks = np.unique(np.concatenate([masks, hill_climb(reward, masks)]), axis=0)
+    proxy_r = reward.proxy(masks)["reward"]
+    top = masks[np.argsort(-proxy_r, kind="stable")[:verify_top]]
+    rf = reward.rf_reward(top)
+    i = int(np.argmax(rf["reward"]))
+    return {
+        "rf_reward": float(rf["reward"][i]),
+        "rf_f1": float(rf["metrics"][i, 3]),
+        "mask": top[i],
+        "candidates": int(len(masks)),
+    }
+
+
+def select_from_random_starts(
+    reward: Reward,
+    seed: int,
+    n_starts: int = 18,
+    init_p: float = 0.1,
+    verify_top: int = 6,
+    polish_fits: int = POLISH_FITS,
+) -> np.ndarray:
+    """Selection without a policy: ``n_starts`` Bernoulli(``init_p``) subsets (as many as one
+    agent's candidates: the empty-set and 16 random-start rollouts and its best subset) down
+    the same hill-climb → RF verification → polish path. The ablation that measures what
+    the trained policy adds."""
+    rng = np.random.default_rng([seed, 29])
+    starts = rng.random((n_starts, reward.n_features)) < init_p
+    start = verify(reward, starts, verify_top)["mask"]
+    return polish(reward, start, PolishConfig(max_fits=polish_fits))[0]
 
 
 def heldout_metrics(dataset, mask, seed: int = 0, trees: int = 100, n_jobs: int = -1) -> dict:

@@ -1,0 +1,540 @@
+"""Selection quality on data the selection never saw: jaxsel, its ablations and the classic
+selectors over repeated outer splits of many datasets, at every subset size.
+
+    python benchmarks/bench_quality.py --quick            # ≤ 10 min on 2 cores
+    python benchmarks/bench_quality.py                    # every dataset, 5 splits
+    python benchmarks/bench_quality.py --datasets wine,parity --methods jaxsel,skb --splits 5
+
+Protocol. For each dataset, ``--splits`` outer splits (``quality_datasets``: by blocks/runs
+for the robot, stratified shuffles elsewhere). Every selector sees only the outer training
+part. The judge is RandomForest(200 trees, seed 0) fitted on the outer training part (a fixed
+sample of at most 8,000 rows) with the selected columns and scored by macro-F1 on the whole
+outer test part; nothing else ever looks at the outer test part. Results are mean ± standard
+error over splits; jaxsel against a selector is the paired per-split difference, a tie when
+it lies within one standard error.
+
+Methods: ``jaxsel`` (``PPOSelector()`` defaults); its ablations on the same reward and
+budget: ``jaxsel_no_ppo`` (no training: random starts, as many as one agent's candidates,
+down the same hill-climb → RF verification → polish path; without training there is no RF
+calibration either), ``jaxsel_no_polish`` (``polish_fits=0``), ``greedy_forward`` (forward
+selection on the RF-judged reward); the classic selectors of ``jaxsel.search.classic`` — SKB,
+RFE, RFFI, mRMR, Boruta (its order; its confirmed set as its own size) and SFS (its forward
+path) — each judged at every k in 1..min(d, 30) and at jaxsel's k. Constant columns are
+screened out for every method alike (``jaxsel.reward.rows.screen_columns``).
+
+Each (dataset, split, method) runs in a worker process under ``--time-limit`` seconds
+(wall-clock, compile included; a method that runs out on a split is not run on that dataset's
+later splits, and the table says so). Results are kept under ``--out`` as they finish, so an
+interrupted run continues where it stopped. Writes ``--json`` (default
+``benchmarks/results/quality.json``), ``quality.md`` and ``quality_<dataset>.png`` beside it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+
+import quality_datasets as Q  # noqa: E402
+from machine import machine_line  # noqa: E402
+
+from jaxsel.io.atomic import write_json, write_text  # noqa: E402
+
+JAXSEL = ("jaxsel", "jaxsel_no_ppo", "jaxsel_no_polish", "greedy_forward")
+CLASSIC = ("skb", "rfe", "rffi", "mrmr", "boruta", "sfs")
+METHODS = (*JAXSEL, *CLASSIC)
+FRONT_MAX = 30
+JUDGE_TREES = 200
+JUDGE_ROWS = 8000
+FULL = {"datasets": Q.DATASETS[:-1], "splits": 5, "time_limit": 900.0}  # all but "tiny"
+QUICK = {"datasets": ("wine", "parity"), "splits": 3, "time_limit": 240.0}
+RESULTS = Path(__file__).parent / "results"
+
+
+# --------------------------------------------------------------------------- the methods
+
+
+def run_method(name: str, r: int, method: str, k_max: int, steps: int | None) -> dict:
+    """One method on outer split ``r``'s training part: its mask (jaxsel and its ablations)
+    or its order (classic), the columns screened out, and its wall-clock seconds."""
+    from jaxsel import PPOSelector, data
+    from jaxsel.reward.host import Reward
+    from jaxsel.reward.rows import screen_columns
+    from jaxsel.search import classic
+    from jaxsel.search.select import select_from_random_starts
+
+    sp = Q.split(name, r)
+    d = sp.X_train.shape[1]
+    params = {} if steps is None else {"total_steps": steps}
+    if method == "jaxsel_no_polish":
+        params["polish_fits"] = 0
+    sel = PPOSelector(**params)
+    t0 = time.perf_counter()
+    ds = sel.make_dataset(sp.X_train, sp.y_train, sp.groups_train)
+    spec = sel.run_spec()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        screened, dropped = screen_columns(ds, spec.reward_config)
+    kept = np.array([ds.feature_names.index(n) for n in screened.feature_names])
+    out: dict = {"dropped": [x["name"] for x in dropped]}
+    if method in ("jaxsel", "jaxsel_no_polish"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            sel.fit(sp.X_train, sp.y_train, groups=sp.groups_train)
+        out["mask"] = sel.get_support().tolist()
+    elif method in ("jaxsel_no_ppo", "greedy_forward"):
+        reward = Reward(screened, spec.weights, spec.reward_config)
+        if method == "greedy_forward":
+            m, _ = classic.greedy_forward(reward)
+        else:
+            m = select_from_random_starts(
+                reward,
+                seed=spec.reward_config.seed,
+                n_starts=spec.selection_starts + 2,
+                init_p=spec.base.init_p,
+                verify_top=spec.verify_top,
+                polish_fits=spec.polish_fits,
+            )
+        full = np.zeros(d, bool)
+        full[kept[np.asarray(m, bool)]] = True
+        out["mask"] = full.tolist()
+    else:
+        train = data.from_arrays(sp.X_train[:, kept], sp.y_train, block=screened.block)
+        if method == "sfs":
+            order = classic.sfs_order(train, k_max)
+        elif method == "boruta":
+            own, order = classic.boruta(train)
+            out["own"] = kept[np.flatnonzero(own)].tolist() or kept[order[:1]].tolist()
+        else:
+            order = classic.ranking(method, train)
+        out["order"] = kept[np.asarray(order, int)].tolist()
+    out["seconds"] = time.perf_counter() - t0
+    return out
+
+
+class Runner:
+    """Runs methods in a spawned worker under a wall-clock limit (``workers=0``: in this
+    process, no limit); the worker is kept between calls so jaxsel compiles once per shape."""
+
+    def __init__(self, workers: int, limit: float):
+        self.workers, self.limit, self.pool = workers, limit, None
+
+    def __call__(self, *args) -> dict:
+        if not self.workers:
+            return {"status": "ok", **run_method(*args)}
+        if self.pool is None:
+            self.pool = mp.get_context("spawn").Pool(1)
+        job = self.pool.apply_async(run_method, args)
+        try:
+            return {"status": "ok", **job.get(timeout=self.limit)}
+        except mp.TimeoutError:
+            self.close()
+            return {"status": "timeout", "limit_s": self.limit}
+
+    def close(self):
+        if self.pool is not None:
+            self.pool.terminate()
+            self.pool.join()
+            self.pool = None
+
+
+# --------------------------------------------------------------------------- the judge
+
+
+class Judge:
+    """RandomForest(200) on outer split ``r``'s training part → macro-F1 on its test part,
+    cached by (split, subset) in ``path``."""
+
+    def __init__(self, name: str, path: Path):
+        self.name, self.path = name, path
+        self.cache = json.loads(path.read_text()) if path.exists() else {}
+        self.fresh = 0
+
+    def __call__(self, r: int, mask) -> float:
+        from sklearn.ensemble import RandomForestClassifier
+        from sklearn.metrics import f1_score
+
+        mask = np.asarray(mask, bool)
+        key = f"{r}:{np.packbits(mask).tobytes().hex()}:{mask.size}"
+        if key not in self.cache:
+            sp = Q.split(self.name, r)
+            rng = np.random.default_rng([r, 31])
+            n = len(sp.y_train)
+            rows = (
+                np.sort(rng.choice(n, JUDGE_ROWS, replace=False))
+                if n > JUDGE_ROWS
+                else np.arange(n)
+            )
+            forest = RandomForestClassifier(JUDGE_TREES, random_state=0, n_jobs=-1)
+            forest.fit(sp.X_train[rows][:, mask], sp.y_train[rows])
+            pred = forest.predict(sp.X_test[:, mask])
+            self.cache[key] = float(f1_score(sp.y_test, pred, average="macro"))
+            self.fresh += 1
+            if self.fresh % 20 == 0:
+                self.save()
+        return self.cache[key]
+
+    def save(self):
+        write_json(self.path, self.cache)
+
+
+# --------------------------------------------------------------------------- the protocol
+
+
+def collect(name: str, args, runner: Runner, work: Path) -> dict:
+    """Every method on every split of ``name`` (kept under ``work`` as they finish)."""
+    runs: dict = {m: [] for m in args.methods}
+    d = Q.n_features(name)
+    for r in range(args.splits):
+        k_jaxsel = None
+        for method in args.methods:
+            path = work / name / str(r) / f"{method}.json"
+            if path.exists():
+                res = json.loads(path.read_text())
+            elif any(x["status"] != "ok" for x in runs[method]):
+                res = {"status": "skipped", "why": "ran out of time on an earlier split"}
+            else:
+                k_max = max(min(d, FRONT_MAX), k_jaxsel or 0)
+                res = runner(name, r, method, k_max, args.jaxsel_steps)
+                write_json(path, res)
+            runs[method].append(res)
+            if method == "jaxsel" and res["status"] == "ok":
+                k_jaxsel = int(sum(res["mask"]))
+            shown = f"{res['seconds']:.1f} s" if res["status"] == "ok" else res["status"]
+            print(f"  {name} split {r} {method:17s} {shown}", flush=True)
+    return runs
+
+
+def mean_se(xs) -> tuple[float, float, int]:
+    xs = np.asarray([x for x in xs if x is not None], float)
+    if not len(xs):
+        return float("nan"), float("nan"), 0
+    se = float(xs.std(ddof=1) / np.sqrt(len(xs))) if len(xs) > 1 else float("nan")
+    return float(xs.mean()), se, len(xs)
+
+
+def _top(order, k, d) -> np.ndarray:
+    m = np.zeros(d, bool)
+    m[np.asarray(order[:k], int)] = True
+    return m
+
+
+def judge_dataset(name: str, runs: dict, judge: Judge, splits: int) -> dict:
+    """Per method: its outer-test macro-F1 per split (and per k for the classic fronts), its
+    size, its seconds; jaxsel against each method at jaxsel's k, paired by split."""
+    d = Q.n_features(name)
+    ks = list(range(1, min(d, FRONT_MAX) + 1))
+    jax_k = [int(sum(x["mask"])) if x["status"] == "ok" else None for x in runs.get("jaxsel", [])]
+    roles = Q.roles(name)
+    out: dict = {"d": d, "methods": {}}
+    for method, res in runs.items():
+        entry: dict = {
+            "status": [x["status"] for x in res],
+            "seconds": [x.get("seconds") for x in res],
+            "dropped": sorted({c for x in res for c in x.get("dropped", [])}),
+        }
+        ok = [(r, x) for r, x in enumerate(res) if x["status"] == "ok"]
+        if method in JAXSEL:
+            masks = {r: np.asarray(x["mask"], bool) for r, x in ok}
+        else:
+            front = {
+                k: [judge(r, _top(x["order"], k, d)) for r, x in ok if k <= len(x["order"])]
+                for k in ks
+            }
+            entry["front"] = {k: mean_se(v)[:2] for k, v in front.items() if v}
+            masks = {
+                r: _top(x["order"], jax_k[r], d)
+                for r, x in ok
+                if r < len(jax_k) and jax_k[r] is not None and jax_k[r] <= len(x["order"])
+            }
+            if method == "boruta":
+                own = {r: np.isin(np.arange(d), x["own"]) for r, x in ok}
+                entry["own_k"] = [int(m.sum()) for m in own.values()]
+                entry["own_f1"] = [judge(r, m) for r, m in own.items()]
+        f1 = [judge(r, masks[r]) if r in masks else None for r in range(splits)]
+        entry["f1"] = f1
+        entry["k"] = [int(masks[r].sum()) if r in masks else None for r in range(splits)]
+        if roles is not None:
+            entry["roles"] = [_role_counts(masks[r], roles) for r in sorted(masks)]
+        out["methods"][method] = entry
+    if roles is not None:
+        n = len(roles.informative)
+        noise = np.isin(np.arange(d), roles.noise[:n])
+        out["oracle"] = {
+            "informative": [
+                judge(r, np.isin(np.arange(d), roles.informative)) for r in range(splits)
+            ],
+            "noise": [judge(r, noise) for r in range(splits)],
+        }
+    judge.save()
+    return out
+
+
+def _role_counts(mask, roles: Q.Roles) -> dict:
+    chosen = set(np.flatnonzero(mask).tolist())
+    return {
+        "informative_recall": len(chosen & set(roles.informative)) / len(roles.informative),
+        "useful": len(chosen & set(roles.useful)),
+        "noise": len(chosen & set(roles.noise)),
+    }
+
+
+def versus(result: dict, a: str, b: str) -> dict | None:
+    """``a`` − ``b`` on the splits both finished: mean ± SE of the paired difference."""
+    fa, fb = result["methods"][a]["f1"], result["methods"][b]["f1"]
+    diffs = [x - y for x, y in zip(fa, fb, strict=True) if x is not None and y is not None]
+    if not diffs:
+        return None
+    mean, se, n = mean_se(diffs)
+    tie = not np.isfinite(se) or abs(mean) <= se * (1 + 1e-9)
+    verdict = "tie" if tie else ("win" if mean > 0 else "loss")
+    return {"mean": mean, "se": se, "splits": n, "verdict": verdict}
+
+
+def summarize(result: dict) -> dict:
+    """jaxsel against the best classic selector at its k, and against each ablation."""
+    methods = result["methods"]
+    if "jaxsel" not in methods:
+        return {}
+    classic = [m for m in CLASSIC if m in methods and mean_se(methods[m]["f1"])[2]]
+    best = max(classic, key=lambda m: mean_se(methods[m]["f1"])[0], default=None)
+    out = {"best_classic_at_k": best}
+    for other in (best, *[m for m in JAXSEL[1:] if m in methods]):
+        if other is not None:
+            out[f"vs_{other}"] = versus(result, "jaxsel", other)
+    return out
+
+
+# --------------------------------------------------------------------------- the report
+
+
+def _fmt(xs) -> str:
+    mean, se, n = mean_se(xs)
+    if not n:
+        return "—"
+    return f"{mean:.3f} ± {se:.3f}" if np.isfinite(se) else f"{mean:.3f}"
+
+
+def _status(entry) -> str:
+    bad = [s for s in entry["status"] if s != "ok"]
+    return "" if not bad else f" ({len(bad)} of {len(entry['status'])} not finished)"
+
+
+def _secs(entry) -> str:
+    s = [x for x in entry["seconds"] if x is not None]
+    return f"{np.mean(s):.1f}" if s else "—"
+
+
+def _kf(m: dict, method: str) -> str:
+    """'mean k, F1 ± SE' of a method, or a dash."""
+    if method not in m:
+        return "—"
+    e = m[method]
+    if not mean_se(e["k"])[2]:
+        return "—" + _status(e)
+    return f"{mean_se(e['k'])[0]:.1f}, {_fmt(e['f1'])}{_status(e)}"
+
+
+def markdown(results: dict, header: str, limit: float) -> str:
+    lines = [
+        header,
+        "",
+        "Outer-test macro-F1 (RandomForest(200) judge), mean ± SE over outer splits; seconds",
+        "are each method's mean wall-clock per split (compile included; the first split of a",
+        "jaxsel variant also compiles). jaxsel − other: paired per split; a tie when within",
+        f"one SE. A method that did not finish within {limit:.0f} s is marked.",
+        "",
+        "| dataset | d | jaxsel k | jaxsel F1 | s | best classic at k | its F1 | jaxsel − it "
+        "| no PPO: k, F1 | no polish: k, F1 | greedy fwd: k, F1 |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, res in results.items():
+        m, s = res["methods"], res.get("summary", {})
+        if "jaxsel" not in m:
+            continue
+        j = m["jaxsel"]
+        best = s.get("best_classic_at_k")
+        vs = s.get(f"vs_{best}") if best else None
+
+        lines.append(
+            f"| {name} | {res['d']} | {mean_se(j['k'])[0]:.1f} | {_fmt(j['f1'])}{_status(j)} "
+            f"| {_secs(j)} | {best or '—'} | {_fmt(m[best]['f1']) if best else '—'} "
+            f"| {_vs(vs)} | {_kf(m, 'jaxsel_no_ppo')} | {_kf(m, 'jaxsel_no_polish')} "
+            f"| {_kf(m, 'greedy_forward')} |"
+        )
+    for name, res in results.items():
+        lines += ["", f"### {name} (d = {res['d']})", ""]
+        lines += [
+            "| method | k (mean) | F1 at jaxsel's k | s per split | best on the front (k: F1) "
+            "| jaxsel − method |",
+            "|---|---|---|---|---|---|",
+        ]
+        for method, e in res["methods"].items():
+            front = e.get("front") or {}
+            top = max(front.items(), key=lambda kv: kv[1][0], default=None)
+            top_s = f"{top[0]}: {top[1][0]:.3f}" if top else "—"
+            vs = (
+                versus(res, "jaxsel", method)
+                if method != "jaxsel" and "jaxsel" in res["methods"]
+                else None
+            )
+            lines.append(
+                f"| {method} | {mean_se(e['k'])[0]:.1f} | {_fmt(e['f1'])}{_status(e)} "
+                f"| {_secs(e)} | {top_s} | {_vs(vs)} |"
+            )
+        if "oracle" in res:
+            o = res["oracle"]
+            lines += [
+                "",
+                f"Known informative columns: {_fmt(o['informative'])}; as many noise columns: "
+                f"{_fmt(o['noise'])}.",
+            ]
+            roles = [
+                f"{method} {np.mean([x['informative_recall'] for x in e['roles']]):.2f} / "
+                f"{np.mean([x['noise'] for x in e['roles']]):.1f}"
+                for method, e in res["methods"].items()
+                if e.get("roles")
+            ]
+            lines.append("Informative recall / noise columns kept: " + "; ".join(roles) + ".")
+    return "\n".join(lines) + "\n"
+
+
+def _vs(v) -> str:
+    if not v:
+        return "—"
+    se = f" ± {v['se']:.3f}" if np.isfinite(v["se"]) else ""
+    return f"{v['mean']:+.3f}{se} ({v['verdict']})"
+
+
+def plot(name: str, res: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for method, e in res["methods"].items():
+        front = e.get("front")
+        if front:
+            ks = sorted(int(k) for k in front)
+            mean = np.array([front[k][0] if k in front else front[str(k)][0] for k in ks])
+            se = np.nan_to_num(
+                np.array([front[k][1] if k in front else front[str(k)][1] for k in ks])
+            )
+            ax.plot(ks, mean, label=method, lw=1.2)
+            ax.fill_between(ks, mean - se, mean + se, alpha=0.15)
+    for method, marker in zip(JAXSEL, ("*", "o", "s", "^"), strict=True):
+        e = res["methods"].get(method)
+        if e and mean_se(e["f1"])[2]:
+            k, f = mean_se(e["k"]), mean_se(e["f1"])
+            ax.errorbar(
+                k[0], f[0], xerr=np.nan_to_num(k[1]), yerr=np.nan_to_num(f[1]), fmt=marker,
+                ms=11 if method == "jaxsel" else 7, color="k" if method == "jaxsel" else None,
+                label=f"{method} (mean k)", capsize=3,
+            )  # fmt: skip
+    ax.set_xlabel("subset size k")
+    ax.set_ylabel("outer-test macro-F1 (RF(200) judge)")
+    ax.set_title(f"{name}: d = {res['d']}, mean ± SE over outer splits")
+    ax.legend(fontsize=7, ncol=2)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    tmp = path.with_suffix(".tmp.png")
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    tmp.replace(path)
+
+
+# --------------------------------------------------------------------------- main
+
+
+def _names(text: str, known: tuple, what: str) -> tuple:
+    names = tuple(x.strip() for x in text.split(",") if x.strip())
+    bad = [n for n in names if n not in known]
+    if bad or not names:
+        raise SystemExit(
+            f"error: unknown {what} {', '.join(bad) or '(none)'}; choose from {', '.join(known)}"
+        )
+    return names
+
+
+def main(argv=None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument(
+        "--quick",
+        action="store_true",
+        help=f"{', '.join(QUICK['datasets'])}, {QUICK['splits']} splits",
+    )
+    ap.add_argument("--datasets", help=f"comma-separated, from {', '.join(Q.DATASETS)}")
+    ap.add_argument("--methods", help=f"comma-separated, from {', '.join(METHODS)}")
+    ap.add_argument("--splits", type=int, help="outer splits (default 5; --quick 3)")
+    ap.add_argument("--time-limit", type=float, help="seconds per method and split (default 900)")
+    ap.add_argument("--workers", type=int, default=1, help="0: run in this process, no time limit")
+    ap.add_argument("--jaxsel-steps", type=int, help="override jaxsel's total_steps (smoke tests)")
+    ap.add_argument(
+        "--out", help="folder for per-run results (default benchmarks/results/quality_runs[_quick])"
+    )
+    ap.add_argument(
+        "--json", help="the results JSON (default benchmarks/results/quality[_quick].json)"
+    )
+    args = ap.parse_args(argv)
+    mode = QUICK if args.quick else FULL
+    args.datasets = (
+        _names(args.datasets, Q.DATASETS, "dataset") if args.datasets else mode["datasets"]
+    )
+    args.methods = _names(args.methods, METHODS, "method") if args.methods else METHODS
+    if "jaxsel" not in args.methods:
+        args.methods = ("jaxsel", *args.methods)  # the classic selectors are judged at its k
+    else:
+        args.methods = ("jaxsel", *[m for m in args.methods if m != "jaxsel"])
+    args.splits = args.splits or mode["splits"]
+    if args.splits < 2:
+        raise SystemExit("error: --splits must be at least 2 (a standard error needs two)")
+    limit = args.time_limit or mode["time_limit"]
+    suffix = "_quick" if args.quick else ""
+    json_path = Path(args.json or RESULTS / f"quality{suffix}.json")
+    work = Path(args.out or RESULTS / f"quality_runs{suffix}")
+    header = f"{machine_line()}\n# python benchmarks/bench_quality.py {' '.join(argv if argv is not None else sys.argv[1:])}"
+    print(header, flush=True)
+    runner = Runner(args.workers, limit)
+    results, t0 = {}, time.perf_counter()
+    try:
+        for name in args.datasets:
+            runs = collect(name, args, runner, work)
+            judge = Judge(name, work / name / "judge.json")
+            results[name] = judge_dataset(name, runs, judge, args.splits)
+            results[name]["summary"] = summarize(results[name])
+            plot(name, results[name], json_path.parent / f"{json_path.stem}_{name}.png")
+    finally:
+        runner.close()
+    wall = time.perf_counter() - t0
+    doc = {
+        "header": header,
+        "protocol": {
+            "splits": args.splits,
+            "judge": f"RandomForest({JUDGE_TREES}), seed 0, ≤ {JUDGE_ROWS} train rows",
+            "front_max_k": FRONT_MAX,
+            "time_limit_s": limit,
+            "test_size": Q.TEST_SIZE,
+        },  # fmt: skip
+        "wall_clock_s": wall,
+        "datasets": results,
+    }
+    write_json(json_path, doc)
+    write_text(
+        json_path.with_suffix(".md"),
+        markdown(results, header, limit) + f"\nTotal wall-clock {wall / 60:.1f} min.\n",
+    )
+    print(json_path.with_suffix(".md").read_text())
+    return doc
+
+
+if __name__ == "__main__":
+    main()
