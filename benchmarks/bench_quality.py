@@ -16,7 +16,9 @@ it lies within one standard error.
 Methods: ``jaxsel`` (``PPOSelector()`` defaults); its ablations on the same reward and
 budget: ``jaxsel_no_ppo`` (no training: random starts, as many as one agent's candidates,
 down the same hill-climb → RF verification → polish path; without training there is no RF
-calibration either), ``jaxsel_no_polish`` (``polish_fits=0``), ``greedy_forward`` (forward
+calibration either), ``jaxsel_no_polish`` (``polish_fits=0``: read off the jaxsel run of the
+same split, whose training and selection are the same up to the polish; its seconds are that
+run's less the polish), ``greedy_forward`` (forward
 selection on the RF-judged reward); the classic selectors of ``jaxsel.search.classic`` — SKB,
 RFE, RFFI, mRMR, Boruta (its order; its confirmed set as its own size) and SFS (its forward
 path) — each judged at every k in 1..min(d, 30) and at jaxsel's k. Constant columns are
@@ -34,6 +36,7 @@ from __future__ import annotations
 import argparse
 import json
 import multiprocessing as mp
+import queue
 import sys
 import time
 import warnings
@@ -73,10 +76,7 @@ def run_method(name: str, r: int, method: str, k_max: int, steps: int | None) ->
 
     sp = Q.split(name, r)
     d = sp.X_train.shape[1]
-    params = {} if steps is None else {"total_steps": steps}
-    if method == "jaxsel_no_polish":
-        params["polish_fits"] = 0
-    sel = PPOSelector(**params)
+    sel = PPOSelector(**({} if steps is None else {"total_steps": steps}))
     t0 = time.perf_counter()
     ds = sel.make_dataset(sp.X_train, sp.y_train, sp.groups_train)
     spec = sel.run_spec()
@@ -85,11 +85,17 @@ def run_method(name: str, r: int, method: str, k_max: int, steps: int | None) ->
         screened, dropped = screen_columns(ds, spec.reward_config)
     kept = np.array([ds.feature_names.index(n) for n in screened.feature_names])
     out: dict = {"dropped": [x["name"] for x in dropped]}
-    if method in ("jaxsel", "jaxsel_no_polish"):
+    if method == "jaxsel":
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             sel.fit(sp.X_train, sp.y_train, groups=sp.groups_train)
         out["mask"] = sel.get_support().tolist()
+        polish = sel.mask_document_["reward"]["polish"]
+        before = set(polish["selected_before"])
+        out["no_polish"] = {
+            "mask": [n in before for n in sel.mask_document_["feature_names"]],
+            "seconds": time.perf_counter() - t0 - polish["seconds"],
+        }
     elif method in ("jaxsel_no_ppo", "greedy_forward"):
         reward = Reward(screened, spec.weights, spec.reward_config)
         if method == "greedy_forward":
@@ -122,28 +128,46 @@ def run_method(name: str, r: int, method: str, k_max: int, steps: int | None) ->
 
 class Runner:
     """Runs methods in a spawned worker under a wall-clock limit (``workers=0``: in this
-    process, no limit); the worker is kept between calls so jaxsel compiles once per shape."""
+    process, no limit). The worker is a plain (non-daemonic) process, so scikit-learn's
+    ``n_jobs=-1`` still runs in parallel inside it, and it is kept between calls so jaxsel
+    compiles once per shape; one that runs out of time is killed and a fresh one started."""
 
     def __init__(self, workers: int, limit: float):
-        self.workers, self.limit, self.pool = workers, limit, None
+        self.workers, self.limit, self.proc = workers, limit, None
 
     def __call__(self, *args) -> dict:
         if not self.workers:
-            return {"status": "ok", **run_method(*args)}
-        if self.pool is None:
-            self.pool = mp.get_context("spawn").Pool(1)
-        job = self.pool.apply_async(run_method, args)
+            return _attempt(args)
+        if self.proc is None:
+            ctx = mp.get_context("spawn")
+            self.jobs, self.done = ctx.Queue(), ctx.Queue()
+            self.proc = ctx.Process(target=_serve, args=(self.jobs, self.done))
+            self.proc.start()
+        self.jobs.put(args)
         try:
-            return {"status": "ok", **job.get(timeout=self.limit)}
-        except mp.TimeoutError:
+            return self.done.get(timeout=self.limit)
+        except queue.Empty:
             self.close()
             return {"status": "timeout", "limit_s": self.limit}
 
     def close(self):
-        if self.pool is not None:
-            self.pool.terminate()
-            self.pool.join()
-            self.pool = None
+        if self.proc is not None:
+            self.proc.terminate()
+            self.proc.join()
+            self.proc = None
+
+
+def _attempt(args) -> dict:
+    """A method's result, or the one-line reason it failed (a result too)."""
+    try:
+        return {"status": "ok", **run_method(*args)}
+    except Exception as exc:  # noqa: BLE001 — the table reports it
+        return {"status": "error", "why": f"{type(exc).__name__}: {' '.join(str(exc).split())}"}
+
+
+def _serve(jobs, done):
+    while (args := jobs.get()) is not None:
+        done.put(_attempt(args))
 
 
 # --------------------------------------------------------------------------- the judge
@@ -199,6 +223,15 @@ def collect(name: str, args, runner: Runner, work: Path) -> dict:
             path = work / name / str(r) / f"{method}.json"
             if path.exists():
                 res = json.loads(path.read_text())
+            elif method == "jaxsel_no_polish":
+                # The same training and selection as jaxsel's (same seed, same budget) up to
+                # the polish: its winner before the polish is what polish_fits=0 selects.
+                j = runs["jaxsel"][r]
+                res = (
+                    {"status": "ok", **j["no_polish"], "from": "jaxsel"}
+                    if "no_polish" in j
+                    else {"status": "skipped", "why": "the jaxsel run of this split did not finish"}
+                )
             elif any(x["status"] != "ok" for x in runs[method]):
                 res = {"status": "skipped", "why": "ran out of time on an earlier split"}
             else:
@@ -323,6 +356,11 @@ def _fmt(xs) -> str:
     return f"{mean:.3f} ± {se:.3f}" if np.isfinite(se) else f"{mean:.3f}"
 
 
+def _k(ks) -> str:
+    mean, _, n = mean_se(ks)
+    return f"{mean:.1f}" if n else "—"
+
+
 def _status(entry) -> str:
     bad = [s for s in entry["status"] if s != "ok"]
     return "" if not bad else f" ({len(bad)} of {len(entry['status'])} not finished)"
@@ -340,7 +378,7 @@ def _kf(m: dict, method: str) -> str:
     e = m[method]
     if not mean_se(e["k"])[2]:
         return "—" + _status(e)
-    return f"{mean_se(e['k'])[0]:.1f}, {_fmt(e['f1'])}{_status(e)}"
+    return f"{_k(e['k'])}, {_fmt(e['f1'])}{_status(e)}"
 
 
 def markdown(results: dict, header: str, limit: float) -> str:
@@ -365,7 +403,7 @@ def markdown(results: dict, header: str, limit: float) -> str:
         vs = s.get(f"vs_{best}") if best else None
 
         lines.append(
-            f"| {name} | {res['d']} | {mean_se(j['k'])[0]:.1f} | {_fmt(j['f1'])}{_status(j)} "
+            f"| {name} | {res['d']} | {_k(j['k'])} | {_fmt(j['f1'])}{_status(j)} "
             f"| {_secs(j)} | {best or '—'} | {_fmt(m[best]['f1']) if best else '—'} "
             f"| {_vs(vs)} | {_kf(m, 'jaxsel_no_ppo')} | {_kf(m, 'jaxsel_no_polish')} "
             f"| {_kf(m, 'greedy_forward')} |"
@@ -387,7 +425,7 @@ def markdown(results: dict, header: str, limit: float) -> str:
                 else None
             )
             lines.append(
-                f"| {method} | {mean_se(e['k'])[0]:.1f} | {_fmt(e['f1'])}{_status(e)} "
+                f"| {method} | {_k(e['k'])} | {_fmt(e['f1'])}{_status(e)} "
                 f"| {_secs(e)} | {top_s} | {_vs(vs)} |"
             )
         if "oracle" in res:

@@ -367,7 +367,7 @@ def _document(run: _Run, sel: S.Selection, metrics: dict, fingerprint: dict, wal
             "rf": reward_parts(sel.rf),
             "proxy": reward_parts(sel.proxy),
             "weights": spec.resolved()["reward"],
-            "polish": sel.polish,
+            "polish": sel.polish | {"selected_before": _names(dataset, sel.start)},
         },
         config=spec.resolved() | {"run_id": run.identity, "dataset_meta": jsonable(dataset.meta)},
         dataset=fingerprint,

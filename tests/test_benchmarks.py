@@ -137,12 +137,12 @@ def test_bench_quality_quick_path_on_a_tiny_dataset(tmp_path):
     import bench_quality
 
     argv = ["--quick", "--datasets", "tiny", "--splits", "2", "--workers", "0"]
-    argv += ["--methods", "jaxsel,jaxsel_no_ppo,skb,rffi", "--jaxsel-steps", "640"]
+    argv += ["--methods", "jaxsel,jaxsel_no_ppo,jaxsel_no_polish,skb", "--jaxsel-steps", "640"]
     argv += ["--out", str(tmp_path / "runs"), "--json", str(tmp_path / "q.json")]
     bench_quality.main(argv)
     doc = json.loads((tmp_path / "q.json").read_text())
     res = doc["datasets"]["tiny"]
-    assert set(res["methods"]) == {"jaxsel", "jaxsel_no_ppo", "skb", "rffi"}
+    assert set(res["methods"]) == {"jaxsel", "jaxsel_no_ppo", "jaxsel_no_polish", "skb"}
     for e in res["methods"].values():
         assert e["status"] == ["ok", "ok"] and len(e["f1"]) == 2
         assert all(0 < k <= 6 for k in e["k"])
@@ -150,6 +150,10 @@ def test_bench_quality_quick_path_on_a_tiny_dataset(tmp_path):
     oracle = res["oracle"]
     assert min(oracle["informative"]) > max(oracle["noise"]) + 0.2
     assert res["summary"]["vs_jaxsel_no_ppo"]["splits"] == 2
+    # No polish: the jaxsel run's own winner before its polish, at the run's time less the polish.
+    run = json.loads((tmp_path / "runs" / "tiny" / "0" / "jaxsel.json").read_text())
+    assert res["methods"]["jaxsel_no_polish"]["k"][0] == sum(run["no_polish"]["mask"])
+    assert run["no_polish"]["seconds"] < run["seconds"]
     assert (tmp_path / "q.md").exists() and (tmp_path / "q_tiny.png").exists()
     # Results are kept as they finish: a rerun judges from them without running a method.
     before = (tmp_path / "runs" / "tiny" / "0" / "jaxsel.json").stat().st_mtime_ns

@@ -10,6 +10,7 @@ The winner and the all-features baseline are then measured once on the dataset's
 from __future__ import annotations
 
 import dataclasses
+import time
 
 import jax
 import jax.numpy as jnp
@@ -34,6 +35,7 @@ class Selection:
     proxy: dict  # calibrated proxy on the same rows
     agents: list  # per agent: best RF-verified reward, its subset, n candidates
     candidates: int
+    start: np.ndarray  # (d,) bool: the winner before the polish (what polish_fits=0 selects)
     polish: dict  # the RF-verified local search from the winner: fits spent, reward before/after
 
 
@@ -64,7 +66,9 @@ def select(
         if winner is None or agents[-1]["rf_reward"] > winner[0]:
             winner = (agents[-1]["rf_reward"], a, agents[-1]["mask"])
     before, agent, start = winner
+    t0 = time.perf_counter()
     mask, fits, starts = polish(reward, start, PolishConfig(max_fits=polish_fits))
+    polish_s = time.perf_counter() - t0
     rf = reward.rf_reward(mask[None])
     proxy = reward.proxy(mask[None])
     scores = feature_scores(runner.feature_reward_sum[agent], runner.feature_count[agent])
@@ -76,9 +80,11 @@ def select(
         proxy={k: np.asarray(v)[0] for k, v in proxy.items()},
         agents=agents,
         candidates=sum(x["candidates"] for x in agents),
+        start=np.asarray(start, bool),
         polish={
             "rf_fits": fits,
             "starts": starts,
+            "seconds": round(polish_s, 3),
             "rf_reward_before": before,
             "rf_reward_after": float(rf["reward"][0]),
         },
