@@ -65,7 +65,7 @@ RESULTS = Path(__file__).parent / "results"
 # --------------------------------------------------------------------------- the methods
 
 
-def run_method(name: str, r: int, method: str, k_max: int, steps: int | None) -> dict:
+def run_method(name: str, r: int, method: str, k_max: int, params: dict) -> dict:
     """One method on outer split ``r``'s training part: its mask (jaxsel and its ablations)
     or its order (classic), the columns screened out, and its wall-clock seconds."""
     from jaxsel import PPOSelector, data
@@ -76,7 +76,7 @@ def run_method(name: str, r: int, method: str, k_max: int, steps: int | None) ->
 
     sp = Q.split(name, r)
     d = sp.X_train.shape[1]
-    sel = PPOSelector(**({} if steps is None else {"total_steps": steps}))
+    sel = PPOSelector(**params)
     t0 = time.perf_counter()
     ds = sel.make_dataset(sp.X_train, sp.y_train, sp.groups_train)
     spec = sel.run_spec()
@@ -94,7 +94,9 @@ def run_method(name: str, r: int, method: str, k_max: int, steps: int | None) ->
         before = set(polish["selected_before"])
         out["no_polish"] = {
             "mask": [n in before for n in sel.mask_document_["feature_names"]],
-            "seconds": time.perf_counter() - t0 - polish["seconds"],
+            "seconds": time.perf_counter()
+            - t0
+            - sel.mask_document_["provenance"]["polish_seconds"],
         }
     elif method in ("jaxsel_no_ppo", "greedy_forward"):
         reward = Reward(screened, spec.weights, spec.reward_config)
@@ -236,7 +238,7 @@ def collect(name: str, args, runner: Runner, work: Path) -> dict:
                 res = {"status": "skipped", "why": "ran out of time on an earlier split"}
             else:
                 k_max = max(min(d, FRONT_MAX), k_jaxsel or 0)
-                res = runner(name, r, method, k_max, args.jaxsel_steps)
+                res = runner(name, r, method, k_max, args.jaxsel_params)
                 write_json(path, res)
             runs[method].append(res)
             if method == "jaxsel" and res["status"] == "ok":
@@ -515,7 +517,12 @@ def main(argv=None) -> dict:
     ap.add_argument("--splits", type=int, help="outer splits (default 5; --quick 3)")
     ap.add_argument("--time-limit", type=float, help="seconds per method and split (default 900)")
     ap.add_argument("--workers", type=int, default=1, help="0: run in this process, no time limit")
-    ap.add_argument("--jaxsel-steps", type=int, help="override jaxsel's total_steps (smoke tests)")
+    ap.add_argument(
+        "--jaxsel-params",
+        type=json.loads,
+        default={},
+        help="PPOSelector parameters over its defaults, as JSON (smoke tests)",
+    )
     ap.add_argument(
         "--out", help="folder for per-run results (default benchmarks/results/quality_runs[_quick])"
     )
@@ -528,10 +535,10 @@ def main(argv=None) -> dict:
         _names(args.datasets, Q.DATASETS, "dataset") if args.datasets else mode["datasets"]
     )
     args.methods = _names(args.methods, METHODS, "method") if args.methods else METHODS
-    if "jaxsel" not in args.methods:
-        args.methods = ("jaxsel", *args.methods)  # the classic selectors are judged at its k
-    else:
+    if "jaxsel" in args.methods:  # first: the others are judged at its k, split by split
         args.methods = ("jaxsel", *[m for m in args.methods if m != "jaxsel"])
+    elif "jaxsel_no_polish" in args.methods:
+        raise SystemExit("error: jaxsel_no_polish is read off the jaxsel runs; add jaxsel")
     args.splits = args.splits or mode["splits"]
     if args.splits < 2:
         raise SystemExit("error: --splits must be at least 2 (a standard error needs two)")

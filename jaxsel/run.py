@@ -367,7 +367,8 @@ def _document(run: _Run, sel: S.Selection, metrics: dict, fingerprint: dict, wal
             "rf": reward_parts(sel.rf),
             "proxy": reward_parts(sel.proxy),
             "weights": spec.resolved()["reward"],
-            "polish": sel.polish | {"selected_before": _names(dataset, sel.start)},
+            "polish": {k: v for k, v in sel.polish.items() if k != "seconds"}
+            | {"selected_before": _names(dataset, sel.start)},
         },
         config=spec.resolved() | {"run_id": run.identity, "dataset_meta": jsonable(dataset.meta)},
         dataset=fingerprint,
@@ -379,6 +380,7 @@ def _document(run: _Run, sel: S.Selection, metrics: dict, fingerprint: dict, wal
             "created": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
             "wall_clock_s": round(wall_s, 3),
             "rf_seconds": round(run.reward.judge.seconds, 3),
+            "polish_seconds": sel.polish["seconds"],
             "python": sys.version.split()[0],
             "platform": jax.default_backend(),
         },

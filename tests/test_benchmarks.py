@@ -130,32 +130,53 @@ def test_bench_cli_times_a_fresh_process(tmp_path):
     assert run["process_s"] > run["train_run_s"] > 0 and run["selected"]
 
 
-def test_bench_quality_quick_path_on_a_tiny_dataset(tmp_path):
-    """The protocol end to end on a tiny design: every method judged on every split, the
-    classic fronts at every k, and a judge that tells the known informative columns from as
-    many noise columns."""
+def _quality(tmp_path, methods: str, extra=()) -> dict:
     import bench_quality
 
     argv = ["--quick", "--datasets", "tiny", "--splits", "2", "--workers", "0"]
-    argv += ["--methods", "jaxsel,jaxsel_no_ppo,jaxsel_no_polish,skb", "--jaxsel-steps", "640"]
+    argv += ["--methods", methods, *extra]
     argv += ["--out", str(tmp_path / "runs"), "--json", str(tmp_path / "q.json")]
     bench_quality.main(argv)
-    doc = json.loads((tmp_path / "q.json").read_text())
-    res = doc["datasets"]["tiny"]
+    return json.loads((tmp_path / "q.json").read_text())["datasets"]["tiny"]
+
+
+def test_bench_quality_judges_fronts_and_tells_informative_from_noise(tmp_path):
+    """The quality protocol on a tiny design with two classic selectors: each judged on every
+    split at every k, the report written, and a judge that tells the two known informative
+    columns from two noise columns."""
+    res = _quality(tmp_path, "skb,rffi")
+    assert set(res["methods"]) == {"skb", "rffi"}
+    for e in res["methods"].values():
+        assert e["status"] == ["ok", "ok"]
+        assert sorted(int(k) for k in e["front"]) == [1, 2, 3, 4, 5, 6]
+        assert e["front"]["2"][0] > e["front"]["1"][0]  # both informative columns beat one
+    oracle = res["oracle"]
+    assert min(oracle["informative"]) > max(oracle["noise"]) + 0.2
+    assert (tmp_path / "q.md").exists() and (tmp_path / "q_tiny.png").exists()
+    # Results are kept as they finish: a rerun judges from them without running a method.
+    before = (tmp_path / "runs" / "tiny" / "0" / "skb.json").stat().st_mtime_ns
+    _quality(tmp_path, "skb,rffi")
+    assert (tmp_path / "runs" / "tiny" / "0" / "skb.json").stat().st_mtime_ns == before
+
+
+@pytest.mark.slow
+def test_bench_quality_jaxsel_and_its_ablations(tmp_path):
+    """jaxsel and its ablations through the same protocol: each judged on every split, the
+    classic selector at jaxsel's k paired with it, the no-polish subset read off the run."""
+    small = {"total_steps": 320, "num_envs": 8, "num_steps": 4, "hidden": [16]}
+    small |= {"calibrate_every": 0, "selection_starts": 3, "verify_top": 2, "polish_fits": 2}
+    res = _quality(
+        tmp_path,
+        "jaxsel,jaxsel_no_ppo,jaxsel_no_polish,skb",
+        ["--jaxsel-params", json.dumps(small | {"rf_trees": 10})],
+    )
     assert set(res["methods"]) == {"jaxsel", "jaxsel_no_ppo", "jaxsel_no_polish", "skb"}
     for e in res["methods"].values():
         assert e["status"] == ["ok", "ok"] and len(e["f1"]) == 2
         assert all(0 < k <= 6 for k in e["k"])
-    assert sorted(int(k) for k in res["methods"]["skb"]["front"]) == [1, 2, 3, 4, 5, 6]
-    oracle = res["oracle"]
-    assert min(oracle["informative"]) > max(oracle["noise"]) + 0.2
+    assert res["methods"]["skb"]["k"] == res["methods"]["jaxsel"]["k"]
     assert res["summary"]["vs_jaxsel_no_ppo"]["splits"] == 2
     # No polish: the jaxsel run's own winner before its polish, at the run's time less the polish.
     run = json.loads((tmp_path / "runs" / "tiny" / "0" / "jaxsel.json").read_text())
     assert res["methods"]["jaxsel_no_polish"]["k"][0] == sum(run["no_polish"]["mask"])
     assert run["no_polish"]["seconds"] < run["seconds"]
-    assert (tmp_path / "q.md").exists() and (tmp_path / "q_tiny.png").exists()
-    # Results are kept as they finish: a rerun judges from them without running a method.
-    before = (tmp_path / "runs" / "tiny" / "0" / "jaxsel.json").stat().st_mtime_ns
-    bench_quality.main(argv)
-    assert (tmp_path / "runs" / "tiny" / "0" / "jaxsel.json").stat().st_mtime_ns == before

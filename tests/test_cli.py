@@ -225,7 +225,7 @@ def test_same_seed_same_mask_json(files, finished, tmp_path):
     b = json.loads((out / "mask.json").read_text())
     a_prov, b_prov = a.pop("provenance"), b.pop("provenance")
     assert a == b
-    for volatile in ("created", "wall_clock_s", "rf_seconds"):
+    for volatile in ("created", "wall_clock_s", "rf_seconds", "polish_seconds"):
         a_prov.pop(volatile), b_prov.pop(volatile)
     assert a_prov == b_prov
 

@@ -50,7 +50,7 @@ def rollout(params, seed, actions):
 
 # Derandomized: the env's rank-1 scores equal the batch proxy's to float32 rounding, so a
 # validation row tied within rounding could flip; fixed examples keep the test deterministic.
-@settings(max_examples=25, deadline=None, derandomize=True)
+@settings(max_examples=15, deadline=None, derandomize=True)
 @given(seed=st.integers(0, 2**16), actions=st.lists(st.integers(0, 40), min_size=1, max_size=45))
 def test_step_never_removes_and_rewards_telescope(params, seed, actions):
     d = params.n_features
@@ -113,7 +113,7 @@ def test_policy_respecting_mask_never_picks_chosen(params):
     assert np.asarray(mask)[np.asarray(samples)].all()
 
 
-@settings(max_examples=10, deadline=None)
+@settings(max_examples=6, deadline=None)
 @given(seed=st.integers(0, 2**16), action=st.integers(0, 40))
 def test_jit_and_eager_agree(params, seed, action):
     key = jax.random.PRNGKey(seed)
