@@ -57,7 +57,12 @@ METHODS = (*JAXSEL, *CLASSIC)
 FRONT_MAX = 30
 JUDGE_TREES = 200
 JUDGE_ROWS = 8000
-FULL = {"datasets": Q.DATASETS[:-1], "splits": 5, "time_limit": 900.0}  # all but "tiny"
+# Every dataset but "tiny", the small and fast first so an interrupted run has covered most.
+FULL_DATASETS = (
+    "wine", "breast_cancer", "parity", "mixed", "digits", "robot_1", "robot_1+2+3+5",
+    "robot_1+2", "robot_1+2+3", "madelon", "wide",
+)  # fmt: skip
+FULL = {"datasets": FULL_DATASETS, "splits": 5, "time_limit": 900.0}
 QUICK = {"datasets": ("wine", "parity"), "splits": 3, "time_limit": 240.0}
 RESULTS = Path(__file__).parent / "results"
 
@@ -149,14 +154,22 @@ class Runner:
         try:
             return self.done.get(timeout=self.limit)
         except queue.Empty:
-            self.close()
+            self.close(kill=True)
             return {"status": "timeout", "limit_s": self.limit}
 
-    def close(self):
-        if self.proc is not None:
+    def close(self, kill: bool = False):
+        if self.proc is None:
+            return
+        if not kill:
+            self.jobs.put(None)
+            self.proc.join(30)
+        if self.proc.is_alive():
             self.proc.terminate()
             self.proc.join()
-            self.proc = None
+        for q in (self.jobs, self.done):
+            q.close()
+            q.join_thread()
+        self.proc = None
 
 
 def _attempt(args) -> dict:
