@@ -35,8 +35,9 @@ def xor_data(n=600):
     return np.concatenate([X, rng.standard_normal((n, 4))], axis=1), y
 
 
-# Checks that fit on data of a new shape: each compiles the training program afresh (~10 s on
-# 2 cores), so they run with -m slow; every other check runs by default.
+# Checks that fit on data of a new shape (the proxy's programs are shaped by the rows it fits
+# and scores): each compiles the training program afresh (~10-15 s on 2 cores), so they run
+# with -m slow; every other check runs by default.
 NEW_SHAPE_CHECKS = {
     "check_dtype_object",
     "check_estimators_dtypes",
@@ -46,6 +47,9 @@ NEW_SHAPE_CHECKS = {
     "check_estimators_overwrite_params",
     "check_fit_idempotent",
     "check_fit2d_1feature",
+    "check_transformer_data_not_an_array",
+    "check_dont_overwrite_parameters",
+    "check_positive_only_tag_during_fit",
 }
 
 
