@@ -212,9 +212,12 @@ class Judge:
                 if n > JUDGE_ROWS
                 else np.arange(n)
             )
-            forest = RandomForestClassifier(JUDGE_TREES, random_state=0, n_jobs=-1)
-            forest.fit(sp.X_train[rows][:, mask], sp.y_train[rows])
-            pred = forest.predict(sp.X_test[:, mask])
+            if mask.any():
+                forest = RandomForestClassifier(JUDGE_TREES, random_state=0, n_jobs=-1)
+                forest.fit(sp.X_train[rows][:, mask], sp.y_train[rows])
+                pred = forest.predict(sp.X_test[:, mask])
+            else:  # the empty subset predicts the training majority
+                pred = np.full(len(sp.y_test), np.bincount(sp.y_train).argmax())
             self.cache[key] = float(f1_score(sp.y_test, pred, average="macro"))
             self.fresh += 1
             if self.fresh % 20 == 0:
