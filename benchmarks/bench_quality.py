@@ -57,9 +57,10 @@ METHODS = (*JAXSEL, *CLASSIC)
 FRONT_MAX = 30
 JUDGE_TREES = 200
 JUDGE_ROWS = 8000
-# Every dataset but "tiny", the small and fast first so an interrupted run has covered most.
+# Every dataset but "tiny": the small and fast first, then the robot at one load, so an
+# interrupted run has covered the most.
 FULL_DATASETS = (
-    "wine", "breast_cancer", "parity", "mixed", "digits", "robot_1", "robot_1+2+3+5",
+    "wine", "breast_cancer", "parity", "robot_1", "mixed", "digits", "robot_1+2+3+5",
     "robot_1+2", "robot_1+2+3", "madelon", "wide",
 )  # fmt: skip
 FULL = {"datasets": FULL_DATASETS, "splits": 5, "time_limit": 900.0}
