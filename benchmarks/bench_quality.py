@@ -592,7 +592,9 @@ def main(argv=None) -> dict:
     write_json(json_path, doc)
     write_text(
         json_path.with_suffix(".md"),
-        markdown(results, header, limit) + f"\nTotal wall-clock {wall / 60:.1f} min.\n",
+        markdown(results, header, limit)
+        + f"\nThis invocation: {wall / 60:.1f} min (results already kept under {work.name}/ are read, "
+        "not rerun).\n",
     )
     print(json_path.with_suffix(".md").read_text())
     return doc

@@ -58,21 +58,18 @@ ROBOT_COMBOS = {
 }
 
 
-def _designed(name: str, X, y, n_inf: int, n_useful: int) -> Table:
+def _with_roles(prefix: str, X, y, n_inf: int, n_useful: int) -> Table:
     d = X.shape[1]
     roles = Roles(tuple(range(n_inf)), tuple(range(n_useful)), tuple(range(n_useful, d)))
-    return Table(X.astype(np.float32), y, tuple(f"{name}{i:03d}" for i in range(d)), roles)
+    return Table(X.astype(np.float32), y, tuple(f"{prefix}{i:03d}" for i in range(d)), roles)
 
 
-def _madelon() -> Table:
-    """NIPS 2003 Madelon's design: 5 informative columns on the vertices of a 5-D hypercube
-    (32 clusters, 16 a class), 15 linear combinations of them, 480 noise; 2 classes."""
-    X, y = skd.make_classification(
-        n_samples=2000, n_features=500, n_informative=5, n_redundant=15, n_repeated=0,
-        n_classes=2, n_clusters_per_class=16, flip_y=0.01, class_sep=1.0, shuffle=False,
-        random_state=0,
-    )  # fmt: skip
-    return _designed("m", X, y, 5, 20)
+def _classification(prefix: str, **design) -> Table:
+    """``make_classification`` unshuffled (informative, redundant, repeated, then noise
+    columns), seed 0."""
+    X, y = skd.make_classification(**design, shuffle=False, random_state=0)
+    useful = design["n_informative"] + design["n_redundant"] + design.get("n_repeated", 0)
+    return _with_roles(prefix, X, y, design["n_informative"], useful)
 
 
 def _parity() -> Table:
@@ -84,34 +81,24 @@ def _parity() -> Table:
     informative = (2 * bits - 1) + 0.35 * rng.standard_normal((n, 3))
     y = bits.sum(axis=1) % 2
     X = np.concatenate([informative, rng.standard_normal((n, 17))], axis=1)
-    return _designed("p", X, y, 3, 3)
+    return _with_roles("p", X, y, 3, 3)
 
 
-def _mixed() -> Table:
-    """6 informative, 6 redundant (linear combinations), 4 repeated, 24 noise; 3 classes."""
-    X, y = skd.make_classification(
-        n_samples=1500, n_features=40, n_informative=6, n_redundant=6, n_repeated=4,
-        n_classes=3, n_clusters_per_class=2, shuffle=False, random_state=0,
-    )  # fmt: skip
-    return _designed("x", X, y, 6, 16)
-
-
-def _wide() -> Table:
-    """d = 1,000: 10 informative, 10 redundant, 980 noise; 2 classes."""
-    X, y = skd.make_classification(
-        n_samples=1000, n_features=1000, n_informative=10, n_redundant=10, n_classes=2,
-        shuffle=False, random_state=0,
-    )  # fmt: skip
-    return _designed("w", X, y, 10, 20)
-
-
-def _tiny() -> Table:
-    """The test suite's: 2 informative columns among 6, 300 rows."""
-    X, y = skd.make_classification(
-        n_samples=300, n_features=6, n_informative=2, n_redundant=0, n_classes=2,
-        shuffle=False, random_state=0,
-    )  # fmt: skip
-    return _designed("t", X, y, 2, 2)
+# NIPS 2003 Madelon's design: 5 informative columns on the vertices of a 5-D hypercube (32
+# clusters, 16 a class), 15 linear combinations of them, 480 noise; 2 classes.
+MADELON = dict(
+    n_samples=2000, n_features=500, n_informative=5, n_redundant=15, n_repeated=0,
+    n_classes=2, n_clusters_per_class=16, flip_y=0.01, class_sep=1.0,
+)  # fmt: skip
+# 6 informative, 6 redundant (linear combinations), 4 repeated, 24 noise; 3 classes.
+MIXED = dict(
+    n_samples=1500, n_features=40, n_informative=6, n_redundant=6, n_repeated=4, n_classes=3,
+    n_clusters_per_class=2,
+)  # fmt: skip
+# d = 1,000: 10 informative, 10 redundant, 980 noise; 2 classes.
+WIDE = dict(n_samples=1000, n_features=1000, n_informative=10, n_redundant=10, n_classes=2)
+# The test suite's: 2 informative columns among 6, 300 rows.
+TINY = dict(n_samples=300, n_features=6, n_informative=2, n_redundant=0, n_classes=2)
 
 
 def _sklearn(loader) -> Table:
@@ -127,11 +114,11 @@ TABLES = {
     "breast_cancer": lambda: _sklearn(skd.load_breast_cancer),
     "wine": lambda: _sklearn(skd.load_wine),
     "digits": lambda: _sklearn(skd.load_digits),
-    "madelon": _madelon,
+    "madelon": lambda: _classification("m", **MADELON),
     "parity": _parity,
-    "mixed": _mixed,
-    "wide": _wide,
-    "tiny": _tiny,
+    "mixed": lambda: _classification("x", **MIXED),
+    "wide": lambda: _classification("w", **WIDE),
+    "tiny": lambda: _classification("t", **TINY),
 }
 DATASETS = (*ROBOT_COMBOS, *TABLES)
 
