@@ -50,6 +50,8 @@ NEW_SHAPE_CHECKS = {
     "check_transformer_data_not_an_array",
     "check_dont_overwrite_parameters",
     "check_positive_only_tag_during_fit",
+    "check_fit_check_is_fitted",
+    "check_estimators_fit_returns_self",
 }
 
 
