@@ -189,6 +189,57 @@ def agreement(name, ds, n_eval, n_fits, judge_noise=False) -> list:
     return records
 
 
+# k*: the size selection ends at (bench_quality.py, jaxsel's mean k: robot 1 kg 6.6, breast
+# cancer 4.4, digits 23 on its first split); Madelon's default run does not finish, so twice
+# its 5 informative columns.
+FIDELITY_K = {"robot": 6, "breast_cancer": 4, "digits": 23, "madelon": 10}
+
+
+def fidelity_table(args) -> list:
+    """Spearman with the RF judge by model, on random subsets of sizes k*/2 … 2k*."""
+    from quality_datasets import table as quality_table
+    from reward_fidelity import fidelity
+    from sklearn.datasets import load_breast_cancer, load_digits
+
+    from jaxsel.reward.masked_net import MaskedNetConfig
+
+    n_eval, n_calib, n_teacher = (
+        (12, 12, 24) if args.smoke else (60, 60, 200) if args.quick else (150, 150, 500)
+    )
+    names = args.datasets.split(",") if args.datasets else list(FIDELITY_K)
+    print(
+        "\nSpearman with the RF(100) judge on held-out inner rows, random subsets of k*/2 … 2k*"
+        " features; 'after': map fitted on RF-judged subsets; rda→net: the RDA proxy's map"
+        " fitted on network-scored subsets only"
+        "\n\n| dataset | d | band | rda | rda after | net | net after | rda→net | net train s |"
+        " net ms/subset | RF ms/subset |\n|---|---|---|---|---|---|---|---|---|---|---|"
+    )
+    out = []
+    for name in names:
+        if name == "robot":
+            ds = data.robot_dataset(seed=0)
+        elif name == "madelon":
+            t = quality_table("madelon")
+            ds = table(t.X, t.y)
+        else:
+            X, y = {"breast_cancer": load_breast_cancer, "digits": load_digits}[name](
+                return_X_y=True
+            )
+            order = np.random.default_rng(0).permutation(len(y))
+            ds = table(X[order], y[order])
+        net = MaskedNetConfig(hidden=(32,), steps=200) if args.smoke else MaskedNetConfig()
+        r = fidelity(name, ds, FIDELITY_K[name], n_eval, n_calib, n_teacher, net)
+        out.append(r)
+        print(
+            f"| {name} | {r['d']} | {r['band'][0]}–{r['band'][1]} | {r['rda_before']:.3f} "
+            f"| {r['rda_after']:.3f} | {r['net_before']:.3f} | {r['net_after']:.3f} "
+            f"| {r['rda_from_net']:.3f} | {r['net_train_s']:.1f} | {1e3 * r['net_s_per_subset']:.1f} "
+            f"| {1e3 * r['rf_s_per_subset']:.0f} |",
+            flush=True,
+        )
+    return out
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer cells and subsets (about a minute)")
@@ -199,7 +250,7 @@ def main():
     )
     ap.add_argument(
         "--only",
-        choices=("throughput", "agreement"),
+        choices=("throughput", "agreement", "fidelity"),
         help="run one part (e.g. the long RF agreement apart from the timed throughput)",
     )
     ap.add_argument(
@@ -220,7 +271,7 @@ def main():
     )
     records = []
     dims = (23,) if args.smoke else (23, 128, 512) if args.quick else (23, 128, 512, 1024)
-    if args.only == "agreement":
+    if args.only in ("agreement", "fidelity"):
         dims = ()
     min_s = 0.2 if args.smoke else 0.5 if args.quick else 2.0
     if dims:
@@ -286,6 +337,11 @@ def main():
             ap.error(f"--calibration: not a comma-separated list of integers: {args.calibration!r}")
         if n_fits[0] < 1:
             ap.error("--calibration: subset counts must be positive")
+    if args.only == "fidelity":
+        records += fidelity_table(args)
+        if args.json:
+            write_json(args.json, records)
+        return
     from sklearn.datasets import load_breast_cancer, load_digits
 
     sets = [] if args.only == "throughput" else [("robot", data.robot_dataset(seed=0))]

@@ -73,6 +73,17 @@ def test_bench_reward_quick(tmp_path):
         assert rank1 and all(r["agree"] >= 0.99 for r in rank1), path
 
 
+@pytest.mark.slow  # a masked network trained and RF fits; run with -m slow
+def test_bench_reward_fidelity_smoke(tmp_path):
+    out = tmp_path / "f.json"
+    _run("bench_reward.py", "--only", "fidelity", "--datasets", "breast_cancer", "--json", out)
+    (rec,) = json.loads(out.read_text())
+    assert rec["dataset"] == "breast_cancer" and rec["band"] == [2, 8]
+    for key in ("rda_before", "rda_after", "net_before", "net_after", "rda_from_net"):
+        assert -1 <= rec[key] <= 1, key
+    assert rec["net_s_per_subset"] > 0 and rec["rf_s_per_subset"] > 0
+
+
 @pytest.mark.slow  # needs the bench extra (SB3, torch); ~50 s on 2 cores; run with -m slow
 def test_bench_vs_sb3_quick(tmp_path):
     pytest.importorskip("stable_baselines3")
