@@ -63,7 +63,7 @@ FULL_DATASETS = (
     "wine", "breast_cancer", "parity", "robot_1", "mixed", "digits", "robot_1+2+3+5",
     "robot_1+2", "robot_1+2+3", "madelon", "wide",
 )  # fmt: skip
-FULL = {"datasets": FULL_DATASETS, "splits": 5, "time_limit": 900.0}
+FULL = {"datasets": FULL_DATASETS, "splits": 5, "time_limit": 300.0}
 QUICK = {"datasets": ("wine", "parity"), "splits": 3, "time_limit": 240.0}
 RESULTS = Path(__file__).parent / "results"
 
@@ -532,7 +532,9 @@ def main(argv=None) -> dict:
     ap.add_argument("--datasets", help=f"comma-separated, from {', '.join(Q.DATASETS)}")
     ap.add_argument("--methods", help=f"comma-separated, from {', '.join(METHODS)}")
     ap.add_argument("--splits", type=int, help="outer splits (default 5; --quick 3)")
-    ap.add_argument("--time-limit", type=float, help="seconds per method and split (default 900)")
+    ap.add_argument(
+        "--time-limit", type=float, help="seconds per method and split (default 300; --quick 240)"
+    )
     ap.add_argument("--workers", type=int, default=1, help="0: run in this process, no time limit")
     ap.add_argument(
         "--jaxsel-params",

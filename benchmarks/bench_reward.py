@@ -211,8 +211,8 @@ def fidelity_table(args) -> list:
         "\nSpearman with the RF(100) judge on held-out inner rows, random subsets of k*/2 … 2k*"
         " features; 'after': map fitted on RF-judged subsets; rda→net: the RDA proxy's map"
         " fitted on network-scored subsets only"
-        "\n\n| dataset | d | band | rda | rda after | net | net after | rda→net | net train s |"
-        " net ms/subset | RF ms/subset |\n|---|---|---|---|---|---|---|---|---|---|---|"
+        "\n\n| dataset | d | band | rda | rda after | net | net after | rda→net | judge vs itself | net train s |"
+        " net ms/subset | RF ms/subset |\n|---|---|---|---|---|---|---|---|---|---|---|---|"
     )
     out = []
     for name in names:
@@ -233,7 +233,7 @@ def fidelity_table(args) -> list:
         print(
             f"| {name} | {r['d']} | {r['band'][0]}–{r['band'][1]} | {r['rda_before']:.3f} "
             f"| {r['rda_after']:.3f} | {r['net_before']:.3f} | {r['net_after']:.3f} "
-            f"| {r['rda_from_net']:.3f} | {r['net_train_s']:.1f} | {1e3 * r['net_s_per_subset']:.1f} "
+            f"| {r['rda_from_net']:.3f} | {r['rf_self']:.3f} | {r['net_train_s']:.1f} | {1e3 * r['net_s_per_subset']:.1f} "
             f"| {1e3 * r['rf_s_per_subset']:.0f} |",
             flush=True,
         )

@@ -8,7 +8,8 @@ with the judge's on subsets no map was fitted on:
   RF-judged subsets;
 - ``net``: the masked-input network (``jaxsel.reward.masked_net``), raw and with the same map;
 - ``rda→net``: the RDA proxy with its map fitted on ``n_teacher`` subsets scored by the
-  network alone (no forest): the network as a teacher for the env's fast reward.
+  network alone (no forest): the network as a teacher for the env's fast reward;
+- ``rf_self``: the judge with another forest seed, the most any model can expect.
 """
 
 from __future__ import annotations
@@ -82,6 +83,7 @@ def fidelity(
     rf_eval = rw.rf_reward(eval_m)
     rf_s = (time.perf_counter() - t0) / n_eval
     rf_calib = rw.rf_reward(calib_m)
+    second = rw.rf_reward(eval_m, second_forest=True)["reward"]
     penalty = rf_eval["reward"] - rf_eval["classification"]  # −(count + correlation terms)
 
     rda = {"eval": rw.proxy(eval_m), "calib": rw.proxy(calib_m), "teach": rw.proxy(teach_m)}
@@ -118,6 +120,8 @@ def fidelity(
         "net_s_per_subset": net_s,
         "rf_s_per_subset": rf_s,
         "net_rows": int(len(rw.y_rf_val)),
+        # The ceiling: the judge against itself with another forest seed on the same rows.
+        "rf_self": agreement(second, rf_eval["reward"])["spearman"],
     }
     for key, c in cls.items():
         out[key] = agreement(np.asarray(c) + penalty, rf_eval["reward"])["spearman"]

@@ -256,7 +256,8 @@ def _resume(run: _Run) -> None:
     run.reward.params = run.reward.params.replace(
         calibration=jax.tree_util.tree_map(jnp.asarray, state["calibration"])
     )
-    _rf_cache_load(run.reward, host["rf_cache"])
+    run.reward.judge.cache = _cache_load(host["rf_cache"])
+    run.reward.teacher_cache = _cache_load(host.get("teacher_cache", []))
     run.start_chunk = int(host["chunk"])
     run.lines = _read_metrics(run.out / "metrics.jsonl", run.start_chunk)
     run.curves = [u for line in run.lines for u in line["updates"]]
@@ -299,7 +300,8 @@ def _train_chunks(run: _Run, progress: bool) -> None:
             host = {
                 "chunk": chunk + 1,
                 "identity": run.identity,
-                "rf_cache": _rf_cache_json(run.reward),
+                "rf_cache": _cache_json(run.reward.judge.cache),
+                "teacher_cache": _cache_json(run.reward.teacher_cache),
             }
             state = {"runner": run.runner, "calibration": run.reward.params.calibration}
             run.ckpt.save(chunk + 1, state, host)
@@ -419,10 +421,13 @@ def _agent_means(metrics: dict) -> tuple[list[dict], dict]:
 
 
 def _calibrate(reward: Reward, visited, best_words, count: int, rng) -> dict:
-    """RF-score new distinct visited subsets (and the best ones), refit the proxy→RF map."""
+    """RF-score new distinct visited subsets (and the best ones), refit the proxy→RF map;
+    with a masked-network teacher, score many more of them by it and fit the map to it."""
     d = reward.n_features
     words = np.asarray(visited["words"])[np.asarray(visited["done"])]
     masks = bitmask.unpack_np(np.unique(words.reshape(-1, words.shape[-1]), axis=0), d)
+    if reward.teacher is not None:
+        return _calibrate_to_teacher(reward, masks, best_words, rng)
     new = [m for m in masks if bitmask.key_of(bitmask.pack_np(m)) not in reward.judge.cache]
     if len(new) > count:
         new = [new[i] for i in np.sort(rng.choice(len(new), count, replace=False))]
@@ -447,12 +452,36 @@ def _calibrate(reward: Reward, visited, best_words, count: int, rng) -> dict:
     return info
 
 
-def _rf_cache_json(reward: Reward) -> list:
-    return [[k.hex(), [float(x) for x in v]] for k, v in reward.judge.cache.items()]
+def _calibrate_to_teacher(reward: Reward, masks, best_words, rng) -> dict:
+    d = reward.n_features
+    seen = reward.teacher_cache
+    new = [m for m in masks if bitmask.key_of(bitmask.pack_np(m)) not in seen]
+    count = reward.config.teacher_subsets
+    if len(new) > count:
+        new = [new[i] for i in np.sort(rng.choice(len(new), count, replace=False))]
+    best = bitmask.unpack_np(np.asarray(best_words), d)
+    new += [m for m in best if bitmask.key_of(bitmask.pack_np(m)) not in seen]
+    info = {"new_subsets": len(new), "target": "teacher"}
+    if len(new) >= 3:  # out of sample for the current map
+        new_m = np.array(new)
+        ag = agreement(reward.proxy(new_m)["reward"], reward.teacher_reward(new_m)["reward"])
+        info.update({f"holdout_{k}": v for k, v in ag.items()})
+    elif new:
+        reward.teacher_metrics(np.array(new))
+    scored = reward.teacher_scored_masks()
+    if len(scored) >= 4:
+        reward.params, stats = reward.fit_calibration(scored, reward.params, target="teacher")
+        info.update(stats)
+    return info
 
 
-def _rf_cache_load(reward: Reward, rows: list) -> None:
-    reward.judge.cache = {bytes.fromhex(k): np.asarray(v, dtype=np.float64) for k, v in rows}
+def _cache_json(cache: dict) -> list:
+    """A bitmask-keyed cache of metric rows (the judge's, the teacher's) as JSON."""
+    return [[k.hex(), [float(x) for x in v]] for k, v in cache.items()]
+
+
+def _cache_load(rows: list) -> dict:
+    return {bytes.fromhex(k): np.asarray(v, dtype=np.float64) for k, v in rows}
 
 
 @functools.lru_cache(maxsize=1)

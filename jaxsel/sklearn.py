@@ -24,6 +24,8 @@ class PPOSelector(SelectorMixin, BaseEstimator):
     Rows are taken to be in time order: the held-out split uses consecutive blocks of
     ``block_rows`` rows (or the ``groups`` passed to ``fit``), never shuffled rows.
     ``rf_trees`` sizes the random-forest judge (calibration, verification, held-out scores).
+    ``teacher="masked_net"`` fits the calibration map to a masked-input network's scores of
+    many visited subsets instead of the judge's of a few (``RewardConfig.teacher``).
     A column with no variance on the rows it is fitted on is left out with a warning
     (``constant_columns="drop"``, listed in ``mask_document_["dropped"]``) or refused
     (``"error"``).
@@ -48,6 +50,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         verify_top: int = 6,
         polish_fits: int = POLISH_FITS,
         rf_trees: int = 100,
+        teacher: str = "rf",
         constant_columns: str = "drop",
         random_state: int = 0,
     ):
@@ -68,6 +71,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         self.verify_top = verify_top
         self.polish_fits = polish_fits
         self.rf_trees = rf_trees
+        self.teacher = teacher
         self.constant_columns = constant_columns
         self.random_state = random_state
 
@@ -95,7 +99,9 @@ class PPOSelector(SelectorMixin, BaseEstimator):
             weights=RewardWeights.default(
                 count_penalty=self.count_penalty, corr_penalty=self.corr_penalty
             ),
-            reward_config=RewardConfig(seed=int(self.random_state), rf_trees=int(self.rf_trees)),
+            reward_config=RewardConfig(
+                seed=int(self.random_state), rf_trees=int(self.rf_trees), teacher=self.teacher
+            ).validate(),
             selection_starts=int(self.selection_starts),
             verify_top=int(self.verify_top),
             polish_fits=int(self.polish_fits),
@@ -203,6 +209,7 @@ _CONFIG_KEYS = {
     "polish_fits": ("selection", "polish_fits"),
     "constant_columns": ("selection", "constant_columns"),
     "rf_trees": ("reward_rows", "rf_trees"),
+    "teacher": ("reward_rows", "teacher"),
     "random_state": ("reward_rows", "seed"),
 }
 

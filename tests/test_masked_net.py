@@ -1,5 +1,6 @@
 """The masked-input network: its metrics against scikit-learn's, a three-column parity that
-no single column or pair reveals, one-line errors for bad settings."""
+no single column or pair reveals, one-line errors for bad settings, and the reward that fits
+its calibration map to the network."""
 
 from __future__ import annotations
 
@@ -8,8 +9,14 @@ import numpy as np
 import pytest
 from sklearn.metrics import accuracy_score, f1_score, precision_score, recall_score
 
+from jaxsel import bitmask, data
 from jaxsel.errors import JaxselError
+from jaxsel.reward.config import RewardConfig
+from jaxsel.reward.host import Reward
 from jaxsel.reward.masked_net import MaskedNetConfig, fit_masked_net, net_logits, net_metrics
+from jaxsel.run import _calibrate
+
+from .conftest import xor_table
 
 SMALL = MaskedNetConfig(hidden=(64, 64), steps=1500, batch=256, learning_rate=3e-3)
 
@@ -75,3 +82,29 @@ def test_one_network_scores_the_parity_subset_and_only_it(parity_net):
 def test_bad_settings_are_refused_in_one_line(bad, message):
     with pytest.raises(JaxselError, match=message):
         MaskedNetConfig(**bad).validate()
+
+
+def test_a_reward_with_a_teacher_fits_its_map_to_the_network_not_the_forest():
+    X, y = xor_table(600)
+    rw = Reward(
+        data.from_arrays(X, y, block_rows=20, seed=0),
+        config=RewardConfig(teacher="masked_net", teacher_steps=300, teacher_subsets=6),
+    )
+    masks = np.array([[(i >> j) & 1 for j in range(4)] for i in range(16)], bool)
+    teacher = rw.teacher_reward(masks)["reward"]
+    rw.teacher_reward(masks[:3])
+    assert len(rw.teacher_cache) == 16  # cached by subset
+    params, _ = rw.fit_calibration(masks, target="teacher")
+    raw = rw.proxy(masks)["reward"]
+    fitted = rw.proxy(masks, params)["reward"]
+    assert np.abs(fitted - teacher).mean() < 0.5 * np.abs(raw - teacher).mean()
+
+    # The run's calibration step: new visited subsets (at most teacher_subsets of them, and
+    # the best ones) scored by the network, the map refitted to it; no forest is grown.
+    rw.teacher_cache.clear()
+    words = bitmask.pack_np(masks)
+    visited = {"words": np.stack([words, words]), "done": np.ones((2, 16), bool)}
+    info = _calibrate(rw, visited, words[-1:], count=5, rng=np.random.default_rng(0))
+    assert info["target"] == "teacher" and info["n_subsets"] == len(rw.teacher_cache)
+    assert len(rw.teacher_cache) in (6, 7) and bitmask.key_of(words[-1]) in rw.teacher_cache
+    assert not rw.judge.cache and rw.judge.forest_fits == 0

@@ -7,6 +7,8 @@ import dataclasses
 from jaxsel.errors import JaxselError
 from jaxsel.reward import calibration
 
+TEACHERS = ("rf", "masked_net")
+
 
 @dataclasses.dataclass(frozen=True)
 class RewardConfig:
@@ -29,6 +31,13 @@ class RewardConfig:
     # subsets: Spearman 0.908 vs 0.871 at 500 judged, 0.922 vs 0.898 at 1,000), not on a default
     # run's dozen, which keep the metric score.
     soft_map: bool = False
+    # What the calibration map is fitted to during training: "rf", the RF judge on a few
+    # visited subsets; "masked_net", a masked-input network (``reward.masked_net``) trained
+    # once on the fit rows and scoring many visited subsets on the judge's rows (it also ranks
+    # the candidates that selection RF-verifies).
+    teacher: str = "rf"
+    teacher_subsets: int = 256  # new visited subsets the network scores per calibration
+    teacher_steps: int = 3000  # the network's training steps (``MaskedNetConfig.steps``)
     seed: int = 0
 
     def validate(self) -> RewardConfig:
@@ -49,10 +58,16 @@ class RewardConfig:
             "rf_trees",
             "rf_max_fit_rows",
             "calibration_capacity",
+            "teacher_subsets",
+            "teacher_steps",
         ):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise JaxselError(f"reward_rows.{name} must be a positive integer, got {v!r}")
         if not isinstance(self.soft_map, bool):
             raise JaxselError(f"reward_rows.soft_map must be true or false, got {self.soft_map!r}")
+        if self.teacher not in TEACHERS:
+            raise JaxselError(
+                f"reward_rows.teacher must be one of {', '.join(TEACHERS)}, got {self.teacher!r}"
+            )
         return self

@@ -7,6 +7,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
+from jaxsel import bitmask
 from jaxsel.data import Dataset
 from jaxsel.errors import JaxselError
 from jaxsel.reward import calibration_fit
@@ -14,6 +15,7 @@ from jaxsel.reward.calibration import Calibration
 from jaxsel.reward.composite import RewardParams, RewardWeights, evaluate_jit
 from jaxsel.reward.config import RewardConfig
 from jaxsel.reward.judge import ForestJudge
+from jaxsel.reward.masked_net import MaskedNetConfig, fit_masked_net, net_metrics
 from jaxsel.reward.metrics import agreement
 from jaxsel.reward.proxy_fit import fit_proxy
 from jaxsel.reward.rows import reward_rows
@@ -22,6 +24,7 @@ from jaxsel.reward.rows import reward_rows
 # data) and rounded differently in the last bit (9 of 1,280 random subsets between 64 and
 # 512); one size costs 1.4x per subset on a 512-subset call (2.7 ms per 64).
 PROXY_CHUNK = 64
+TEACHER_CHUNK = 16  # subsets per masked-network call (its activations are rows × width each)
 
 
 def _check_masks(masks, d):
@@ -80,6 +83,12 @@ class Reward:
             score=lambda metrics, masks: self.compose_metrics(metrics, masks)["reward"],
             majority=np.bincount(self.y_fit).argmax(),
         )
+        self.teacher, self.teacher_cache = None, {}
+        if cfg.teacher == "masked_net":
+            self.teacher, _ = fit_masked_net(
+                self.X_fit, self.y_fit, self.X_rf_val, self.y_rf_val, C,
+                MaskedNetConfig(steps=cfg.teacher_steps, seed=cfg.seed),
+            )  # fmt: skip
 
     # ------------------------------------------------------------------ scoring
 
@@ -98,6 +107,36 @@ class Reward:
             for chunk in np.split(padded, len(padded) // PROXY_CHUNK)
         ]
         return {k: np.concatenate([np.asarray(p[k]) for p in parts])[:n] for k in parts[0]}
+
+    def teacher_metrics(self, masks) -> np.ndarray:
+        """(S, 4) the masked network's metrics on the judge's rows, cached by bitmask."""
+        if self.teacher is None:
+            raise JaxselError("this reward has no teacher (RewardConfig.teacher is 'rf')")
+        masks = _check_masks(masks, self.n_features)
+        keys = [bitmask.key_of(bitmask.pack_np(m)) for m in masks]
+        todo = [i for i, k in enumerate(keys) if k not in self.teacher_cache]
+        if todo:
+            new = masks[todo]
+            pad = np.zeros((-len(new) % TEACHER_CHUNK, self.n_features), bool)
+            chunks = np.split(np.concatenate([new, pad]), -(-len(new) // TEACHER_CHUNK))
+            got = np.concatenate([np.asarray(net_metrics(self.teacher, c)) for c in chunks])
+            for i, row in zip(todo, got, strict=False):
+                self.teacher_cache[keys[i]] = row.astype(np.float64)
+        return np.stack([self.teacher_cache[k] for k in keys])
+
+    def teacher_reward(self, masks) -> dict:
+        """The masked network's composite reward, same weights and penalties as the judge's."""
+        masks = _check_masks(masks, self.n_features)
+        return self.compose_metrics(self.teacher_metrics(masks), masks)
+
+    def teacher_scored_masks(self) -> np.ndarray:
+        """(S, d) bool: every subset the masked network has scored, in scoring order."""
+        keys = list(self.teacher_cache)
+        if not keys:
+            return np.zeros((0, self.n_features), bool)
+        return bitmask.unpack_np(
+            np.stack([np.frombuffer(k, np.uint32) for k in keys]), self.n_features
+        )
 
     def rf_cached(self, mask) -> bool:
         """Whether the RF judge has already scored this (d,) bool subset."""
@@ -167,9 +206,14 @@ class Reward:
     # ------------------------------------------------------------------ calibration
 
     def fit_calibration(
-        self, masks, params: RewardParams | None = None, capacity: int | None = None
+        self,
+        masks,
+        params: RewardParams | None = None,
+        capacity: int | None = None,
+        target: str = "rf",
     ) -> tuple[RewardParams, dict]:
-        """Fit the proxy→RF map on ``masks`` (RF-scored, cached); return new params and agreement.
+        """Fit the proxy→RF map on ``masks`` (RF-scored, cached; ``target="teacher"``: scored
+        by the masked network instead); return new params and agreement.
 
         ``before`` is the current map on these masks (out of sample for it); ``after`` is the
         refitted map on the same masks (in sample). ``capacity``: GP rows of the new map
@@ -178,7 +222,7 @@ class Reward:
         """
         params = params or self.params
         masks = _check_masks(masks, self.n_features)
-        rf = self.rf_reward(masks)
+        rf = self.teacher_reward(masks) if target == "teacher" else self.rf_reward(masks)
         before = self.proxy(masks, params)
         cal, fit_info = calibration_fit.fit(
             before["raw_classification"],

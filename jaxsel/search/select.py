@@ -92,10 +92,12 @@ def select(
 
 
 def verify(reward: Reward, masks, verify_top: int) -> dict:
-    """Hill-climb the candidate subsets on the calibrated proxy, RF-verify the proxy's top
-    ``verify_top``: the best verified subset, its RF reward and F1, and the candidates seen."""
+    """Hill-climb the candidate subsets on the calibrated proxy, RF-verify the top
+    ``verify_top`` (ranked by the masked-network teacher where the reward has one, else by the
+    proxy): the best verified subset, its RF reward and F1, and the candidates seen."""
     masks = np.unique(np.concatenate([masks, hill_climb(reward, masks)]), axis=0)
-    proxy_r = reward.proxy(masks)["reward"]
+    rank_by = reward.teacher_reward if reward.teacher is not None else reward.proxy
+    proxy_r = rank_by(masks)["reward"]
     top = masks[np.argsort(-proxy_r, kind="stable")[:verify_top]]
     rf = reward.rf_reward(top)
     i = int(np.argmax(rf["reward"]))
