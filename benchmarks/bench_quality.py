@@ -36,8 +36,11 @@ from __future__ import annotations
 import argparse
 import json
 import multiprocessing as mp
+import os
 import queue
+import signal
 import sys
+import threading
 import time
 import warnings
 from pathlib import Path
@@ -182,8 +185,17 @@ def _attempt(args) -> dict:
 
 
 def _serve(jobs, done):
+    threading.Thread(target=_exit_with_parent, daemon=True).start()
     while (args := jobs.get()) is not None:
         done.put(_attempt(args))
+
+
+def _exit_with_parent():
+    """A worker whose parent was killed stops too, instead of computing for nobody."""
+    parent = mp.parent_process()
+    while parent is None or parent.is_alive():
+        time.sleep(5)
+    os._exit(1)
 
 
 # --------------------------------------------------------------------------- the judge
@@ -460,7 +472,8 @@ def markdown(results: dict, header: str, limit: float) -> str:
                 for method, e in res["methods"].items()
                 if e.get("roles")
             ]
-            lines.append("Informative recall / noise columns kept: " + "; ".join(roles) + ".")
+            if roles:
+                lines.append("Informative recall / noise columns kept: " + "; ".join(roles) + ".")
     return "\n".join(lines) + "\n"
 
 
@@ -568,6 +581,7 @@ def main(argv=None) -> dict:
     header = f"{machine_line()}\n# python benchmarks/bench_quality.py {' '.join(argv if argv is not None else sys.argv[1:])}"
     print(header, flush=True)
     runner = Runner(args.workers, limit)
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # so that the worker is closed
     results, t0 = {}, time.perf_counter()
     try:
         for name in args.datasets:
