@@ -17,17 +17,14 @@ from __future__ import annotations
 import time
 import warnings
 
-import jax.numpy as jnp
 import numpy as np
 
 from jaxsel.reward import calibration, calibration_fit
 from jaxsel.reward.config import RewardConfig
 from jaxsel.reward.host import Reward
-from jaxsel.reward.masked_net import MaskedNetConfig, fit_masked_net, net_metrics
+from jaxsel.reward.masked_net import MaskedNetConfig, fit_masked_net, score_masks
 from jaxsel.reward.metrics import agreement
 from jaxsel.reward.rows import screen_columns
-
-SCORE_CHUNK = 16
 
 
 def band_masks(rng, n: int, d: int, lo: int, hi: int) -> np.ndarray:
@@ -36,16 +33,6 @@ def band_masks(rng, n: int, d: int, lo: int, hi: int) -> np.ndarray:
     for i, k in enumerate(rng.integers(lo, hi + 1, n)):
         out[i, rng.choice(d, k, replace=False)] = True
     return out
-
-
-def net_scores(net, masks) -> np.ndarray:
-    """(S, 4) held-out metrics of the network, in fixed-size chunks (one compiled program)."""
-    pad = -len(masks) % SCORE_CHUNK
-    m = np.concatenate([masks, np.zeros((pad, masks.shape[1]), bool)])
-    parts = [
-        np.asarray(net_metrics(net, jnp.asarray(c))) for c in np.split(m, len(m) // SCORE_CHUNK)
-    ]
-    return np.concatenate(parts)[: len(masks)]
 
 
 def _mapped(rw: Reward, raw_fit, masks_fit, target, raw_eval, masks_eval) -> np.ndarray:
@@ -77,7 +64,7 @@ def fidelity(
     eval_m, calib_m, teach_m = (band_masks(rng, n, d, lo, hi) for n in (n_eval, n_calib, n_teacher))
     t0 = time.perf_counter()
     net, _ = fit_masked_net(rw.X_fit, rw.y_fit, rw.X_rf_val, rw.y_rf_val, rw.n_classes, net_config)
-    net_scores(net, eval_m[:1])  # compile
+    score_masks(net, eval_m[:1])  # compile
     train_s = time.perf_counter() - t0
     t0 = time.perf_counter()
     rf_eval = rw.rf_reward(eval_m)
@@ -89,9 +76,9 @@ def fidelity(
     rda = {"eval": rw.proxy(eval_m), "calib": rw.proxy(calib_m), "teach": rw.proxy(teach_m)}
     w = np.asarray(rw.weights.metric_weights)
     t0 = time.perf_counter()
-    net_eval = net_scores(net, eval_m) @ w
+    net_eval = score_masks(net, eval_m) @ w
     net_s = (time.perf_counter() - t0) / n_eval
-    net_calib, net_teach = net_scores(net, calib_m) @ w, net_scores(net, teach_m) @ w
+    net_calib, net_teach = score_masks(net, calib_m) @ w, score_masks(net, teach_m) @ w
 
     cls = {
         "rda_before": rda["eval"]["raw_classification"],

@@ -15,7 +15,7 @@ from jaxsel.reward.calibration import Calibration
 from jaxsel.reward.composite import RewardParams, RewardWeights, evaluate_jit
 from jaxsel.reward.config import RewardConfig
 from jaxsel.reward.judge import ForestJudge
-from jaxsel.reward.masked_net import MaskedNetConfig, fit_masked_net, net_metrics
+from jaxsel.reward.masked_net import MaskedNetConfig, fit_masked_net, score_masks
 from jaxsel.reward.metrics import agreement
 from jaxsel.reward.proxy_fit import fit_proxy
 from jaxsel.reward.rows import reward_rows
@@ -24,7 +24,6 @@ from jaxsel.reward.rows import reward_rows
 # data) and rounded differently in the last bit (9 of 1,280 random subsets between 64 and
 # 512); one size costs 1.4x per subset on a 512-subset call (2.7 ms per 64).
 PROXY_CHUNK = 64
-TEACHER_CHUNK = 16  # subsets per masked-network call (its activations are rows × width each)
 
 
 def _check_masks(masks, d):
@@ -116,11 +115,8 @@ class Reward:
         keys = [bitmask.key_of(bitmask.pack_np(m)) for m in masks]
         todo = [i for i, k in enumerate(keys) if k not in self.teacher_cache]
         if todo:
-            new = masks[todo]
-            pad = np.zeros((-len(new) % TEACHER_CHUNK, self.n_features), bool)
-            chunks = np.split(np.concatenate([new, pad]), -(-len(new) // TEACHER_CHUNK))
-            got = np.concatenate([np.asarray(net_metrics(self.teacher, c)) for c in chunks])
-            for i, row in zip(todo, got, strict=False):
+            got = score_masks(self.teacher, masks[todo])
+            for i, row in zip(todo, got, strict=True):
                 self.teacher_cache[keys[i]] = row.astype(np.float64)
         return np.stack([self.teacher_cache[k] for k in keys])
 

@@ -149,3 +149,18 @@ def net_metrics(net: MaskedNet, masks):
     network's bias), as a majority predictor does."""
     pred = jnp.argmax(net_logits(net, jnp.asarray(masks, jnp.float32)), axis=-1)
     return classification_metrics(net.y_val, pred, net.n_classes)
+
+
+SCORE_CHUNK = 16  # subsets per call: activations are rows × width each, one compiled shape
+
+
+def score_masks(net: MaskedNet, masks) -> np.ndarray:
+    """(S, d) bool masks → (S, 4) metrics on host, in fixed-size chunks (the last padded), so
+    calls of every size share one compiled program."""
+    masks = np.asarray(masks, bool)
+    pad = np.zeros((-len(masks) % SCORE_CHUNK, masks.shape[1]), bool)
+    m = np.concatenate([masks, pad])
+    parts = [
+        np.asarray(net_metrics(net, jnp.asarray(c))) for c in np.split(m, len(m) // SCORE_CHUNK)
+    ]
+    return np.concatenate(parts)[: len(masks)] if len(masks) else np.zeros((0, 4))
