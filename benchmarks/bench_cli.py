@@ -2,8 +2,10 @@
 
     python benchmarks/bench_cli.py [--runs 3] [--against DIR] [--json OUT.json] [-- ARGS...]
 
-ARGS go to ``python -m jaxsel.train`` (none: the default run). ``--smoke``: one tiny run
-(1 kg data, 512 steps, no polish), for the test suite.
+ARGS go to ``python -m jaxsel.train`` (none: the default run). ``--table NAME`` runs it on
+one of ``quality_datasets``' tables written as a CSV (``--data FILE --target label``), as a
+user with that table would: ``madelon`` (d = 500) and ``wide`` (d = 1,000) are the wide-data
+figures. ``--smoke``: one tiny run (1 kg data, 512 steps, no polish), for the test suite.
 
 Each run is a fresh process (interpreter start, imports, the simulated robot data, compile,
 training, RF calibration, selection, test-split metrics, plots, mask.json): the figure the
@@ -55,6 +57,29 @@ def one_run(checkout: Path, args: list[str]) -> dict:
     }
 
 
+def write_table_csv(name: str) -> str:
+    """The whole ``quality_datasets`` table ``name`` as a CSV in a temporary folder: its
+    feature columns, then ``label``."""
+    import numpy as np
+    from quality_datasets import TABLES, table
+
+    if name not in TABLES:
+        raise SystemExit(f"--table must be one of {', '.join(TABLES)}, got {name!r}")
+    t = table(name)
+    path = Path(tempfile.mkdtemp()) / f"{name}.csv"
+    data = np.column_stack([t.X, t.y])
+    fmt = ["%.6g"] * t.X.shape[1] + ["%d"]
+    np.savetxt(
+        path,
+        data,
+        fmt=fmt,
+        delimiter=",",
+        header=",".join([*t.feature_names, "label"]),
+        comments="",
+    )
+    return str(path)
+
+
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     extra = argv[argv.index("--") + 1 :] if "--" in argv else []
@@ -64,7 +89,10 @@ def main(argv=None):
     ap.add_argument("--against", help="another checkout to run alternately with this one")
     ap.add_argument("--json")
     ap.add_argument("--smoke", action="store_true", help="one tiny run, for the test suite")
+    ap.add_argument("--table", help="a quality_datasets table (madelon, wide, …) as the data")
     args = ap.parse_args(own)
+    if args.table:
+        extra = ["--data", write_table_csv(args.table), "--target", "label", *extra]
     if args.smoke:
         args.runs = 1
         extra = extra or ["--conditions", "1", "--total-steps", "512", "--polish-fits", "0"]

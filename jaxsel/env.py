@@ -18,7 +18,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from jaxsel import bitmask
-from jaxsel.reward import RewardParams
+from jaxsel.reward import RewardParams, compact
 from jaxsel.reward import incremental as inc
 
 INIT_MODES = ("empty", "fixed", "bernoulli")
@@ -52,6 +52,16 @@ class EnvParams(struct.PyTreeNode):
         short = 0 < self.max_steps <= d // 2
         return "factor" if self.init_mode == "empty" and short else "dense"
 
+    @property
+    def start_cap(self) -> int:
+        """Most features a random start holds: on wide data ``compact.block_size(d)`` (a
+        Bernoulli start with more keeps a random that many), so that its cache is built from
+        its block alone (``compact``); else d."""
+        K = compact.block_size(self.n_features)
+        if not K or (self.init_mode == "fixed" and self.init_size > K):
+            return self.n_features
+        return K
+
 
 class EnvState(struct.PyTreeNode):
     words: jnp.ndarray  # (W,) uint32
@@ -70,7 +80,16 @@ def _initial_mask(key, params: EnvParams):
     if params.init_mode == "fixed":
         chosen = jax.random.permutation(key, d)[: params.init_size]
         return jnp.zeros(d, dtype=bool).at[chosen].set(True)
-    return jax.random.bernoulli(key, params.init_p, (d,))
+    return random_start(key, params)
+
+
+def random_start(key, params: EnvParams):
+    """A Bernoulli(``init_p``) subset, capped to ``params.start_cap`` features."""
+    d = params.n_features
+    mask = jax.random.bernoulli(key, params.init_p, (d,))
+    if params.start_cap < d:
+        mask = compact.cap_features(jax.random.fold_in(key, 1), mask, params.start_cap)
+    return mask
 
 
 def observation(state: EnvState, params: EnvParams):
@@ -91,7 +110,7 @@ def with_initial_pool(key, params: EnvParams, size: int) -> EnvParams:
     draw uniformly from the pool: the same initial-state distribution (up to the pool's
     finite sample) at one batch evaluation per ``size`` resets instead of one per env step."""
     masks = jax.vmap(_initial_mask, in_axes=(0, None))(jax.random.split(key, size), params)
-    cache = inc.caches_of_masks(params.reward, masks)
+    cache = inc.caches_of_masks(params.reward, masks, params.start_cap)
     scores = jax.vmap(inc.score, in_axes=(None, 0, 0))(params.reward, cache, masks)
     return params.replace(
         pool_words=jax.vmap(bitmask.pack)(masks), pool_scores=scores, pool_cache=cache
@@ -99,8 +118,9 @@ def with_initial_pool(key, params: EnvParams, size: int) -> EnvParams:
 
 
 def state_of_mask(mask, params: EnvParams) -> EnvState:
-    """A fresh episode's state at the (d,) bool ``mask``, scored by the batch proxy."""
-    cache = inc.caches_of_masks(params.reward, mask[None])
+    """A fresh episode's state at the (d,) bool ``mask`` of at most ``params.start_cap``
+    features, scored by the batch proxy."""
+    cache = inc.caches_of_masks(params.reward, mask[None], params.start_cap)
     cache = jax.tree_util.tree_map(lambda a: a[0], cache)
     return _fresh_state(bitmask.pack(mask), inc.score(params.reward, cache, mask), cache)
 

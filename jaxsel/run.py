@@ -485,8 +485,10 @@ def _cache_load(rows: list) -> dict:
 
 
 @functools.lru_cache(maxsize=1)
+@functools.lru_cache(maxsize=1)
 def compiled_rescore():
-    """Jitted, agent-vmapped ``ppo.rescore``: run after each refit of the calibration map."""
+    """Jitted, agent-vmapped ``ppo.rescore``: run after each refit of the calibration map
+    (built once, so that each refit reuses the compiled program)."""
     return jax.jit(jax.vmap(rescore, in_axes=(0, None)))
 
 

@@ -19,7 +19,7 @@ from flax import struct
 from jaxsel import bitmask
 from jaxsel import env as E
 from jaxsel.agents.config import Hyperparams, TrainConfig
-from jaxsel.reward import reward_of_words
+from jaxsel.reward import compact, reward_of_words
 
 NEG = -1e9
 
@@ -328,9 +328,14 @@ def rescore(rs: RunnerState, env_params: E.EnvParams) -> RunnerState:
     """The episodes in progress and the best subset so far scored under ``env_params``'
     reward. After the calibration map is refitted, an episode's next step reward and the best
     subset's comparisons must be the new map's, not a mix of two maps (the proxy caches do not
-    depend on the map). The best subset is scored by the batch proxy, O(d³): once per refit,
-    not per chunk."""
-    rescored = reward_of_words(env_params.reward, rs.best_words)
+    depend on the map). The best subset is scored afresh, O(d³): once per refit, not per
+    chunk."""
+    d = env_params.n_features
+    if compact.block_size(d):  # wide data: one Cholesky, not the batch proxy's sweep
+        mask = bitmask.unpack(rs.best_words, d)[None]
+        rescored = compact.evaluate(env_params.reward, mask, K=d)["reward"][0]
+    else:
+        rescored = reward_of_words(env_params.reward, rs.best_words)
     return rs.replace(
         env_state=jax.vmap(E.rescore, in_axes=(0, None))(rs.env_state, env_params),
         best_score=jnp.where(jnp.isfinite(rs.best_score), rescored, -jnp.inf),

@@ -10,7 +10,7 @@ import numpy as np
 from jaxsel import bitmask
 from jaxsel.data import Dataset
 from jaxsel.errors import JaxselError
-from jaxsel.reward import calibration_fit
+from jaxsel.reward import calibration_fit, compact
 from jaxsel.reward.calibration import Calibration
 from jaxsel.reward.composite import RewardParams, RewardWeights, evaluate_jit
 from jaxsel.reward.config import RewardConfig
@@ -24,6 +24,9 @@ from jaxsel.reward.rows import reward_rows
 # data) and rounded differently in the last bit (9 of 1,280 random subsets between 64 and
 # 512); one size costs 1.4x per subset on a 512-subset call (2.7 ms per 64).
 PROXY_CHUNK = 64
+# Wide data's block path (``compact``) scores one mask at a time inside a call, so a small
+# chunk wastes little on padding: 8 masks per call, and per neighbour call (d rewards each).
+BLOCK_CHUNK = NEIGHBOUR_CHUNK = 8
 
 
 def _check_masks(masks, d):
@@ -95,17 +98,60 @@ class Reward:
         """Score (B, d) masks on host, in chunks of ``PROXY_CHUNK`` (the last one padded): one
         compiled program serves calls of every size, and a subset's reward does not depend on
         the call it came in. ``with_soft``: compute the soft accuracy even where the map does
-        not read it."""
+        not read it. On wide data (``compact``) a subset is scored by its block alone, padded
+        to a size from its own (``compact.bucket``): the same reward to float32 rounding."""
         masks = _check_masks(masks, self.n_features)
-        n = len(masks)
-        padded = np.zeros((-(-max(n, 1) // PROXY_CHUNK) * PROXY_CHUNK, self.n_features), bool)
-        padded[:n] = masks
         params = params or self.params
+        buckets = compact.bucket(masks.sum(1), self.n_features)
+        groups = [np.flatnonzero(buckets == K) for K in np.unique(buckets)]
+        if not groups:  # no masks: the empty result of the right shapes
+            return self._proxy_chunks(masks, params, with_soft, 0)
         parts = [
-            evaluate_jit(params, jnp.asarray(chunk), with_soft=with_soft)
-            for chunk in np.split(padded, len(padded) // PROXY_CHUNK)
+            self._proxy_chunks(masks[g], params, with_soft, int(buckets[g[0]])) for g in groups
+        ]
+        if len(parts) == 1:
+            return parts[0]
+        order = np.argsort(np.concatenate(groups))
+        return {k: np.concatenate([p[k] for p in parts])[order] for k in parts[0]}
+
+    def _proxy_chunks(self, masks, params, with_soft: bool, K: int) -> dict:
+        """``proxy`` by one path: the blocks' (``K``, subsets of at most K features of wide
+        data) or the batch proxy's (``K = 0``)."""
+        n = len(masks)
+        size = BLOCK_CHUNK if K else PROXY_CHUNK
+        padded = np.zeros((-(-max(n, 1) // size) * size, self.n_features), bool)
+        padded[:n] = masks
+        parts = [
+            compact.evaluate_jit(params, jnp.asarray(chunk), K=K, with_soft=with_soft)
+            if K
+            else evaluate_jit(params, jnp.asarray(chunk), with_soft=with_soft)
+            for chunk in np.split(padded, len(padded) // size)
         ]
         return {k: np.concatenate([np.asarray(p[k]) for p in parts])[:n] for k in parts[0]}
+
+    def neighbour_rewards(self, masks) -> np.ndarray:
+        """(B, d): the calibrated proxy's reward of every subset one flip (an add or a drop)
+        from each of the (B, d) masks. On wide data all d from the mask's block at the price
+        of about one evaluation (``compact.neighbour_rewards``); else the d flips by
+        ``proxy``."""
+        masks = _check_masks(masks, self.n_features)
+        n, d = masks.shape
+        out = np.empty((n, d), np.float32)
+        buckets = compact.bucket(masks.sum(1), d)
+        for K in np.unique(buckets):
+            rows = np.flatnonzero(buckets == K)
+            if not K:
+                flips = masks[rows][:, None, :] ^ np.eye(d, dtype=bool)[None]
+                out[rows] = self.proxy(flips.reshape(-1, d))["reward"].reshape(len(rows), d)
+                continue
+            padded = np.zeros((-(-len(rows) // NEIGHBOUR_CHUNK) * NEIGHBOUR_CHUNK, d), bool)
+            padded[: len(rows)] = masks[rows]
+            got = [
+                np.asarray(compact.neighbours_jit(self.params, jnp.asarray(chunk), int(K))[0])
+                for chunk in np.split(padded, len(padded) // NEIGHBOUR_CHUNK)
+            ]
+            out[rows] = np.concatenate(got)[: len(rows)]
+        return out
 
     def teacher_metrics(self, masks) -> np.ndarray:
         """(S, 4) the masked network's metrics on the judge's rows, cached by bitmask."""

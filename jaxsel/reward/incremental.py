@@ -10,7 +10,8 @@ log-determinant and the validation rows' quadratic forms. Adding feature j is a 
     P ← P + v vᵀ / s,  logdet ← logdet + log s,  quad_n ← quad_n + (z_n · v)² / s
 
 which is O(G·(d² + n·d)) per step. A cache built from a mask (``caches_of_masks``) uses the
-batch proxy's own sweep inverses, so reset states agree with ``reward.evaluate`` exactly; after
+batch proxy's own sweep inverses, so reset states agree with ``reward.evaluate`` exactly (on
+wide data, the chosen block's inverse, ``jaxsel.reward.compact``, to float32 rounding); after
 rank-1 steps they agree to float32 rounding (a validation row whose class scores tie within
 rounding can flip its prediction: measured in ``tests/test_incremental.py``).
 """
@@ -21,6 +22,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from jaxsel.reward import compact
 from jaxsel.reward.composite import RewardParams, score_class_scores
 from jaxsel.reward.proxy import chunk_size, class_scores, component_scores, proxy_parts
 
@@ -40,9 +42,32 @@ def empty_cache(params: RewardParams) -> ProxyCache:
     )
 
 
-def caches_of_masks(params: RewardParams, masks) -> ProxyCache:
-    """Caches of (B, d) masks (leading B axis) from the batch proxy's sweep inverses, in
-    cache-sized chunks."""
+def caches_of_masks(params: RewardParams, masks, max_features: int | None = None) -> ProxyCache:
+    """Caches of (B, d) masks (leading B axis). Where the caller knows (static) that no mask
+    holds more than ``max_features`` and that fits ``compact.block_size(d)`` (wide data), from
+    the blocks' inverses; else from the batch proxy's sweep inverses, in cache-sized chunks."""
+    K = compact.block_size(params.n_features)
+    if K and max_features is not None and max_features <= K:
+        return _block_caches(params, jnp.asarray(masks, bool), K)
+    return _sweep_caches(params, masks)
+
+
+def _block_caches(params: RewardParams, masks, K: int) -> ProxyCache:
+    """Dense caches of masks of at most ``K`` features: each block's precision scattered
+    into d × d."""
+    d = params.n_features
+
+    def one(mask):
+        idx, valid = compact.block_index(mask, K)
+        prec, logdet, _, quad = compact.block_parts(params.proxy, idx, valid)
+        full = jnp.zeros((prec.shape[0], d, d), jnp.float32)
+        full = full.at[:, idx[:, None], idx[None, :]].set(prec)
+        return ProxyCache(prec=full, logdet=logdet, quad=quad)
+
+    return jax.vmap(one)(masks)  # vmapped: see ``compact`` on factorizations in a loop
+
+
+def _sweep_caches(params: RewardParams, masks) -> ProxyCache:
     m = jnp.asarray(masks, jnp.float32)
     B, d = m.shape
     chunk = min(B, chunk_size(d, params.proxy.covs.shape[0]))

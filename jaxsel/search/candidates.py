@@ -14,6 +14,7 @@ import numpy as np
 from jaxsel import bitmask
 from jaxsel import env as E
 from jaxsel.agents.ppo import greedy_rollout
+from jaxsel.reward import compact
 from jaxsel.reward.host import Reward
 
 
@@ -29,6 +30,10 @@ def candidate_words(net_params, hidden, env_params: E.EnvParams, key, n_random: 
     """Greedy final subsets from the empty set and ``n_random`` Bernoulli(init_p) starts."""
     d = env_params.n_features
     starts = jax.random.bernoulli(key, env_params.init_p, (n_random, d))
+    cap = env_params.start_cap
+    if cap < d:  # wide data: each start's cache from its block (``EnvParams.start_cap``)
+        keys = jax.random.split(jax.random.fold_in(key, 1), n_random)
+        starts = jax.vmap(compact.cap_features, in_axes=(0, 0, None))(keys, starts, cap)
     starts = jnp.concatenate([jnp.zeros((1, d), bool), starts])
     words = bitmask.pack(starts)
     roll = jax.vmap(lambda w: greedy_rollout(net_params, hidden, env_params, w)[0])
@@ -48,18 +53,23 @@ def candidates_fn(hidden: tuple, n_random: int):
 
 def hill_climb(reward: Reward, masks, max_rounds: int | None = None) -> np.ndarray:
     """Polish subsets by single-feature flips (add or drop) while the calibrated proxy reward
-    rises: one batched proxy call per round for all candidates and all their neighbours."""
+    rises: each round scores every neighbour of the subsets that moved in the last one
+    (``Reward.neighbour_rewards``) and moves each to its best, if that gains."""
     masks = np.array(masks, dtype=bool)
     n, d = masks.shape
     current = reward.proxy(masks)["reward"]
-    flips = np.eye(d, dtype=bool)
+    active = np.ones(n, bool)  # a subset that did not move would score the same again
     for _ in range(max_rounds or 2 * d):
-        neigh = masks[:, None, :] ^ flips[None]  # (n, d, d)
-        scores = reward.proxy(neigh.reshape(n * d, d))["reward"].reshape(n, d)
+        rows = np.flatnonzero(active)
+        scores = reward.neighbour_rewards(masks[rows])
         best = scores.argmax(axis=1)
-        gain = scores[np.arange(n), best] > current + 1e-7
+        top = scores[np.arange(len(rows)), best]
+        gain = top > current[rows] + 1e-7
+        active[:] = False
+        active[rows[gain]] = True
         if not gain.any():
             break
-        masks[gain] = neigh[gain, best[gain]]
-        current = np.where(gain, scores[np.arange(n), best], current)
+        moved = rows[gain]
+        masks[moved, best[gain]] ^= True
+        current[moved] = top[gain]
     return masks
