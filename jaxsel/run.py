@@ -183,7 +183,7 @@ def train_run(
         n_jobs=1,
     )
     _train_chunks(run, progress)
-    sel = _select(run)
+    sel = _select(run, progress)
     test_job = _in_background(S.heldout_metrics, dataset, sel.mask, seed=rc.seed, trees=rc.rf_trees)
     judge_all = run.reward.rf_metrics(np.ones((1, dataset.n_features), bool))[0]
     if out is not None:
@@ -330,19 +330,22 @@ def _chunk_line(run: _Run, chunk: int, metrics: dict, train_s: float) -> dict:
     }
 
 
-def _select(run: _Run) -> S.Selection:
+def _select(run: _Run, progress: bool = False) -> S.Selection:
     run.env_params = run.env_params.replace(reward=run.reward.params)
     spec = run.spec
-    return S.select(
-        run.reward,
-        _host(run.runner),
-        run.env_params,
-        spec.config.hidden,
-        run.seeds,
-        n_random=spec.selection_starts,
-        verify_top=spec.verify_top,
-        polish_fits=spec.polish_fits,
-    )
+    n_agents = len(run.seeds)
+    with _progress(n_agents + 1, 0, progress, desc="selection", unit="step") as bar:
+        return S.select(
+            run.reward,
+            _host(run.runner),
+            run.env_params,
+            spec.config.hidden,
+            run.seeds,
+            n_random=spec.selection_starts,
+            verify_top=spec.verify_top,
+            polish_fits=spec.polish_fits,
+            progress=bar,
+        )
 
 
 def _document(run: _Run, sel: S.Selection, metrics: dict, fingerprint: dict, wall_s: float):
@@ -554,14 +557,14 @@ def agent_sharding(devices: int, n_agents: int):
     return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("agents"))
 
 
-def _progress(total, initial, enabled):
+def _progress(total, initial, enabled, desc="chunks", unit="chunk"):
     from tqdm.auto import tqdm
 
     return tqdm(
         total=total,
         initial=initial,
-        desc="chunks",
-        unit="chunk",
+        desc=desc,
+        unit=unit,
         file=sys.stderr,
         disable=not enabled,
     )

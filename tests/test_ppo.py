@@ -58,9 +58,11 @@ def xor():
     return xor_dataset()
 
 
-def test_learns_the_xor_pair(xor, tmp_path):
+def test_learns_the_xor_pair(xor, tmp_path, capsys):
     cfg = TrainConfig(**{**TINY.__dict__, "total_steps": 16 * 8 * 2 * 15, "calibrate_every": 0})
-    doc = T.train_run(xor, spec(cfg), out=tmp_path, progress=False)
+    doc = T.train_run(xor, spec(cfg), out=tmp_path, progress=True)
+    err = capsys.readouterr().err  # progress bars through training and through selection
+    assert "chunks: 100%" in err and "selection: 100%" in err and "RF polish" in err
     # Both XOR features, at most two of the eight noise columns: at this tiny budget a noise
     # column's RF/proxy jitter is of the order of its 0.004 count penalty.
     assert {"f0", "f1"} <= set(doc["selected"]) and len(doc["selected"]) <= 4

@@ -48,8 +48,11 @@ def select(
     n_random: int = 16,
     verify_top: int = 6,
     polish_fits: int = POLISH_FITS,
+    progress=None,
 ) -> Selection:
-    """Pick the subset from a (stacked, leading agent axis) runner state."""
+    """Pick the subset from a (stacked, leading agent axis) runner state. ``progress``: a
+    tqdm-like bar, advanced once per agent verified and once for the polish."""
+    bar = progress if progress is not None else _NoBar()
     d = reward.n_features
     n_agents = int(np.asarray(runner.update).shape[0])
     if n_agents > 1:  # a grid: RF-verify fewer candidates per agent (each costs one RF fit)
@@ -61,14 +64,18 @@ def select(
     agents = []
     winner = None
     for a in range(n_agents):
+        bar.set_postfix_str(f"agent {a}: proxy hill-climb, RF check")
         masks = bitmask.unpack_np(np.concatenate([cand[a], best[a][None]]), d)
         agents.append({"agent": a, **verify(reward, masks, verify_top)})
+        bar.update(1)
         if winner is None or agents[-1]["rf_reward"] > winner[0]:
             winner = (agents[-1]["rf_reward"], a, agents[-1]["mask"])
     before, agent, start = winner
+    bar.set_postfix_str("RF polish")
     t0 = time.perf_counter()
     mask, fits, starts = polish(reward, start, PolishConfig(max_fits=polish_fits))
     polish_s = time.perf_counter() - t0
+    bar.update(1)
     rf = reward.rf_reward(mask[None])
     proxy = reward.proxy(mask[None])
     scores = feature_scores(runner.feature_reward_sum[agent], runner.feature_count[agent])
@@ -89,6 +96,14 @@ def select(
             "rf_reward_after": float(rf["reward"][0]),
         },
     )
+
+
+class _NoBar:
+    def set_postfix_str(self, _):
+        pass
+
+    def update(self, _):
+        pass
 
 
 def verify(reward: Reward, masks, verify_top: int) -> dict:
