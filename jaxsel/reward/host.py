@@ -24,7 +24,7 @@ from jaxsel.reward.rows import reward_rows
 # data) and rounded differently in the last bit (9 of 1,280 random subsets between 64 and
 # 512); one size costs 1.4x per subset on a 512-subset call (2.7 ms per 64).
 PROXY_CHUNK = 64
-# Wide data's block path (``compact``) scores one mask at a time inside a call, so a small
+# Wide data's block path (``compact``) gains nothing per mask from a larger batch, so a small
 # chunk wastes little on padding: 8 masks per call, and per neighbour call (d rewards each).
 BLOCK_CHUNK = NEIGHBOUR_CHUNK = 8
 
