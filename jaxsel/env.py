@@ -119,7 +119,7 @@ def with_initial_pool(key, params: EnvParams, size: int) -> EnvParams:
 
 def state_of_mask(mask, params: EnvParams) -> EnvState:
     """A fresh episode's state at the (d,) bool ``mask`` of at most ``params.start_cap``
-    features, scored by the batch proxy."""
+    features, its cache built from scratch (``incremental.caches_of_masks``)."""
     cache = inc.caches_of_masks(params.reward, mask[None], params.start_cap)
     cache = jax.tree_util.tree_map(lambda a: a[0], cache)
     return _fresh_state(bitmask.pack(mask), inc.score(params.reward, cache, mask), cache)

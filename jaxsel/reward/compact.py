@@ -18,7 +18,7 @@ Used wherever d > ``MIN_D``: on the host every subset is scored with a K from it
 starts are capped to ``block_size(d)`` features (``cap_features``) so their caches come from
 blocks of that size. The results agree with the batch proxy to float32 rounding. Batches
 are vmapped (one batched factorization), not looped: Cholesky factors and triangular solves
-inside a ``lax.map`` loop left XLA's CPU thread pool waiting forever, twice in six runs.
+inside a ``lax.map`` loop twice left XLA's CPU thread pool waiting forever.
 """
 
 from __future__ import annotations
