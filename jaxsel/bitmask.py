@@ -18,7 +18,7 @@ def pack(mask) -> jnp.ndarray:
     d = mask.shape[-1]
     pad = n_words(d) * BITS - d
     padded = jnp.pad(mask, [(0, 0)] * (mask.ndim - 1) + [(0, pad)])
-    bits = padded.reshape(*mask.shape[:-1], -1, BITS).astype(jnp.uint32)
+    bits = padded.reshape(*mask.shape[:-1], n_words(d), BITS).astype(jnp.uint32)
     return (bits << jnp.arange(BITS, dtype=jnp.uint32)).sum(axis=-1, dtype=jnp.uint32)
 
 
@@ -26,7 +26,7 @@ def unpack(words, d: int) -> jnp.ndarray:
     """(..., W) uint32 → (..., d) bool."""
     words = jnp.asarray(words, dtype=jnp.uint32)
     bits = (words[..., :, None] >> jnp.arange(BITS, dtype=jnp.uint32)) & jnp.uint32(1)
-    return bits.reshape(*words.shape[:-1], -1)[..., :d].astype(bool)
+    return bits.reshape(*words.shape[:-1], words.shape[-1] * BITS)[..., :d].astype(bool)
 
 
 def pack_np(mask) -> np.ndarray:
@@ -35,14 +35,14 @@ def pack_np(mask) -> np.ndarray:
     d = mask.shape[-1]
     pad = n_words(d) * BITS - d
     padded = np.pad(mask, [(0, 0)] * (mask.ndim - 1) + [(0, pad)])
-    bits = padded.reshape(*mask.shape[:-1], -1, BITS).astype(np.uint64)
+    bits = padded.reshape(*mask.shape[:-1], n_words(d), BITS).astype(np.uint64)
     return (bits << np.arange(BITS, dtype=np.uint64)).sum(axis=-1).astype(np.uint32)
 
 
 def unpack_np(words, d: int) -> np.ndarray:
     words = np.asarray(words, dtype=np.uint32)
     bits = (words[..., :, None] >> np.arange(BITS, dtype=np.uint32)) & np.uint32(1)
-    return bits.reshape(*words.shape[:-1], -1)[..., :d].astype(bool)
+    return bits.reshape(*words.shape[:-1], words.shape[-1] * BITS)[..., :d].astype(bool)
 
 
 def key_of(words) -> bytes:

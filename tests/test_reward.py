@@ -182,6 +182,25 @@ def test_calibration_swaps_in_without_recompiling(cancer_reward):
     assert all(bitmask.key_of(bitmask.pack_np(m)) in rw.judge.cache for m in masks)
 
 
+def test_a_calibration_after_a_chunk_where_no_episode_ended_scores_the_best_subsets(
+    cancer_reward,
+):
+    """Long episodes (wide data) may all still run at a calibration: no visited subset, so
+    only the agents' best ones are judged, and an empty batch of words unpacks to no masks."""
+    from jaxsel import bitmask
+    from jaxsel.run import _calibrate
+
+    d = cancer_reward.n_features
+    w = bitmask.n_words(d)
+    assert bitmask.unpack_np(np.zeros((0, w), np.uint32), d).shape == (0, d)
+    assert bitmask.pack_np(np.zeros((0, d), bool)).shape == (0, w)
+    visited = {"words": np.zeros((10, 16, 4, w), np.uint32), "done": np.zeros((10, 16, 4), bool)}
+    best = bitmask.pack_np(np.arange(d) % 3 == 0)[None]
+    info = _calibrate(cancer_reward, visited, best, 5, np.random.default_rng(0))
+    assert info["new_subsets"] <= 1
+    assert cancer_reward.rf_cached(np.arange(d) % 3 == 0)
+
+
 def test_soft_map_swaps_in_without_recompiling_and_the_env_step_agrees(cancer_reward):
     from sklearn.datasets import load_breast_cancer
 
