@@ -24,7 +24,7 @@ RFE, RFFI, mRMR, Boruta (its order; its confirmed set as its own size) and SFS (
 path) — each judged at every k in 1..min(d, 30) and at jaxsel's k. Constant columns are
 screened out for every method alike (``jaxsel.reward.rows.screen_columns``).
 
-Each (dataset, split, method) runs in a worker process under ``--time-limit`` seconds
+Each (dataset, split, method) runs in a worker process under ``--time-limit`` seconds (``WIDE_LIMIT`` for jaxsel's variants where d ≥ ``WIDE_D``)
 (wall-clock, compile included; a method that runs out on a split is not run on that dataset's
 later splits, and the table says so). Results are kept under ``--out`` as they finish, so an
 interrupted run continues where it stopped. Writes ``--json`` (default
@@ -68,6 +68,11 @@ FULL_DATASETS = (
 )  # fmt: skip
 FULL = {"datasets": FULL_DATASETS, "splits": 5, "time_limit": 300.0}
 QUICK = {"datasets": ("wine", "parity"), "splits": 3, "time_limit": 240.0}
+# jaxsel's variants on tables of WIDE_D columns or more run under the issue's own per-run limit
+# (15 minutes): their default run takes 235 s on the whole Madelon table (d = 500) and 471 s
+# at d = 1,000, alone on 2 cores, where the protocol's 300 s leaves no margin.
+WIDE_D, WIDE_LIMIT = 500, 900.0
+JAXSEL_METHODS = ("jaxsel", "jaxsel_no_ppo", "jaxsel_no_polish")
 RESULTS = Path(__file__).parent / "results"
 
 
@@ -146,9 +151,10 @@ class Runner:
     def __init__(self, workers: int, limit: float):
         self.workers, self.limit, self.proc = workers, limit, None
 
-    def __call__(self, *args) -> dict:
+    def __call__(self, *args, limit: float | None = None) -> dict:
         if not self.workers:
             return _attempt(args)
+        limit = limit or self.limit
         if self.proc is None:
             ctx = mp.get_context("spawn")
             self.jobs, self.done = ctx.Queue(), ctx.Queue()
@@ -156,10 +162,10 @@ class Runner:
             self.proc.start()
         self.jobs.put(args)
         try:
-            return self.done.get(timeout=self.limit)
+            return self.done.get(timeout=limit)
         except queue.Empty:
             self.close(kill=True)
-            return {"status": "timeout", "limit_s": self.limit}
+            return {"status": "timeout", "limit_s": limit}
 
     def close(self, kill: bool = False):
         if self.proc is None:
@@ -267,7 +273,9 @@ def collect(name: str, args, runner: Runner, work: Path) -> dict:
                 res = {"status": "skipped", "why": "ran out of time on an earlier split"}
             else:
                 k_max = max(min(d, FRONT_MAX), k_jaxsel or 0)
-                res = runner(name, r, method, k_max, args.jaxsel_params)
+                wide = d >= WIDE_D and method in JAXSEL_METHODS
+                limit = max(runner.limit, WIDE_LIMIT) if wide else None
+                res = runner(name, r, method, k_max, args.jaxsel_params, limit=limit)
                 write_json(path, res)
             runs[method].append(res)
             if method == "jaxsel" and res["status"] == "ok":
@@ -419,7 +427,8 @@ def markdown(results: dict, header: str, limit: float) -> str:
         "Outer-test macro-F1 (RandomForest(200) judge), mean ± SE over outer splits; seconds",
         "are each method's mean wall-clock per split (compile included; the first split of a",
         "jaxsel variant also compiles). jaxsel − other: paired per split; a tie when within",
-        f"one SE. A method that did not finish within {limit:.0f} s is marked.",
+        f"one SE. A method that did not finish within {limit:.0f} s ({WIDE_LIMIT:.0f} s for jaxsel's",
+        f"variants where d ≥ {WIDE_D}) is marked.",
         "",
         "| dataset | d | jaxsel k | jaxsel F1 | s | best classic at k | its F1 | jaxsel − it "
         "| no PPO: k, F1 | no polish: k, F1 | greedy fwd: k, F1 |",
