@@ -1,6 +1,6 @@
 """Wall-clock of the default command, ``python -m jaxsel.train``, as a user times it.
 
-    python benchmarks/bench_cli.py [--runs 3] [--against DIR] [--json OUT.json] [-- ARGS...]
+    python benchmarks/bench_cli.py [--runs 3] [--against DIR | --versus "FLAGS"] [--json OUT.json] [-- ARGS...]
 
 ARGS go to ``python -m jaxsel.train`` (none: the default run). ``--table NAME`` runs it on
 one of ``quality_datasets``' tables written as a CSV (``--data FILE --target label``), as a
@@ -13,7 +13,9 @@ training, RF calibration, selection, test-split metrics, plots, mask.json): the 
 wall-clock, the run's own ``provenance.wall_clock_s`` (from ``train_run`` entry to mask.json),
 its RF seconds, the subset and its RF reward. ``--against DIR`` runs a second checkout (a
 ``git worktree`` of another commit) alternately with this one, so that the ratio is read side
-by side on the same machine state; this VM's speed drifts by 20 % between hours.
+by side on the same machine state; this VM's speed drifts by 20 % between hours. ``--versus
+"FLAGS"`` does the same for this checkout with FLAGS added (``--versus "--front"``: the whole
+accuracy–size front against one default run).
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shlex
 import subprocess
 import sys
 import tempfile
@@ -54,6 +57,7 @@ def one_run(checkout: Path, args: list[str]) -> dict:
         "rf_s": doc["provenance"]["rf_seconds"],
         "selected": doc["selected"],
         "rf_reward": doc["reward"]["rf"]["total"],
+        "front": [{"k": p["k"], "count_penalty": p["count_penalty"]} for p in doc.get("front", [])],
     }
 
 
@@ -87,6 +91,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--against", help="another checkout to run alternately with this one")
+    ap.add_argument("--versus", help="flags for a second variant of this checkout, run alternately")
     ap.add_argument("--json")
     ap.add_argument("--smoke", action="store_true", help="one tiny run, for the test suite")
     ap.add_argument("--table", help="a quality_datasets table (madelon, wide, …) as the data")
@@ -97,18 +102,23 @@ def main(argv=None):
         args.runs = 1
         extra = extra or ["--conditions", "1", "--total-steps", "512", "--polish-fits", "0"]
     print(machine_line())
-    checkouts = {"this": ROOT}
+    if args.against and args.versus:
+        raise SystemExit("error: --against or --versus, not both")
+    checkouts = {"this": (ROOT, extra)}
     if args.against:
-        checkouts["against"] = Path(args.against).resolve()
+        checkouts["against"] = (Path(args.against).resolve(), extra)
+    if args.versus:
+        checkouts["versus"] = (ROOT, [*extra, *shlex.split(args.versus)])
     rows = []
     for i in range(args.runs):
-        for name, path in checkouts.items():
-            r = one_run(path, extra) | {"checkout": name, "run": i}
+        for name, (path, flags) in checkouts.items():
+            r = one_run(path, flags) | {"checkout": name, "run": i}
             rows.append(r)
             print(
                 f"{name:8s} run {i}: process {r['process_s']:.1f} s, train_run "
                 f"{r['train_run_s']:.1f} s (RF {r['rf_s']:.1f} s), {len(r['selected'])} features, "
-                f"RF reward {r['rf_reward']:.4f}",
+                f"RF reward {r['rf_reward']:.4f}"
+                + (f", front k {[p['k'] for p in r['front']]}" if r["front"] else ""),
                 flush=True,
             )
     print("\n| checkout | runs | process s (mean, min–max) | train_run s (mean) | RF s (mean) |")
@@ -121,14 +131,19 @@ def main(argv=None):
             f"{sum(r['train_run_s'] for r in mine) / len(mine):.1f} | "
             f"{sum(r['rf_s'] for r in mine) / len(mine):.1f} |"
         )
-    if args.against:
+    if len(checkouts) > 1:
+        other = next(n for n in checkouts if n != "this")
         mean = {
             n: sum(r["process_s"] for r in rows if r["checkout"] == n) / args.runs
             for n in checkouts
         }
-        print(f"\nthis / against (process): {mean['this'] / mean['against']:.3f}")
+        if args.versus:
+            print(f"\nwith {args.versus} / without (process): {mean[other] / mean['this']:.3f}")
+        else:
+            print(f"\nthis / against (process): {mean['this'] / mean[other]:.3f}")
     if args.json:
-        write_json(args.json, {"machine": machine_line(), "args": extra, "runs": rows})
+        doc = {"machine": machine_line(), "args": extra, "versus": args.versus, "runs": rows}
+        write_json(args.json, doc)
 
 
 if __name__ == "__main__":

@@ -56,7 +56,10 @@ from jaxsel.io.atomic import write_json, write_text  # noqa: E402
 
 JAXSEL = ("jaxsel", "jaxsel_no_ppo", "jaxsel_no_polish", "greedy_forward")
 CLASSIC = ("skb", "rfe", "rffi", "mrmr", "boruta", "sfs")
-METHODS = (*JAXSEL, *CLASSIC)
+# jaxsel at the default run's k of the same split (``PPOSelector(k=)``), and its front over
+# count penalties (``PPOSelector(front=True)``), each point judged beside the classic fronts.
+SIZED = ("jaxsel_k", "jaxsel_front")
+METHODS = (*JAXSEL, *CLASSIC, *SIZED)
 FRONT_MAX = 30
 JUDGE_TREES = 200
 JUDGE_ROWS = 8000
@@ -72,16 +75,19 @@ QUICK = {"datasets": ("wine", "parity"), "splits": 3, "time_limit": 240.0}
 # (15 minutes): their default run takes 235 s on the whole Madelon table (d = 500) and 471 s
 # at d = 1,000, alone on 2 cores, where the protocol's 300 s leaves no margin.
 WIDE_D, WIDE_LIMIT = 500, 900.0
-JAXSEL_METHODS = ("jaxsel", "jaxsel_no_ppo", "jaxsel_no_polish")
+JAXSEL_METHODS = ("jaxsel", "jaxsel_no_ppo", "jaxsel_no_polish", "jaxsel_k", "jaxsel_front")
 RESULTS = Path(__file__).parent / "results"
 
 
 # --------------------------------------------------------------------------- the methods
 
 
-def run_method(name: str, r: int, method: str, k_max: int, params: dict) -> dict:
-    """One method on outer split ``r``'s training part: its mask (jaxsel and its ablations)
-    or its order (classic), the columns screened out, and its wall-clock seconds."""
+def run_method(
+    name: str, r: int, method: str, k_max: int, params: dict, k_jaxsel: int | None = None
+) -> dict:
+    """One method on outer split ``r``'s training part: its mask (jaxsel and its ablations),
+    its order (classic) or its front's masks by count penalty (``jaxsel_front``), the columns
+    screened out, and its wall-clock seconds. ``jaxsel_k`` selects ``k_jaxsel`` features."""
     from jaxsel import PPOSelector, data
     from jaxsel.reward.host import Reward
     from jaxsel.reward.rows import screen_columns
@@ -90,6 +96,10 @@ def run_method(name: str, r: int, method: str, k_max: int, params: dict) -> dict
 
     sp = Q.split(name, r)
     d = sp.X_train.shape[1]
+    if method == "jaxsel_k":
+        params = {**params, "k": k_jaxsel}
+    elif method == "jaxsel_front":
+        params = {**params, "front": True}
     sel = PPOSelector(**params)
     t0 = time.perf_counter()
     ds = sel.make_dataset(sp.X_train, sp.y_train, sp.groups_train)
@@ -99,11 +109,21 @@ def run_method(name: str, r: int, method: str, k_max: int, params: dict) -> dict
         screened, dropped = screen_columns(ds, spec.reward_config)
     kept = np.array([ds.feature_names.index(n) for n in screened.feature_names])
     out: dict = {"dropped": [x["name"] for x in dropped]}
-    if method == "jaxsel":
+    if method in ("jaxsel", *SIZED):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             sel.fit(sp.X_train, sp.y_train, groups=sp.groups_train)
         out["mask"] = sel.get_support().tolist()
+        if method == "jaxsel_front":
+            names = sel.mask_document_["feature_names"]
+            out["front"] = {
+                f"{lam:g}": [n in set(p["selected"]) for n in names]
+                for p in sel.front_
+                for lam in p["count_penalty"]
+            }
+        if method != "jaxsel":
+            out["seconds"] = time.perf_counter() - t0
+            return out
         polish = sel.mask_document_["reward"]["polish"]
         before = set(polish["selected_before"])
         out["no_polish"] = {
@@ -269,19 +289,24 @@ def collect(name: str, args, runner: Runner, work: Path) -> dict:
                     if "no_polish" in j
                     else {"status": "skipped", "why": "the jaxsel run of this split did not finish"}
                 )
+            elif args.report_only:
+                res = {"status": "not run"}
             elif any(x["status"] != "ok" for x in runs[method]):
                 res = {"status": "skipped", "why": "ran out of time on an earlier split"}
+            elif method == "jaxsel_k" and k_jaxsel is None:
+                res = {"status": "skipped", "why": "the jaxsel run of this split did not finish"}
             else:
                 k_max = max(min(d, FRONT_MAX), k_jaxsel or 0)
                 wide = d >= WIDE_D and method in JAXSEL_METHODS
                 limit = max(runner.limit, WIDE_LIMIT) if wide else None
-                res = runner(name, r, method, k_max, args.jaxsel_params, limit=limit)
+                res = runner(name, r, method, k_max, args.jaxsel_params, k_jaxsel, limit=limit)
                 write_json(path, res)
             runs[method].append(res)
             if method == "jaxsel" and res["status"] == "ok":
                 k_jaxsel = int(sum(res["mask"]))
             shown = f"{res['seconds']:.1f} s" if res["status"] == "ok" else res["status"]
-            print(f"  {name} split {r} {method:17s} {shown}", flush=True)
+            if not (args.report_only and res["status"] == "not run"):
+                print(f"  {name} split {r} {method:17s} {shown}", flush=True)
     return runs
 
 
@@ -314,8 +339,10 @@ def judge_dataset(name: str, runs: dict, judge: Judge, splits: int) -> dict:
             "dropped": sorted({c for x in res for c in x.get("dropped", [])}),
         }
         ok = [(r, x) for r, x in enumerate(res) if x["status"] == "ok"]
-        if method in JAXSEL:
+        if method in (*JAXSEL, *SIZED):
             masks = {r: np.asarray(x["mask"], bool) for r, x in ok}
+            if method == "jaxsel_front":
+                entry["points"] = _front_points(ok, judge, splits)
         else:
             front = {
                 k: [judge(r, _top(x["order"], k, d)) for r, x in ok if k <= len(x["order"])]
@@ -345,6 +372,56 @@ def judge_dataset(name: str, runs: dict, judge: Judge, splits: int) -> dict:
                 judge(r, np.isin(np.arange(d), roles.informative)) for r in range(splits)
             ],
             "noise": [judge(r, noise) for r in range(splits)],
+        }
+    judge.save()
+    return out
+
+
+def _front_points(ok: list, judge: Judge, splits: int) -> dict:
+    """The front's points by count penalty: per split, the size and the outer-test macro-F1
+    of the subset that penalty selected (None where the split did not finish)."""
+    lams = sorted({lam for _, x in ok for lam in x["front"]}, key=float)
+    points = {}
+    for lam in lams:
+        k, f1 = [None] * splits, [None] * splits
+        for r, x in ok:
+            if lam in x["front"]:
+                m = np.asarray(x["front"][lam], bool)
+                k[r], f1[r] = int(m.sum()), judge(r, m)
+        points[lam] = {"k": k, "f1": f1}
+    return points
+
+
+def front_versus_classic(result: dict, runs: dict, judge: Judge, d: int) -> dict:
+    """Each front point against the best classic selector at the same k, split by split: the
+    classic's subset of that split's k on that split, the paired difference mean ± SE."""
+    points = result["methods"]["jaxsel_front"].get("points", {})
+    out = {}
+    for lam, p in points.items():
+        best = None
+        for m in CLASSIC:
+            pairs = [
+                (f, judge(r, _top(runs[m][r]["order"], k, d)))
+                for r, (k, f) in enumerate(zip(p["k"], p["f1"], strict=True))
+                if k is not None and r < len(runs.get(m, [])) and runs[m][r]["status"] == "ok"
+                and k <= len(runs[m][r]["order"])
+            ]  # fmt: skip
+            if len(pairs) < 2:
+                continue
+            theirs = mean_se([b for _, b in pairs])[0]
+            if best is None or theirs > best[1]:
+                best = (m, theirs, [a - b for a, b in pairs])
+        if best is None:
+            continue
+        mean, se, n = mean_se(best[2])
+        tie = not np.isfinite(se) or abs(mean) <= se * (1 + 1e-9)
+        out[lam] = {
+            "best_classic": best[0],
+            "its_f1": best[1],
+            "mean": mean,
+            "se": se,
+            "splits": n,
+            "verdict": "tie" if tie else ("win" if mean > 0 else "loss"),
         }
     judge.save()
     return out
@@ -382,6 +459,17 @@ def summarize(result: dict) -> dict:
     for other in (best, *[m for m in JAXSEL[1:] if m in methods]):
         if other is not None:
             out[f"vs_{other}"] = versus(result, "jaxsel", other)
+    if "jaxsel_k" in methods:
+        out["k_vs_jaxsel"] = versus(result, "jaxsel_k", "jaxsel")
+    if "jaxsel_front" in methods:
+        pairs = [
+            (a, b)
+            for a, b in zip(
+                methods["jaxsel_front"]["seconds"], methods["jaxsel"]["seconds"], strict=True
+            )
+            if a is not None and b is not None
+        ]
+        out["front_cost"] = float(np.mean([a / b for a, b in pairs])) if pairs else None
     return out
 
 
@@ -401,8 +489,11 @@ def _k(ks) -> str:
 
 
 def _status(entry) -> str:
-    bad = [s for s in entry["status"] if s != "ok"]
-    return "" if not bad else f" ({len(bad)} of {len(entry['status'])} not finished)"
+    n = len(entry["status"])
+    idle = sum(s == "not run" for s in entry["status"])
+    bad = sum(s not in ("ok", "not run") for s in entry["status"])
+    parts = [f"{bad} of {n} not finished"] * bool(bad) + [f"{idle} of {n} not run"] * bool(idle)
+    return f" ({', '.join(parts)})" if parts else ""
 
 
 def _secs(entry) -> str:
@@ -468,6 +559,7 @@ def markdown(results: dict, header: str, limit: float) -> str:
                 f"| {method} | {_k(e['k'])} | {_fmt(e['f1'])}{_status(e)} "
                 f"| {_secs(e)} | {top_s} | {_vs(vs)} |"
             )
+        lines += _front_lines(res)
         if "oracle" in res:
             o = res["oracle"]
             lines += [
@@ -484,6 +576,33 @@ def markdown(results: dict, header: str, limit: float) -> str:
             if roles:
                 lines.append("Informative recall / noise columns kept: " + "; ".join(roles) + ".")
     return "\n".join(lines) + "\n"
+
+
+def _front_lines(res: dict) -> list[str]:
+    """The front's table: per count penalty, k and F1 beside the best classic at those k."""
+    points = res["methods"].get("jaxsel_front", {}).get("points")
+    if not points:
+        return []
+    s = res.get("summary", {})
+    cost = s.get("front_cost")
+    k_vs = s.get("k_vs_jaxsel")
+    lines = [
+        "",
+        "jaxsel's front (`PPOSelector(front=True)`), per count penalty λ: k and F1 per split's "
+        "point; the best classic selector at the same k on the same split, paired"
+        + (f"; the front costs {cost:.1f}× the default run's seconds" if cost else "")
+        + (f". `jaxsel_k` (the default's k) − jaxsel: {_vs(k_vs)}" if k_vs else "")
+        + ".",
+        "",
+        "| λ | k (mean) | F1 | best classic at k | its F1 | front − it |",
+        "|---|---|---|---|---|---|",
+    ]
+    versus_ = res.get("front_vs_classic", {})
+    for lam, p in points.items():
+        v = versus_.get(lam)
+        best, theirs = (v["best_classic"], f"{v['its_f1']:.3f}") if v else ("—", "—")
+        lines.append(f"| {lam} | {_k(p['k'])} | {_fmt(p['f1'])} | {best} | {theirs} | {_vs(v)} |")
+    return lines
 
 
 def _vs(v) -> str:
@@ -519,6 +638,14 @@ def plot(name: str, res: dict, path: Path) -> None:
                 ms=11 if method == "jaxsel" else 7, color="k" if method == "jaxsel" else None,
                 label=f"{method} (mean k)", capsize=3,
             )  # fmt: skip
+    points = res["methods"].get("jaxsel_front", {}).get("points", {})
+    at = [(mean_se(p["k"]), mean_se(p["f1"])) for p in points.values() if mean_se(p["k"])[2]]
+    if at:
+        ax.errorbar(
+            [k[0] for k, _ in at], [f[0] for _, f in at],
+            xerr=[np.nan_to_num(k[1]) for k, _ in at], yerr=[np.nan_to_num(f[1]) for _, f in at],
+            fmt="D-", color="k", lw=1.5, ms=5, capsize=2, label="jaxsel front (per λ, mean k)",
+        )  # fmt: skip
     ax.set_xlabel("subset size k")
     ax.set_ylabel("outer-test macro-F1 (RF(200) judge)")
     ax.set_title(f"{name}: d = {res['d']}, mean ± SE over outer splits")
@@ -559,6 +686,12 @@ def main(argv=None) -> dict:
     )
     ap.add_argument("--workers", type=int, default=1, help="0: run in this process, no time limit")
     ap.add_argument(
+        "--report-only",
+        action="store_true",
+        help="run no method: judge and report the results kept under --out (a method without "
+        "one is 'not run')",
+    )
+    ap.add_argument(
         "--jaxsel-params",
         type=json.loads,
         default={},
@@ -598,6 +731,10 @@ def main(argv=None) -> dict:
             judge = Judge(name, work / name / "judge.json")
             results[name] = judge_dataset(name, runs, judge, args.splits)
             results[name]["summary"] = summarize(results[name])
+            if "jaxsel_front" in results[name]["methods"]:
+                results[name]["front_vs_classic"] = front_versus_classic(
+                    results[name], runs, judge, Q.n_features(name)
+                )
             plot(name, results[name], json_path.parent / f"{json_path.stem}_{name}.png")
     finally:
         runner.close()

@@ -4,7 +4,8 @@ Columns are matched by name. The table must hold every candidate feature the mas
 on. The training table's target and group columns, as mask.json records them, are carried over
 when the table has them; other non-feature columns (a run id, a timestamp) are carried with
 ``--keep``. A table with columns the mask does not know, or missing one of its features, is
-refused rather than silently misaligned.
+refused rather than silently misaligned. ``--k K`` keeps the columns of the mask's front
+point of K features instead (a mask from ``python -m jaxsel.train --front``).
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import argparse
 
 from jaxsel.data import read_columns
 from jaxsel.errors import cli_main
-from jaxsel.io.export import load_mask
+from jaxsel.io.export import at_front_point, load_mask
 from jaxsel.io.tables import select_columns, write_columns_csv
 
 
@@ -31,8 +32,15 @@ def main(argv=None):
         help="comma-separated non-feature columns to carry over (e.g. run,timestamp); the "
         "training table's target and group columns are carried without it",
     )
+    ap.add_argument(
+        "--k",
+        type=int,
+        help="take the point of K features from the mask's front (a run with --front)",
+    )
     args = ap.parse_args(argv)
     doc = load_mask(args.mask)
+    if args.k is not None:
+        doc = at_front_point(doc, args.k, f"mask file {args.mask}")
     cols = read_columns(args.data)
     keep = [k.strip() for k in args.keep.split(",") if k.strip()]
     picked = select_columns(doc, cols, keep)

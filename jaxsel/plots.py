@@ -8,6 +8,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 
 from jaxsel.io.atomic import atomic_path  # noqa: E402
 
@@ -63,5 +64,32 @@ def correlation_heatmap(X, names, out_dir) -> str:
     fig.colorbar(im, ax=ax, shrink=0.8)
     ax.set_title("Correlation of the selected features (train rows)")
     path = f"{out_dir}/selected_correlation.png"
+    _save(fig, path)
+    return path
+
+
+def front(points: list[dict], out_dir, selected_k: int | None = None) -> str:
+    """The accuracy–size front of a run (``mask.json``'s ``front``): macro-F1 against k on
+    the reward's held-out rows (RF-verified) and on the test split; the selected point ringed."""
+    k = np.array([p["k"] for p in points])
+    fig, ax = plt.subplots(figsize=(5.5, 3.8))
+    for key, label, style in (
+        ("rf_validation", "reward rows (RF-verified)", "o-"),
+        ("rf_test", "test split", "s--"),
+    ):
+        ax.plot(k, [p[key]["f1"] for p in points], style, label=label)
+    if selected_k is not None:
+        at = [p["rf_test"]["f1"] for p in points if p["k"] == selected_k]
+        if at:
+            ax.plot([selected_k], at[:1], "o", ms=14, mfc="none", mec="black", label="selected")
+    for p in points:
+        lo, hi = min(p["count_penalty"]), max(p["count_penalty"])
+        lams = f"λ = {lo:g}" if lo == hi else f"λ = {lo:g}–{hi:g}"
+        ax.annotate(lams, (p["k"], p["rf_validation"]["f1"]), fontsize=8,
+                    textcoords="offset points", xytext=(4, 5))  # fmt: skip
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.set(xlabel="features kept (k)", ylabel="macro-F1", title="Accuracy–size front")
+    ax.legend(fontsize=8)
+    path = f"{out_dir}/front.png"
     _save(fig, path)
     return path

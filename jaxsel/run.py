@@ -15,6 +15,7 @@ import shutil
 import sys
 import threading
 import time
+import warnings
 from concurrent.futures import Future
 from pathlib import Path
 
@@ -41,7 +42,7 @@ from jaxsel.reward import RewardConfig, RewardWeights, agreement
 from jaxsel.reward.host import Reward
 from jaxsel.reward.rows import screen_columns
 from jaxsel.search import select as S
-from jaxsel.search.polish import POLISH_FITS
+from jaxsel.search.polish import POLISH_FITS, best_judged
 
 OWN_FILES = {"mask.json", "metrics.jsonl", "run.json", "checkpoints"}
 CURVE_KEYS = ("episodes", "episode_return", "value_loss", "n_features", "jaccard")
@@ -62,6 +63,7 @@ class RunSpec:
     verify_top: int = 6  # candidates per agent re-scored by the RF judge
     polish_fits: int = POLISH_FITS  # RF fits of the local search that polishes the winner
     constant_columns: str = "drop"  # a column flat on the rows it is fitted on: drop | error
+    k: int | None = None  # select exactly k features (``select(k=)``); None: as many as pay
 
     def resolved(self) -> dict:
         w = self.weights
@@ -89,7 +91,8 @@ class RunSpec:
                 "verify_top": self.verify_top,
                 "polish_fits": self.polish_fits,
                 "constant_columns": self.constant_columns,
-            },
+            }
+            | ({} if self.k is None else {"k": self.k}),
         }
 
     def identity(self, fingerprint: dict) -> str:
@@ -161,6 +164,14 @@ def train_run(
 ) -> dict:
     """Train, select, export. Returns the mask document (also written to ``out``)."""
     t_start = time.perf_counter()
+    # Forests fitted on two threads at once (the test-split baseline beside the judge) make
+    # scikit-learn's config hand-off to joblib race and warn once per tree, hundreds of lines
+    # of a harmless warning (scikit-learn issue #32631); the forests are unaffected.
+    warnings.filterwarnings(
+        "ignore",
+        message=r"`sklearn\.utils\.parallel\.delayed` should be used",
+        category=UserWarning,
+    )
     spec.config.validate()
     fingerprint = dataset.fingerprint()
     identity = spec.identity(fingerprint)
@@ -186,9 +197,12 @@ def train_run(
     sel = _select(run, progress)
     test_job = _in_background(S.heldout_metrics, dataset, sel.mask, seed=rc.seed, trees=rc.rf_trees)
     judge_all = run.reward.rf_metrics(np.ones((1, dataset.n_features), bool))[0]
+    front = _front(sel, dataset, rc) if sel.front else None
     if out is not None:
         plots.training_curves(run.curves, out)
         plots.correlation_heatmap(dataset.train().X[:, sel.mask], _names(dataset, sel.mask), out)
+        if front:
+            plots.front(front, out, selected_k=int(sel.mask.sum()))
     metrics = {
         "rf_test": test_job.result(),
         "rf_test_all_features": test_all_job.result(),
@@ -196,7 +210,7 @@ def train_run(
         "rf_validation_all_features": named_metrics(judge_all),
         "proxy_validation": named_metrics(sel.proxy["metrics"]),
     }
-    doc = _document(run, sel, metrics, fingerprint, time.perf_counter() - t_start)
+    doc = _document(run, sel, metrics, fingerprint, time.perf_counter() - t_start, front)
     doc = widen_document(doc, full_names, dropped)
     if out is not None:
         save_mask(out / "mask.json", doc)
@@ -216,6 +230,15 @@ def _build(dataset, spec: RunSpec, out: Path | None, identity: str) -> _Run:
     config = spec.config
     if config.init_mode == "fixed" and not 0 <= config.init_size <= dataset.n_features:
         raise JaxselError(f"init_size must lie in 0..{dataset.n_features}, got {config.init_size}")
+    if spec.k is not None and not 1 <= spec.k <= dataset.n_features:
+        raise JaxselError(
+            f"--k must lie in 1..{dataset.n_features} (the feature columns searched), got {spec.k}"
+        )
+    if config.patience and spec.reward_config.teacher != "rf":
+        raise JaxselError(
+            "patience watches the best RF-judged reward, which a teacher's calibration does not "
+            "judge: use it with teacher 'rf'"
+        )
     reward = Reward(dataset, spec.weights, spec.reward_config)
     hps, seeds, grid_rows = expand_grid(spec.base, spec.grid, spec.seeds)
     env_params = E.EnvParams(
@@ -269,9 +292,13 @@ def _resume(run: _Run) -> None:
 
 
 def _train_chunks(run: _Run, progress: bool) -> None:
-    """The jitted chunks of updates, with RF calibration, metrics and checkpoints between."""
+    """The jitted chunks of updates, with RF calibration, metrics and checkpoints between;
+    with ``patience``, until the best RF-judged reward stops rising (``_early_stop``)."""
     config = run.spec.config
     bar = _progress(config.num_chunks, run.start_chunk, progress)
+    if run.lines and run.lines[-1].get("stopped"):  # resumed after an early stop
+        bar.close()
+        return
     for chunk in range(run.start_chunk, config.num_chunks):
         run.env_params = run.env_params.replace(reward=run.reward.params)
         t0 = time.perf_counter()
@@ -288,15 +315,19 @@ def _train_chunks(run: _Run, progress: bool) -> None:
                 rng,
             )
             run.env_params = run.env_params.replace(reward=run.reward.params)
-            run.runner = compiled_rescore()(run.runner, run.env_params)
+            run.runner = compiled_rescore()(run.runner, run.hps, run.env_params)
             line["calibration"]["seconds"] = time.perf_counter() - t1
+            best = best_judged(run.reward)
+            line["calibration"]["best_rf_reward"] = None if best is None else best[0]
+            why = _early_stop(run.lines + [line], config.patience)
+            if why:
+                line["stopped"] = why
         run.lines.append(line)
         if run.out is not None:
             with open(run.out / "metrics.jsonl", "a") as f:
                 f.write(json.dumps(line) + "\n")
-        if run.ckpt is not None and (
-            (chunk + 1) % config.checkpoint_every == 0 or chunk + 1 == config.num_chunks
-        ):
+        last = chunk + 1 == config.num_chunks or "stopped" in line
+        if run.ckpt is not None and ((chunk + 1) % config.checkpoint_every == 0 or last):
             host = {
                 "chunk": chunk + 1,
                 "identity": run.identity,
@@ -307,9 +338,30 @@ def _train_chunks(run: _Run, progress: bool) -> None:
             run.ckpt.save(chunk + 1, state, host)
         bar.update(1)
         bar.set_postfix(ret=f"{line['episode_return']:.3f}", nfeat=f"{line['n_features']:.1f}")
+        if "stopped" in line:
+            break
     bar.close()
     if run.ckpt is not None:
         run.ckpt.close()
+
+
+def _early_stop(lines: list[dict], patience: int) -> str | None:
+    """Why training stops after the last of ``lines``, or None: the best RF-judged reward (a
+    calibration's ``best_rf_reward``) has not risen over the last ``patience`` calibrations."""
+    best = [
+        x["calibration"]["best_rf_reward"]
+        for x in lines
+        if x.get("calibration", {}).get("best_rf_reward") is not None
+    ]
+    if not patience or len(best) <= patience:
+        return None
+    before = max(best[:-patience])
+    if max(best[-patience:]) > before + 1e-12:
+        return None
+    return (
+        f"early stop: the best RF-judged reward ({before:.4f}) has not risen for {patience} "
+        f"calibration(s)"
+    )
 
 
 def _chunk_line(run: _Run, chunk: int, metrics: dict, train_s: float) -> dict:
@@ -334,7 +386,8 @@ def _select(run: _Run, progress: bool = False) -> S.Selection:
     run.env_params = run.env_params.replace(reward=run.reward.params)
     spec = run.spec
     n_agents = len(run.seeds)
-    with _progress(n_agents + 1, 0, progress, desc="selection", unit="step") as bar:
+    lams = count_penalties(run.grid_rows, spec.weights)
+    with _progress(n_agents + len(set(lams)), 0, progress, desc="selection", unit="step") as bar:
         return S.select(
             run.reward,
             _host(run.runner),
@@ -345,10 +398,43 @@ def _select(run: _Run, progress: bool = False) -> S.Selection:
             verify_top=spec.verify_top,
             polish_fits=spec.polish_fits,
             progress=bar,
+            count_penalties=lams,
+            k=spec.k,
         )
 
 
-def _document(run: _Run, sel: S.Selection, metrics: dict, fingerprint: dict, wall_s: float):
+def count_penalties(grid_rows: list[dict], weights: RewardWeights) -> list[float]:
+    """Each agent's count penalty λ, as given (its grid row's, else the reward's): the host
+    judges each agent's subsets under it exactly, the env under its float32 rounding."""
+    own = float(weights.count_penalty)
+    return [float(row.get("count_penalty", own)) for row in grid_rows]
+
+
+def _front(sel: S.Selection, dataset, rc: RewardConfig) -> list[dict]:
+    """``mask.json``'s front: one point per distinct subset of the λ grid, in increasing λ
+    (the λ that chose the same subset merged into one point), each RF-verified on the reward's
+    held-out rows and measured on the test split."""
+    points: dict[bytes, dict] = {}
+    for p in sel.front:
+        key = bitmask.key_of(bitmask.pack_np(p.mask))
+        if key in points:
+            points[key]["count_penalty"].append(p.count_penalty)
+            continue
+        points[key] = {
+            "count_penalty": [p.count_penalty],
+            "k": int(p.mask.sum()),
+            "selected": _names(dataset, p.mask),
+            "rf_reward": float(p.rf["reward"]),
+            "rf_validation": named_metrics(p.rf["metrics"]),
+            "rf_test": S.heldout_metrics(dataset, p.mask, seed=rc.seed, trees=rc.rf_trees),
+            "polish_rf_fits": float(p.polish["rf_fits"]),
+        }
+    return list(points.values())
+
+
+def _document(
+    run: _Run, sel: S.Selection, metrics: dict, fingerprint: dict, wall_s: float, front=None
+):
     spec, dataset = run.spec, run.dataset
     last = run.lines[-1]["episode_return_per_agent"] if run.lines else None
     agents = [
@@ -385,11 +471,15 @@ def _document(run: _Run, sel: S.Selection, metrics: dict, fingerprint: dict, wal
             "created": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
             "wall_clock_s": round(wall_s, 3),
             "rf_seconds": round(run.reward.judge.seconds, 3),
-            "polish_seconds": sel.polish["seconds"],
+            "polish_seconds": round(
+                sum(p.polish["seconds"] for p in sel.front) if sel.front else sel.polish["seconds"],
+                3,
+            ),
             "python": sys.version.split()[0],
             "platform": jax.default_backend(),
         },
         agents=agents,
+        front=front,
     )
 
 
@@ -488,11 +578,10 @@ def _cache_load(rows: list) -> dict:
 
 
 @functools.lru_cache(maxsize=1)
-@functools.lru_cache(maxsize=1)
 def compiled_rescore():
     """Jitted, agent-vmapped ``ppo.rescore``: run after each refit of the calibration map
     (built once, so that each refit reuses the compiled program)."""
-    return jax.jit(jax.vmap(rescore, in_axes=(0, None)))
+    return jax.jit(jax.vmap(rescore, in_axes=(0, 0, None)))
 
 
 @functools.lru_cache(maxsize=8)

@@ -4,6 +4,8 @@ mask JSON as the CLI and ``from_json`` restores a fitted selector from it."""
 
 from __future__ import annotations
 
+import numbers
+
 import numpy as np
 from sklearn.base import BaseEstimator
 from sklearn.feature_selection import SelectorMixin
@@ -11,7 +13,13 @@ from sklearn.utils.multiclass import check_classification_targets
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from jaxsel import data
-from jaxsel.agents.config import Hyperparams, TrainConfig, check_seed
+from jaxsel.agents.config import (
+    Hyperparams,
+    TrainConfig,
+    check_seed,
+    front_lambdas,
+    parse_lambdas,
+)
 from jaxsel.errors import JaxselError
 from jaxsel.io.export import load_mask, save_mask
 from jaxsel.reward import RewardConfig, RewardWeights
@@ -28,7 +36,11 @@ class PPOSelector(SelectorMixin, BaseEstimator):
     many visited subsets instead of the judge's of a few (``RewardConfig.teacher``).
     A column with no variance on the rows it is fitted on is left out with a warning
     (``constant_columns="drop"``, listed in ``mask_document_["dropped"]``) or refused
-    (``"error"``).
+    (``"error"``). ``k``: select exactly k features. ``front=True``: agents for a grid of
+    count penalties (``front_lambdas``, default multiples 0…16 of ``count_penalty``) trained
+    as one program; ``front_`` lists a subset per penalty (k, names, RF-verified and test
+    macro-F1) and the support stays ``count_penalty``'s. ``patience``: training stops once the
+    best RF-judged reward has not risen for that many calibrations.
     """
 
     def __init__(
@@ -44,6 +56,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         count_penalty: float = 0.004,
         corr_penalty: float = 0.02,
         calibrate_every: int = 3,
+        patience: int = 0,
         test_size: float = 0.3,
         block_rows: int | None = None,
         selection_starts: int = 16,
@@ -52,6 +65,9 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         rf_trees: int = 100,
         teacher: str = "rf",
         constant_columns: str = "drop",
+        k: int | None = None,
+        front: bool = False,
+        front_lambdas: tuple | None = None,
         random_state: int = 0,
     ):
         self.total_steps = total_steps
@@ -65,6 +81,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         self.count_penalty = count_penalty
         self.corr_penalty = corr_penalty
         self.calibrate_every = calibrate_every
+        self.patience = patience
         self.test_size = test_size
         self.block_rows = block_rows
         self.selection_starts = selection_starts
@@ -73,6 +90,9 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         self.rf_trees = rf_trees
         self.teacher = teacher
         self.constant_columns = constant_columns
+        self.k = k
+        self.front = front
+        self.front_lambdas = front_lambdas
         self.random_state = random_state
 
     def run_spec(self):
@@ -87,18 +107,32 @@ class PPOSelector(SelectorMixin, BaseEstimator):
             hidden=tuple(self.hidden),
             updates_per_chunk=5,
             calibrate_every=self.calibrate_every,
+            patience=self.patience,
             checkpoint_every=0,
         )
+        weights = RewardWeights.default(
+            count_penalty=self.count_penalty, corr_penalty=self.corr_penalty
+        )
+        grid = {}
+        if self.front or self.front_lambdas is not None:
+            grid["count_penalty"] = (
+                parse_lambdas(",".join(map(str, self.front_lambdas)), "front_lambdas")
+                if self.front_lambdas is not None
+                else front_lambdas(weights.count_penalty)
+            )
+        if self.k is not None:
+            if isinstance(self.k, bool) or not isinstance(self.k, numbers.Integral) or self.k < 1:
+                raise JaxselError(f"k must be an integer ≥ 1, got {self.k!r}")
+            if grid:
+                raise JaxselError("k selects one subset of k features, a front one per penalty")
         return RunSpec(
             config=config,
             base=Hyperparams(
                 lr=self.lr, clip_eps=self.clip, ent_coef=self.ent_coef, gamma=self.gamma
             ),
-            grid={},
+            grid=grid,
             seeds=[check_seed(int(self.random_state), "random_state")],
-            weights=RewardWeights.default(
-                count_penalty=self.count_penalty, corr_penalty=self.corr_penalty
-            ),
+            weights=weights,
             reward_config=RewardConfig(
                 seed=int(self.random_state), rf_trees=int(self.rf_trees), teacher=self.teacher
             ).validate(),
@@ -106,6 +140,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
             verify_top=int(self.verify_top),
             polish_fits=int(self.polish_fits),
             constant_columns=self.constant_columns,
+            k=None if self.k is None else int(self.k),
         )
 
     def fit(self, X, y, groups=None):
@@ -153,6 +188,8 @@ class PPOSelector(SelectorMixin, BaseEstimator):
 
     def _set_from_document(self, doc):
         self.support_ = np.asarray(doc["mask"], dtype=bool)
+        if "front" in doc:
+            self.front_ = doc["front"]
         self.feature_scores_ = np.array(
             [
                 np.nan if doc["feature_scores"][n] is None else doc["feature_scores"][n]
@@ -198,6 +235,7 @@ _CONFIG_KEYS = {
     "num_steps": ("train", "num_steps"),
     "hidden": ("train", "hidden"),
     "calibrate_every": ("train", "calibrate_every"),
+    "patience": ("train", "patience"),
     "lr": ("ppo", "lr"),
     "clip": ("ppo", "clip_eps"),
     "ent_coef": ("ppo", "ent_coef"),
@@ -208,6 +246,7 @@ _CONFIG_KEYS = {
     "verify_top": ("selection", "verify_top"),
     "polish_fits": ("selection", "polish_fits"),
     "constant_columns": ("selection", "constant_columns"),
+    "k": ("selection", "k"),
     "rf_trees": ("reward_rows", "rf_trees"),
     "teacher": ("reward_rows", "teacher"),
     "random_state": ("reward_rows", "seed"),
@@ -227,5 +266,9 @@ def _params_from_config(config: dict) -> dict:
         }
     if "hidden" in params:
         params["hidden"] = tuple(params["hidden"])
+    if own is None and "count_penalty" in config.get("grid", {}):
+        params["front_lambdas"] = tuple(config["grid"]["count_penalty"])
+    if isinstance(params.get("front_lambdas"), list):
+        params["front_lambdas"] = tuple(params["front_lambdas"])
     known = PPOSelector._get_param_names()
     return {k: v for k, v in params.items() if k in known}

@@ -17,8 +17,10 @@ from jaxsel.agents.config import (
     Hyperparams,
     TrainConfig,
     check_seed,
+    front_lambdas,
     load_toml,
     parse_grid,
+    parse_lambdas,
     parse_seeds,
 )
 from jaxsel.cli.data_args import add_data_arguments, dataset_from_args
@@ -68,6 +70,23 @@ def build_parser() -> argparse.ArgumentParser:
         f"(default {RunSpec.polish_fits})",
     )
     run.add_argument(
+        "--front",
+        action="store_true",
+        help="the accuracy–size front: agents for a grid of count penalties (multiples 0…16 of "
+        "the reward's) in one program, a subset per penalty, listed under mask.json's 'front' "
+        "and plotted in front.png; 'selected' stays the reward's own penalty's",
+    )
+    run.add_argument(
+        "--front-lambdas",
+        metavar="L1,L2,...",
+        help="the front's count penalties (implies --front)",
+    )
+    run.add_argument(
+        "--k",
+        type=int,
+        help="select exactly K features: the candidates brought to K and searched by swaps",
+    )
+    run.add_argument(
         "--constant-columns",
         choices=CONSTANT_COLUMNS,
         help="a feature column with no variance on the rows it is fitted on (the training "
@@ -80,6 +99,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     hp.add_argument(
         "--num-envs", type=int, help=f"parallel envs per agent (default {TrainConfig.num_envs})"
+    )
+    hp.add_argument(
+        "--patience",
+        type=int,
+        help="stop training once the best RF-judged reward has not risen for N calibrations "
+        "(metrics.jsonl's last line says so; default 0: train every step)",
     )
     hp.add_argument("--lr", type=float, help=f"learning rate (default {Hyperparams.lr})")
     hp.add_argument("--clip", type=float, help=f"PPO clip range (default {Hyperparams.clip_eps})")
@@ -99,6 +124,8 @@ def spec_from_args(args) -> RunSpec:
         train_kw["total_steps"] = args.total_steps
     if args.num_envs is not None:
         train_kw["num_envs"] = args.num_envs
+    if args.patience is not None:
+        train_kw["patience"] = args.patience
     try:
         config = TrainConfig(**train_kw)
     except TypeError as exc:
@@ -116,10 +143,13 @@ def spec_from_args(args) -> RunSpec:
             f"selection constant_columns must be one of {', '.join(CONSTANT_COLUMNS)}, "
             f"got {selection['constant_columns']!r}"
         )
-    for key, least in (("starts", 0), ("verify_top", 1), ("polish_fits", 0)):
+    if args.k is not None:
+        selection["k"] = args.k
+    for key, least in (("starts", 0), ("verify_top", 1), ("polish_fits", 0), ("k", 1)):
         v = selection.get(key, 0 if key == "starts" else least)
         if isinstance(v, bool) or not isinstance(v, int) or v < least:
-            raise JaxselError(f"selection {key} must be an integer ≥ {least}, got {v!r}")
+            flag = "--k" if key == "k" else f"selection {key}"
+            raise JaxselError(f"{flag} must be an integer ≥ {least}, got {v!r}")
     try:
         reward_config = RewardConfig(**doc.get("reward_rows", {}), seed=args.seed).validate()
     except TypeError as exc:
@@ -133,13 +163,26 @@ def spec_from_args(args) -> RunSpec:
             raise JaxselError(f"[ppo] {k} must be a number, got {v!r}")
     base = Hyperparams(**{k: float(v) for k, v in ppo_kw.items()}).validate()
     weights = RewardWeights.default(**doc.get("reward", {}))
+    grid = parse_grid(args.grid)
+    if args.front or args.front_lambdas:
+        if "count_penalty" in grid:
+            raise JaxselError("--front sets the count penalties; give them once (--front-lambdas)")
+        grid["count_penalty"] = (
+            parse_lambdas(args.front_lambdas)
+            if args.front_lambdas
+            else front_lambdas(weights.count_penalty)
+        )
+    if selection.get("k") is not None and len(grid.get("count_penalty", ())) > 1:
+        raise JaxselError(
+            "--k selects one subset of K features, a front one per count penalty: use one"
+        )
     seeds = parse_seeds(args.seeds) if args.seeds else [args.seed]
     if args.devices < 1:
         raise JaxselError(f"--devices must be at least 1, got {args.devices}")
     return RunSpec(
         config=config,
         base=base,
-        grid=parse_grid(args.grid),
+        grid=grid,
         seeds=seeds,
         weights=weights,
         reward_config=reward_config,
@@ -148,6 +191,7 @@ def spec_from_args(args) -> RunSpec:
         verify_top=selection.get("verify_top", RunSpec.verify_top),
         polish_fits=selection.get("polish_fits", RunSpec.polish_fits),
         constant_columns=selection.get("constant_columns", RunSpec.constant_columns),
+        k=selection.get("k"),
     )
 
 

@@ -108,6 +108,15 @@ def test_constant_column_refused_when_asked(tmp_path, capsys):
         (["--lr", "nan"], "got nan"),
         (["--ent-coef", "-0.1"], "must lie in [0, ∞)"),
         (["--devices", "0"], "--devices must be at least 1, got 0"),
+        (["--k", "0"], "--k must be an integer ≥ 1, got 0"),
+        (["--k", "6"], "--k must lie in 1..5 (the feature columns searched), got 6"),
+        (["--k", "2", "--front"], "--k selects one subset of K features"),
+        (["--k", "2", "--grid", "count=0,0.01"], "--k selects one subset of K features"),
+        (["--front", "--grid", "count=0,0.01"], "give them once"),
+        (["--front-lambdas", "0.01"], "at least two distinct values"),
+        (["--front-lambdas", "0,-0.01"], "--front-lambdas must be non-negative numbers"),
+        (["--front-lambdas", "0,x"], "--front-lambdas must be comma-separated numbers"),
+        (["--grid", "count=-1"], "reward count_penalty (grid count, --front-lambdas) must lie"),
     ],
 )
 def test_bad_train_options(argv, message, tmp_path, capsys):
@@ -236,8 +245,18 @@ def test_mask_json_corrupt_version_and_content(mask_file, tmp_path):
     path.write_text(json.dumps(doc)[:-20])
     with pytest.raises(JaxselError, match="not valid JSON"):
         load_mask(path)
-    path.write_text(json.dumps(doc | {"schema_version": 2}))
-    with pytest.raises(JaxselError, match="schema_version 2"):
+    path.write_text(json.dumps(doc | {"schema_version": 3}))
+    with pytest.raises(JaxselError, match="schema_version 3; this jaxsel reads versions 1, 2"):
+        load_mask(path)
+    point = {"count_penalty": [0.0], "k": 1, "selected": ["f0"]}
+    point |= {k: doc["metrics"]["rf_test"] for k in ("rf_validation", "rf_test")}
+    path.write_text(json.dumps(doc | {"front": [point]}))  # a front is version 2's
+    with pytest.raises(JaxselError, match="not a valid jaxsel mask"):
+        load_mask(path)
+    path.write_text(json.dumps(doc | {"schema_version": 2, "front": [point]}))
+    assert load_mask(path)["front"] == [point]
+    path.write_text(json.dumps(doc | {"schema_version": 2, "front": [point | {"k": -1}]}))
+    with pytest.raises(JaxselError, match="at front/0/k"):
         load_mask(path)
     path.write_text(json.dumps(doc | {"selected": ["f1"]}))
     with pytest.raises(JaxselError, match="'selected' does not match"):
@@ -261,6 +280,12 @@ def test_apply_refuses_mismatched_table(mask_file, tmp_path, capsys):
         apply_cli.main, ["--mask", tmp_path / "none.json", "--data", data_csv, "--out", out], capsys
     )
     assert "mask file not found" in err
+    data_csv.write_text("f0,f1\n1,2\n")
+    err = run_cli(
+        apply_cli.main, ["--mask", path, "--data", data_csv, "--out", out, "--k", "1"], capsys
+    )
+    assert err.endswith("has no front (it was not trained with --front); drop --k")
+    assert not out.exists()
 
 
 def test_all_checkpoints_corrupt(tmp_path):

@@ -168,6 +168,12 @@ def test_bench_quality_judges_fronts_and_tells_informative_from_noise(tmp_path):
     before = (tmp_path / "runs" / "tiny" / "0" / "skb.json").stat().st_mtime_ns
     _quality(tmp_path, "skb,rffi")
     assert (tmp_path / "runs" / "tiny" / "0" / "skb.json").stat().st_mtime_ns == before
+    # --report-only runs nothing: a method without kept results is reported as not run.
+    again = _quality(tmp_path, "skb,mrmr", ["--report-only"])
+    assert again["methods"]["mrmr"]["status"] == ["not run", "not run"]
+    assert again["methods"]["skb"]["f1"] == res["methods"]["skb"]["f1"]
+    assert not (tmp_path / "runs" / "tiny" / "0" / "mrmr.json").exists()
+    assert "(2 of 2 not run)" in (tmp_path / "q.md").read_text()
 
 
 @pytest.mark.slow
@@ -176,12 +182,9 @@ def test_bench_quality_jaxsel_and_its_ablations(tmp_path):
     classic selector at jaxsel's k paired with it, the no-polish subset read off the run."""
     small = {"total_steps": 320, "num_envs": 8, "num_steps": 4, "hidden": [16]}
     small |= {"calibrate_every": 0, "selection_starts": 3, "verify_top": 2, "polish_fits": 2}
-    res = _quality(
-        tmp_path,
-        "jaxsel,jaxsel_no_ppo,jaxsel_no_polish,skb",
-        ["--jaxsel-params", json.dumps(small | {"rf_trees": 10})],
-    )
-    assert set(res["methods"]) == {"jaxsel", "jaxsel_no_ppo", "jaxsel_no_polish", "skb"}
+    methods = "jaxsel,jaxsel_no_ppo,jaxsel_no_polish,skb,jaxsel_k,jaxsel_front"
+    res = _quality(tmp_path, methods, ["--jaxsel-params", json.dumps(small | {"rf_trees": 10})])
+    assert set(res["methods"]) == set(methods.split(","))
     for e in res["methods"].values():
         assert e["status"] == ["ok", "ok"] and len(e["f1"]) == 2
         assert all(0 < k <= 6 for k in e["k"])
@@ -191,3 +194,11 @@ def test_bench_quality_jaxsel_and_its_ablations(tmp_path):
     run = json.loads((tmp_path / "runs" / "tiny" / "0" / "jaxsel.json").read_text())
     assert res["methods"]["jaxsel_no_polish"]["k"][0] == sum(run["no_polish"]["mask"])
     assert run["no_polish"]["seconds"] < run["seconds"]
+    # --k at the default's k, per split; the front judged per penalty beside SKB at its k.
+    assert res["methods"]["jaxsel_k"]["k"] == res["methods"]["jaxsel"]["k"]
+    points = res["methods"]["jaxsel_front"]["points"]
+    assert len(points) == 8 and all(len(p["f1"]) == 2 for p in points.values())
+    ks = [np.mean(p["k"]) for p in points.values()]
+    assert ks[0] >= ks[-1]  # from no penalty to 16 times the default
+    assert {v["best_classic"] for v in res["front_vs_classic"].values()} == {"skb"}
+    assert res["summary"]["front_cost"] > 0

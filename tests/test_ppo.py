@@ -272,24 +272,28 @@ def test_ppo_loss_matches_a_numpy_reference():
 def test_best_subset_is_rescored_when_the_map_changes(xor):
     """Across chunks every score is the current map's: after a change that lowers every
     reward, the best score is the best subset's reward under the new map, not a stale score
-    (kept by the best, or by an episode in progress that then ends) no new subset can reach."""
+    (kept by the best, or by an episode in progress that then ends) no new subset can reach;
+    with a grid of count penalties, under each agent's own."""
     from jaxsel import env as E
     from jaxsel.agents.config import expand_grid
+    from jaxsel.agents.ppo import agent_env
     from jaxsel.reward import reward_of_words
     from jaxsel.reward.host import Reward
 
     reward = Reward(xor)
-    hps, seeds, _ = expand_grid(Hyperparams(), parse_grid(["lr=1e-3,3e-3"]), [0])
-    before = E.EnvParams(reward=reward.params)
-    init_v, chunk_v = T.compiled_train(TINY)  # the 2-agent program other tests compile too
-    rs = init_v(jax.numpy.stack([jax.random.PRNGKey(s) for s in seeds]), hps, before)
-    rs, _ = chunk_v(rs, hps, before)
-    harsher = reward.params.weights.replace(count_penalty=0.2)
-    after = before.replace(reward=reward.params.replace(weights=harsher))
-    rs = T.compiled_rescore()(rs, after)  # what the run does after each refit of the map
-    rs, _ = chunk_v(rs, hps, after)
-    want = jax.vmap(reward_of_words, in_axes=(None, 0))(after.reward, rs.best_words)
-    np.testing.assert_allclose(np.asarray(rs.best_score), np.asarray(want), atol=1e-5)
+    for grid in (["lr=1e-3,3e-3"], ["count=0.001,0.2"]):  # the reward's λ, then each agent's
+        hps, seeds, _ = expand_grid(Hyperparams(), parse_grid(grid), [0])
+        before = E.EnvParams(reward=reward.params)
+        init_v, chunk_v = T.compiled_train(TINY)  # the 2-agent program other tests compile too
+        rs = init_v(jax.numpy.stack([jax.random.PRNGKey(s) for s in seeds]), hps, before)
+        rs, _ = chunk_v(rs, hps, before)
+        harsher = reward.params.weights.replace(count_penalty=0.2, corr_penalty=0.3)
+        after = before.replace(reward=reward.params.replace(weights=harsher))
+        rs = T.compiled_rescore()(rs, hps, after)  # what the run does after each refit of the map
+        rs, _ = chunk_v(rs, hps, after)
+        own = jax.vmap(agent_env, in_axes=(None, 0))(after, hps).reward
+        want = jax.vmap(reward_of_words)(own, rs.best_words)
+        np.testing.assert_allclose(np.asarray(rs.best_score), np.asarray(want), atol=1e-5)
 
 
 def test_orthogonal_init_without_lapack():

@@ -33,6 +33,9 @@ class TrainConfig:
     reset_pool: bool = True
     calibrate_every: int = 3  # chunks between RF calibrations; 0 disables
     calibration_subsets: int = 5  # new distinct visited subsets RF-scored per calibration
+    # Stop training once the best RF-judged reward has not risen for this many calibrations
+    # (``run._early_stop``); 0: train all ``total_steps``.
+    patience: int = 0
     keep_checkpoints: int = 3
     checkpoint_every: int = 1  # chunks between checkpoints; 0 disables
 
@@ -84,11 +87,14 @@ class TrainConfig:
             "checkpoint_every",
             "max_steps",
             "init_size",
+            "patience",
         ):
             if getattr(self, name) < 0:
                 raise JaxselError(f"{name} must not be negative, got {getattr(self, name)}")
         if not self.hidden or any(h < 1 for h in self.hidden):
             raise JaxselError(f"hidden layer sizes must be positive, got {self.hidden}")
+        if self.patience and not self.calibrate_every:
+            raise JaxselError("patience counts calibrations: it needs calibrate_every > 0")
         if self.init_mode not in ("empty", "fixed", "bernoulli"):
             raise JaxselError(
                 f"init_mode must be empty, fixed or bernoulli, got '{self.init_mode}'"
@@ -108,14 +114,24 @@ class Hyperparams(struct.PyTreeNode):
     max_grad_norm: float = 0.5
     clip_final_frac: float = 1.0  # clip range decays linearly to this fraction of clip_eps
     init_p: float = 0.1  # Bernoulli initial-subset probability
+    # The agent's own count penalty λ, for a grid over λ (an accuracy–size front); NaN: the
+    # reward's (``RewardWeights.count_penalty``). Set by the grid, not by [ppo].
+    count_penalty: float = float("nan")
 
     def as_dict(self):
-        return {f.name: float(getattr(self, f.name)) for f in dataclasses.fields(self)}
+        """The [ppo] section: every field but the reward's ``count_penalty``."""
+        return {
+            f.name: float(getattr(self, f.name))
+            for f in dataclasses.fields(self)
+            if f.name not in REWARD_FIELDS
+        }
 
     def validate(self) -> Hyperparams:
         """One-line errors for values PPO cannot train with (a scalar agent's, host-side)."""
         for name, (lo, hi, lo_open, hi_open) in HYPERPARAM_RANGES.items():
             v = float(getattr(self, name))
+            if name in REWARD_FIELDS and np.isnan(v):
+                continue
             below = v <= lo if lo_open else v < lo
             above = v >= hi if hi_open else v > hi
             if not np.isfinite(v) or below or above:
@@ -136,18 +152,23 @@ HYPERPARAM_RANGES = {
     "max_grad_norm": (0.0, np.inf, True, True),
     "clip_final_frac": (0.0, 1.0, False, False),
     "init_p": (0.0, 1.0, False, False),
+    "count_penalty": (0.0, np.inf, False, True),
 }
+# Hyperparams fields that override the reward's weights for one agent (NaN: they do not).
+REWARD_FIELDS = ("count_penalty",)
 # Where a user sets a Hyperparams field besides [ppo], for the error message.
 _FLAGS = {
     "lr": "--lr, grid lr",
     "clip_eps": "--clip, grid clip",
     "ent_coef": "--ent-coef, grid ent",
     "gamma": "grid gamma",
+    "count_penalty": "grid count, --front-lambdas",
 }
 
 
 def _hp_label(name: str) -> str:
-    return f"ppo {name} ({_FLAGS[name]})" if name in _FLAGS else f"ppo {name}"
+    section = "reward" if name in REWARD_FIELDS else "ppo"
+    return f"{section} {name} ({_FLAGS[name]})" if name in _FLAGS else f"{section} {name}"
 
 
 GRID_KEYS = {
@@ -157,6 +178,8 @@ GRID_KEYS = {
     "ent_coef": "ent_coef",
     "clip_eps": "clip_eps",
     "gamma": "gamma",
+    "count": "count_penalty",
+    "count_penalty": "count_penalty",
 }
 
 
@@ -166,12 +189,14 @@ def parse_grid(tokens: list[str] | None) -> dict[str, list[float]]:
     for tok in tokens or []:
         if "=" not in tok:
             raise JaxselError(
-                f"grid entry '{tok}' must look like name=v1,v2 (names: lr, clip, ent, gamma)"
+                f"grid entry '{tok}' must look like name=v1,v2 (names: lr, clip, ent, gamma, count)"
             )
         name, values = tok.split("=", 1)
         field = GRID_KEYS.get(name.strip())
         if field is None:
-            raise JaxselError(f"unknown grid parameter '{name}' (use lr, clip, ent or gamma)")
+            raise JaxselError(
+                f"unknown grid parameter '{name}' (use lr, clip, ent, gamma or count)"
+            )
         try:
             vals = [float(v) for v in values.split(",") if v.strip()]
         except ValueError:
@@ -231,7 +256,35 @@ def _stack(hps):
     )
 
 
-SELECTION_KEYS = ("starts", "verify_top", "polish_fits", "constant_columns")
+SELECTION_KEYS = ("starts", "verify_top", "polish_fits", "constant_columns", "k")
+
+# A front's default count penalties, as multiples of the reward's own λ: from none (nearly
+# every feature that helps at all) to 16× (one or two features on the robot data), the own λ
+# among them so that the front holds the default run's point.
+FRONT_SCALES = (0.0, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0)
+FRONT_BASE = 0.004  # the λ the scales multiply when the reward's own is 0
+
+
+def front_lambdas(count_penalty: float) -> list[float]:
+    """The default count-penalty grid of a front around the reward's ``count_penalty``."""
+    base = float(count_penalty) or FRONT_BASE
+    return [base * s for s in FRONT_SCALES]
+
+
+def parse_lambdas(text: str, flag: str = "--front-lambdas") -> list[float]:
+    """'0,0.002,0.004' → [0.0, 0.002, 0.004]: at least two distinct non-negative numbers."""
+    try:
+        vals = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise JaxselError(f"{flag} must be comma-separated numbers, got '{text}'") from None
+    bad = [v for v in vals if not (np.isfinite(v) and v >= 0)]
+    if bad:
+        raise JaxselError(f"{flag} must be non-negative numbers, got {bad[0]:g}")
+    if len(set(vals)) < 2:
+        raise JaxselError(f"{flag} needs at least two distinct values, got '{text}'")
+    if len(set(vals)) < len(vals):
+        raise JaxselError(f"{flag} repeats a value: '{text}'")
+    return sorted(vals)
 
 
 def load_toml(path) -> dict:
@@ -257,7 +310,7 @@ def load_toml(path) -> dict:
 
     known = {
         "train": {f.name for f in dataclasses.fields(TrainConfig)},
-        "ppo": {f.name for f in dataclasses.fields(Hyperparams)},
+        "ppo": {f.name for f in dataclasses.fields(Hyperparams)} - set(REWARD_FIELDS),
         "reward": {f.name for f in dataclasses.fields(RewardWeights)},
         "reward_rows": {f.name for f in dataclasses.fields(RewardConfig)} - {"seed"},
         "selection": set(SELECTION_KEYS),

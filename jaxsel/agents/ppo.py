@@ -260,13 +260,22 @@ def _update_metrics(traj: Transition, ep: dict, aux) -> dict:
     }
 
 
+def agent_env(env_params: E.EnvParams, hp: Hyperparams) -> E.EnvParams:
+    """The env as one agent of a grid sees it: its own initial-subset probability and, where
+    it has one (a front over λ), its own count penalty."""
+    w = env_params.reward.weights
+    lam = jnp.where(jnp.isnan(hp.count_penalty), w.count_penalty, hp.count_penalty)
+    reward = env_params.reward.replace(weights=w.replace(count_penalty=lam))
+    return env_params.replace(init_p=hp.init_p, reward=reward)
+
+
 def make_train(config: TrainConfig):
     """``(init, run_chunk)`` for a static config: pure functions of (state or key,
     hyperparameters, env params), to be vmapped over agents and jitted."""
     config.validate()
 
     def setup(env_params, hp):
-        p = env_params.replace(init_p=hp.init_p)
+        p = agent_env(env_params, hp)
         return p, ActorCritic(p.n_features + 1, tuple(config.hidden))
 
     def init(key, hp: Hyperparams, env_params: E.EnvParams) -> RunnerState:
@@ -324,12 +333,13 @@ def make_train(config: TrainConfig):
     return init, run_chunk
 
 
-def rescore(rs: RunnerState, env_params: E.EnvParams) -> RunnerState:
+def rescore(rs: RunnerState, hp: Hyperparams, env_params: E.EnvParams) -> RunnerState:
     """The episodes in progress and the best subset so far scored under ``env_params``'
-    reward. After the calibration map is refitted, an episode's next step reward and the best
+    reward (with the agent's own count penalty, ``agent_env``). After the calibration map is refitted, an episode's next step reward and the best
     subset's comparisons must be the new map's, not a mix of two maps (the proxy caches do not
     depend on the map). The best subset is scored afresh, O(d³): once per refit, not per
     chunk."""
+    env_params = agent_env(env_params, hp)
     d = env_params.n_features
     if compact.block_size(d):  # wide data: one Cholesky, not the batch proxy's sweep
         mask = bitmask.unpack(rs.best_words, d)[None]

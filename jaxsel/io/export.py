@@ -13,7 +13,8 @@ from jaxsel.errors import JaxselError
 from jaxsel.io.atomic import write_json
 from jaxsel.reward.metrics import METRICS
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # 2 adds the optional ``front``
+READS_VERSIONS = (1, 2)
 
 
 def schema() -> dict:
@@ -36,6 +37,7 @@ def mask_document(
     provenance: dict,
     agents: list | None = None,
     dropped: list | None = None,
+    front: list | None = None,
 ) -> dict:
     """Assemble (and validate) the mask JSON document."""
     mask = [bool(b) for b in np.asarray(mask, dtype=bool)]
@@ -61,6 +63,8 @@ def mask_document(
         doc["agents"] = agents
     if dropped:
         doc["dropped"] = dropped
+    if front:
+        doc["front"] = front
     validate_document(doc, "mask document")
     return doc
 
@@ -82,6 +86,7 @@ def widen_document(doc: dict, names, dropped: list, fingerprint: dict | None = N
         dataset=fingerprint or doc["dataset"],
         agents=doc.get("agents"),
         dropped=dropped,
+        front=doc.get("front"),
     )
 
 
@@ -122,11 +127,31 @@ def load_mask(path) -> dict:
         raise JaxselError(
             f"mask file {path} is not valid JSON (line {exc.lineno}: {exc.msg})"
         ) from None
-    if isinstance(doc, dict) and doc.get("schema_version") != SCHEMA_VERSION:
+    if isinstance(doc, dict) and doc.get("schema_version") not in READS_VERSIONS:
         raise JaxselError(
-            f"mask file {path} has schema_version {doc.get('schema_version')!r}; this jaxsel reads version {SCHEMA_VERSION}"
+            f"mask file {path} has schema_version {doc.get('schema_version')!r}; this jaxsel "
+            f"reads versions {', '.join(map(str, READS_VERSIONS))}"
         )
     return validate_document(doc, f"mask file {path}")
+
+
+def at_front_point(doc: dict, k: int, where: str = "mask") -> dict:
+    """``doc`` with its selection replaced by its front's point of ``k`` features (one-line
+    errors for a mask without a front, or a front without that size)."""
+    front = doc.get("front")
+    if not front:
+        raise JaxselError(f"{where} has no front (it was not trained with --front); drop --k")
+    points = [p for p in front if p["k"] == k]
+    if not points:
+        sizes = ", ".join(str(p["k"]) for p in front)
+        raise JaxselError(f"{where}'s front has no point with k = {k} (its sizes: {sizes})")
+    chosen = set(points[0]["selected"])
+    mask = [n in chosen for n in doc["feature_names"]]
+    return doc | {
+        "mask": mask,
+        "selected": [n for n, m in zip(doc["feature_names"], mask, strict=True) if m],
+        "selected_indices": [i for i, m in enumerate(mask) if m],
+    }
 
 
 def named_metrics(vals) -> dict:

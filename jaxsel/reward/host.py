@@ -4,6 +4,8 @@ the refit of the map on judged subsets."""
 
 from __future__ import annotations
 
+import copy
+
 import jax.numpy as jnp
 import numpy as np
 
@@ -82,7 +84,6 @@ class Reward:
             C,
             trees=cfg.rf_trees,
             seed=cfg.seed,
-            score=lambda metrics, masks: self.compose_metrics(metrics, masks)["reward"],
             majority=np.bincount(self.y_fit).argmax(),
         )
         self.teacher, self.teacher_cache = None, {}
@@ -91,6 +92,16 @@ class Reward:
                 self.X_fit, self.y_fit, self.X_rf_val, self.y_rf_val, C,
                 MaskedNetConfig(steps=cfg.teacher_steps, seed=cfg.seed),
             )  # fmt: skip
+
+    def with_count_penalty(self, count_penalty: float) -> Reward:
+        """This reward with another count penalty λ (a point of a front): the same rows,
+        proxy, map, judge and caches, shared (they hold metrics, which λ does not change)."""
+        if float(count_penalty) == float(self.weights.count_penalty):
+            return self
+        view = copy.copy(self)
+        view.weights = self.weights.replace(count_penalty=float(count_penalty))
+        view.params = self.params.replace(weights=view.weights)
+        return view
 
     # ------------------------------------------------------------------ scoring
 
@@ -195,7 +206,8 @@ class Reward:
 
     def rf_screen(self, masks, trees: int) -> np.ndarray:
         """(S,) rewards by the judge's first ``trees`` trees (``ForestJudge.screen``)."""
-        return self.judge.screen(_check_masks(masks, self.n_features), trees)
+        masks = _check_masks(masks, self.n_features)
+        return self.compose_metrics(self.judge.screen(masks, trees), masks)["reward"]
 
     def rf_work(self) -> tuple[int, int]:
         """(trees grown, forest fits) by the judge so far: what its verdicts have cost."""

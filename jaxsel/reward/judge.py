@@ -23,19 +23,18 @@ def _key(mask) -> bytes:
 
 
 class ForestJudge:
-    """Verdicts (4 metrics) of the forest on (d,) bool subsets; ``score`` turns (S, 4) metrics
-    of (S, d) subsets into the rewards that rank screened subsets."""
+    """Verdicts (4 metrics) of the forest on (d,) bool subsets. Every cache holds metrics, not
+    rewards, so that rewards of any weights (a front's count penalties) share one judge."""
 
-    def __init__(self, X_fit, y_fit, X_val, y_val, n_classes, trees, seed, score, majority):
+    def __init__(self, X_fit, y_fit, X_val, y_val, n_classes, trees, seed, majority):
         self.X_fit, self.y_fit, self.X_val, self.y_val = X_fit, y_fit, X_val, y_val
         self.n_classes, self.trees, self.seed = n_classes, trees, seed
-        self.score = score
         self.majority = majority  # the empty subset's prediction: the fit rows' majority class
         self.cache: dict[bytes, np.ndarray] = {}  # packed subset → metrics (4,)
         # The second opinion, asked only to confirm a selection step; recomputed, not
         # checkpointed (deterministic).
         self.second_cache: dict[bytes, np.ndarray] = {}
-        self.screen_cache: dict[tuple[int, bytes], float] = {}  # (trees, subset) → reward
+        self.screen_cache: dict[tuple[int, bytes], np.ndarray] = {}  # (trees, subset) → metrics
         self._partial: dict[bytes, tuple[float, RandomForestClassifier]] = {}
         self.seconds = 0.0
         self.trees_grown = 0  # every tree fitted, and in how many fit calls: the cost counters
@@ -72,25 +71,24 @@ class ForestJudge:
         return self._grow(rf, m, self.trees)
 
     def screen(self, masks, trees: int) -> np.ndarray:
-        """(S,) rewards by the forest's first ``trees`` trees: a cheap and noisier ranking for
+        """(S, 4) metrics by the forest's first ``trees`` trees: a cheap and noisier ranking for
         the full judge to decide among (robot data, the 113 flips and swaps of a 5-feature
         subset: Spearman with the full judge 0.87 at 10 of 100 trees, 0.94 at 20, at 0.15× and
         0.24× of its time; the calibrated proxy: 0.68). Cached; the best ``KEEP_PARTIAL``
         forests are kept and grown by a later full verdict."""
         if trees >= self.trees:
-            return self.score(self.metrics(masks), masks)
-        out = np.empty(len(masks))
+            return self.metrics(masks)
+        out = np.empty((len(masks), 4))
         for i, m in enumerate(masks):
             key = _key(m)
             if (trees, key) not in self.screen_cache:
                 t0 = time.perf_counter()
                 rf = self._forest(trees, self.seed) if m.any() else None
                 metrics = self._grow(rf, m, trees) if rf is not None else self.verdict(m, self.seed)
-                r = float(self.score(metrics[None], m[None])[0])
                 self.seconds += time.perf_counter() - t0
-                self.screen_cache[trees, key] = r
+                self.screen_cache[trees, key] = metrics
                 if rf is not None:
-                    self._keep_partial(key, r, rf)
+                    self._keep_partial(key, float(metrics.mean()), rf)
             out[i] = self.screen_cache[trees, key]
         return out
 

@@ -32,6 +32,7 @@ class PolishConfig:
     screen_tolerance: float = 0.01  # judge a move only if its screen is this close
     swaps: int = 16  # swaps searched once no flip gains
     recheck_adds: bool = True  # at the end, judge a drop of each feature the search added
+    fixed_size: bool = False  # swaps only, so the subset keeps its size (``--k``)
 
 
 POLISH_FITS = int(PolishConfig.max_fits)
@@ -61,7 +62,8 @@ def rf_polish(
     judged for a drop, past the budget if need be, and a drop that raises the judge's reward
     is taken (a floating search's conditional exclusion, done once at the end, so the end can
     only rise): a later add can make an earlier one redundant, and the screen, or the budget's
-    end, may have left that drop unjudged. Returns (subset, fits spent, screens and
+    end, may have left that drop unjudged. ``fixed_size``: only swaps, from the start, and no
+    recheck, so the subset keeps its size. Returns (subset, fits spent, screens and
     confirmations included).
 
     Why a screen and not the calibrated proxy: on the robot data the proxy ranks noise
@@ -72,7 +74,7 @@ def rf_polish(
     mask = np.array(mask, dtype=bool)
     current = float(reward.rf_reward(mask[None])["reward"][0])
     rejected: set[bytes] = set()
-    (trees0, forests0), swaps = reward.rf_work(), False
+    (trees0, forests0), swaps = reward.rf_work(), cfg.fixed_size
     brought: list[int] = []  # features this search added and still holds, oldest first
 
     def spent() -> float:
@@ -82,8 +84,10 @@ def rf_polish(
 
     while True:
         neigh, kind = _moves(reward, mask, cfg.swaps if swaps else 0, cfg.screen_trees)
+        if cfg.fixed_size:
+            neigh, kind = neigh[kind == _SWAP], kind[kind == _SWAP]
         keys = [bitmask.key_of(bitmask.pack_np(m)) for m in neigh]
-        known = np.array([reward.rf_cached(m) for m in neigh])
+        known = np.array([reward.rf_cached(m) for m in neigh], dtype=bool)
         margin = np.where(kind == _DROP, 1e-9, cfg.add_margin)
         if known.any():
             judged = np.full(len(neigh), -np.inf)
@@ -97,7 +101,7 @@ def rf_polish(
                 ):
                     kept = [f for f in brought if neigh[b][f]]
                     brought = kept + np.flatnonzero(neigh[b] & ~mask).tolist()
-                    mask, current, swaps = neigh[b], float(judged[b]), False
+                    mask, current, swaps = neigh[b], float(judged[b]), cfg.fixed_size
                 else:  # a new feature the second forest does not back, or no budget to ask
                     rejected.add(keys[b])
                 continue
@@ -110,7 +114,7 @@ def rf_polish(
             swaps = True
             continue
         reward.rf_reward(neigh[~known][pick])  # judged and cached
-    if cfg.recheck_adds:
+    if cfg.recheck_adds and not cfg.fixed_size:
         mask = _drop_redundant_adds(reward, mask, current, brought)
     return mask, spent()
 
@@ -153,9 +157,9 @@ def _moves(reward: Reward, mask, swaps: int, screen_trees: int):
     flips = np.eye(len(mask), dtype=bool)
     neigh = mask[None] ^ flips
     kind = np.where(mask, _DROP, _ADD)
-    if not swaps:
-        return neigh, kind
     drops, adds = np.flatnonzero(mask), np.flatnonzero(~mask)
+    if not swaps or not len(drops) or not len(adds):  # no swap from the empty or the full set
+        return neigh, kind
     screen = reward.rf_screen(neigh, screen_trees)
     by_sum = np.argsort(-(screen[drops][:, None] + screen[adds][None, :]), axis=None, kind="stable")
     every = (neigh[drops][:, None, :] ^ flips[adds][None, :, :]).reshape(-1, len(mask))
@@ -174,7 +178,8 @@ def polish(reward: Reward, start, config: PolishConfig) -> tuple[np.ndarray, flo
     if not config.max_fits:
         return np.array(start, dtype=bool), 0.0, 1
     first = float(reward.rf_reward(np.asarray(start, bool)[None])["reward"][0])
-    known = best_judged(reward, exclude=start)
+    size = int(np.sum(start)) if config.fixed_size else None
+    known = best_judged(reward, exclude=start, size=size)
     starts = [start] if known is None or known[0] <= first else [start, known[1]]
     ends, fits = [], 0.0
     for s in starts:
@@ -184,14 +189,18 @@ def polish(reward: Reward, start, config: PolishConfig) -> tuple[np.ndarray, flo
     return ends[int(np.argmax(reward.rf_reward(np.stack(ends))["reward"]))], fits, len(starts)
 
 
-def best_judged(reward: Reward, exclude=None) -> tuple[float, np.ndarray] | None:
+def best_judged(
+    reward: Reward, exclude=None, size: int | None = None
+) -> tuple[float, np.ndarray] | None:
     """(RF reward, subset) of the best subset the judge has scored so far (calibration during
-    training, verification), ``exclude`` aside; None if there is none. Free: every verdict is
-    cached."""
+    training, verification), ``exclude`` aside, of ``size`` features if given; None if there is
+    none. Free: every verdict is cached."""
     masks = reward.rf_scored_masks()
     if exclude is not None:
         masks = masks[~(masks == np.asarray(exclude, bool)).all(1)]
     masks = masks[masks.any(1)]
+    if size is not None:
+        masks = masks[masks.sum(1) == size]
     if not len(masks):
         return None
     r = reward.rf_reward(masks)["reward"]

@@ -23,6 +23,7 @@ from jaxsel.reward import METRICS
 from jaxsel.reward.host import Reward
 from jaxsel.reward.metrics import classification_metrics_np
 from jaxsel.search.candidates import candidates_fn, feature_scores, hill_climb
+from jaxsel.search.fixed_size import resize, swap_climb
 from jaxsel.search.polish import POLISH_FITS, PolishConfig, polish
 
 
@@ -37,6 +38,10 @@ class Selection:
     candidates: int
     start: np.ndarray  # (d,) bool: the winner before the polish (what polish_fits=0 selects)
     polish: dict  # the RF-verified local search from the winner: fits spent, reward before/after
+    count_penalty: float = 0.0  # the λ it was selected under
+    # Where the agents' count penalties differ (a front): one Selection per distinct λ, in
+    # increasing λ, this one among them; else empty.
+    front: list = dataclasses.field(default_factory=list)
 
 
 def select(
@@ -49,53 +54,110 @@ def select(
     verify_top: int = 6,
     polish_fits: int = POLISH_FITS,
     progress=None,
+    count_penalties=None,
+    k: int | None = None,
 ) -> Selection:
     """Pick the subset from a (stacked, leading agent axis) runner state. ``progress``: a
-    tqdm-like bar, advanced once per agent verified and once for the polish."""
+    tqdm-like bar, advanced once per agent verified and once per polish.
+
+    ``count_penalties``: each agent's λ (default: the reward's for all). Agents are judged by
+    the reward under their own λ; the best of each λ is polished under it, and the returned
+    selection is the reward's own λ's (or, when that is not among them, the subset the
+    reward's own weights judge best) with every λ's in ``front``. ``k``: every candidate is
+    brought to exactly k features and searched by swaps (``fixed_size``), as is the polish."""
     bar = progress if progress is not None else _NoBar()
     d = reward.n_features
     n_agents = int(np.asarray(runner.update).shape[0])
+    own = float(reward.weights.count_penalty)
+    lams = np.full(n_agents, own) if count_penalties is None else np.asarray(count_penalties)
     if n_agents > 1:  # a grid: RF-verify fewer candidates per agent (each costs one RF fit)
         verify_top = min(verify_top, 2)
     keys = jnp.stack([jax.random.fold_in(jax.random.PRNGKey(int(s)), 7) for s in seeds])
     cand = candidates_fn(tuple(hidden), n_random)(runner.params, keys, env_params)
     cand = np.asarray(cand)  # (A, 1 + n_random, W)
     best = np.asarray(runner.best_words)  # (A, W)
-    agents = []
-    winner = None
+    views = {lam: reward.with_count_penalty(lam) for lam in np.unique(lams)}
+    agents, winners = [], {}
     for a in range(n_agents):
-        bar.set_postfix_str(f"agent {a}: proxy hill-climb, RF check")
+        bar.set_postfix_str(f"agent {a}: proxy {'swaps' if k else 'hill-climb'}, RF check")
         masks = bitmask.unpack_np(np.concatenate([cand[a], best[a][None]]), d)
-        agents.append({"agent": a, **verify(reward, masks, verify_top)})
+        agents.append({"agent": a, **verify(views[lams[a]], masks, verify_top, k)})
         bar.update(1)
-        if winner is None or agents[-1]["rf_reward"] > winner[0]:
-            winner = (agents[-1]["rf_reward"], a, agents[-1]["mask"])
-    before, agent, start = winner
-    bar.set_postfix_str("RF polish")
-    t0 = time.perf_counter()
-    mask, fits, starts = polish(reward, start, PolishConfig(max_fits=polish_fits))
-    polish_s = time.perf_counter() - t0
-    bar.update(1)
-    rf = reward.rf_reward(mask[None])
-    proxy = reward.proxy(mask[None])
-    scores = feature_scores(runner.feature_reward_sum[agent], runner.feature_count[agent])
-    return Selection(
-        mask=mask,
-        agent=agent,
-        feature_scores=scores,
-        rf={k: np.asarray(v)[0] for k, v in rf.items()},
-        proxy={k: np.asarray(v)[0] for k, v in proxy.items()},
-        agents=agents,
-        candidates=sum(x["candidates"] for x in agents),
-        start=np.asarray(start, bool),
-        polish={
-            "rf_fits": fits,
-            "starts": starts,
-            "seconds": round(polish_s, 3),
-            "rf_reward_before": before,
-            "rf_reward_after": float(rf["reward"][0]),
-        },
-    )
+        w = winners.get(lams[a])
+        if w is None or agents[-1]["rf_reward"] > w[0]:
+            winners[lams[a]] = (agents[-1]["rf_reward"], a, agents[-1]["mask"])
+    config = PolishConfig(max_fits=polish_fits, fixed_size=k is not None)
+    points = []
+    for lam in sorted(winners):
+        before, agent, start = winners[lam]
+        view = views[lam]
+        bar.set_postfix_str("RF polish" if len(winners) == 1 else f"RF polish, λ = {lam:g}")
+        t0 = time.perf_counter()
+        mask, fits, starts = polish(view, start, config)
+        polish_s = time.perf_counter() - t0
+        bar.update(1)
+        rf = view.rf_reward(mask[None])
+        proxy = view.proxy(mask[None])
+        scores = feature_scores(runner.feature_reward_sum[agent], runner.feature_count[agent])
+        points.append(
+            Selection(
+                mask=mask,
+                agent=agent,
+                feature_scores=scores,
+                rf={k_: np.asarray(v)[0] for k_, v in rf.items()},
+                proxy={k_: np.asarray(v)[0] for k_, v in proxy.items()},
+                agents=agents,
+                candidates=sum(x["candidates"] for x in agents),
+                start=np.asarray(start, bool),
+                polish={
+                    "rf_fits": fits,
+                    "starts": starts,
+                    "seconds": round(polish_s, 3),
+                    "rf_reward_before": before,
+                    "rf_reward_after": float(rf["reward"][0]),
+                },
+                count_penalty=float(lam),
+            )
+        )
+    if len(points) == 1:
+        return points[0]
+    points = best_of_front(points, views)
+    mine = [p for p in points if p.count_penalty == own]
+    if mine:
+        chosen = mine[0]
+    else:
+        by_own = reward.rf_reward(np.stack([p.mask for p in points]))["reward"]
+        chosen = points[int(np.argmax(by_own))]
+    return dataclasses.replace(chosen, front=points)
+
+
+def best_of_front(points: list[Selection], views: dict) -> list[Selection]:
+    """Each λ's point made the best, by the judge under that λ, of every point's subset: all
+    of them are judged already (free), and over one shared pool a larger λ never picks a
+    larger subset (the argmax of a score less λ·k), where separate searches can end apart. A
+    point keeps its own subset unless another's is strictly better under its λ."""
+    masks = np.stack([p.mask for p in points])
+    out = []
+    for i, p in enumerate(points):
+        view = views[p.count_penalty]
+        r = view.rf_reward(masks)["reward"]
+        j = int(np.argmax(r))
+        if r[j] <= r[i]:
+            out.append(p)
+            continue
+        rf = view.rf_reward(masks[j][None])
+        proxy = view.proxy(masks[j][None])
+        out.append(
+            dataclasses.replace(
+                p,
+                mask=masks[j],
+                rf={k: np.asarray(v)[0] for k, v in rf.items()},
+                proxy={k: np.asarray(v)[0] for k, v in proxy.items()},
+                polish=p.polish
+                | {"rf_reward_after": float(r[j]), "taken_from": points[j].count_penalty},
+            )
+        )
+    return out
 
 
 class _NoBar:
@@ -106,11 +168,16 @@ class _NoBar:
         pass
 
 
-def verify(reward: Reward, masks, verify_top: int) -> dict:
+def verify(reward: Reward, masks, verify_top: int, k: int | None = None) -> dict:
     """Hill-climb the candidate subsets on the calibrated proxy, RF-verify the top
     ``verify_top`` (ranked by the masked-network teacher where the reward has one, else by the
-    proxy): the best verified subset, its RF reward and F1, and the candidates seen."""
-    masks = np.unique(np.concatenate([masks, hill_climb(reward, masks)]), axis=0)
+    proxy): the best verified subset, its RF reward and F1, and the candidates seen. ``k``:
+    the candidates are first brought to k features and climbed by swaps, which keep it."""
+    if k is not None:
+        masks = np.unique(resize(reward, masks, k), axis=0)
+        masks = np.unique(np.concatenate([masks, swap_climb(reward, masks)]), axis=0)
+    else:
+        masks = np.unique(np.concatenate([masks, hill_climb(reward, masks)]), axis=0)
     rank_by = reward.teacher_reward if reward.teacher is not None else reward.proxy
     proxy_r = rank_by(masks)["reward"]
     top = masks[np.argsort(-proxy_r, kind="stable")[:verify_top]]
