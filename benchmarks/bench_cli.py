@@ -1,6 +1,6 @@
 """Wall-clock of the default command, ``python -m jaxsel.train``, as a user times it.
 
-    python benchmarks/bench_cli.py [--runs 3] [--against DIR | --versus "FLAGS"] [--json OUT.json] [-- ARGS...]
+    python benchmarks/bench_cli.py [--runs 3] [--against DIR | --versus="FLAGS"] [--json OUT.json] [-- ARGS...]
 
 ARGS go to ``python -m jaxsel.train`` (none: the default run). ``--table NAME`` runs it on
 one of ``quality_datasets``' tables written as a CSV (``--data FILE --target label``), as a
@@ -13,8 +13,8 @@ training, RF calibration, selection, test-split metrics, plots, mask.json): the 
 wall-clock, the run's own ``provenance.wall_clock_s`` (from ``train_run`` entry to mask.json),
 its RF seconds, the subset and its RF reward. ``--against DIR`` runs a second checkout (a
 ``git worktree`` of another commit) alternately with this one, so that the ratio is read side
-by side on the same machine state; this VM's speed drifts by 20 % between hours. ``--versus
-"FLAGS"`` does the same for this checkout with FLAGS added (``--versus "--front"``: the whole
+by side on the same machine state; this VM's speed drifts by 20 % between hours. ``--versus="FLAGS"``
+does the same for this checkout with FLAGS added (``--versus=--front``: the whole
 accuracy–size front against one default run).
 """
 

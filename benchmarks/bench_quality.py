@@ -289,10 +289,10 @@ def collect(name: str, args, runner: Runner, work: Path) -> dict:
                     if "no_polish" in j
                     else {"status": "skipped", "why": "the jaxsel run of this split did not finish"}
                 )
+            elif any(x["status"] not in ("ok", "not run") for x in runs[method]):
+                res = {"status": "skipped", "why": "ran out of time on an earlier split"}
             elif args.report_only:
                 res = {"status": "not run"}
-            elif any(x["status"] != "ok" for x in runs[method]):
-                res = {"status": "skipped", "why": "ran out of time on an earlier split"}
             elif method == "jaxsel_k" and k_jaxsel is None:
                 res = {"status": "skipped", "why": "the jaxsel run of this split did not finish"}
             else:
