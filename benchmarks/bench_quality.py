@@ -71,9 +71,9 @@ FULL_DATASETS = (
 )  # fmt: skip
 FULL = {"datasets": FULL_DATASETS, "splits": 5, "time_limit": 300.0}
 QUICK = {"datasets": ("wine", "parity"), "splits": 3, "time_limit": 240.0}
-# jaxsel's variants on tables of WIDE_D columns or more run under the issue's own per-run limit
-# (15 minutes): their default run takes 235 s on the whole Madelon table (d = 500) and 471 s
-# at d = 1,000, alone on 2 cores, where the protocol's 300 s leaves no margin.
+# jaxsel's variants on tables of WIDE_D columns or more get 15 minutes a run (the protocol's
+# per-run limit) instead of this script's 300 s: their default run takes 235 s on the whole
+# Madelon table (d = 500) and 471 s at d = 1,000, alone on 2 cores.
 WIDE_D, WIDE_LIMIT = 500, 900.0
 JAXSEL_METHODS = ("jaxsel", "jaxsel_no_ppo", "jaxsel_no_polish", "jaxsel_k", "jaxsel_front")
 RESULTS = Path(__file__).parent / "results"

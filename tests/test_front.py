@@ -122,7 +122,7 @@ def test_each_agent_of_a_count_grid_sees_its_own_penalty(wine_reward):
 @pytest.fixture(scope="module")
 def front_run(tmp_path_factory):
     """One ``--front`` run (four penalties) and one ``--k 3`` run on the XOR table, with the
-    training config of ``test_cli.py`` (whose compiled programs the session's cache holds)."""
+    training config of ``test_cli.py`` (whose compiled programs the test run's XLA cache holds)."""
     from jaxsel import train as train_cli
 
     from .test_cli import CONFIG, write_table
