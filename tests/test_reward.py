@@ -3,6 +3,7 @@ calibration, bad input."""
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 
 import jax
@@ -190,15 +191,17 @@ def test_a_calibration_after_a_chunk_where_no_episode_ended_scores_the_best_subs
     from jaxsel import bitmask
     from jaxsel.run import _calibrate
 
-    d = cancer_reward.n_features
+    rw, params = copy.copy(cancer_reward), cancer_reward.params  # the refit map is the copy's
+    d = rw.n_features
     w = bitmask.n_words(d)
     assert bitmask.unpack_np(np.zeros((0, w), np.uint32), d).shape == (0, d)
     assert bitmask.pack_np(np.zeros((0, d), bool)).shape == (0, w)
     visited = {"words": np.zeros((10, 16, 4, w), np.uint32), "done": np.zeros((10, 16, 4), bool)}
     best = bitmask.pack_np(np.arange(d) % 3 == 0)[None]
-    info = _calibrate(cancer_reward, visited, best, 5, np.random.default_rng(0))
+    info = _calibrate(rw, visited, best, 5, np.random.default_rng(0))
     assert info["new_subsets"] <= 1
-    assert cancer_reward.rf_cached(np.arange(d) % 3 == 0)
+    assert rw.rf_cached(np.arange(d) % 3 == 0)
+    assert cancer_reward.params is params  # the module's reward keeps its identity map
 
 
 def test_soft_map_swaps_in_without_recompiling_and_the_env_step_agrees(cancer_reward):
