@@ -23,6 +23,7 @@ def test_the_rule_counts_calibrations_without_a_rise():
     assert _early_stop([{"chunk": 0}, *_lines(0.5, 0.5)], 1) is not None  # lines without one
 
 
+@pytest.mark.slow  # two CLI runs, ~45 s on 2 cores; -m slow
 def test_a_run_stops_early_and_a_resume_selects_without_training_on(tmp_path, capsys):
     from jaxsel import train as train_cli
 

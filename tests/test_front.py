@@ -139,6 +139,7 @@ def front_run(tmp_path_factory):
     return d
 
 
+@pytest.mark.slow  # a 4-agent and a 1-agent CLI run, ~130 s on 2 cores; -m slow
 def test_a_front_run_lists_a_subset_per_penalty_and_keeps_its_own_as_selected(front_run):
     doc = load_mask(front_run / "front" / "mask.json")
     assert doc["schema_version"] == 2 and (front_run / "front" / "front.png").exists()
@@ -157,6 +158,7 @@ def test_a_front_run_lists_a_subset_per_penalty_and_keeps_its_own_as_selected(fr
     assert {a["hyperparams"]["count_penalty"] for a in doc["agents"]} == set(lams)
 
 
+@pytest.mark.slow  # a 4-agent and a 1-agent CLI run, ~130 s on 2 cores; -m slow
 def test_apply_takes_a_front_point_by_its_size(front_run, tmp_path, capsys):
     from jaxsel import apply as apply_cli
 
@@ -178,6 +180,7 @@ def test_apply_takes_a_front_point_by_its_size(front_run, tmp_path, capsys):
     assert "front has no point with k = 99 (its sizes: " in capsys.readouterr().err
 
 
+@pytest.mark.slow  # a 4-agent and a 1-agent CLI run, ~130 s on 2 cores; -m slow
 def test_k_selects_exactly_k_features(front_run):
     doc = load_mask(front_run / "k3" / "mask.json")
     assert len(doc["selected"]) == 3 and doc["config"]["selection"]["k"] == 3
