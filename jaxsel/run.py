@@ -62,6 +62,9 @@ class RunSpec:
     selection_starts: int = 16  # random starts for the greedy rollouts (plus the empty set)
     verify_top: int = 6  # candidates per agent re-scored by the RF judge
     polish_fits: int = POLISH_FITS  # RF fits of the local search that polishes the winner
+    # A front's other points' polish (the reward's own λ's gets polish_fits): 0, by default,
+    # keeps the front's RF cost near one run's (``docs/decisions.md``).
+    front_polish_fits: int = 0
     constant_columns: str = "drop"  # a column flat on the rows it is fitted on: drop | error
     k: int | None = None  # select exactly k features (``select(k=)``); None: as many as pay
 
@@ -92,7 +95,12 @@ class RunSpec:
                 "polish_fits": self.polish_fits,
                 "constant_columns": self.constant_columns,
             }
-            | ({} if self.k is None else {"k": self.k}),
+            | ({} if self.k is None else {"k": self.k})
+            | (
+                {"front_polish_fits": self.front_polish_fits}
+                if "count_penalty" in self.grid
+                else {}
+            ),
         }
 
     def identity(self, fingerprint: dict) -> str:
@@ -400,6 +408,7 @@ def _select(run: _Run, progress: bool = False) -> S.Selection:
             progress=bar,
             count_penalties=lams,
             k=spec.k,
+            front_polish_fits=spec.front_polish_fits,
         )
 
 
@@ -419,6 +428,7 @@ def _front(sel: S.Selection, dataset, rc: RewardConfig) -> list[dict]:
         key = bitmask.key_of(bitmask.pack_np(p.mask))
         if key in points:
             points[key]["count_penalty"].append(p.count_penalty)
+            points[key]["polish_rf_fits"] += float(p.polish["rf_fits"])
             continue
         points[key] = {
             "count_penalty": [p.count_penalty],

@@ -39,7 +39,8 @@ class PPOSelector(SelectorMixin, BaseEstimator):
     (``"error"``). ``k``: select exactly k features. ``front=True``: agents for a grid of
     count penalties (``front_lambdas``, default multiples 0…16 of ``count_penalty``) trained
     as one program; ``front_`` lists a subset per penalty (k, names, RF-verified and test
-    macro-F1) and the support stays ``count_penalty``'s. ``patience``: training stops once the
+    macro-F1) and the support stays ``count_penalty``'s, the only point polished unless
+    ``front_polish_fits`` gives the others a budget too. ``patience``: training stops once the
     best RF-judged reward has not risen for that many calibrations.
     """
 
@@ -68,6 +69,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         k: int | None = None,
         front: bool = False,
         front_lambdas: tuple | None = None,
+        front_polish_fits: int = 0,
         random_state: int = 0,
     ):
         self.total_steps = total_steps
@@ -93,6 +95,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         self.k = k
         self.front = front
         self.front_lambdas = front_lambdas
+        self.front_polish_fits = front_polish_fits
         self.random_state = random_state
 
     def run_spec(self):
@@ -125,6 +128,9 @@ class PPOSelector(SelectorMixin, BaseEstimator):
                 raise JaxselError(f"k must be an integer ≥ 1, got {self.k!r}")
             if grid:
                 raise JaxselError("k selects one subset of k features, a front one per penalty")
+        fpf = self.front_polish_fits
+        if isinstance(fpf, bool) or not isinstance(fpf, numbers.Integral) or fpf < 0:
+            raise JaxselError(f"front_polish_fits must be an integer ≥ 0, got {fpf!r}")
         return RunSpec(
             config=config,
             base=Hyperparams(
@@ -141,6 +147,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
             polish_fits=int(self.polish_fits),
             constant_columns=self.constant_columns,
             k=None if self.k is None else int(self.k),
+            front_polish_fits=int(fpf),
         )
 
     def fit(self, X, y, groups=None):
@@ -247,6 +254,7 @@ _CONFIG_KEYS = {
     "polish_fits": ("selection", "polish_fits"),
     "constant_columns": ("selection", "constant_columns"),
     "k": ("selection", "k"),
+    "front_polish_fits": ("selection", "front_polish_fits"),
     "rf_trees": ("reward_rows", "rf_trees"),
     "teacher": ("reward_rows", "teacher"),
     "random_state": ("reward_rows", "seed"),

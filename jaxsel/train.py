@@ -82,6 +82,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="the front's count penalties (implies --front)",
     )
     run.add_argument(
+        "--front-polish-fits",
+        type=int,
+        help="RF fits of the polish of each front point but the reward's own penalty's, which "
+        "gets --polish-fits (default 0: those points are their agents' verified best, or a "
+        "point's subset that scores better under their penalty)",
+    )
+    run.add_argument(
         "--k",
         type=int,
         help="select exactly K features: the candidates brought to K and searched by swaps",
@@ -145,11 +152,15 @@ def spec_from_args(args) -> RunSpec:
         )
     if args.k is not None:
         selection["k"] = args.k
-    for key, least in (("starts", 0), ("verify_top", 1), ("polish_fits", 0), ("k", 1)):
-        v = selection.get(key, 0 if key == "starts" else least)
-        if isinstance(v, bool) or not isinstance(v, int) or v < least:
-            flag = "--k" if key == "k" else f"selection {key}"
-            raise JaxselError(f"{flag} must be an integer ≥ {least}, got {v!r}")
+    if args.front_polish_fits is not None:
+        selection["front_polish_fits"] = args.front_polish_fits
+    least = {"starts": 0, "verify_top": 1, "polish_fits": 0, "front_polish_fits": 0, "k": 1}
+    for key, low in least.items():
+        v = selection.get(key, low)
+        if isinstance(v, bool) or not isinstance(v, int) or v < low:
+            given = getattr(args, key, None) is not None  # by its flag, not the config file
+            flag = f"--{key.replace('_', '-')}" if given else f"selection {key}"
+            raise JaxselError(f"{flag} must be an integer ≥ {low}, got {v!r}")
     try:
         reward_config = RewardConfig(**doc.get("reward_rows", {}), seed=args.seed).validate()
     except TypeError as exc:
@@ -172,6 +183,8 @@ def spec_from_args(args) -> RunSpec:
             if args.front_lambdas
             else front_lambdas(weights.count_penalty)
         )
+    if selection.get("front_polish_fits") and "count_penalty" not in grid:
+        raise JaxselError("--front-polish-fits polishes a front's points: add --front")
     if selection.get("k") is not None and len(grid.get("count_penalty", ())) > 1:
         raise JaxselError(
             "--k selects one subset of K features, a front one per count penalty: use one"
@@ -190,6 +203,7 @@ def spec_from_args(args) -> RunSpec:
         selection_starts=selection.get("starts", RunSpec.selection_starts),
         verify_top=selection.get("verify_top", RunSpec.verify_top),
         polish_fits=selection.get("polish_fits", RunSpec.polish_fits),
+        front_polish_fits=selection.get("front_polish_fits", RunSpec.front_polish_fits),
         constant_columns=selection.get("constant_columns", RunSpec.constant_columns),
         k=selection.get("k"),
     )

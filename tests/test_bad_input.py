@@ -109,6 +109,11 @@ def test_constant_column_refused_when_asked(tmp_path, capsys):
         (["--ent-coef", "-0.1"], "must lie in [0, ∞)"),
         (["--devices", "0"], "--devices must be at least 1, got 0"),
         (["--k", "0"], "--k must be an integer ≥ 1, got 0"),
+        (["--front", "--front-polish-fits", "-1"], "--front-polish-fits must be an integer ≥ 0"),
+        (
+            ["--front-polish-fits", "4"],
+            "--front-polish-fits polishes a front's points: add --front",
+        ),
         (["--k", "6"], "--k must lie in 1..5 (the feature columns searched), got 6"),
         (["--k", "2", "--front"], "--k selects one subset of K features"),
         (["--k", "2", "--grid", "count=0,0.01"], "--k selects one subset of K features"),

@@ -156,6 +156,9 @@ def test_a_front_run_lists_a_subset_per_penalty_and_keeps_its_own_as_selected(fr
     for p in front:
         assert p["k"] == len(p["selected"]) and set(p["rf_test"]) == set(p["rf_validation"])
     assert {a["hyperparams"]["count_penalty"] for a in doc["agents"]} == set(lams)
+    # Only the own penalty's point is polished (front_polish_fits = 0 by default).
+    assert doc["config"]["selection"]["front_polish_fits"] == 0
+    assert [p["polish_rf_fits"] > 0 for p in front] == [p is own[0] for p in front]
 
 
 @pytest.mark.slow  # a 4-agent and a 1-agent CLI run, ~130 s on 2 cores; -m slow
@@ -190,6 +193,20 @@ def test_k_selects_exactly_k_features(front_run):
     assert len(before) == 3  # the search held the size before the polish, too
 
 
+def test_a_front_polishes_the_own_penalty_first_in_full_and_the_others_on_their_budget():
+    from jaxsel.search.select import polish_plan
+
+    full = PolishConfig(max_fits=20)
+    plan = polish_plan([0.016, 0.0, 0.004, 0.001], 0.004, full)
+    assert [lam for lam, _ in plan] == [0.004, 0.0, 0.001, 0.016]
+    assert [c.max_fits for _, c in plan] == [20, 0, 0, 0]
+    plan = polish_plan([0.0, 0.002, 0.01], 0.004, full, front_polish_fits=3)
+    assert plan[0] == (0.002, full)  # the own λ is not in the grid: the nearest stands for it
+    assert [(lam, c.max_fits) for lam, c in plan[1:]] == [(0.0, 3), (0.01, 3)]
+    fixed = polish_plan([0.0, 0.004], 0.004, PolishConfig(fixed_size=True), 2)
+    assert all(c.fixed_size for _, c in fixed)
+
+
 def test_the_selector_takes_k_and_a_front_and_refuses_bad_ones():
     from jaxsel import PPOSelector
     from jaxsel.errors import JaxselError
@@ -198,11 +215,13 @@ def test_the_selector_takes_k_and_a_front_and_refuses_bad_ones():
     assert grid == {"count_penalty": front_lambdas(0.004)} and len(grid["count_penalty"]) == 8
     assert PPOSelector(front_lambdas=(0.01, 0)).run_spec().grid["count_penalty"] == [0.0, 0.01]
     assert PPOSelector(k=3).run_spec().k == 3
+    assert PPOSelector(front=True, front_polish_fits=5).run_spec().front_polish_fits == 5
     for params, message in (
         ({"k": 0}, "k must be an integer ≥ 1, got 0"),
         ({"k": 2.5}, "k must be an integer ≥ 1, got 2.5"),
         ({"k": 2, "front": True}, "k selects one subset of k features"),
         ({"front_lambdas": (0.01,)}, "front_lambdas needs at least two distinct values"),
+        ({"front": True, "front_polish_fits": -1}, "front_polish_fits must be an integer ≥ 0"),
     ):
         with pytest.raises(JaxselError, match=message):
             PPOSelector(**params).run_spec()

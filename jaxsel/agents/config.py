@@ -256,7 +256,9 @@ def _stack(hps):
     )
 
 
-SELECTION_KEYS = ("starts", "verify_top", "polish_fits", "constant_columns", "k")
+SELECTION_KEYS = (
+    "starts", "verify_top", "polish_fits", "front_polish_fits", "constant_columns", "k",
+)  # fmt: skip
 
 # A front's default count penalties, as multiples of the reward's own λ: from none (nearly
 # every feature that helps at all) to 16× (one or two features on the robot data), the own λ
@@ -290,7 +292,7 @@ def parse_lambdas(text: str, flag: str = "--front-lambdas") -> list[float]:
 def load_toml(path) -> dict:
     """Read a config TOML with optional sections [train] (TrainConfig), [ppo] (Hyperparams),
     [reward] (RewardWeights), [reward_rows] (RewardConfig, less its seed: --seed sets it) and
-    [selection] (starts, verify_top, polish_fits): the sections of the resolved config in
+    [selection] (starts, verify_top, polish_fits, …): the sections of the resolved config in
     mask.json, so a run's config can be copied into a file. Unknown sections or keys are errors."""
     import sys
     from pathlib import Path

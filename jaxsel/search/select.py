@@ -56,15 +56,18 @@ def select(
     progress=None,
     count_penalties=None,
     k: int | None = None,
+    front_polish_fits: float = 0,
 ) -> Selection:
     """Pick the subset from a (stacked, leading agent axis) runner state. ``progress``: a
     tqdm-like bar, advanced once per agent verified and once per polish.
 
     ``count_penalties``: each agent's λ (default: the reward's for all). Agents are judged by
-    the reward under their own λ; the best of each λ is polished under it, and the returned
-    selection is the reward's own λ's (or, when that is not among them, the subset the
-    reward's own weights judge best) with every λ's in ``front``. ``k``: every candidate is
-    brought to exactly k features and searched by swaps (``fixed_size``), as is the polish."""
+    the reward under their own λ and the best of each λ is polished under it: the reward's own
+    λ (or the nearest) with ``polish_fits``, first, the others with ``front_polish_fits``
+    (their searches then take its verdicts for free). The returned selection is the reward's
+    own λ's (or, when that is not among them, the subset the reward's own weights judge best)
+    with every λ's in ``front``. ``k``: every candidate is brought to exactly k features and
+    searched by swaps (``fixed_size``), as is the polish."""
     bar = progress if progress is not None else _NoBar()
     d = reward.n_features
     n_agents = int(np.asarray(runner.update).shape[0])
@@ -88,12 +91,12 @@ def select(
             winners[lams[a]] = (agents[-1]["rf_reward"], a, agents[-1]["mask"])
     config = PolishConfig(max_fits=polish_fits, fixed_size=k is not None)
     points = []
-    for lam in sorted(winners):
+    for lam, budget in polish_plan(list(winners), own, config, front_polish_fits):
         before, agent, start = winners[lam]
         view = views[lam]
         bar.set_postfix_str("RF polish" if len(winners) == 1 else f"RF polish, λ = {lam:g}")
         t0 = time.perf_counter()
-        mask, fits, starts = polish(view, start, config)
+        mask, fits, starts = polish(view, start, budget)
         polish_s = time.perf_counter() - t0
         bar.update(1)
         rf = view.rf_reward(mask[None])
@@ -121,7 +124,7 @@ def select(
         )
     if len(points) == 1:
         return points[0]
-    points = best_of_front(points, views)
+    points = best_of_front(sorted(points, key=lambda p: p.count_penalty), views)
     mine = [p for p in points if p.count_penalty == own]
     if mine:
         chosen = mine[0]
@@ -129,6 +132,19 @@ def select(
         by_own = reward.rf_reward(np.stack([p.mask for p in points]))["reward"]
         chosen = points[int(np.argmax(by_own))]
     return dataclasses.replace(chosen, front=points)
+
+
+def polish_plan(
+    lams: list, own: float, config: PolishConfig, front_polish_fits: float = 0
+) -> list[tuple[float, PolishConfig]]:
+    """The order and budgets of a front's polishes: the reward's own λ (or the nearest) first
+    with ``config``, whose verdicts the judge then holds for the others' free moves; every other
+    λ in increasing order with ``front_polish_fits``. Eight full polishes made the robot front
+    cost 6× one run's RF time (``docs/decisions.md``)."""
+    main = min(lams, key=lambda lam: (abs(lam - own), lam))
+    side = dataclasses.replace(config, max_fits=front_polish_fits)
+    rest = sorted(lam for lam in lams if lam != main)
+    return [(main, config), *((lam, side) for lam in rest)]
 
 
 def best_of_front(points: list[Selection], views: dict) -> list[Selection]:
