@@ -30,6 +30,8 @@ class EnvParams(struct.PyTreeNode):
     max_steps: int = struct.field(pytree_node=False, default=0)  # 0 → d + 1
     init_mode: str = struct.field(pytree_node=False, default="bernoulli")
     init_size: int = struct.field(pytree_node=False, default=0)  # for init_mode="fixed"
+    # Features every subset holds (``--keep-features``): in each start, so never an action.
+    forced: tuple = struct.field(pytree_node=False, default=())
     # Optional pool of scored initial subsets with their proxy caches (``with_initial_pool``):
     # reset draws from it instead of building a fresh subset's cache by the batch proxy.
     pool_words: jnp.ndarray | None = None  # (P, W) uint32
@@ -50,7 +52,8 @@ class EnvParams(struct.PyTreeNode):
         precision as K = max_steps rank-1 rows, K·d floats instead of d²), else ``dense``."""
         d = self.n_features
         short = 0 < self.max_steps <= d // 2
-        return "factor" if self.init_mode == "empty" and short else "dense"
+        empty = self.init_mode == "empty" and not self.forced
+        return "factor" if empty and short else "dense"
 
     @property
     def start_cap(self) -> int:
@@ -61,6 +64,17 @@ class EnvParams(struct.PyTreeNode):
         if not K or (self.init_mode == "fixed" and self.init_size > K):
             return self.n_features
         return K
+
+    @property
+    def forced_mask(self):
+        """(d,) bool: the features every subset holds."""
+        return jnp.zeros(self.n_features, bool).at[jnp.asarray(self.forced, int)].set(True)
+
+    def with_forced(self, mask):
+        """(..., d) bool ``mask`` with the forced features added."""
+        if not self.forced:
+            return mask
+        return mask | self.forced_mask
 
 
 class EnvState(struct.PyTreeNode):
@@ -76,20 +90,31 @@ class EnvState(struct.PyTreeNode):
 def _initial_mask(key, params: EnvParams):
     d = params.n_features
     if params.init_mode == "empty":
-        return jnp.zeros(d, dtype=bool)
+        return params.with_forced(jnp.zeros(d, dtype=bool))
     if params.init_mode == "fixed":
         chosen = jax.random.permutation(key, d)[: params.init_size]
-        return jnp.zeros(d, dtype=bool).at[chosen].set(True)
+        return params.with_forced(jnp.zeros(d, dtype=bool).at[chosen].set(True))
     return random_start(key, params)
 
 
 def random_start(key, params: EnvParams):
-    """A Bernoulli(``init_p``) subset, capped to ``params.start_cap`` features."""
-    d = params.n_features
-    mask = jax.random.bernoulli(key, params.init_p, (d,))
+    """A Bernoulli(``init_p``) subset with the forced features, capped to
+    ``params.start_cap`` features (the forced ones always kept)."""
+    return cap_start(
+        jax.random.fold_in(key, 1),
+        jax.random.bernoulli(key, params.init_p, (params.n_features,)),
+        params,
+    )
+
+
+def cap_start(key, mask, params: EnvParams):
+    """The (d,) bool start ``mask`` with the forced features and, on wide data, at most
+    ``params.start_cap`` features: the forced ones and a random rest."""
+    d, n_forced = params.n_features, len(params.forced)
     if params.start_cap < d:
-        mask = compact.cap_features(jax.random.fold_in(key, 1), mask, params.start_cap)
-    return mask
+        free = mask & ~params.forced_mask if n_forced else mask
+        mask = compact.cap_features(key, free, params.start_cap - n_forced)
+    return params.with_forced(mask)
 
 
 def observation(state: EnvState, params: EnvParams):
@@ -150,7 +175,7 @@ def reset(key, params: EnvParams):
         i = jax.random.randint(key, (), 0, params.pool_words.shape[0])
         cache = jax.tree_util.tree_map(lambda a: a[i], params.pool_cache)
         state = _fresh_state(params.pool_words[i], params.pool_scores[i], cache)
-    elif params.init_mode == "empty":  # no batch evaluation needed: R(∅) from the empty cache
+    elif params.init_mode == "empty" and not params.forced:  # R(∅) from the empty cache
         mask = jnp.zeros(params.n_features, bool)
         if params.cache_kind == "factor":
             cache = inc.empty_factor_cache(params.reward, params.horizon)

@@ -38,7 +38,7 @@ from jaxsel.io.export import (
     save_mask,
     widen_document,
 )
-from jaxsel.reward import RewardConfig, RewardWeights, agreement
+from jaxsel.reward import RewardConfig, RewardWeights, agreement, compact
 from jaxsel.reward.host import Reward
 from jaxsel.reward.rows import screen_columns
 from jaxsel.search import select as S
@@ -67,6 +67,7 @@ class RunSpec:
     front_polish_fits: int = 0
     constant_columns: str = "drop"  # a column flat on the rows it is fitted on: drop | error
     k: int | None = None  # select exactly k features (``select(k=)``); None: as many as pay
+    keep_features: tuple = ()  # names every subset holds, counted in its size (``forced``)
 
     def resolved(self) -> dict:
         w = self.weights
@@ -96,6 +97,7 @@ class RunSpec:
                 "constant_columns": self.constant_columns,
             }
             | ({} if self.k is None else {"k": self.k})
+            | ({"keep_features": list(self.keep_features)} if self.keep_features else {})
             | (
                 {"front_polish_fits": self.front_polish_fits}
                 if "count_penalty" in self.grid
@@ -184,7 +186,10 @@ def train_run(
     fingerprint = dataset.fingerprint()
     identity = spec.identity(fingerprint)
     full_names = dataset.feature_names
+    check_kept(spec.keep_features, full_names)
     dataset, dropped = screen_columns(dataset, spec.reward_config, spec.constant_columns)
+    check_kept(spec.keep_features, dataset.feature_names, dropped)
+    forced_mask(dataset, spec)  # its bad input refused before anything is written
     if out is not None:
         _open_out(out, identity, spec, fingerprint, resume)
     run = _build(dataset, spec, out, identity)
@@ -233,6 +238,43 @@ def _open_out(out: Path, identity: str, spec: RunSpec, fingerprint: dict, resume
     )
 
 
+def check_kept(names, feature_names, dropped=None) -> None:
+    """Refuse ``--keep-features`` names that are repeated, not feature columns, or (given the
+    screen's ``dropped``) left out as constant."""
+    seen = set()
+    for n in names:
+        if n in seen:
+            raise JaxselError(f"--keep-features repeats '{n}'")
+        seen.add(n)
+        if n in feature_names:
+            continue
+        flat = [x for x in dropped or () if x["name"] == n]
+        if flat:
+            raise JaxselError(
+                f"--keep-features: '{n}' is constant on {flat[0]['constant_on']}, so it cannot "
+                "be kept; leave it out"
+            )
+        raise JaxselError(f"--keep-features: '{n}' is not a feature column")
+
+
+def forced_mask(dataset, spec: RunSpec) -> np.ndarray:
+    """(d,) bool of ``spec.keep_features`` in the screened ``dataset``; refused where they
+    leave nothing to select, outnumber ``--k``, or fill a wide table's start."""
+    forced = np.isin(dataset.feature_names, list(spec.keep_features))
+    n, d = int(forced.sum()), dataset.n_features
+    if n == d:
+        raise JaxselError("--keep-features names every feature column searched: nothing to select")
+    if spec.k is not None and spec.k < n:
+        raise JaxselError(f"--k {spec.k} is fewer than the {n} features --keep-features forces")
+    cap = compact.block_size(d)  # ``EnvParams.start_cap`` on wide data
+    if n and cap and cap <= n:
+        raise JaxselError(
+            f"--keep-features forces {n} features; a start on a table of {d} columns holds at "
+            f"most {cap}: force fewer"
+        )
+    return forced
+
+
 def _build(dataset, spec: RunSpec, out: Path | None, identity: str) -> _Run:
     """The reward, the agents' initial state (sharded if asked) and the checkpointer."""
     config = spec.config
@@ -242,12 +284,13 @@ def _build(dataset, spec: RunSpec, out: Path | None, identity: str) -> _Run:
         raise JaxselError(
             f"--k must lie in 1..{dataset.n_features} (the feature columns searched), got {spec.k}"
         )
+    forced = forced_mask(dataset, spec)
     if config.patience and spec.reward_config.teacher != "rf":
         raise JaxselError(
             "patience watches the best RF-judged reward, which a teacher's calibration does not "
             "judge: use it with teacher 'rf'"
         )
-    reward = Reward(dataset, spec.weights, spec.reward_config)
+    reward = Reward(dataset, spec.weights, spec.reward_config, forced=forced)
     hps, seeds, grid_rows = expand_grid(spec.base, spec.grid, spec.seeds)
     env_params = E.EnvParams(
         reward=reward.params,
@@ -255,6 +298,7 @@ def _build(dataset, spec: RunSpec, out: Path | None, identity: str) -> _Run:
         max_steps=config.max_steps,
         init_mode=config.init_mode,
         init_size=config.init_size,
+        forced=tuple(int(i) for i in np.flatnonzero(forced)),
     )
     sharding = agent_sharding(spec.devices, len(seeds))  # refused before anything compiles
     init_v, chunk_v = compiled_train(config)

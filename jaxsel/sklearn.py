@@ -4,6 +4,7 @@ mask JSON as the CLI and ``from_json`` restores a fitted selector from it."""
 
 from __future__ import annotations
 
+import dataclasses
 import numbers
 
 import numpy as np
@@ -40,7 +41,8 @@ class PPOSelector(SelectorMixin, BaseEstimator):
     count penalties (``front_lambdas``, default multiples 0…16 of ``count_penalty``) trained
     as one program; ``front_`` lists a subset per penalty (k, names, RF-verified and test
     macro-F1) and the support stays ``count_penalty``'s, the only point polished unless
-    ``front_polish_fits`` gives the others a budget too. ``patience``: training stops once the
+    ``front_polish_fits`` gives the others a budget too. ``fixed_features`` (column names, or
+    positions in X): always selected, counted in the size, never offered to the agent. ``patience``: training stops once the
     best RF-judged reward has not risen for that many calibrations.
     """
 
@@ -70,6 +72,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         front: bool = False,
         front_lambdas: tuple | None = None,
         front_polish_fits: int = 0,
+        fixed_features: tuple | None = None,
         random_state: int = 0,
     ):
         self.total_steps = total_steps
@@ -96,6 +99,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         self.front = front
         self.front_lambdas = front_lambdas
         self.front_polish_fits = front_polish_fits
+        self.fixed_features = fixed_features
         self.random_state = random_state
 
     def run_spec(self):
@@ -148,7 +152,30 @@ class PPOSelector(SelectorMixin, BaseEstimator):
             constant_columns=self.constant_columns,
             k=None if self.k is None else int(self.k),
             front_polish_fits=int(fpf),
+            keep_features=self._fixed_names(),
         )
+
+    def _fixed_names(self, feature_names=None) -> tuple:
+        """``fixed_features`` as column names: names as given, integers as positions in
+        ``feature_names`` (in ``fit``; ``()`` until then)."""
+        fixed = () if self.fixed_features is None else self.fixed_features
+        if isinstance(fixed, str | numbers.Integral):
+            fixed = (fixed,)
+        names = []
+        for f in fixed:
+            if isinstance(f, str):
+                names.append(f)
+            elif isinstance(f, numbers.Integral) and not isinstance(f, bool):
+                if feature_names is None:
+                    continue
+                if not 0 <= f < len(feature_names):
+                    raise JaxselError(
+                        f"fixed_features index {f} is out of range for {len(feature_names)} columns"
+                    )
+                names.append(feature_names[int(f)])
+            else:
+                raise JaxselError(f"fixed_features must be column names or indices, got {f!r}")
+        return tuple(names)
 
     def fit(self, X, y, groups=None):
         """Train the agent on (X, y) and keep the selected subset. Returns self."""
@@ -156,6 +183,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
 
         spec = self.run_spec()  # the parameters are checked before the data
         ds = self.make_dataset(X, y, groups)
+        spec = dataclasses.replace(spec, keep_features=self._fixed_names(ds.feature_names))
         doc = train_run(ds, spec, out=None, progress=False)
         params = {k: list(v) if isinstance(v, tuple) else v for k, v in self.get_params().items()}
         doc["config"]["estimator"] = {"class": type(self).__name__, "params": params}
@@ -254,6 +282,7 @@ _CONFIG_KEYS = {
     "polish_fits": ("selection", "polish_fits"),
     "constant_columns": ("selection", "constant_columns"),
     "k": ("selection", "k"),
+    "fixed_features": ("selection", "keep_features"),
     "front_polish_fits": ("selection", "front_polish_fits"),
     "rf_trees": ("reward_rows", "rf_trees"),
     "teacher": ("reward_rows", "teacher"),
@@ -276,7 +305,8 @@ def _params_from_config(config: dict) -> dict:
         params["hidden"] = tuple(params["hidden"])
     if own is None and "count_penalty" in config.get("grid", {}):
         params["front_lambdas"] = tuple(config["grid"]["count_penalty"])
-    if isinstance(params.get("front_lambdas"), list):
-        params["front_lambdas"] = tuple(params["front_lambdas"])
+    for name in ("front_lambdas", "fixed_features"):
+        if isinstance(params.get(name), list):
+            params[name] = tuple(params[name])
     known = PPOSelector._get_param_names()
     return {k: v for k, v in params.items() if k in known}

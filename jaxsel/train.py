@@ -89,6 +89,12 @@ def build_parser() -> argparse.ArgumentParser:
         "point's subset that scores better under their penalty)",
     )
     run.add_argument(
+        "--keep-features",
+        metavar="A,B,...",
+        help="feature columns every subset holds (never offered to the agent; counted in the "
+        "subset's size and its count penalty)",
+    )
+    run.add_argument(
         "--k",
         type=int,
         help="select exactly K features: the candidates brought to K and searched by swaps",
@@ -154,6 +160,13 @@ def spec_from_args(args) -> RunSpec:
         selection["k"] = args.k
     if args.front_polish_fits is not None:
         selection["front_polish_fits"] = args.front_polish_fits
+    if args.keep_features is not None:
+        selection["keep_features"] = [n.strip() for n in args.keep_features.split(",") if n.strip()]
+    kept = selection.get("keep_features", [])
+    if not isinstance(kept, list) or not all(isinstance(n, str) for n in kept):
+        raise JaxselError(f"selection keep_features must be a list of column names, got {kept!r}")
+    if args.keep_features is not None and not kept:
+        raise JaxselError("--keep-features needs at least one column name")
     least = {"starts": 0, "verify_top": 1, "polish_fits": 0, "front_polish_fits": 0, "k": 1}
     for key, low in least.items():
         v = selection.get(key, low)
@@ -206,6 +219,7 @@ def spec_from_args(args) -> RunSpec:
         front_polish_fits=selection.get("front_polish_fits", RunSpec.front_polish_fits),
         constant_columns=selection.get("constant_columns", RunSpec.constant_columns),
         k=selection.get("k"),
+        keep_features=tuple(kept),
     )
 
 

@@ -109,6 +109,10 @@ def test_constant_column_refused_when_asked(tmp_path, capsys):
         (["--ent-coef", "-0.1"], "must lie in [0, ∞)"),
         (["--devices", "0"], "--devices must be at least 1, got 0"),
         (["--k", "0"], "--k must be an integer ≥ 1, got 0"),
+        (["--keep-features", "nope"], "--keep-features: 'nope' is not a feature column"),
+        (["--keep-features", "f0,f0"], "--keep-features repeats 'f0'"),
+        (["--keep-features", ","], "--keep-features needs at least one column name"),
+        (["--k", "1", "--keep-features", "f0,f1"], "--k 1 is fewer than the 2 features"),
         (["--front", "--front-polish-fits", "-1"], "--front-polish-fits must be an integer ≥ 0"),
         (
             ["--front-polish-fits", "4"],
@@ -336,6 +340,7 @@ def test_selector_rejects_bad_arrays():
         ("[reward_rows]\nseed = 3\n", "unknown key(s) in [reward_rows]: seed"),
         ("[selection]\npolish_fits = -1\n", "selection polish_fits must be an integer ≥ 0"),
         ("[selection]\nverify_top = 2.5\n", "selection verify_top must be an integer ≥ 1"),
+        ("[selection]\nkeep_features = 'f0'\n", "selection keep_features must be a list of"),
         ('[ppo]\nlr = "fast"\n', "[ppo] lr must be a number, got 'fast'"),
         ('[train]\nhidden = "64"\n', "train hidden must be a list of layer sizes, got '64'"),
         ("[train]\nnum_envs = 2.5\n", "train num_envs must be an integer, got 2.5"),

@@ -121,9 +121,11 @@ def test_json_round_trip(tmp_path):
         "test_size": 0.25,
         "block_rows": 20,
         "random_state": 3,
+        "fixed_features": ("n3",),
     }
     sel = PPOSelector(**params).fit(df, y)
     assert list(sel.feature_names_in_) == list(df.columns)
+    assert "n3" in sel.get_feature_names_out()  # a noise column, kept as asked
     assert set(sel.get_feature_names_out()) <= set(df.columns)
     path = tmp_path / "mask.json"
     sel.to_json(path)

@@ -48,7 +48,10 @@ class Reward:
         dataset: Dataset,
         weights: RewardWeights | None = None,
         config: RewardConfig | None = None,
+        forced=None,
     ):
+        """``forced``: (d,) bool, features every searched subset holds (``--keep-features``):
+        the host searches never drop them (``neighbour_rewards``, the polish's moves)."""
         self.config = (config or RewardConfig()).validate()
         cfg = self.config
         ds = dataset
@@ -62,6 +65,9 @@ class Reward:
         rows = reward_rows(ds, cfg)
         self.dataset = ds
         self.n_features = ds.n_features
+        self.forced = np.zeros(ds.n_features, bool) if forced is None else np.asarray(forced, bool)
+        if self.forced.shape != (ds.n_features,):
+            raise JaxselError(f"forced must be a ({ds.n_features},) mask, got {self.forced.shape}")
         self.n_classes = C = ds.n_classes
         self.X_fit, self.y_fit = train.X[rows.fit], train.y[rows.fit]
         self.X_val, self.y_val = train.X[rows.val], train.y[rows.val]
@@ -142,9 +148,9 @@ class Reward:
 
     def neighbour_rewards(self, masks) -> np.ndarray:
         """(B, d): the calibrated proxy's reward of every subset one flip (an add or a drop)
-        from each of the (B, d) masks. On wide data all d from the mask's block at the price
-        of about one evaluation (``compact.neighbour_rewards``); else the d flips by
-        ``proxy``."""
+        from each of the (B, d) masks; −inf for a flip of a forced feature, which is no move.
+        On wide data all d from the mask's block at the price of about one evaluation
+        (``compact.neighbour_rewards``); else the d flips by ``proxy``."""
         masks = _check_masks(masks, self.n_features)
         n, d = masks.shape
         out = np.empty((n, d), np.float32)
@@ -162,6 +168,7 @@ class Reward:
                 for chunk in np.split(padded, len(padded) // NEIGHBOUR_CHUNK)
             ]
             out[rows] = np.concatenate(got)[: len(rows)]
+        out[:, self.forced] = -np.inf
         return out
 
     def teacher_metrics(self, masks) -> np.ndarray:

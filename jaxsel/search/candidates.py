@@ -14,7 +14,6 @@ import numpy as np
 from jaxsel import bitmask
 from jaxsel import env as E
 from jaxsel.agents.ppo import greedy_rollout
-from jaxsel.reward import compact
 from jaxsel.reward.host import Reward
 
 
@@ -27,14 +26,13 @@ def feature_scores(reward_sum, count) -> np.ndarray:
 
 
 def candidate_words(net_params, hidden, env_params: E.EnvParams, key, n_random: int):
-    """Greedy final subsets from the empty set and ``n_random`` Bernoulli(init_p) starts."""
+    """Greedy final subsets from the empty set and ``n_random`` Bernoulli(init_p) starts (each
+    with the forced features; on wide data capped, ``EnvParams.start_cap``)."""
     d = env_params.n_features
     starts = jax.random.bernoulli(key, env_params.init_p, (n_random, d))
-    cap = env_params.start_cap
-    if cap < d:  # wide data: each start's cache from its block (``EnvParams.start_cap``)
-        keys = jax.random.split(jax.random.fold_in(key, 1), n_random)
-        starts = jax.vmap(compact.cap_features, in_axes=(0, 0, None))(keys, starts, cap)
-    starts = jnp.concatenate([jnp.zeros((1, d), bool), starts])
+    keys = jax.random.split(jax.random.fold_in(key, 1), n_random)
+    starts = jax.vmap(E.cap_start, in_axes=(0, 0, None))(keys, starts, env_params)
+    starts = jnp.concatenate([env_params.with_forced(jnp.zeros((1, d), bool)), starts])
     words = bitmask.pack(starts)
     roll = jax.vmap(lambda w: greedy_rollout(net_params, hidden, env_params, w)[0])
     return roll(words)

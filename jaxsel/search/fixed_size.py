@@ -33,12 +33,14 @@ def swap_climb(reward: Reward, masks, max_rounds: int | None = None) -> np.ndarr
     masks = np.array(masks, dtype=bool)
     n, d = masks.shape
     current = reward.proxy(masks)["reward"]
-    active = masks.any(1) & ~masks.all(1)  # nothing to swap in an empty or a full subset
+    # Nothing to swap in a subset of forced features only, or in a full one.
+    active = (masks & ~reward.forced).any(1) & ~masks.all(1)
     for _ in range(max_rounds or 2 * d):
         rows = np.flatnonzero(active)
         if not len(rows):
             break
-        owner, out = np.nonzero(masks[rows])  # one row per (subset, chosen feature)
+        # One row per (subset, chosen feature it may drop): never a forced one.
+        owner, out = np.nonzero(masks[rows] & ~reward.forced)
         less = masks[rows][owner]
         less[np.arange(len(owner)), out] = False
         scores = reward.neighbour_rewards(less)

@@ -153,20 +153,23 @@ def _moves(reward: Reward, mask, swaps: int, screen_trees: int):
     power feature for another: on the robot data with ``--seed 2`` the judge rates
     − max_psd + total_power +0.0063 over the subset (the second forest +0.0137), yet it is
     not among the sum's 16 (the polish ends without judging it, even at 40 fits); with the
-    proxy's ranking joined the polish takes it (0.6313 → 0.6376)."""
-    flips = np.eye(len(mask), dtype=bool)
-    neigh = mask[None] ^ flips
-    kind = np.where(mask, _DROP, _ADD)
-    drops, adds = np.flatnonzero(mask), np.flatnonzero(~mask)
+    proxy's ranking joined the polish takes it (0.6313 → 0.6376). A forced feature is never
+    dropped."""
+    d, free = len(mask), ~reward.forced
+    flips = np.eye(d, dtype=bool)
+    full = mask[None] ^ flips  # every single flip, indexed by feature
+    neigh, kind = full[free], np.where(mask, _DROP, _ADD)[free]
+    drops, adds = np.flatnonzero(mask & free), np.flatnonzero(~mask)
     if not swaps or not len(drops) or not len(adds):  # no swap from the empty or the full set
         return neigh, kind
-    screen = reward.rf_screen(neigh, screen_trees)
+    screen = np.full(d, -np.inf)
+    screen[free] = reward.rf_screen(neigh, screen_trees)
     by_sum = np.argsort(-(screen[drops][:, None] + screen[adds][None, :]), axis=None, kind="stable")
-    every = (neigh[drops][:, None, :] ^ flips[adds][None, :, :]).reshape(-1, len(mask))
+    every = (full[drops][:, None, :] ^ flips[adds][None, :, :]).reshape(-1, d)
     by_proxy = np.argsort(-reward.proxy(every)["reward"], kind="stable")
     best = list(dict.fromkeys(np.stack([by_sum, by_proxy], axis=1).ravel().tolist()))[:swaps]
     i, j = np.unravel_index(best, (len(drops), len(adds)))
-    swapped = neigh[drops[i]] ^ flips[adds[j]]
+    swapped = full[drops[i]] ^ flips[adds[j]]
     return np.concatenate([neigh, swapped]), np.concatenate([kind, np.full(len(swapped), _SWAP)])
 
 
@@ -194,8 +197,9 @@ def best_judged(
 ) -> tuple[float, np.ndarray] | None:
     """(RF reward, subset) of the best subset the judge has scored so far (calibration during
     training, verification), ``exclude`` aside, of ``size`` features if given; None if there is
-    none. Free: every verdict is cached."""
+    none. Free: every verdict is cached. Only subsets that hold the forced features."""
     masks = reward.rf_scored_masks()
+    masks = masks[(masks | ~reward.forced).all(1)]  # with every forced feature
     if exclude is not None:
         masks = masks[~(masks == np.asarray(exclude, bool)).all(1)]
     masks = masks[masks.any(1)]

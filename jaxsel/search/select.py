@@ -220,7 +220,7 @@ def select_from_random_starts(
     the same hill-climb → RF verification → polish path. The ablation that measures what
     the trained policy adds."""
     rng = np.random.default_rng([seed, 29])
-    starts = rng.random((n_starts, reward.n_features)) < init_p
+    starts = (rng.random((n_starts, reward.n_features)) < init_p) | reward.forced
     start = verify(reward, starts, verify_top)["mask"]
     return polish(reward, start, PolishConfig(max_fits=polish_fits))[0]
 
