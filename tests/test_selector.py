@@ -135,4 +135,8 @@ def test_json_round_trip(tmp_path):
     np.testing.assert_array_equal(back.get_support(), sel.get_support())
     np.testing.assert_array_equal(back.transform(df), sel.transform(df))
     assert back.n_features_in_ == 8
+    # Column names survive as a DataFrame's (``set_output``, for a Pipeline's next step).
+    out = back.set_output(transform="pandas").transform(df)
+    assert list(out.columns) == list(sel.get_feature_names_out()) and "n3" in out.columns
+    np.testing.assert_array_equal(out.to_numpy(), sel.transform(df))
     np.testing.assert_allclose(back.feature_scores_, sel.feature_scores_, equal_nan=True)
