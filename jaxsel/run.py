@@ -186,13 +186,12 @@ def train_run(
     fingerprint = dataset.fingerprint()
     identity = spec.identity(fingerprint)
     full_names = dataset.feature_names
-    check_kept(spec.keep_features, full_names)
     dataset, dropped = screen_columns(dataset, spec.reward_config, spec.constant_columns)
     check_kept(spec.keep_features, dataset.feature_names, dropped)
-    forced_mask(dataset, spec)  # its bad input refused before anything is written
+    forced = forced_mask(dataset, spec)  # bad input refused before anything is written
     if out is not None:
         _open_out(out, identity, spec, fingerprint, resume)
-    run = _build(dataset, spec, out, identity)
+    run = _build(dataset, spec, out, identity, forced)
     if resume:
         _resume(run)
     # The all-features test baseline depends on the data alone: fit it on a spare thread, one
@@ -275,8 +274,9 @@ def forced_mask(dataset, spec: RunSpec) -> np.ndarray:
     return forced
 
 
-def _build(dataset, spec: RunSpec, out: Path | None, identity: str) -> _Run:
-    """The reward, the agents' initial state (sharded if asked) and the checkpointer."""
+def _build(dataset, spec: RunSpec, out: Path | None, identity: str, forced) -> _Run:
+    """The reward, the agents' initial state (sharded if asked) and the checkpointer;
+    ``forced``: the (d,) bool mask of ``spec.keep_features``."""
     config = spec.config
     if config.init_mode == "fixed" and not 0 <= config.init_size <= dataset.n_features:
         raise JaxselError(f"init_size must lie in 0..{dataset.n_features}, got {config.init_size}")
@@ -284,7 +284,6 @@ def _build(dataset, spec: RunSpec, out: Path | None, identity: str) -> _Run:
         raise JaxselError(
             f"--k must lie in 1..{dataset.n_features} (the feature columns searched), got {spec.k}"
         )
-    forced = forced_mask(dataset, spec)
     if config.patience and spec.reward_config.teacher != "rf":
         raise JaxselError(
             "patience watches the best RF-judged reward, which a teacher's calibration does not "
