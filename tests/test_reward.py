@@ -354,6 +354,7 @@ class _TableJudge:
         self.proxy_table = proxy or {}
         self.rf_cache, self.rf_second_cache, self.screened = {}, {}, {}
         self.rf_trees_grown = self.rf_forest_fits = 0
+        self.forced = np.zeros(len(next(iter(rewards))), bool)  # as ``Reward``: none forced
 
     def rf_reward(self, masks, second_forest=False):
         table = self.tables[int(second_forest)]
