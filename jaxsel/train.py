@@ -162,10 +162,10 @@ def spec_from_args(args) -> RunSpec:
         selection["front_polish_fits"] = args.front_polish_fits
     if args.keep_features is not None:
         selection["keep_features"] = [n.strip() for n in args.keep_features.split(",") if n.strip()]
-    kept = selection.get("keep_features", [])
-    if not isinstance(kept, list) or not all(isinstance(n, str) for n in kept):
-        raise JaxselError(f"selection keep_features must be a list of column names, got {kept!r}")
-    if args.keep_features is not None and not kept:
+    keep = selection.get("keep_features", [])
+    if not isinstance(keep, list) or not all(isinstance(n, str) for n in keep):
+        raise JaxselError(f"selection keep_features must be a list of column names, got {keep!r}")
+    if args.keep_features is not None and not keep:
         raise JaxselError("--keep-features needs at least one column name")
     least = {"starts": 0, "verify_top": 1, "polish_fits": 0, "front_polish_fits": 0, "k": 1}
     for key, low in least.items():
@@ -219,7 +219,7 @@ def spec_from_args(args) -> RunSpec:
         front_polish_fits=selection.get("front_polish_fits", RunSpec.front_polish_fits),
         constant_columns=selection.get("constant_columns", RunSpec.constant_columns),
         k=selection.get("k"),
-        keep_features=tuple(kept),
+        keep_features=tuple(keep),
     )
 
 
