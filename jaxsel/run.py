@@ -89,7 +89,7 @@ class RunSpec:
                     )
                 },
             },
-            "reward_rows": dataclasses.asdict(self.reward_config),
+            "reward_rows": self.reward_config.as_dict(),
             "selection": {
                 "starts": self.selection_starts,
                 "verify_top": self.verify_top,
@@ -204,10 +204,14 @@ def train_run(
         seed=rc.seed,
         trees=rc.rf_trees,
         n_jobs=1,
+        judge=rc.judge_estimator(),
     )
     _train_chunks(run, progress)
     sel = _select(run, progress)
-    test_job = _in_background(S.heldout_metrics, dataset, sel.mask, seed=rc.seed, trees=rc.rf_trees)
+    test_job = _in_background(
+        S.heldout_metrics, dataset, sel.mask, seed=rc.seed, trees=rc.rf_trees,
+        judge=rc.judge_estimator(),
+    )  # fmt: skip
     judge_all = run.reward.rf_metrics(np.ones((1, dataset.n_features), bool))[0]
     front = _front(sel, dataset, rc) if sel.front else None
     if out is not None:
@@ -479,7 +483,9 @@ def _front(sel: S.Selection, dataset, rc: RewardConfig) -> list[dict]:
             "selected": _names(dataset, p.mask),
             "rf_reward": float(p.rf["reward"]),
             "rf_validation": named_metrics(p.rf["metrics"]),
-            "rf_test": S.heldout_metrics(dataset, p.mask, seed=rc.seed, trees=rc.rf_trees),
+            "rf_test": S.heldout_metrics(
+                dataset, p.mask, seed=rc.seed, trees=rc.rf_trees, judge=rc.judge_estimator()
+            ),
             "polish_rf_fits": float(p.polish["rf_fits"]),
         }
     return list(points.values())

@@ -24,6 +24,7 @@ from jaxsel.agents.config import (
 from jaxsel.errors import JaxselError
 from jaxsel.io.export import load_mask, save_mask
 from jaxsel.reward import RewardConfig, RewardWeights
+from jaxsel.reward.judge_spec import judge_label
 from jaxsel.search.polish import POLISH_FITS
 
 
@@ -32,7 +33,9 @@ class PPOSelector(SelectorMixin, BaseEstimator):
 
     Rows are taken to be in time order: the held-out split uses consecutive blocks of
     ``block_rows`` rows (or the ``groups`` passed to ``fit``), never shuffled rows.
-    ``rf_trees`` sizes the random-forest judge (calibration, verification, held-out scores).
+    ``rf_trees`` sizes the random-forest judge (calibration, verification, held-out scores);
+    ``judge``, an unfitted scikit-learn classifier (or ``"module:Class"``), replaces it with
+    clones of that one.
     ``teacher="masked_net"`` fits the calibration map to a masked-input network's scores of
     many visited subsets instead of the judge's of a few (``RewardConfig.teacher``).
     A column with no variance on the rows it is fitted on is left out with a warning
@@ -67,6 +70,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         polish_fits: int = POLISH_FITS,
         rf_trees: int = 100,
         teacher: str = "rf",
+        judge="rf",
         constant_columns: str = "drop",
         k: int | None = None,
         front: bool = False,
@@ -94,6 +98,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         self.polish_fits = polish_fits
         self.rf_trees = rf_trees
         self.teacher = teacher
+        self.judge = judge
         self.constant_columns = constant_columns
         self.k = k
         self.front = front
@@ -144,7 +149,10 @@ class PPOSelector(SelectorMixin, BaseEstimator):
             seeds=[check_seed(int(self.random_state), "random_state")],
             weights=weights,
             reward_config=RewardConfig(
-                seed=int(self.random_state), rf_trees=int(self.rf_trees), teacher=self.teacher
+                seed=int(self.random_state),
+                rf_trees=int(self.rf_trees),
+                teacher=self.teacher,
+                judge=self.judge,
             ).validate(),
             selection_starts=int(self.selection_starts),
             verify_top=int(self.verify_top),
@@ -185,7 +193,11 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         ds = self.make_dataset(X, y, groups)
         spec = dataclasses.replace(spec, keep_features=self._fixed_names(ds.feature_names))
         doc = train_run(ds, spec, out=None, progress=False)
-        params = {k: list(v) if isinstance(v, tuple) else v for k, v in self.get_params().items()}
+        params = {
+            k: list(v) if isinstance(v, tuple) else v
+            for k, v in self.get_params(deep=False).items()
+        }
+        params["judge"] = judge_label(self.judge)
         doc["config"]["estimator"] = {"class": type(self).__name__, "params": params}
         self.mask_document_ = doc
         self._set_from_document(self.mask_document_)
@@ -286,6 +298,7 @@ _CONFIG_KEYS = {
     "front_polish_fits": ("selection", "front_polish_fits"),
     "rf_trees": ("reward_rows", "rf_trees"),
     "teacher": ("reward_rows", "teacher"),
+    "judge": ("reward_rows", "judge"),
     "random_state": ("reward_rows", "seed"),
 }
 

@@ -9,6 +9,7 @@ over devices. The run itself is ``jaxsel.run.train_run``; this module parses the
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 
 import jax
@@ -100,6 +101,16 @@ def build_parser() -> argparse.ArgumentParser:
         help="select exactly K features: the candidates brought to K and searched by swaps",
     )
     run.add_argument(
+        "--judge",
+        metavar="MODULE:CLASS",
+        help="the classifier that judges subsets (calibration, verification, the polish, the "
+        "test split), e.g. sklearn.ensemble:ExtraTreesClassifier; it has no cheap screen, so "
+        "every move the polish screens is a full fit (default rf: RandomForest)",
+    )
+    run.add_argument(
+        "--judge-params", metavar="JSON", help="the --judge class's parameters, a JSON object"
+    )
+    run.add_argument(
         "--constant-columns",
         choices=CONSTANT_COLUMNS,
         help="a feature column with no variance on the rows it is fitted on (the training "
@@ -174,8 +185,17 @@ def spec_from_args(args) -> RunSpec:
             given = getattr(args, key, None) is not None  # by its flag, not the config file
             flag = f"--{key.replace('_', '-')}" if given else f"selection {key}"
             raise JaxselError(f"{flag} must be an integer ≥ {low}, got {v!r}")
+    reward_rows = dict(doc.get("reward_rows", {}))
+    if args.judge is not None:
+        reward_rows["judge"] = args.judge
+    if args.judge_params is not None:
+        reward_rows["judge_params"] = _json_object(args.judge_params, "--judge-params")
+    if not isinstance(reward_rows.get("judge", "rf"), str):
+        raise JaxselError(
+            f"reward_rows judge must be 'rf' or module:Class, got {reward_rows['judge']!r}"
+        )
     try:
-        reward_config = RewardConfig(**doc.get("reward_rows", {}), seed=args.seed).validate()
+        reward_config = RewardConfig(**reward_rows, seed=args.seed).validate()
     except TypeError as exc:
         raise JaxselError(f"bad [reward_rows] config: {exc}") from None
     ppo_kw = dict(doc.get("ppo", {}))
@@ -223,11 +243,23 @@ def spec_from_args(args) -> RunSpec:
     )
 
 
+def _json_object(text: str, flag: str) -> dict:
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise JaxselError(f"{flag} is not valid JSON ({exc.msg} at column {exc.colno})") from None
+    if not isinstance(value, dict):
+        raise JaxselError(f"{flag} must be a JSON object of parameters, got {text!r}")
+    return value
+
+
 def summary_text(doc: dict, out) -> str:
     m = doc["metrics"]
+    judge = doc["config"].get("reward_rows", {}).get("judge", "rf")
+    judge = "RF" if judge == "rf" else judge.split(":")[-1].split("(")[0]
     lines = [
         f"selected {len(doc['selected'])}/{len(doc['feature_names'])}: {', '.join(doc['selected'])}",
-        f"RF-verified (held-out reward rows) macro-F1 {m['rf_validation']['f1']:.3f} "
+        f"{judge}-verified (held-out reward rows) macro-F1 {m['rf_validation']['f1']:.3f} "
         f"(all features {m.get('rf_validation_all_features', {}).get('f1', float('nan')):.3f}), reward {doc['reward']['rf']['total']:.4f}",
         f"test macro-F1 {m['rf_test']['f1']:.3f} (all features {m['rf_test_all_features']['f1']:.3f}), "
         f"accuracy {m['rf_test']['accuracy']:.3f}",

@@ -126,6 +126,21 @@ def test_constant_column_refused_when_asked(tmp_path, capsys):
         (["--front-lambdas", "0,-0.01"], "--front-lambdas must be non-negative numbers"),
         (["--front-lambdas", "0,x"], "--front-lambdas must be comma-separated numbers"),
         (["--grid", "count=-1"], "reward count_penalty (grid count, --front-lambdas) must lie"),
+        (["--judge", "nowhere_pkg:Tree"], "judge nowhere_pkg:Tree: cannot import nowhere_pkg"),
+        (["--judge", "sklearn.tree:Nope"], "judge sklearn.tree:Nope: sklearn.tree has no class"),
+        (["--judge", "ExtraTreesClassifier"], "judge must be 'rf' or module:Class"),
+        (["--judge", "sklearn.linear_model:Ridge"], "is not a classifier"),
+        (["--judge", "collections:OrderedDict"], "has no fit(); it must be a scikit-learn"),
+        (
+            ["--judge", "sklearn.tree:DecisionTreeClassifier", "--judge-params", '{"depth": 3}'],
+            "bad judge_params",
+        ),
+        (
+            ["--judge", "sklearn.tree:DecisionTreeClassifier", "--judge-params", "[3]"],
+            "JSON object",
+        ),
+        (["--judge-params", "{bad"], "--judge-params is not valid JSON"),
+        (["--judge-params", '{"max_depth": 3}'], "the default forest is sized by rf_trees"),
     ],
 )
 def test_bad_train_options(argv, message, tmp_path, capsys):

@@ -7,9 +7,11 @@ import pytest
 from sklearn.ensemble import RandomForestClassifier
 from sklearn.model_selection import GridSearchCV
 from sklearn.pipeline import make_pipeline
+from sklearn.tree import DecisionTreeClassifier
 from sklearn.utils.estimator_checks import estimator_checks_generator
 
 from jaxsel import PPOSelector
+from jaxsel.search.select import heldout_metrics
 
 from .conftest import xor_table
 
@@ -122,6 +124,7 @@ def test_json_round_trip(tmp_path):
         "block_rows": 20,
         "random_state": 3,
         "fixed_features": ("n3",),
+        "judge": "sklearn.tree:DecisionTreeClassifier",
     }
     sel = PPOSelector(**params).fit(df, y)
     assert list(sel.feature_names_in_) == list(df.columns)
@@ -140,3 +143,7 @@ def test_json_round_trip(tmp_path):
     assert list(out.columns) == list(sel.get_feature_names_out()) and "n3" in out.columns
     np.testing.assert_array_equal(out.to_numpy(), sel.transform(df))
     np.testing.assert_allclose(back.feature_scores_, sel.feature_scores_, equal_nan=True)
+    # The judge tested the subset: a tree's test metrics, seeded by random_state, not a forest's.
+    ds = sel.make_dataset(df, y)
+    tree = heldout_metrics(ds, sel.get_support(), seed=3, judge=DecisionTreeClassifier())
+    assert sel.mask_document_["metrics"]["rf_test"] == pytest.approx(tree)

@@ -38,7 +38,25 @@ class RewardConfig:
     teacher: str = "rf"
     teacher_subsets: int = 256  # new visited subsets the network scores per calibration
     teacher_steps: int = 3000  # the network's training steps (``MaskedNetConfig.steps``)
+    # The classifier that judges subsets (calibration, verification, the polish, the test
+    # split): "rf", RandomForest(``rf_trees``); "module:Class" with ``judge_params``; or an
+    # unfitted scikit-learn classifier (``judge_spec``), cloned for every fit.
+    judge: object = "rf"
+    judge_params: dict = dataclasses.field(default_factory=dict)
     seed: int = 0
+
+    def judge_estimator(self):
+        """A fresh, unfitted judge; None for the forest."""
+        from jaxsel.reward.judge_spec import build_judge  # scikit-learn, host side only
+
+        return build_judge(self.judge, self.judge_params)
+
+    def as_dict(self) -> dict:
+        """The [reward_rows] section, the judge by its name (``judge_spec.judge_label``)."""
+        from jaxsel.reward.judge_spec import judge_label
+
+        doc = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        return doc | {"judge": judge_label(self.judge), "judge_params": dict(self.judge_params)}
 
     def validate(self) -> RewardConfig:
         """One-line errors for values that would otherwise fail deep inside the fit."""
@@ -70,4 +88,9 @@ class RewardConfig:
             raise JaxselError(
                 f"reward_rows.teacher must be one of {', '.join(TEACHERS)}, got {self.teacher!r}"
             )
+        if not isinstance(self.judge_params, dict):
+            raise JaxselError(
+                f"reward_rows.judge_params must be a table of parameters, got {self.judge_params!r}"
+            )
+        self.judge_estimator()
         return self

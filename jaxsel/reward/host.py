@@ -16,7 +16,7 @@ from jaxsel.reward import calibration_fit, compact
 from jaxsel.reward.calibration import Calibration
 from jaxsel.reward.composite import RewardParams, RewardWeights, evaluate_jit
 from jaxsel.reward.config import RewardConfig
-from jaxsel.reward.judge import ForestJudge
+from jaxsel.reward.judge import make_judge
 from jaxsel.reward.masked_net import MaskedNetConfig, fit_masked_net, score_masks
 from jaxsel.reward.metrics import agreement
 from jaxsel.reward.proxy_fit import fit_proxy
@@ -82,7 +82,8 @@ class Reward:
             calibration=Calibration.identity(self.n_features, cfg.calibration_capacity),
             soft_map=cfg.soft_map,
         )
-        self.judge = ForestJudge(
+        self.judge = make_judge(
+            cfg.judge_estimator(),
             self.X_rf_fit,
             self.y_rf_fit,
             self.X_rf_val,

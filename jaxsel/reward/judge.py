@@ -2,6 +2,7 @@
 subset's columns, scored on its held-out rows. Verdicts are cached by bitmask; a second forest
 (seed + 1) gives a second opinion; the first trees of the same forest, cut short, screen
 subsets cheaply, and the best partial forests are grown on to a full verdict instead of refit.
+``EstimatorJudge`` gives the same verdicts by any scikit-learn classifier.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import numpy as np
 from sklearn.ensemble import RandomForestClassifier
 
 from jaxsel import bitmask
+from jaxsel.reward.judge_spec import seeded_clone
 from jaxsel.reward.metrics import classification_metrics_np
 
 # Partial forests kept for a later full verdict (~1.4 MB each at 10 trees on the robot data).
@@ -114,3 +116,35 @@ class ForestJudge:
         if len(self._partial) > KEEP_PARTIAL:
             worst = min(self._partial, key=lambda k: self._partial[k][0])
             del self._partial[worst]
+
+
+class EstimatorJudge(ForestJudge):
+    """The same verdicts and caches by any scikit-learn classifier (``--judge``), a clone
+    fitted per subset, its ``random_state`` parameters (nested ones too) set to the verdict's
+    seed, so that the second opinion is a second fit where the judge is random. It has no
+    cheap screen: a screened move is a full fit, cached as the verdict, and the polish's
+    budget counts it as one."""
+
+    def __init__(self, estimator, X_fit, y_fit, X_val, y_val, n_classes, trees, seed, majority):
+        super().__init__(X_fit, y_fit, X_val, y_val, n_classes, trees, seed, majority)
+        self.estimator = estimator
+
+    def verdict(self, m, forest_seed: int) -> np.ndarray:
+        if not m.any():
+            return super().verdict(m, forest_seed)
+        est = seeded_clone(self.estimator, forest_seed)
+        est.fit(self.X_fit[:, m], self.y_fit)
+        self.trees_grown += self.trees  # one full fit in the polish's unit
+        self.forest_fits += 1
+        pred = est.predict(self.X_val[:, m])
+        return classification_metrics_np(self.y_val, pred, self.n_classes)
+
+    def screen(self, masks, trees: int) -> np.ndarray:
+        return self.metrics(masks)
+
+
+def make_judge(estimator, *args, **kwargs) -> ForestJudge:
+    """The forest judge, or where ``estimator`` is given an ``EstimatorJudge`` of it."""
+    if estimator is None:
+        return ForestJudge(*args, **kwargs)
+    return EstimatorJudge(estimator, *args, **kwargs)

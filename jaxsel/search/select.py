@@ -21,6 +21,7 @@ from jaxsel import bitmask
 from jaxsel import env as E
 from jaxsel.reward import METRICS
 from jaxsel.reward.host import Reward
+from jaxsel.reward.judge_spec import seeded_clone
 from jaxsel.reward.metrics import classification_metrics_np
 from jaxsel.search.candidates import candidates_fn, feature_scores, hill_climb
 from jaxsel.search.fixed_size import resize, swap_climb
@@ -225,16 +226,22 @@ def select_from_random_starts(
     return polish(reward, start, PolishConfig(max_fits=polish_fits))[0]
 
 
-def heldout_metrics(dataset, mask, seed: int = 0, trees: int = 100, n_jobs: int = -1) -> dict:
-    """RF(trees) fitted on the train split with the masked columns, scored on the test split.
-    The forest, and so the result, does not depend on ``n_jobs``."""
+def heldout_metrics(
+    dataset, mask, seed: int = 0, trees: int = 100, n_jobs: int = -1, judge=None
+) -> dict:
+    """RF(trees), or a clone of the classifier ``judge`` (its ``random_state`` set to
+    ``seed``), fitted on the train split with the masked columns and scored on the test
+    split. The forest, and so the result, does not depend on ``n_jobs``."""
     mask = np.asarray(mask, dtype=bool)
     tr, te = dataset.train(), dataset.test()
     if not mask.any():
         pred = np.full(len(te.y), np.bincount(tr.y).argmax())
     else:
-        rf = RandomForestClassifier(n_estimators=trees, random_state=seed, n_jobs=n_jobs)
-        rf.fit(tr.X[:, mask], tr.y)
-        pred = rf.predict(te.X[:, mask])
+        if judge is None:
+            model = RandomForestClassifier(n_estimators=trees, random_state=seed, n_jobs=n_jobs)
+        else:
+            model = seeded_clone(judge, seed)
+        model.fit(tr.X[:, mask], tr.y)
+        pred = model.predict(te.X[:, mask])
     vals = classification_metrics_np(te.y, pred, dataset.n_classes)
     return {name: float(v) for name, v in zip(METRICS, vals, strict=True)}
