@@ -93,3 +93,25 @@ def front(points: list[dict], out_dir, selected_k: int | None = None) -> str:
     path = f"{out_dir}/front.png"
     _save(fig, path)
     return path
+
+
+def stability(section: dict, selected, out_dir) -> str:
+    """Each feature's selection frequency over the bootstrap resamples (``mask.json``'s
+    ``stability``), most often first; the run's own selection in its own colour."""
+    freq = section["frequency"]
+    names = sorted(freq, key=lambda n: (-freq[n], n))
+    chosen = set(selected)
+    fig, ax = plt.subplots(figsize=(max(5.0, 0.28 * len(names)), 3.8))
+    colours = ["tab:blue" if n in chosen else "tab:gray" for n in names]
+    ax.bar(range(len(names)), [freq[n] for n in names], color=colours)
+    ax.set_xticks(range(len(names)), names, rotation=90, fontsize=7)
+    lo, hi = section["index_ci95"]
+    ax.set(
+        ylim=(0, 1.02),
+        ylabel="selected in resamples",
+        title=f"Stability over {section['resamples']} resamples: Nogueira index "
+        f"{section['index']:.2f} (95% CI {lo:.2f}–{hi:.2f}); blue: the run's subset",
+    )
+    path = f"{out_dir}/stability.png"
+    _save(fig, path)
+    return path

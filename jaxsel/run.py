@@ -43,6 +43,7 @@ from jaxsel.reward.host import Reward
 from jaxsel.reward.rows import screen_columns
 from jaxsel.search import select as S
 from jaxsel.search.polish import POLISH_FITS, best_judged
+from jaxsel.stability import stability_section
 
 OWN_FILES = {"mask.json", "metrics.jsonl", "run.json", "checkpoints"}
 CURVE_KEYS = ("episodes", "episode_return", "value_loss", "n_features", "jaccard")
@@ -68,6 +69,7 @@ class RunSpec:
     constant_columns: str = "drop"  # a column flat on the rows it is fitted on: drop | error
     k: int | None = None  # select exactly k features (``select(k=)``); None: as many as pay
     keep_features: tuple = ()  # names every subset holds, counted in its size (``forced``)
+    stability: int = 0  # the selection repeated on this many block bootstrap resamples
 
     def resolved(self) -> dict:
         w = self.weights
@@ -98,6 +100,7 @@ class RunSpec:
             }
             | ({} if self.k is None else {"k": self.k})
             | ({"keep_features": list(self.keep_features)} if self.keep_features else {})
+            | ({"stability": self.stability} if self.stability else {})
             | (
                 {"front_polish_fits": self.front_polish_fits}
                 if "count_penalty" in self.grid
@@ -185,7 +188,7 @@ def train_run(
     spec.config.validate()
     fingerprint = dataset.fingerprint()
     identity = spec.identity(fingerprint)
-    full_names = dataset.feature_names
+    full_names, whole = dataset.feature_names, dataset
     dataset, dropped = screen_columns(dataset, spec.reward_config, spec.constant_columns)
     check_kept(spec.keep_features, dataset.feature_names, dropped)
     forced = forced_mask(dataset, spec)  # bad input refused before anything is written
@@ -226,9 +229,12 @@ def train_run(
         "rf_validation_all_features": named_metrics(judge_all),
         "proxy_validation": named_metrics(sel.proxy["metrics"]),
     }
-    doc = _document(run, sel, metrics, fingerprint, time.perf_counter() - t_start, front)
+    stable = stability_section(whole, spec, spec.stability, progress) if spec.stability else None
+    doc = _document(run, sel, metrics, fingerprint, time.perf_counter() - t_start, front, stable)
     doc = widen_document(doc, full_names, dropped)
     if out is not None:
+        if stable:
+            plots.stability(stable, doc["selected"], out)
         save_mask(out / "mask.json", doc)
     return doc
 
@@ -350,7 +356,7 @@ def _train_chunks(run: _Run, progress: bool) -> None:
     """The jitted chunks of updates, with RF calibration, metrics and checkpoints between;
     with ``patience``, until the best RF-judged reward stops rising (``_early_stop``)."""
     config = run.spec.config
-    bar = _progress(config.num_chunks, run.start_chunk, progress)
+    bar = progress_bar(config.num_chunks, run.start_chunk, progress)
     if run.lines and run.lines[-1].get("stopped"):  # resumed after an early stop
         bar.close()
         return
@@ -442,7 +448,7 @@ def _select(run: _Run, progress: bool = False) -> S.Selection:
     spec = run.spec
     n_agents = len(run.seeds)
     lams = count_penalties(run.grid_rows, spec.weights)
-    with _progress(n_agents + len(set(lams)), 0, progress, desc="selection", unit="step") as bar:
+    with progress_bar(n_agents + len(set(lams)), 0, progress, desc="selection", unit="step") as bar:
         return S.select(
             run.reward,
             _host(run.runner),
@@ -492,7 +498,13 @@ def _front(sel: S.Selection, dataset, rc: RewardConfig) -> list[dict]:
 
 
 def _document(
-    run: _Run, sel: S.Selection, metrics: dict, fingerprint: dict, wall_s: float, front=None
+    run: _Run,
+    sel: S.Selection,
+    metrics: dict,
+    fingerprint: dict,
+    wall_s: float,
+    front=None,
+    stability=None,
 ):
     spec, dataset = run.spec, run.dataset
     last = run.lines[-1]["episode_return_per_agent"] if run.lines else None
@@ -539,6 +551,7 @@ def _document(
         },
         agents=agents,
         front=front,
+        stability=stability,
     )
 
 
@@ -705,7 +718,7 @@ def agent_sharding(devices: int, n_agents: int):
     return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("agents"))
 
 
-def _progress(total, initial, enabled, desc="chunks", unit="chunk"):
+def progress_bar(total, initial, enabled, desc="chunks", unit="chunk"):
     from tqdm.auto import tqdm
 
     return tqdm(

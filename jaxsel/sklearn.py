@@ -45,8 +45,10 @@ class PPOSelector(SelectorMixin, BaseEstimator):
     as one program; ``front_`` lists a subset per penalty (k, names, RF-verified and test
     macro-F1) and the support stays ``count_penalty``'s, the only point polished unless
     ``front_polish_fits`` gives the others a budget too. ``fixed_features`` (column names, or
-    positions in X): always selected, counted in the size, never offered to the agent. ``patience``: training stops once the
-    best RF-judged reward has not risen for that many calibrations.
+    positions in X): always selected, counted in the size, never offered to the agent.
+    ``patience``: training stops once the best RF-judged reward has not risen for that many
+    calibrations. ``stability=B``: the selection repeated on B block bootstrap resamples of
+    the rows; ``stability_`` holds each feature's frequency and Nogueira's index.
     """
 
     def __init__(
@@ -77,6 +79,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         front_lambdas: tuple | None = None,
         front_polish_fits: int = 0,
         fixed_features: tuple | None = None,
+        stability: int = 0,
         random_state: int = 0,
     ):
         self.total_steps = total_steps
@@ -105,6 +108,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         self.front_lambdas = front_lambdas
         self.front_polish_fits = front_polish_fits
         self.fixed_features = fixed_features
+        self.stability = stability
         self.random_state = random_state
 
     def run_spec(self):
@@ -137,6 +141,9 @@ class PPOSelector(SelectorMixin, BaseEstimator):
                 raise JaxselError(f"k must be an integer ≥ 1, got {self.k!r}")
             if grid:
                 raise JaxselError("k selects one subset of k features, a front one per penalty")
+        st = self.stability
+        if isinstance(st, bool) or not isinstance(st, numbers.Integral) or st == 1 or st < 0:
+            raise JaxselError(f"stability must be 0 (off) or an integer ≥ 2, got {st!r}")
         fpf = self.front_polish_fits
         if isinstance(fpf, bool) or not isinstance(fpf, numbers.Integral) or fpf < 0:
             raise JaxselError(f"front_polish_fits must be an integer ≥ 0, got {fpf!r}")
@@ -161,6 +168,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
             k=None if self.k is None else int(self.k),
             front_polish_fits=int(fpf),
             keep_features=self._fixed_names(),
+            stability=int(st),
         )
 
     def _fixed_names(self, feature_names=None) -> tuple:
@@ -237,6 +245,8 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         self.support_ = np.asarray(doc["mask"], dtype=bool)
         if "front" in doc:
             self.front_ = doc["front"]
+        if "stability" in doc:
+            self.stability_ = doc["stability"]
         self.feature_scores_ = np.array(
             [
                 np.nan if doc["feature_scores"][n] is None else doc["feature_scores"][n]
@@ -296,6 +306,7 @@ _CONFIG_KEYS = {
     "k": ("selection", "k"),
     "fixed_features": ("selection", "keep_features"),
     "front_polish_fits": ("selection", "front_polish_fits"),
+    "stability": ("selection", "stability"),
     "rf_trees": ("reward_rows", "rf_trees"),
     "teacher": ("reward_rows", "teacher"),
     "judge": ("reward_rows", "judge"),

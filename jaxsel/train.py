@@ -101,6 +101,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="select exactly K features: the candidates brought to K and searched by swaps",
     )
     run.add_argument(
+        "--stability",
+        type=int,
+        metavar="B",
+        help="repeat the selection on B block bootstrap resamples of the training rows: each "
+        "feature's selection frequency and Nogueira's stability index in mask.json, "
+        "stability.png (B more runs' time)",
+    )
+    run.add_argument(
         "--judge",
         metavar="MODULE:CLASS",
         help="the classifier that judges subsets (calibration, verification, the polish, the "
@@ -171,6 +179,8 @@ def spec_from_args(args) -> RunSpec:
         selection["k"] = args.k
     if args.front_polish_fits is not None:
         selection["front_polish_fits"] = args.front_polish_fits
+    if args.stability is not None:
+        selection["stability"] = args.stability
     if args.keep_features is not None:
         selection["keep_features"] = [n.strip() for n in args.keep_features.split(",") if n.strip()]
     keep = selection.get("keep_features", [])
@@ -178,7 +188,10 @@ def spec_from_args(args) -> RunSpec:
         raise JaxselError(f"selection keep_features must be a list of column names, got {keep!r}")
     if args.keep_features is not None and not keep:
         raise JaxselError("--keep-features needs at least one column name")
-    least = {"starts": 0, "verify_top": 1, "polish_fits": 0, "front_polish_fits": 0, "k": 1}
+    least = {
+        "starts": 0, "verify_top": 1, "polish_fits": 0, "front_polish_fits": 0, "k": 1,
+        "stability": 2,
+    }  # fmt: skip
     for key, low in least.items():
         v = selection.get(key, low)
         if isinstance(v, bool) or not isinstance(v, int) or v < low:
@@ -240,6 +253,7 @@ def spec_from_args(args) -> RunSpec:
         constant_columns=selection.get("constant_columns", RunSpec.constant_columns),
         k=selection.get("k"),
         keep_features=tuple(keep),
+        stability=selection.get("stability", 0),
     )
 
 
@@ -265,6 +279,13 @@ def summary_text(doc: dict, out) -> str:
         f"accuracy {m['rf_test']['accuracy']:.3f}",
         f"wall-clock {doc['provenance']['wall_clock_s']:.1f} s",
     ]
+    if "stability" in doc:
+        st = doc["stability"]
+        lo, hi = st["index_ci95"]
+        lines.append(
+            f"stability over {st['resamples']} resamples: Nogueira index {st['index']:.2f} "
+            f"(95% CI {lo:.2f}–{hi:.2f}), sizes {min(st['sizes'])}–{max(st['sizes'])}"
+        )
     if out is not None:
         lines.append(f"wrote {Path(out) / 'mask.json'}")
     return "\n".join(lines)

@@ -126,6 +126,7 @@ def test_constant_column_refused_when_asked(tmp_path, capsys):
         (["--front-lambdas", "0,-0.01"], "--front-lambdas must be non-negative numbers"),
         (["--front-lambdas", "0,x"], "--front-lambdas must be comma-separated numbers"),
         (["--grid", "count=-1"], "reward count_penalty (grid count, --front-lambdas) must lie"),
+        (["--stability", "1"], "--stability must be an integer ≥ 2, got 1"),
         (["--judge", "nowhere_pkg:Tree"], "judge nowhere_pkg:Tree: cannot import nowhere_pkg"),
         (["--judge", "sklearn.tree:Nope"], "judge sklearn.tree:Nope: sklearn.tree has no class"),
         (["--judge", "ExtraTreesClassifier"], "judge must be 'rf' or module:Class"),

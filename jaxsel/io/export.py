@@ -38,6 +38,7 @@ def mask_document(
     agents: list | None = None,
     dropped: list | None = None,
     front: list | None = None,
+    stability: dict | None = None,
 ) -> dict:
     """Assemble (and validate) the mask JSON document."""
     mask = [bool(b) for b in np.asarray(mask, dtype=bool)]
@@ -65,6 +66,8 @@ def mask_document(
         doc["dropped"] = dropped
     if front:
         doc["front"] = front
+    if stability:
+        doc["stability"] = stability
     validate_document(doc, "mask document")
     return doc
 
@@ -87,6 +90,7 @@ def widen_document(doc: dict, names, dropped: list, fingerprint: dict | None = N
         agents=doc.get("agents"),
         dropped=dropped,
         front=doc.get("front"),
+        stability=doc.get("stability"),
     )
 
 
