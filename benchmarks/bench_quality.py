@@ -89,6 +89,7 @@ def run_method(
     its order (classic) or its front's masks by count penalty (``jaxsel_front``), the columns
     screened out, and its wall-clock seconds. ``jaxsel_k`` selects ``k_jaxsel`` features."""
     from jaxsel import PPOSelector, data
+    from jaxsel import env as E
     from jaxsel.reward.host import Reward
     from jaxsel.reward.rows import screen_columns
     from jaxsel.search import classic
@@ -141,7 +142,11 @@ def run_method(
                 reward,
                 seed=spec.reward_config.seed,
                 n_starts=spec.selection_starts + 2,
-                init_p=spec.base.init_p,
+                init_p=float(
+                    E.start_probability(
+                        spec.base.init_p, screened.n_features, spec.config.start_features
+                    )
+                ),
                 verify_top=spec.verify_top,
                 polish_fits=spec.polish_fits,
             )

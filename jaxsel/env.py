@@ -30,6 +30,8 @@ class EnvParams(struct.PyTreeNode):
     max_steps: int = struct.field(pytree_node=False, default=0)  # 0 → d + 1
     init_mode: str = struct.field(pytree_node=False, default="bernoulli")
     init_size: int = struct.field(pytree_node=False, default=0)  # for init_mode="fixed"
+    # A Bernoulli start's mean size at most (``start_probability``); 0: init_p·d.
+    start_features: int = struct.field(pytree_node=False, default=0)
     # Features every subset holds (``--keep-features``): in each start, so never an action.
     forced: tuple = struct.field(pytree_node=False, default=())
     # Optional pool of scored initial subsets with their proxy caches (``with_initial_pool``):
@@ -66,6 +68,12 @@ class EnvParams(struct.PyTreeNode):
         return K
 
     @property
+    def start_p(self):
+        """The Bernoulli start's probability: ``init_p``, lowered on wide data to
+        ``start_features / d`` (``start_probability``)."""
+        return start_probability(self.init_p, self.n_features, self.start_features)
+
+    @property
     def forced_mask(self):
         """(d,) bool: the features every subset holds."""
         return jnp.zeros(self.n_features, bool).at[jnp.asarray(self.forced, int)].set(True)
@@ -75,6 +83,15 @@ class EnvParams(struct.PyTreeNode):
         if not self.forced:
             return mask
         return mask | self.forced_mask
+
+
+def start_probability(init_p, d: int, start_features: int):
+    """``init_p``, or ``start_features / d`` where that is smaller (``start_features`` > 0):
+    a Bernoulli(0.1) start on 500 columns holds 50, most of them noise, and an add-only
+    episode cannot drop them; 8 leaves every table of up to 80 columns at ``init_p`` = 0.1."""
+    if not start_features:
+        return init_p
+    return jnp.minimum(init_p, start_features / d)
 
 
 class EnvState(struct.PyTreeNode):
@@ -98,11 +115,11 @@ def _initial_mask(key, params: EnvParams):
 
 
 def random_start(key, params: EnvParams):
-    """A Bernoulli(``init_p``) subset with the forced features, capped to
+    """A Bernoulli(``params.start_p``) subset with the forced features, capped to
     ``params.start_cap`` features (the forced ones always kept)."""
     return cap_start(
         jax.random.fold_in(key, 1),
-        jax.random.bernoulli(key, params.init_p, (params.n_features,)),
+        jax.random.bernoulli(key, params.start_p, (params.n_features,)),
         params,
     )
 

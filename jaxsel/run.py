@@ -307,6 +307,7 @@ def _build(dataset, spec: RunSpec, out: Path | None, identity: str, forced) -> _
         max_steps=config.max_steps,
         init_mode=config.init_mode,
         init_size=config.init_size,
+        start_features=config.start_features,
         forced=tuple(int(i) for i in np.flatnonzero(forced)),
     )
     sharding = agent_sharding(spec.devices, len(seeds))  # refused before anything compiles

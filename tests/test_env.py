@@ -185,3 +185,23 @@ def test_the_env_and_the_agents_import_without_scikit_learn():
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr[-2000:]
     assert res.stdout.strip() == "[]"
+
+
+def test_a_bernoulli_start_holds_at_most_start_features_on_average(params):
+    """d = 40 at init_p = 0.2: 8 features a start; ``start_features`` = 2 lowers it to 2, in
+    the resets and the initial pool alike."""
+    assert E.start_probability(0.1, 23, 8) == 0.1  # up to 80 columns, the default is untouched
+    assert float(E.start_probability(0.1, 500, 8)) == pytest.approx(0.016)
+    assert E.start_probability(0.3, 500, 0) == 0.3
+    keys = jax.random.split(jax.random.PRNGKey(1), 400)
+
+    def mean_size(p):
+        masks = jax.vmap(E.random_start, in_axes=(0, None))(keys, p)
+        return float(masks.sum(1).mean())
+
+    assert mean_size(params) == pytest.approx(8, abs=0.6)
+    lowered = params.replace(start_features=2)
+    assert mean_size(lowered) == pytest.approx(2, abs=0.3)
+    pool = E.with_initial_pool(keys[0], lowered, 256)
+    sizes = np.asarray(bitmask.unpack(pool.pool_words, 40)).sum(1)
+    assert sizes.mean() == pytest.approx(2, abs=0.4)

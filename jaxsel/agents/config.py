@@ -29,6 +29,9 @@ class TrainConfig:
     max_steps: int = 0  # episode step budget; 0 → d + 1
     init_mode: str = "bernoulli"
     init_size: int = 0
+    # A Bernoulli start holds init_p·d features on average, at most this many (init_p lowered
+    # to start_features / d on wide data: ``env.start_probability``); 0: no limit.
+    start_features: int = 8
     # Auto-resets draw from a per-update pool of max(num_envs, 64) scored initial subsets.
     reset_pool: bool = True
     calibrate_every: int = 3  # chunks between RF calibrations; 0 disables
@@ -88,6 +91,7 @@ class TrainConfig:
             "max_steps",
             "init_size",
             "patience",
+            "start_features",
         ):
             if getattr(self, name) < 0:
                 raise JaxselError(f"{name} must not be negative, got {getattr(self, name)}")

@@ -26,10 +26,10 @@ def feature_scores(reward_sum, count) -> np.ndarray:
 
 
 def candidate_words(net_params, hidden, env_params: E.EnvParams, key, n_random: int):
-    """Greedy final subsets from the empty set and ``n_random`` Bernoulli(init_p) starts (each
-    with the forced features; on wide data capped, ``EnvParams.start_cap``)."""
+    """Greedy final subsets from the empty set and ``n_random`` Bernoulli(``start_p``) starts
+    (each with the forced features; on wide data capped, ``EnvParams.start_cap``)."""
     d = env_params.n_features
-    starts = jax.random.bernoulli(key, env_params.init_p, (n_random, d))
+    starts = jax.random.bernoulli(key, env_params.start_p, (n_random, d))
     keys = jax.random.split(jax.random.fold_in(key, 1), n_random)
     starts = jax.vmap(E.cap_start, in_axes=(0, 0, None))(keys, starts, env_params)
     starts = jnp.concatenate([env_params.with_forced(jnp.zeros((1, d), bool)), starts])
