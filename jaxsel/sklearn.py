@@ -193,12 +193,15 @@ class PPOSelector(SelectorMixin, BaseEstimator):
                 raise JaxselError(f"fixed_features must be column names or indices, got {f!r}")
         return tuple(names)
 
-    def fit(self, X, y, groups=None):
-        """Train the agent on (X, y) and keep the selected subset. Returns self."""
+    def fit(self, X, y, groups=None, sample_weight=None):
+        """Train the agent on (X, y) and keep the selected subset. Returns self.
+        ``sample_weight``: (n,) non-negative row weights for the reward's rows (the proxy's
+        class statistics and held-out metrics), the judge's fits and scores, and the test
+        split's metrics; a row of weight 0 counts as if it were not there."""
         from jaxsel.run import train_run
 
         spec = self.run_spec()  # the parameters are checked before the data
-        ds = self.make_dataset(X, y, groups)
+        ds = self.make_dataset(X, y, groups, sample_weight)
         spec = dataclasses.replace(spec, keep_features=self._fixed_names(ds.feature_names))
         doc = train_run(ds, spec, out=None, progress=False)
         params = {
@@ -211,9 +214,10 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         self._set_from_document(self.mask_document_)
         return self
 
-    def make_dataset(self, X, y, groups=None):
+    def make_dataset(self, X, y, groups=None, sample_weight=None):
         """The ``Dataset`` that ``fit`` selects on: rows in time order, held-out blocks of
-        ``block_rows`` rows (or ``groups``), labels coded 0..C−1 (``classes_``)."""
+        ``block_rows`` rows (or ``groups``), labels coded 0..C−1 (``classes_``), the rows
+        weighted by ``sample_weight``."""
         X, y = validate_data(self, X, y, dtype=np.float64, ensure_min_samples=2)
         check_classification_targets(y)
         self.classes_, y_enc = np.unique(y, return_inverse=True)
@@ -239,6 +243,8 @@ class PPOSelector(SelectorMixin, BaseEstimator):
             test_size=self.test_size,
             seed=int(self.random_state),
         )
+        if sample_weight is not None:
+            ds = dataclasses.replace(ds, weight=_sample_weight(sample_weight, n))
         return data.validate(ds)
 
     def _set_from_document(self, doc):
@@ -283,6 +289,23 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         tags.target_tags.required = True
         tags.input_tags.allow_nan = False
         return tags
+
+
+def _sample_weight(sample_weight, n: int) -> np.ndarray | None:
+    """(n,) float64 weights, refused with one line unless finite, non-negative, one per row
+    and not all zero; None where they are all equal (the unweighted run: scikit-learn's
+    forest draws its bootstrap otherwise given weights, even equal ones)."""
+    try:
+        w = np.asarray(sample_weight, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise JaxselError("sample_weight must be numbers, one per row") from None
+    if w.shape != (n,):
+        raise JaxselError(f"sample_weight must have one weight per row ({n}), got shape {w.shape}")
+    if not np.isfinite(w).all() or (w < 0).any():
+        raise JaxselError("sample_weight must be finite and non-negative")
+    if not w.any():
+        raise JaxselError("sample_weight is zero for every row")
+    return None if (w == w[0]).all() else w
 
 
 # A CLI run's resolved config, by section and key, for the parameters it records.

@@ -56,6 +56,20 @@ def test_metrics_equal_sklearn(case):
         f1_score(y_true, y_pred, **kw),
     ]
     np.testing.assert_allclose(got, want, atol=1e-6)
+    # Row weights (``sample_weight``), some zero, in the jitted and the NumPy twin alike.
+    w = np.array([rnd.choice([0.0, 0.5, 1.0, 3.0]) for _ in y_true])
+    w[:c] = 1.0  # every class keeps some weight
+    got_w = np.asarray(
+        classification_metrics(jnp.asarray(y_true), jnp.asarray(y_pred), c, jnp.asarray(w))
+    )
+    want_w = [
+        accuracy_score(y_true, y_pred, sample_weight=w),
+        precision_score(y_true, y_pred, sample_weight=w, **kw),
+        recall_score(y_true, y_pred, sample_weight=w, **kw),
+        f1_score(y_true, y_pred, sample_weight=w, **kw),
+    ]
+    np.testing.assert_allclose(got_w, want_w, atol=1e-5)
+    np.testing.assert_allclose(classification_metrics_np(y_true, y_pred, c, w), want_w, atol=1e-9)
 
 
 def test_sweep_inverse_matches_numpy():

@@ -27,8 +27,13 @@ FAST = dict(
     rf_trees=10,  # the RF judge's forest: small keeps the ~45 estimator checks quick
 )
 
-# Checks expected to fail, with the reason: none at present (every check passes).
-EXPECTED_FAILURES: dict[str, str] = {}
+# Checks expected to fail, with the reason.
+EXPECTED_FAILURES: dict[str, str] = {
+    "check_sample_weight_equivalence_on_dense_data": "a weight is not a repetition: the "
+    "reward's rows are split by blocks and subsampled, and the forest's bootstrap draws a "
+    "weighted row otherwise than its copies (its random data, with weights 0, also leaves a "
+    "class no weight on the fit rows, which is refused)",
+}
 
 
 def xor_data(n=600):
@@ -54,6 +59,12 @@ NEW_SHAPE_CHECKS = {
     "check_positive_only_tag_during_fit",
     "check_fit_check_is_fitted",
     "check_estimators_fit_returns_self",
+    "check_sample_weights_pandas_series",
+    "check_sample_weights_not_an_array",
+    "check_sample_weights_list",
+    "check_sample_weights_shape",
+    "check_sample_weights_not_overwritten",
+    "check_sample_weight_equivalence_on_dense_data",
 }
 
 
@@ -65,11 +76,13 @@ def _estimator_checks():
     checks = estimator_checks_generator(
         PPOSelector(**FAST), expected_failed_checks=EXPECTED_FAILURES, mark="xfail"
     )
-    for estimator, check in checks:
+    for item in checks:  # an expected failure comes as a pytest.param with its xfail mark
+        (estimator, check), marks = getattr(item, "values", item), list(getattr(item, "marks", ()))
         if _check_name(check) == "check_array_api_input":  # needs SCIPY_ARRAY_API; no arrays API
             continue
-        slow = [pytest.mark.slow] if _check_name(check) in NEW_SHAPE_CHECKS else []
-        yield pytest.param(estimator, check, marks=slow, id=_check_name(check))
+        if _check_name(check) in NEW_SHAPE_CHECKS:
+            marks.append(pytest.mark.slow)
+        yield pytest.param(estimator, check, marks=marks, id=_check_name(check))
 
 
 @pytest.mark.parametrize(("estimator", "check"), list(_estimator_checks()))
@@ -126,7 +139,8 @@ def test_json_round_trip(tmp_path):
         "fixed_features": ("n3",),
         "judge": "sklearn.tree:DecisionTreeClassifier",
     }
-    sel = PPOSelector(**params).fit(df, y)
+    weight = np.where(np.arange(len(y)) % 3 == 0, 2.0, 1.0)
+    sel = PPOSelector(**params).fit(df, y, sample_weight=weight)
     assert list(sel.feature_names_in_) == list(df.columns)
     assert "n3" in sel.get_feature_names_out()  # a noise column, kept as asked
     assert set(sel.get_feature_names_out()) <= set(df.columns)
@@ -143,7 +157,8 @@ def test_json_round_trip(tmp_path):
     assert list(out.columns) == list(sel.get_feature_names_out()) and "n3" in out.columns
     np.testing.assert_array_equal(out.to_numpy(), sel.transform(df))
     np.testing.assert_allclose(back.feature_scores_, sel.feature_scores_, equal_nan=True)
-    # The judge tested the subset: a tree's test metrics, seeded by random_state, not a forest's.
-    ds = sel.make_dataset(df, y)
+    # The judge tested the subset: a tree's test metrics, seeded by random_state, not a
+    # forest's, on the weighted rows.
+    ds = sel.make_dataset(df, y, sample_weight=weight)
     tree = heldout_metrics(ds, sel.get_support(), seed=3, judge=DecisionTreeClassifier())
     assert sel.mask_document_["metrics"]["rf_test"] == pytest.approx(tree)

@@ -27,6 +27,7 @@ class Dataset:
     condition: np.ndarray  # (n,) operating-condition id (0 when unknown)
     is_test: np.ndarray  # (n,) bool
     meta: dict = dataclasses.field(default_factory=dict)
+    weight: np.ndarray | None = None  # (n,) row weights (``sample_weight``); None: ones
 
     @property
     def n_features(self) -> int:
@@ -46,6 +47,7 @@ class Dataset:
             block=self.block[mask],
             condition=self.condition[mask],
             is_test=self.is_test[mask],
+            weight=None if self.weight is None else self.weight[mask],
         )
 
     def train(self) -> Dataset:
@@ -68,6 +70,8 @@ class Dataset:
         h = hashlib.sha256()
         for arr in (self.X, self.y, self.is_test):
             h.update(np.ascontiguousarray(arr).tobytes())
+        if self.weight is not None:
+            h.update(np.ascontiguousarray(self.weight, np.float64).tobytes())
         h.update("\x1f".join(self.feature_names).encode())
         h.update("\x1f".join(self.class_names).encode())
         return {

@@ -91,8 +91,8 @@ def _reward(params: RewardParams, logdet, quad, masks, with_soft: bool = False):
     forms (G, B, n)."""
     p = params.proxy
     s = class_scores(p, component_scores(p, logdet, quad))
-    metrics = classification_metrics(p.y_val, jnp.argmax(s, axis=0), p.n_classes)
-    soft = soft_or_nan(p.y_val, s, with_soft or params.soft_map)
+    metrics = classification_metrics(p.y_val, jnp.argmax(s, axis=0), p.n_classes, p.w_val)
+    soft = soft_or_nan(p.y_val, s, with_soft or params.soft_map, p.w_val)
     return score_metrics(params, metrics, soft, masks.astype(jnp.float32))
 
 

@@ -100,8 +100,9 @@ def evaluate(params: RewardParams, masks, with_soft: bool = False):
 def score_class_scores(params: RewardParams, s, m):
     """The composite reward of (C, B, n_val) class log-scores for the (B, d) float masks."""
     pred = jnp.argmax(s, axis=0)
-    metrics = classification_metrics(params.proxy.y_val, pred, params.proxy.n_classes)
-    return score_metrics(params, metrics, soft_or_nan(params.proxy.y_val, s, params.soft_map), m)
+    p = params.proxy
+    metrics = classification_metrics(p.y_val, pred, p.n_classes, p.w_val)
+    return score_metrics(params, metrics, soft_or_nan(p.y_val, s, params.soft_map, p.w_val), m)
 
 
 def score_metrics(params: RewardParams, metrics, soft, m):

@@ -8,6 +8,7 @@ import copy
 
 import jax.numpy as jnp
 import numpy as np
+from sklearn.utils.validation import has_fit_parameter
 
 from jaxsel import bitmask
 from jaxsel.data import Dataset
@@ -38,6 +39,30 @@ def _check_masks(masks, d):
     if masks.ndim != 2 or masks.shape[1] != d:
         raise JaxselError(f"masks must have {d} entries (one per feature), got shape {masks.shape}")
     return masks.astype(bool)
+
+
+def _check_weighted(reward, cfg: RewardConfig) -> None:
+    """Refuse row weights that leave a class without weight, or a judge or teacher that
+    cannot take them."""
+    sides = (
+        ("fit", reward.y_fit, reward.w_fit, 2),  # a class's covariance needs two rows
+        ("held-out", reward.y_rf_val, reward.w_rf_val, 1),
+    )
+    for side, y, w, least in sides:
+        rows = np.bincount(y, weights=(w > 0).astype(float), minlength=reward.n_classes)
+        if (rows < least).any():
+            name = reward.dataset.class_names[int(np.argmin(rows))]
+            what = "no weight" if rows.min() == 0 else "weight on one row only"
+            raise JaxselError(
+                f"sample_weight gives class {name} {what} on the reward's {side} rows"
+            )
+    if cfg.teacher != "rf":
+        raise JaxselError("sample_weight is not supported with teacher 'masked_net'")
+    judge = cfg.judge_estimator()
+    if judge is not None and not has_fit_parameter(judge, "sample_weight"):
+        raise JaxselError(
+            f"judge {type(judge).__name__}'s fit takes no sample_weight; choose another judge"
+        )
 
 
 class Reward:
@@ -75,7 +100,16 @@ class Reward:
         self.rf_rows = rows.rf_fit
         self.X_rf_fit, self.y_rf_fit = self.X_fit[self.rf_rows], self.y_fit[self.rf_rows]
         self.weights = weights or RewardWeights.default()
-        proxy = fit_proxy(self.X_fit, self.y_fit, self.X_val, self.y_val, C, cfg)
+        w = None if ds.weight is None else train.weight
+        self.w_fit = None if w is None else w[rows.fit]  # row weights (``sample_weight``)
+        self.w_val = None if w is None else w[rows.val]
+        self.w_rf_fit = None if w is None else self.w_fit[self.rf_rows]
+        self.w_rf_val = None if w is None else w[rows.rf_val]
+        if w is not None:
+            _check_weighted(self, cfg)
+        proxy = fit_proxy(
+            self.X_fit, self.y_fit, self.X_val, self.y_val, C, cfg, self.w_fit, self.w_val
+        )
         self.params = RewardParams(
             weights=self.weights,
             proxy=proxy,
@@ -91,7 +125,9 @@ class Reward:
             C,
             trees=cfg.rf_trees,
             seed=cfg.seed,
-            majority=np.bincount(self.y_fit).argmax(),
+            majority=np.bincount(self.y_fit, weights=self.w_fit).argmax(),
+            w_fit=self.w_rf_fit,
+            w_val=self.w_rf_val,
         )
         self.teacher, self.teacher_cache = None, {}
         if cfg.teacher == "masked_net":

@@ -28,8 +28,11 @@ class ForestJudge:
     """Verdicts (4 metrics) of the forest on (d,) bool subsets. Every cache holds metrics, not
     rewards, so that rewards of any weights (a front's count penalties) share one judge."""
 
-    def __init__(self, X_fit, y_fit, X_val, y_val, n_classes, trees, seed, majority):
+    def __init__(
+        self, X_fit, y_fit, X_val, y_val, n_classes, trees, seed, majority, w_fit=None, w_val=None
+    ):
         self.X_fit, self.y_fit, self.X_val, self.y_val = X_fit, y_fit, X_val, y_val
+        self.w_fit, self.w_val = w_fit, w_val  # row weights (``sample_weight``); None: ones
         self.n_classes, self.trees, self.seed = n_classes, trees, seed
         self.majority = majority  # the empty subset's prediction: the fit rows' majority class
         self.cache: dict[bytes, np.ndarray] = {}  # packed subset → metrics (4,)
@@ -67,7 +70,7 @@ class ForestJudge:
         """One uncached verdict by the forest with ``forest_seed``."""
         if not m.any():
             pred = np.full(len(self.y_val), self.majority)
-            return classification_metrics_np(self.y_val, pred, self.n_classes)
+            return classification_metrics_np(self.y_val, pred, self.n_classes, self.w_val)
         partial = self._partial.pop(_key(m), None) if forest_seed == self.seed else None
         rf = partial[1] if partial else self._forest(self.trees, forest_seed)
         return self._grow(rf, m, self.trees)
@@ -105,11 +108,11 @@ class ForestJudge:
         """Grow ``rf`` to ``trees`` trees on the fit rows; its held-out metrics."""
         done = len(getattr(rf, "estimators_", ()))
         rf.set_params(n_estimators=trees)
-        rf.fit(self.X_fit[:, m], self.y_fit)
+        rf.fit(self.X_fit[:, m], self.y_fit, sample_weight=self.w_fit)
         self.trees_grown += trees - done
         self.forest_fits += 1
         pred = rf.predict(self.X_val[:, m])
-        return classification_metrics_np(self.y_val, pred, self.n_classes)
+        return classification_metrics_np(self.y_val, pred, self.n_classes, self.w_val)
 
     def _keep_partial(self, key: bytes, screen: float, rf) -> None:
         self._partial[key] = (screen, rf)
@@ -125,19 +128,20 @@ class EstimatorJudge(ForestJudge):
     cheap screen: a screened move is a full fit, cached as the verdict, and the polish's
     budget counts it as one."""
 
-    def __init__(self, estimator, X_fit, y_fit, X_val, y_val, n_classes, trees, seed, majority):
-        super().__init__(X_fit, y_fit, X_val, y_val, n_classes, trees, seed, majority)
+    def __init__(self, estimator, *args, **kwargs):
+        super().__init__(*args, **kwargs)
         self.estimator = estimator
 
     def verdict(self, m, forest_seed: int) -> np.ndarray:
         if not m.any():
             return super().verdict(m, forest_seed)
         est = seeded_clone(self.estimator, forest_seed)
-        est.fit(self.X_fit[:, m], self.y_fit)
+        weight = {} if self.w_fit is None else {"sample_weight": self.w_fit}
+        est.fit(self.X_fit[:, m], self.y_fit, **weight)
         self.trees_grown += self.trees  # one full fit in the polish's unit
         self.forest_fits += 1
         pred = est.predict(self.X_val[:, m])
-        return classification_metrics_np(self.y_val, pred, self.n_classes)
+        return classification_metrics_np(self.y_val, pred, self.n_classes, self.w_val)
 
     def screen(self, masks, trees: int) -> np.ndarray:
         return self.metrics(masks)

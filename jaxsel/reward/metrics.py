@@ -11,14 +11,17 @@ from scipy import stats
 METRICS = ("accuracy", "precision", "recall", "f1")
 
 
-def classification_metrics(y_true, y_pred, n_classes: int):
+def classification_metrics(y_true, y_pred, n_classes: int, weight=None):
     """accuracy and macro precision / recall / F1 (zero_division=0), as scikit-learn computes
-    them when every class occurs in ``y_true``. ``y_true`` is (n,); ``y_pred`` may carry
-    leading batch axes. Rows whose true label is −1 are padding and count nowhere. The counts
-    are one small matrix product per predicted class (measured ~8× faster than a one-hot
-    (…, n, C) reduction inside the vmapped env step)."""
+    them when every class occurs in ``y_true``; ``weight``: (n,) row weights (its
+    ``sample_weight``), None for ones. ``y_true`` is (n,); ``y_pred`` may carry leading batch
+    axes. Rows whose true label is −1 are padding and count nowhere. The counts are one small
+    matrix product per predicted class (measured ~8× faster than a one-hot (…, n, C)
+    reduction inside the vmapped env step)."""
     true_1h = jax.nn.one_hot(y_true, n_classes)  # padding rows (label −1) are all zero
     valid = (y_true >= 0).astype(jnp.float32)
+    if weight is not None:
+        true_1h, valid = true_1h * weight[:, None], valid * weight
     counts_of = jnp.concatenate([true_1h, valid[:, None]], axis=1)  # (n, C + 1)
     counts = [
         jnp.einsum("...n,nk->...k", (y_pred == c).astype(jnp.float32), counts_of)
@@ -27,26 +30,34 @@ def classification_metrics(y_true, y_pred, n_classes: int):
     tp = jnp.stack([k[..., c] for c, k in enumerate(counts)], axis=-1)
     n_pred = jnp.stack([k[..., n_classes] for k in counts], axis=-1)
     n_true = true_1h.sum(axis=0)
-    acc = tp.sum(axis=-1) / jnp.maximum(valid.sum(), 1.0)
-    prec = jnp.where(n_pred > 0, tp / jnp.maximum(n_pred, 1), 0.0).mean(axis=-1)
-    rec = jnp.where(n_true > 0, tp / jnp.maximum(n_true, 1), 0.0).mean(axis=-1)
+    acc = tp.sum(axis=-1) / jnp.maximum(valid.sum(), _least(weight))
+    prec = jnp.where(n_pred > 0, tp / jnp.maximum(n_pred, _least(weight)), 0.0).mean(axis=-1)
+    rec = jnp.where(n_true > 0, tp / jnp.maximum(n_true, _least(weight)), 0.0).mean(axis=-1)
     denom = n_pred + n_true
-    f1 = jnp.where(denom > 0, 2 * tp / jnp.maximum(denom, 1), 0.0).mean(axis=-1)
+    f1 = jnp.where(denom > 0, 2 * tp / jnp.maximum(denom, _least(weight)), 0.0).mean(axis=-1)
     return jnp.stack([acc, prec, rec, f1], axis=-1)
 
 
-def classification_metrics_np(y_true, y_pred, n_classes: int) -> np.ndarray:
+def _least(weight):
+    """A floor for the denominators that guards 0/0 only: 1 for counts, tiny for weights."""
+    return 1.0 if weight is None else 1e-30
+
+
+def classification_metrics_np(y_true, y_pred, n_classes: int, weight=None) -> np.ndarray:
     """NumPy twin of ``classification_metrics`` for host-side scoring (the RF judge): no
     per-shape compilation."""
     y_true, y_pred = np.asarray(y_true), np.asarray(y_pred)
+    w = np.ones(len(y_true)) if weight is None else np.asarray(weight, np.float64)
     cm = np.zeros((n_classes, n_classes))
-    np.add.at(cm, (y_true, y_pred), 1.0)
+    np.add.at(cm, (y_true, y_pred), w)
     tp, n_pred, n_true = np.diag(cm), cm.sum(0), cm.sum(1)
     with np.errstate(invalid="ignore", divide="ignore"):
-        prec = np.where(n_pred > 0, tp / np.maximum(n_pred, 1), 0.0).mean()
-        rec = np.where(n_true > 0, tp / np.maximum(n_true, 1), 0.0).mean()
-        f1 = np.where(n_pred + n_true > 0, 2 * tp / np.maximum(n_pred + n_true, 1), 0.0).mean()
-    return np.array([tp.sum() / max(len(y_true), 1), prec, rec, f1])
+        prec = np.where(n_pred > 0, tp / np.where(n_pred > 0, n_pred, 1), 0.0).mean()
+        rec = np.where(n_true > 0, tp / np.where(n_true > 0, n_true, 1), 0.0).mean()
+        both = n_pred + n_true
+        f1 = np.where(both > 0, 2 * tp / np.where(both > 0, both, 1), 0.0).mean()
+    total = w.sum()
+    return np.array([tp.sum() / total if total > 0 else 0.0, prec, rec, f1])
 
 
 def agreement(proxy_reward, rf_reward) -> dict:

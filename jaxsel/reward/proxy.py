@@ -28,6 +28,7 @@ class ProxyModel(struct.PyTreeNode):
     y_val: jnp.ndarray  # (n_val,) int32
     abs_corr: jnp.ndarray  # (d, d) |Pearson| on the fit rows, 1 on the diagonal
     n_classes: int = struct.field(pytree_node=False, default=2)
+    w_val: jnp.ndarray | None = None  # (n_val,) row weights (``sample_weight``); None: ones
 
 
 def chunk_size(d: int, n_components: int) -> int:
@@ -132,9 +133,10 @@ def predict_classes(proxy: ProxyModel, g):
     return jnp.argmax(class_scores(proxy, g), axis=0)
 
 
-def soft_accuracy(y_true, s):
+def soft_accuracy(y_true, s, weight=None):
     """Mean posterior probability of the true class, (...,), from (C, ..., n) class log-scores
-    (any per-row offset); rows labelled −1 are padding and count nowhere. The proxy's expected
+    (any per-row offset), weighted by ``weight`` (n,) where given; rows labelled −1 are
+    padding and count nowhere. The proxy's expected
     accuracy: smoother than its argmax metrics, it ranks subsets more like the forest does
     (Spearman with the RF's classification score on 500 random robot subsets: 0.931 against
     0.887 for the metric score), so a map fitted on enough subsets can read it
@@ -146,7 +148,10 @@ def soft_accuracy(y_true, s):
         e = jnp.exp(s[c] - top)
         total = total + e
         true = true + jnp.where(y_true == c, e, 0.0)
-    return (true / total).sum(axis=-1) / jnp.maximum((y_true >= 0).sum(), 1)
+    if weight is None:
+        return (true / total).sum(axis=-1) / jnp.maximum((y_true >= 0).sum(), 1)
+    w = jnp.where(y_true >= 0, weight, 0.0)
+    return (true / total * w).sum(axis=-1) / jnp.maximum(w.sum(), 1e-30)
 
 
 def _chunked(proxy: ProxyModel, m, per_chunk):
@@ -175,13 +180,15 @@ def proxy_metrics(proxy: ProxyModel, m, with_soft: bool):
         s = class_scores(proxy, relative_scores(proxy, x))
         pred = jnp.argmax(s, axis=0)
         return (
-            classification_metrics(proxy.y_val, pred, proxy.n_classes),
-            soft_or_nan(proxy.y_val, s, with_soft),
+            classification_metrics(proxy.y_val, pred, proxy.n_classes, proxy.w_val),
+            soft_or_nan(proxy.y_val, s, with_soft, proxy.w_val),
         )
 
     return _chunked(proxy, m, metrics)
 
 
-def soft_or_nan(y_true, s, with_soft: bool):
+def soft_or_nan(y_true, s, with_soft: bool, weight=None):
     """``soft_accuracy`` if asked (static), else NaN of its shape: its exps are not free."""
-    return soft_accuracy(y_true, s) if with_soft else jnp.full(s.shape[1:-1], jnp.nan, s.dtype)
+    if not with_soft:
+        return jnp.full(s.shape[1:-1], jnp.nan, s.dtype)
+    return soft_accuracy(y_true, s, weight)

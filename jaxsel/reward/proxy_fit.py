@@ -13,35 +13,44 @@ from jaxsel.reward.config import RewardConfig
 from jaxsel.reward.proxy import ProxyModel
 
 
-def fit_proxy(X_fit, y_fit, X_val, y_val, n_classes: int, cfg: RewardConfig) -> ProxyModel:
+def fit_proxy(
+    X_fit, y_fit, X_val, y_val, n_classes: int, cfg: RewardConfig, w_fit=None, w_val=None
+) -> ProxyModel:
     """The proxy's class statistics from the reward's fit rows, and its held-out rows
-    (rank-Gaussianized by a quantile transform fitted on the fit rows)."""
+    (rank-Gaussianized by a quantile transform fitted on the fit rows). ``w_fit``, ``w_val``:
+    row weights (``sample_weight``; None for ones): the priors, means and covariances are
+    weighted, the quantile transform is fitted on the rows of positive weight, and the
+    held-out metrics are weighted; a row of weight 0 counts as if it were not there."""
+    weighted = w_fit is not None
+    w_fit = np.ones(len(y_fit)) if w_fit is None else np.asarray(w_fit, np.float64)
     qt = QuantileTransformer(
-        n_quantiles=min(1000, len(X_fit)),
+        n_quantiles=min(1000, int((w_fit > 0).sum())),
         output_distribution="normal",
         random_state=cfg.seed,
     )
-    zf = qt.fit_transform(X_fit.astype(np.float64))
+    qt.fit(X_fit[w_fit > 0].astype(np.float64))
+    zf = qt.transform(X_fit.astype(np.float64))
     zv = qt.transform(X_val.astype(np.float64))
     d, C = X_fit.shape[1], n_classes
-    prior = np.bincount(y_fit, minlength=C) / len(y_fit)
-    class_covs = np.stack([np.cov(zf[y_fit == c], rowvar=False).reshape(d, d) for c in range(C)])
+    prior = np.bincount(y_fit, weights=w_fit, minlength=C) / w_fit.sum()
+    class_covs = np.stack([_cov(zf[y_fit == c], w_fit[y_fit == c], weighted) for c in range(C)])
     pooled = np.tensordot(prior, class_covs, axes=1)
     means, covs, log_w = [], [], []
     for c in range(C):
-        zc = zf[y_fit == c]
+        zc, wc = zf[y_fit == c], w_fit[y_fit == c]
         k = cfg.components
         if k > 1 and len(zc) >= k * (d + 2):
-            labels = KMeans(k, n_init=3, random_state=cfg.seed).fit_predict(zc)
+            labels = KMeans(k, n_init=3, random_state=cfg.seed).fit_predict(zc, sample_weight=wc)
         else:
             labels = np.arange(len(zc)) % k  # too few rows to cluster: equal copies
         for j in range(k):
-            zj = zc[labels == j]
+            zj, wj = zc[labels == j], wc[labels == j]
             if len(zj) < d + 2 or k == 1 or len(zc) < k * (d + 2):
-                zj = zc
-            means.append(zj.mean(0))
-            covs.append(np.cov(zj, rowvar=False).reshape(d, d))
-            log_w.append(np.log(prior[c]) + np.log(max((labels == j).mean(), 1e-12)))
+                zj, wj = zc, wc
+            means.append(np.average(zj, axis=0, weights=wj) if weighted else zj.mean(0))
+            covs.append(_cov(zj, wj, weighted))
+            share = wc[labels == j].sum() / wc.sum()
+            log_w.append(np.log(prior[c]) + np.log(max(share, 1e-12)))
     means, covs = np.stack(means), np.stack(covs)
     covs = (1 - cfg.rda_gamma) * covs + cfg.rda_gamma * pooled
     covs = (1 - cfg.shrinkage) * covs + cfg.shrinkage * np.eye(d)
@@ -52,6 +61,8 @@ def fit_proxy(X_fit, y_fit, X_val, y_val, n_classes: int, cfg: RewardConfig) -> 
     x = np.concatenate([zv, np.zeros((n_pad, d))])
     z = x[None, :, :] - means[:, None, :]  # (G, n_val, d)
     y_val = np.concatenate([y_val, np.full(n_pad, -1)])
+    if w_val is not None:
+        w_val = np.concatenate([np.asarray(w_val, np.float64), np.zeros(n_pad)])
     # Upper triangle of x xᵀ per row (off-diagonal doubled), then x: the quadratic and
     # linear forms of a whole batch of masks become one GEMM. Skipped when it would not fit
     # comfortably in memory.
@@ -63,7 +74,12 @@ def fit_proxy(X_fit, y_fit, X_val, y_val, n_classes: int, cfg: RewardConfig) -> 
         else np.zeros((len(x), 0))
     )
     with np.errstate(invalid="ignore", divide="ignore"):
-        corr = np.corrcoef(X_fit.astype(np.float64), rowvar=False).reshape(d, d)
+        if weighted:
+            cov = _cov(X_fit.astype(np.float64), w_fit, True)
+            sd = np.sqrt(np.diag(cov))
+            corr = cov / np.outer(sd, sd)
+        else:
+            corr = np.corrcoef(X_fit.astype(np.float64), rowvar=False).reshape(d, d)
     corr = np.nan_to_num(np.abs(corr), nan=0.0)
     np.fill_diagonal(corr, 1.0)
     f32 = lambda a: jnp.asarray(a, dtype=jnp.float32)  # noqa: E731
@@ -77,4 +93,12 @@ def fit_proxy(X_fit, y_fit, X_val, y_val, n_classes: int, cfg: RewardConfig) -> 
         y_val=jnp.asarray(y_val, dtype=jnp.int32),
         abs_corr=f32(corr),
         n_classes=C,
+        w_val=None if w_val is None else f32(w_val),
     )
+
+
+def _cov(z, w, weighted: bool) -> np.ndarray:
+    """(d, d) covariance of the rows ``z``; with row weights ``w`` where ``weighted`` (its
+    aweights: 0/1 weights give the covariance of the rows weighted 1)."""
+    d = z.shape[1]
+    return np.cov(z, rowvar=False, aweights=w if weighted else None).reshape(d, d)

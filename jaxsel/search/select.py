@@ -248,17 +248,19 @@ def heldout_metrics(
 ) -> dict:
     """RF(trees), or a clone of the classifier ``judge`` (its ``random_state`` set to
     ``seed``), fitted on the train split with the masked columns and scored on the test
-    split. The forest, and so the result, does not depend on ``n_jobs``."""
+    split, both weighted by the dataset's row weights where it has them. The forest, and so
+    the result, does not depend on ``n_jobs``."""
     mask = np.asarray(mask, dtype=bool)
     tr, te = dataset.train(), dataset.test()
+    weight = {} if tr.weight is None else {"sample_weight": tr.weight}
     if not mask.any():
-        pred = np.full(len(te.y), np.bincount(tr.y).argmax())
+        pred = np.full(len(te.y), np.bincount(tr.y, weights=tr.weight).argmax())
     else:
         if judge is None:
             model = RandomForestClassifier(n_estimators=trees, random_state=seed, n_jobs=n_jobs)
         else:
             model = seeded_clone(judge, seed)
-        model.fit(tr.X[:, mask], tr.y)
+        model.fit(tr.X[:, mask], tr.y, **weight)
         pred = model.predict(te.X[:, mask])
-    vals = classification_metrics_np(te.y, pred, dataset.n_classes)
+    vals = classification_metrics_np(te.y, pred, dataset.n_classes, te.weight)
     return {name: float(v) for name, v in zip(METRICS, vals, strict=True)}
