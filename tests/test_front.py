@@ -207,16 +207,6 @@ def test_a_front_polishes_the_own_penalty_first_in_full_and_the_others_on_their_
     assert all(c.fixed_size for _, c in fixed)
 
 
-def test_a_grid_verifies_two_candidates_an_agent_but_the_fronts_polished_penalty_all():
-    from jaxsel.search.select import verify_tops
-
-    assert verify_tops([0.004], 0.004, 6).tolist() == [6]
-    assert verify_tops([0.004] * 3, 0.004, 6).tolist() == [2, 2, 2]  # an lr or seed grid
-    assert verify_tops([0.0, 0.004, 0.016, 0.004], 0.004, 6).tolist() == [2, 6, 2, 6]
-    assert verify_tops([0.0, 0.002, 0.01], 0.004, 6).tolist() == [2, 6, 2]  # the nearest λ
-    assert verify_tops([0.0, 0.004], 0.004, 1).tolist() == [1, 1]
-
-
 def test_the_selector_takes_k_and_a_front_and_refuses_bad_ones():
     from jaxsel import PPOSelector
     from jaxsel.errors import JaxselError

@@ -60,8 +60,8 @@ def select(
     front_polish_fits: float = 0,
 ) -> Selection:
     """Pick the subset from a (stacked, leading agent axis) runner state. ``progress``: a
-    tqdm-like bar, advanced once per agent verified and once per polish. Each agent's best
-    candidates are RF-verified, as many as ``verify_tops`` gives it.
+    tqdm-like bar, advanced once per agent verified and once per polish. Each agent's
+    ``verify_top`` best candidates are RF-verified, 2 in a grid.
 
     ``count_penalties``: each agent's λ (default: the reward's for all). Agents are judged by
     the reward under their own λ and the best of each λ is polished under it: the reward's own
@@ -75,7 +75,8 @@ def select(
     n_agents = int(np.asarray(runner.update).shape[0])
     own = float(reward.weights.count_penalty)
     lams = np.full(n_agents, own) if count_penalties is None else np.asarray(count_penalties)
-    tops = verify_tops(lams, own, verify_top)
+    if n_agents > 1:  # a grid: RF-verify fewer candidates per agent (each costs one RF fit)
+        verify_top = min(verify_top, 2)
     keys = jnp.stack([jax.random.fold_in(jax.random.PRNGKey(int(s)), 7) for s in seeds])
     cand = candidates_fn(tuple(hidden), n_random)(runner.params, keys, env_params)
     cand = np.asarray(cand)  # (A, 1 + n_random, W)
@@ -85,7 +86,7 @@ def select(
     for a in range(n_agents):
         bar.set_postfix_str(f"agent {a}: proxy {'swaps' if k else 'hill-climb'}, RF check")
         masks = bitmask.unpack_np(np.concatenate([cand[a], best[a][None]]), d)
-        agents.append({"agent": a, **verify(views[lams[a]], masks, int(tops[a]), k)})
+        agents.append({"agent": a, **verify(views[lams[a]], masks, verify_top, k)})
         bar.update(1)
         w = winners.get(lams[a])
         if w is None or agents[-1]["rf_reward"] > w[0]:
@@ -146,18 +147,6 @@ def polish_plan(
     side = dataclasses.replace(config, max_fits=front_polish_fits)
     rest = sorted(lam for lam in lams if lam != main)
     return [(main, config), *((lam, side) for lam in rest)]
-
-
-def verify_tops(lams, own: float, verify_top: int) -> np.ndarray:
-    """Candidates RF-verified per agent of penalties ``lams``: ``verify_top`` for one agent;
-    in a grid 2 (each costs one RF fit), except for the agents of a front's fully polished λ,
-    whose point is the run's selection."""
-    lams = np.asarray(lams, float)
-    if len(np.unique(lams)) > 1:
-        full = lams == main_lambda(lams, own)
-    else:
-        full = np.full(len(lams), len(lams) == 1)
-    return np.where(full, verify_top, min(verify_top, 2))
 
 
 def main_lambda(lams, own: float) -> float:
