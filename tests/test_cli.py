@@ -296,6 +296,7 @@ def test_config_file_sets_reward_rows_and_selection(tmp_path):
     assert default.polish_fits == train_cli.RunSpec.polish_fits
 
 
+@pytest.mark.slow  # a CLI run of its own, ~90 s on 2 cores; the signal reader's tests run by default
 def test_train_on_a_raw_signal_log(files, tmp_path, capsys):
     """``--signals``: a 3-axis log becomes its magnitude's 17 + 6 features; the run writes a
     valid mask over them and picks the informative one among them."""

@@ -59,6 +59,10 @@ NEW_SHAPE_CHECKS = {
     "check_positive_only_tag_during_fit",
     "check_fit_check_is_fitted",
     "check_estimators_fit_returns_self",
+    "check_estimators_nan_inf",
+    "check_f_contiguous_array_estimator",
+    "check_readonly_memmap_input",
+    "check_n_features_in",
     "check_sample_weights_pandas_series",
     "check_sample_weights_not_an_array",
     "check_sample_weights_list",
@@ -102,6 +106,7 @@ def test_selects_the_xor_pair_in_a_pipeline():
     assert pipe.score(X, y) > 0.9
 
 
+@pytest.mark.slow  # four fits of new shapes, ~65 s on 2 cores; -m slow
 def test_grid_search_over_lr():
     X, y = xor_data(400)
     gs = GridSearchCV(
