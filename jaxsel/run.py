@@ -201,20 +201,11 @@ def train_run(
     # core, while the training loop (mostly on the other) compiles and runs.
     rc = spec.reward_config
     test_all_job = _in_background(
-        S.heldout_metrics,
-        dataset,
-        np.ones(dataset.n_features, bool),
-        seed=rc.seed,
-        trees=rc.rf_trees,
-        n_jobs=1,
-        judge=rc.judge_estimator(),
+        _test_metrics, dataset, np.ones(dataset.n_features, bool), rc, n_jobs=1
     )
     _train_chunks(run, progress)
     sel = _select(run, progress)
-    test_job = _in_background(
-        S.heldout_metrics, dataset, sel.mask, seed=rc.seed, trees=rc.rf_trees,
-        judge=rc.judge_estimator(),
-    )  # fmt: skip
+    test_job = _in_background(_test_metrics, dataset, sel.mask, rc)
     judge_all = run.reward.rf_metrics(np.ones((1, dataset.n_features), bool))[0]
     front = _front(sel, dataset, rc) if sel.front else None
     if out is not None:
@@ -490,12 +481,17 @@ def _front(sel: S.Selection, dataset, rc: RewardConfig) -> list[dict]:
             "selected": _names(dataset, p.mask),
             "rf_reward": float(p.rf["reward"]),
             "rf_validation": named_metrics(p.rf["metrics"]),
-            "rf_test": S.heldout_metrics(
-                dataset, p.mask, seed=rc.seed, trees=rc.rf_trees, judge=rc.judge_estimator()
-            ),
+            "rf_test": _test_metrics(dataset, p.mask, rc),
             "polish_rf_fits": float(p.polish["rf_fits"]),
         }
     return list(points.values())
+
+
+def _test_metrics(dataset, mask, rc: RewardConfig, n_jobs: int = -1) -> dict:
+    """The test split's metrics of ``mask`` by the run's judge (``S.heldout_metrics``)."""
+    return S.heldout_metrics(
+        dataset, mask, seed=rc.seed, trees=rc.rf_trees, n_jobs=n_jobs, judge=rc.judge_estimator()
+    )
 
 
 def _document(

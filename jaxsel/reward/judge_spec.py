@@ -69,7 +69,7 @@ def check_judge(estimator, label: str) -> None:
         raise JaxselError(f"judge {label} is not a classifier (scikit-learn's is_classifier)")
 
 
-def judge_label(judge, params: dict | None = None) -> str:
+def judge_label(judge) -> str:
     """How a run's config and mask.json name the judge: ``rf``, the ``module:Class`` spec, or
     an estimator's full repr (its non-default parameters included)."""
     if isinstance(judge, str):
