@@ -1,7 +1,8 @@
 """The feature-selection MDP of paper §3.3.1 as a pure, jittable, gymnax-style environment.
 
 State: the chosen subset as packed uint32 words, the step count and the current score R(F).
-Actions 0..d-1 add that feature; action d stops. Chosen features are masked invalid; taking
+Actions 0..d-1 add that feature; action d stops (with feature groups, ``EnvParams.groups``,
+actions 0..G-1 add a whole group and G stops). Chosen features are masked invalid; taking
 one anyway is a defined no-op: the subset is unchanged, the reward is 0, and the step still
 counts (so an episode always ends within ``max_steps``). The step reward is R(F′) − R(F), so
 an episode's return telescopes to R(final) − R(initial). The state carries the proxy's cache of
@@ -39,14 +40,26 @@ class EnvParams(struct.PyTreeNode):
     pool_words: jnp.ndarray | None = None  # (P, W) uint32
     pool_scores: jnp.ndarray | None = None  # (P,)
     pool_cache: inc.ProxyCache | None = None  # leading P axis
+    # Feature groups (``jaxsel.groups``): (G, m) int32 columns of each group, −1 padded. The
+    # actions then add a whole group; None: every feature is its own action.
+    groups: jnp.ndarray | None = None
 
     @property
     def n_features(self) -> int:
         return self.reward.n_features
 
     @property
+    def n_choices(self) -> int:
+        """Actions that add: the groups, or the features."""
+        return self.n_features if self.groups is None else self.groups.shape[0]
+
+    @property
+    def n_actions(self) -> int:
+        return self.n_choices + 1  # and stop
+
+    @property
     def horizon(self) -> int:
-        return self.max_steps or self.n_features + 1
+        return self.max_steps or self.n_choices + 1
 
     @property
     def cache_kind(self) -> str:
@@ -55,7 +68,7 @@ class EnvParams(struct.PyTreeNode):
         d = self.n_features
         short = 0 < self.max_steps <= d // 2
         empty = self.init_mode == "empty" and not self.forced
-        return "factor" if empty and short else "dense"
+        return "factor" if empty and short and self.groups is None else "dense"
 
     @property
     def start_cap(self) -> int:
@@ -104,34 +117,57 @@ class EnvState(struct.PyTreeNode):
     cache: inc.ProxyCache | inc.FactorCache  # the proxy's state of the current subset
 
 
+def expand_groups(chosen, params: EnvParams):
+    """(G,) bool chosen groups → (d,) bool, their columns (``chosen`` itself without groups)."""
+    if params.groups is None:
+        return chosen
+    g = params.groups
+    cols = jnp.where(g >= 0, g, params.n_features)  # padding → dropped
+    on = jnp.broadcast_to(chosen[:, None], g.shape).astype(jnp.int32)
+    return jnp.zeros(params.n_features, jnp.int32).at[cols].max(on, mode="drop") > 0
+
+
 def _initial_mask(key, params: EnvParams):
-    d = params.n_features
+    d, n = params.n_features, params.n_choices
     if params.init_mode == "empty":
         return params.with_forced(jnp.zeros(d, dtype=bool))
-    if params.init_mode == "fixed":
-        chosen = jax.random.permutation(key, d)[: params.init_size]
-        return params.with_forced(jnp.zeros(d, dtype=bool).at[chosen].set(True))
+    if params.init_mode == "fixed":  # init_size features, or groups where there are groups
+        chosen = jax.random.permutation(key, n)[: params.init_size]
+        return params.with_forced(expand_groups(jnp.zeros(n, bool).at[chosen].set(True), params))
     return random_start(key, params)
 
 
 def random_start(key, params: EnvParams):
-    """A Bernoulli(``params.start_p``) subset with the forced features, capped to
-    ``params.start_cap`` features (the forced ones always kept)."""
-    return cap_start(
-        jax.random.fold_in(key, 1),
-        jax.random.bernoulli(key, params.start_p, (params.n_features,)),
-        params,
-    )
+    """A Bernoulli(``params.start_p``) subset of the features (or of the groups) with the
+    forced features, capped to ``params.start_cap`` features (the forced ones always kept)."""
+    draw = jax.random.bernoulli(key, params.start_p, (params.n_choices,))
+    return cap_start(jax.random.fold_in(key, 1), expand_groups(draw, params), params)
 
 
 def cap_start(key, mask, params: EnvParams):
     """The (d,) bool start ``mask`` with the forced features and, on wide data, at most
-    ``params.start_cap`` features: the forced ones and a random rest."""
+    ``params.start_cap`` features: the forced ones and a random rest (whole groups)."""
     d, n_forced = params.n_features, len(params.forced)
     if params.start_cap < d:
         free = mask & ~params.forced_mask if n_forced else mask
-        mask = compact.cap_features(key, free, params.start_cap - n_forced)
+        if params.groups is None:
+            mask = compact.cap_features(key, free, params.start_cap - n_forced)
+        else:
+            mask = _cap_groups(key, free, params, params.start_cap - n_forced)
     return params.with_forced(mask)
+
+
+def _cap_groups(key, mask, params: EnvParams, K: int):
+    """The whole groups of the (d,) ``mask``, a random order of them kept while their columns
+    number at most ``K``."""
+    g = params.groups
+    member = g >= 0
+    whole = jnp.where(member, mask[jnp.clip(g, 0)], True).all(1) & member.any(1)
+    size = member.sum(1)
+    order = jnp.argsort(jnp.where(whole, jax.random.uniform(key, whole.shape), 2.0))
+    total = jnp.cumsum(jnp.where(whole, size, 0)[order])
+    keep = jnp.zeros_like(whole).at[order].set(whole[order] & (total <= K))
+    return expand_groups(keep, params)
 
 
 def observation(state: EnvState, params: EnvParams):
@@ -142,8 +178,12 @@ def observation(state: EnvState, params: EnvParams):
 
 
 def action_mask(state: EnvState, params: EnvParams):
-    """(d+1,) bool: unchosen features and the stop action are valid."""
+    """(n_actions,) bool: unchosen features (groups with an unchosen column) and the stop
+    action are valid."""
     chosen = bitmask.unpack(state.words, params.n_features)
+    if params.groups is not None:
+        g = params.groups
+        chosen = jnp.where(g >= 0, chosen[jnp.clip(g, 0)], True).all(1)
     return jnp.concatenate([~chosen, jnp.ones(1, dtype=bool)])
 
 
@@ -204,18 +244,32 @@ def reset(key, params: EnvParams):
     return observation(state, params), state
 
 
+def _columns_of(action, params: EnvParams):
+    """(m,) the columns an add action brings (−1: none; m = 1 without groups)."""
+    a = jnp.clip(action, 0, params.n_choices - 1)
+    return a[None] if params.groups is None else params.groups[a]
+
+
 def step_env(key, state: EnvState, action, params: EnvParams):
-    """One transition without auto-reset."""
+    """One transition without auto-reset. With groups an add brings every unchosen column of
+    its group, one rank-1 update each."""
     del key
     d = params.n_features
     chosen = bitmask.unpack(state.words, d)
-    is_stop = action == d
-    j = jnp.clip(action, 0, d - 1)
-    already = jnp.where(is_stop, False, chosen[j])
-    adds = ~is_stop & ~already
-    new_mask = chosen | (jax.nn.one_hot(action, d, dtype=bool) & adds)
+    is_stop = action == params.n_choices
+    cols = _columns_of(action, params)
+    new = (cols >= 0) & ~chosen[jnp.clip(cols, 0)] & ~is_stop  # (m,)
+    adds = new.any()
+    new_mask = chosen.at[jnp.clip(cols, 0)].max(new)
     grow = inc.add_feature_factored if isinstance(state.cache, inc.FactorCache) else inc.add_feature
-    cache = grow(params.reward, state.cache, j, active=adds)
+    if cols.shape[0] == 1:
+        cache = grow(params.reward, state.cache, jnp.clip(cols[0], 0), active=new[0])
+    else:
+        cache, _ = jax.lax.scan(
+            lambda c, x: (grow(params.reward, c, x[0], active=x[1]), None),
+            state.cache,
+            (jnp.clip(cols, 0), new),
+        )
     new_score = jnp.where(adds, inc.score(params.reward, cache, new_mask), state.score)
     reward = new_score - state.score
     steps = state.steps + 1
@@ -234,8 +288,9 @@ def step(key, state: EnvState, action, params: EnvParams):
     """gymnax-style step with auto-reset: (obs, state, reward, done, info)."""
     key_reset, key_step = jax.random.split(key)
     d = params.n_features
-    was_chosen = bitmask.unpack(state.words, d)[jnp.clip(action, 0, d - 1)]
+    was_chosen = bitmask.unpack(state.words, d)
     after, reward, done = step_env(key_step, state, action, params)
+    added = bitmask.unpack(after.words, d) & ~was_chosen
     _, fresh = reset(key_reset, params)
     next_state = jax.tree_util.tree_map(lambda a, b: jnp.where(done, a, b), fresh, after)
     info = {
@@ -244,6 +299,7 @@ def step(key, state: EnvState, action, params: EnvParams):
         "initial_score": after.initial_score,
         "episode_return": after.episode_return,
         "episode_length": after.steps,
-        "added": jnp.where((action < d) & ~was_chosen, action, -1),  # -1: stop or no-op
+        "added": jnp.where(added.any(), action, -1),  # -1: stop or no-op
+        "added_features": added,  # (d,) bool, the columns this step brought in
     }
     return observation(next_state, params), next_state, reward, done, info

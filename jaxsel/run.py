@@ -25,6 +25,7 @@ import numpy as np
 
 from jaxsel import __version__, bitmask, plots
 from jaxsel import env as E
+from jaxsel import groups as G
 from jaxsel.agents.config import Hyperparams, TrainConfig, expand_grid
 from jaxsel.agents.ppo import make_train, rescore
 from jaxsel.errors import JaxselError
@@ -70,6 +71,10 @@ class RunSpec:
     k: int | None = None  # select exactly k features (``select(k=)``); None: as many as pay
     keep_features: tuple = ()  # names every subset holds, counted in its size (``forced``)
     stability: int = 0  # the selection repeated on this many block bootstrap resamples
+    # Feature groups selected whole: "prefix" (one per signal of a signal log) or
+    # {name: [column, ...]}; None: every column alone (``jaxsel.groups``).
+    groups: object = None
+    count_by: str = "groups"  # what the count penalty counts where there are groups
 
     def resolved(self) -> dict:
         w = self.weights
@@ -101,6 +106,7 @@ class RunSpec:
             | ({} if self.k is None else {"k": self.k})
             | ({"keep_features": list(self.keep_features)} if self.keep_features else {})
             | ({"stability": self.stability} if self.stability else {})
+            | ({"groups": self.groups, "count_by": self.count_by} if self.groups else {})
             | (
                 {"front_polish_fits": self.front_polish_fits}
                 if "count_penalty" in self.grid
@@ -167,6 +173,7 @@ class _Run:
     runner: object
     sharding: object
     ckpt: Checkpoints | None
+    groups: G.FeatureGroups | None = None
     start_chunk: int = 0
     lines: list = dataclasses.field(default_factory=list)
     curves: list = dataclasses.field(default_factory=list)
@@ -192,9 +199,11 @@ def train_run(
     dataset, dropped = screen_columns(dataset, spec.reward_config, spec.constant_columns)
     check_kept(spec.keep_features, dataset.feature_names, dropped)
     forced = forced_mask(dataset, spec)  # bad input refused before anything is written
+    groups = feature_groups(whole, dataset, spec, forced)
+    check_choices(dataset, spec, groups)
     if out is not None:
         _open_out(out, identity, spec, fingerprint, resume)
-    run = _build(dataset, spec, out, identity, forced)
+    run = _build(dataset, spec, out, identity, forced, groups)
     if resume:
         _resume(run)
     # The all-features test baseline depends on the data alone: fit it on a spare thread, one
@@ -275,22 +284,49 @@ def forced_mask(dataset, spec: RunSpec) -> np.ndarray:
     return forced
 
 
-def _build(dataset, spec: RunSpec, out: Path | None, identity: str, forced) -> _Run:
+def feature_groups(whole, dataset, spec: RunSpec, forced) -> G.FeatureGroups | None:
+    """``spec.groups`` over the screened ``dataset``'s columns, checked against every column
+    of ``whole`` (a constant column is left out of its group, not reported missing) and
+    against the kept features; None without groups."""
+    if spec.groups is None:
+        return None
+    if spec.count_by not in G.COUNT_BY:
+        raise JaxselError(f"count_by must be one of {', '.join(G.COUNT_BY)}, got {spec.count_by!r}")
+    named = G.load_groups(spec.groups, whole.feature_names, whole.meta.get("signals"))
+    G.from_named(named, whole.feature_names)  # refusals name the data's own columns
+    groups = G.from_named(G.restrict(named, dataset.feature_names), dataset.feature_names)
+    G.check_forced(groups, forced)
+    if groups.n_groups < 2:
+        raise JaxselError("the feature groups leave fewer than 2 groups to choose from")
+    return groups
+
+
+def check_choices(dataset, spec: RunSpec, groups=None) -> None:
+    """Refuse an ``init_size`` or ``--k`` beyond the columns (or the groups) to choose from."""
+    choices, what = (
+        (dataset.n_features, "feature columns") if groups is None else (groups.n_groups, "groups")
+    )
+    size = spec.config.init_size
+    if spec.config.init_mode == "fixed" and not 0 <= size <= choices:
+        raise JaxselError(f"init_size must lie in 0..{choices} (the {what}), got {size}")
+    if spec.k is not None and not 1 <= spec.k <= choices:
+        raise JaxselError(f"--k must lie in 1..{choices} (the {what} searched), got {spec.k}")
+
+
+def _build(dataset, spec: RunSpec, out: Path | None, identity: str, forced, groups=None) -> _Run:
     """The reward, the agents' initial state (sharded if asked) and the checkpointer;
-    ``forced``: the (d,) bool mask of ``spec.keep_features``."""
+    ``forced``: the (d,) bool mask of ``spec.keep_features``; ``groups``: the
+    ``FeatureGroups`` the actions add whole, or None."""
     config = spec.config
-    if config.init_mode == "fixed" and not 0 <= config.init_size <= dataset.n_features:
-        raise JaxselError(f"init_size must lie in 0..{dataset.n_features}, got {config.init_size}")
-    if spec.k is not None and not 1 <= spec.k <= dataset.n_features:
-        raise JaxselError(
-            f"--k must lie in 1..{dataset.n_features} (the feature columns searched), got {spec.k}"
-        )
     if config.patience and spec.reward_config.teacher != "rf":
         raise JaxselError(
             "patience watches the best RF-judged reward, which a teacher's calibration does not "
             "judge: use it with teacher 'rf'"
         )
-    reward = Reward(dataset, spec.weights, spec.reward_config, forced=forced)
+    count_weights = None if groups is None else groups.count_weights(spec.count_by)
+    reward = Reward(
+        dataset, spec.weights, spec.reward_config, forced=forced, count_weights=count_weights
+    )
     hps, seeds, grid_rows = expand_grid(spec.base, spec.grid, spec.seeds)
     env_params = E.EnvParams(
         reward=reward.params,
@@ -300,6 +336,7 @@ def _build(dataset, spec: RunSpec, out: Path | None, identity: str, forced) -> _
         init_size=config.init_size,
         start_features=config.start_features,
         forced=tuple(int(i) for i in np.flatnonzero(forced)),
+        groups=None if groups is None else jnp.asarray(groups.padded()),
     )
     sharding = agent_sharding(spec.devices, len(seeds))  # refused before anything compiles
     init_v, chunk_v = compiled_train(config)
@@ -314,7 +351,7 @@ def _build(dataset, spec: RunSpec, out: Path | None, identity: str, forced) -> _
     )
     return _Run(
         spec, dataset, out, identity, reward, env_params, hps, seeds, grid_rows, chunk_v,
-        runner, sharding, ckpt,
+        runner, sharding, ckpt, groups,
     )  # fmt: skip
 
 
@@ -454,6 +491,7 @@ def _select(run: _Run, progress: bool = False) -> S.Selection:
             count_penalties=lams,
             k=spec.k,
             front_polish_fits=spec.front_polish_fits,
+            groups=run.groups,
         )
 
 
@@ -549,6 +587,9 @@ def _document(
         agents=agents,
         front=front,
         stability=stability,
+        groups=None
+        if run.groups is None
+        else run.groups.section(dataset.feature_names, sel.mask, spec.count_by),
     )
 
 

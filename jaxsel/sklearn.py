@@ -22,6 +22,7 @@ from jaxsel.agents.config import (
     parse_lambdas,
 )
 from jaxsel.errors import JaxselError
+from jaxsel.groups import COUNT_BY
 from jaxsel.io.export import load_mask, save_mask
 from jaxsel.reward import RewardConfig, RewardWeights
 from jaxsel.reward.judge_spec import judge_label
@@ -49,6 +50,10 @@ class PPOSelector(SelectorMixin, BaseEstimator):
     ``patience``: training stops once the best RF-judged reward has not risen for that many
     calibrations. ``stability=B``: the selection repeated on B block bootstrap resamples of
     the rows; ``stability_`` holds each feature's frequency and Nogueira's index.
+    ``feature_groups`` (lists of column names or positions, or ``{name: [columns]}``): each
+    group is selected or left out whole (the agent adds groups, every search flips them);
+    ``count_by`` says whether the count penalty counts groups or their columns;
+    ``selected_groups_`` names the groups selected.
     """
 
     def __init__(
@@ -80,6 +85,8 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         front_polish_fits: int = 0,
         fixed_features: tuple | None = None,
         stability: int = 0,
+        feature_groups=None,
+        count_by: str = "groups",
         random_state: int = 0,
     ):
         self.total_steps = total_steps
@@ -109,6 +116,8 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         self.front_polish_fits = front_polish_fits
         self.fixed_features = fixed_features
         self.stability = stability
+        self.feature_groups = feature_groups
+        self.count_by = count_by
         self.random_state = random_state
 
     def run_spec(self):
@@ -169,6 +178,8 @@ class PPOSelector(SelectorMixin, BaseEstimator):
             front_polish_fits=int(fpf),
             keep_features=self._fixed_names(),
             stability=int(st),
+            groups=self._group_names(),
+            count_by=self.count_by,
         )
 
     def _fixed_names(self, feature_names=None) -> tuple:
@@ -193,6 +204,49 @@ class PPOSelector(SelectorMixin, BaseEstimator):
                 raise JaxselError(f"fixed_features must be column names or indices, got {f!r}")
         return tuple(names)
 
+    def _group_names(self, feature_names=None) -> dict | None:
+        """``feature_groups`` as ``{name: [column names]}``: positions become the columns of
+        ``feature_names`` (in ``fit``; a placeholder until then, checked there)."""
+        groups = self.feature_groups
+        if groups is None or groups == "prefix":  # "prefix": a CLI run's, by its signals
+            return groups
+        if self.count_by not in COUNT_BY:
+            raise JaxselError(
+                f"count_by must be one of {', '.join(COUNT_BY)}, got {self.count_by!r}"
+            )
+        if isinstance(groups, dict):
+            items = list(groups.items())
+        elif isinstance(groups, list | tuple) and groups:
+            items = [(f"group_{i + 1}", cols) for i, cols in enumerate(groups)]
+        else:
+            raise JaxselError(
+                "feature_groups must be a list of column lists or a {name: [columns]} mapping"
+            )
+        out = {}
+        for name, cols in items:
+            if isinstance(cols, str | numbers.Integral) or not isinstance(cols, list | tuple):
+                raise JaxselError(f"feature group '{name}' must be a list of columns, got {cols!r}")
+            named = []
+            for c in cols:
+                if isinstance(c, numbers.Integral) and not isinstance(c, bool):
+                    if feature_names is None:
+                        named.append(f"#{int(c)}")
+                        continue
+                    if not 0 <= c < len(feature_names):
+                        raise JaxselError(
+                            f"feature group '{name}': index {c} is out of range for "
+                            f"{len(feature_names)} columns"
+                        )
+                    named.append(feature_names[int(c)])
+                elif isinstance(c, str):
+                    named.append(c)
+                else:
+                    raise JaxselError(
+                        f"feature group '{name}': columns must be names or indices, got {c!r}"
+                    )
+            out[str(name)] = named
+        return out
+
     def fit(self, X, y, groups=None, sample_weight=None):
         """Train the agent on (X, y) and keep the selected subset. Returns self.
         ``sample_weight``: (n,) non-negative row weights for the reward's rows (the proxy's
@@ -202,7 +256,11 @@ class PPOSelector(SelectorMixin, BaseEstimator):
 
         spec = self.run_spec()  # the parameters are checked before the data
         ds = self.make_dataset(X, y, groups, sample_weight)
-        spec = dataclasses.replace(spec, keep_features=self._fixed_names(ds.feature_names))
+        spec = dataclasses.replace(
+            spec,
+            keep_features=self._fixed_names(ds.feature_names),
+            groups=self._group_names(ds.feature_names),
+        )
         doc = train_run(ds, spec, out=None, progress=False)
         params = {
             k: list(v) if isinstance(v, tuple) else v
@@ -253,6 +311,8 @@ class PPOSelector(SelectorMixin, BaseEstimator):
             self.front_ = doc["front"]
         if "stability" in doc:
             self.stability_ = doc["stability"]
+        if "groups" in doc:
+            self.selected_groups_ = list(doc["groups"]["selected"])
         self.feature_scores_ = np.array(
             [
                 np.nan if doc["feature_scores"][n] is None else doc["feature_scores"][n]
@@ -330,6 +390,8 @@ _CONFIG_KEYS = {
     "fixed_features": ("selection", "keep_features"),
     "front_polish_fits": ("selection", "front_polish_fits"),
     "stability": ("selection", "stability"),
+    "feature_groups": ("selection", "groups"),
+    "count_by": ("selection", "count_by"),
     "rf_trees": ("reward_rows", "rf_trees"),
     "teacher": ("reward_rows", "teacher"),
     "judge": ("reward_rows", "judge"),

@@ -26,6 +26,7 @@ from jaxsel.agents.config import (
 )
 from jaxsel.cli.data_args import add_data_arguments, dataset_from_args
 from jaxsel.errors import HelpFormatter, JaxselError, cli_main
+from jaxsel.groups import COUNT_BY, load_groups
 from jaxsel.reward import RewardConfig, RewardWeights
 from jaxsel.reward.rows import CONSTANT_COLUMNS
 from jaxsel.run import RunSpec, train_run
@@ -98,7 +99,22 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--k",
         type=int,
-        help="select exactly K features: the candidates brought to K and searched by swaps",
+        help="select exactly K features (K groups with --groups): the candidates brought to K "
+        "and searched by swaps",
+    )
+    run.add_argument(
+        "--groups",
+        metavar="prefix|FILE.json",
+        help="select feature groups whole: 'prefix', one group per signal of a --signals log "
+        "(its '<signal>_' columns), or a JSON file of {name: [columns]} (or a list of column "
+        "lists); other columns stay alone. The agent's actions add a group, every search flips "
+        "groups, mask.json lists the groups chosen",
+    )
+    run.add_argument(
+        "--count-by",
+        choices=COUNT_BY,
+        help="with --groups, what the count penalty counts: each group once, or each of its "
+        "columns (default groups)",
     )
     run.add_argument(
         "--stability",
@@ -183,6 +199,20 @@ def spec_from_args(args) -> RunSpec:
         selection["stability"] = args.stability
     if args.keep_features is not None:
         selection["keep_features"] = [n.strip() for n in args.keep_features.split(",") if n.strip()]
+    if args.groups is not None:
+        selection["groups"] = (
+            args.groups if args.groups == "prefix" else load_groups(args.groups, ())
+        )
+    if args.count_by is not None:
+        if "groups" not in selection:
+            raise JaxselError(
+                "--count-by says what the count penalty counts of --groups: add --groups"
+            )
+        selection["count_by"] = args.count_by
+    if selection.get("count_by", "groups") not in COUNT_BY:
+        raise JaxselError(
+            f"selection count_by must be one of {', '.join(COUNT_BY)}, got {selection['count_by']!r}"
+        )
     keep = selection.get("keep_features", [])
     if not isinstance(keep, list) or not all(isinstance(n, str) for n in keep):
         raise JaxselError(f"selection keep_features must be a list of column names, got {keep!r}")
@@ -254,6 +284,8 @@ def spec_from_args(args) -> RunSpec:
         k=selection.get("k"),
         keep_features=tuple(keep),
         stability=selection.get("stability", 0),
+        groups=selection.get("groups"),
+        count_by=selection.get("count_by", RunSpec.count_by),
     )
 
 
@@ -286,6 +318,9 @@ def summary_text(doc: dict, out) -> str:
             f"stability over {st['resamples']} resamples: Nogueira index {st['index']:.2f} "
             f"(95% CI {lo:.2f}–{hi:.2f}), sizes {min(st['sizes'])}–{max(st['sizes'])}"
         )
+    if "groups" in doc:
+        g = doc["groups"]
+        lines.append(f"groups selected: {', '.join(g['selected']) or 'none'}")
     if out is not None:
         lines.append(f"wrote {Path(out) / 'mask.json'}")
     return "\n".join(lines)

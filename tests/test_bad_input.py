@@ -407,3 +407,27 @@ def test_simulate_refuses_a_negative_seed_and_an_unwritable_out(tmp_path, capsys
     assert "--seed must be a non-negative integer, got -1" in one_line(err)
     assert "it is a folder" in one_line(run_cli(simulate.main, ["--out", tmp_path], capsys))
     assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("groups", "argv", "message"),
+    [
+        ({"a": ["f0", "f1"], "b": ["f1"]}, [], "feature groups: 'f1' is in 'a' and 'b'"),
+        ({"a": ["f0", "nope"]}, [], "feature group 'a': 'nope' is not a feature column"),
+        ({"a": ["f0", "f1"]}, ["--keep-features", "f0"], "keeps part of feature group 'a'"),
+        ({"a": ["f0", "f1"]}, ["--k", "5"], "--k must lie in 1..4 (the groups searched), got 5"),
+        ({"a": ["f0", "f1", "f2", "f3", "run"]}, [], "fewer than 2 groups"),
+        (None, ["--groups", "prefix"], "--groups prefix needs columns named '<signal>_"),
+        (None, ["--groups", "nowhere.json"], "'nowhere.json' is neither 'prefix' nor a JSON"),
+        (None, ["--count-by", "features"], "--count-by says what the count penalty counts"),
+    ],
+)
+def test_bad_feature_groups(groups, argv, message, tmp_path, capsys):
+    path = table_csv(tmp_path / "t.csv")
+    if groups is not None:
+        (tmp_path / "g.json").write_text(json.dumps(groups))
+        argv = ["--groups", tmp_path / "g.json", *argv]
+    out = tmp_path / "out"
+    err = run_cli(train_cli.main, ["--data", path, "--out", out, "--no-progress", *argv], capsys)
+    assert message in one_line(err)
+    assert not out.exists()

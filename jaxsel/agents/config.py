@@ -262,7 +262,7 @@ def _stack(hps):
 
 SELECTION_KEYS = (
     "starts", "verify_top", "polish_fits", "front_polish_fits", "constant_columns", "k",
-    "keep_features",
+    "keep_features", "stability", "groups", "count_by",
 )  # fmt: skip
 
 # A front's default count penalties, as multiples of the reward's own λ: from none (nearly

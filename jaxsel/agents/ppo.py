@@ -157,7 +157,6 @@ def _collect(rs: RunnerState, net, env_params: E.EnvParams, num_steps: int):
     """``num_steps`` steps of every env under the current policy (one ``lax.scan``), with the
     per-feature step-reward sums and the best finished subset kept up to date. Returns the
     state, the transitions and per-step episode facts, both (T, E, ...)."""
-    d = env_params.n_features
     num_envs = rs.obs.shape[0]
 
     def env_step(rs, _):
@@ -170,8 +169,7 @@ def _collect(rs: RunnerState, net, env_params: E.EnvParams, num_steps: int):
         obs, env_state, reward, done, info = jax.vmap(E.step, in_axes=(0, 0, 0, None))(
             jax.random.split(k_step, num_envs), rs.env_state, action, env_params
         )
-        added = info["added"]
-        onehot = jax.nn.one_hot(added, d) * (added >= 0)[:, None]
+        onehot = info["added_features"].astype(jnp.float32)  # (E, d), a group's columns each
         score = jnp.where(done, info["final_score"], -jnp.inf)
         best_i = jnp.argmax(score)
         better = score[best_i] > rs.best_score
@@ -276,7 +274,7 @@ def make_train(config: TrainConfig):
 
     def setup(env_params, hp):
         p = agent_env(env_params, hp)
-        return p, ActorCritic(p.n_features + 1, tuple(config.hidden))
+        return p, ActorCritic(p.n_actions, tuple(config.hidden))
 
     def init(key, hp: Hyperparams, env_params: E.EnvParams) -> RunnerState:
         env_params, net = setup(env_params, hp)
@@ -356,7 +354,7 @@ def greedy_rollout(params, net_hidden, env_params: E.EnvParams, start_words):
     """Deterministic (argmax) episode from ``start_words``; returns final words and the
     per-step (action, reward) trace. Pure; vmap over starts."""
     d = env_params.n_features
-    net = ActorCritic(d + 1, tuple(net_hidden))
+    net = ActorCritic(env_params.n_actions, tuple(net_hidden))
     state = E.state_of_mask(bitmask.unpack(start_words, d), env_params)
 
     def body(carry, _):

@@ -30,6 +30,12 @@ def add_data_arguments(ap: argparse.ArgumentParser) -> None:
         "--channels", help="comma-separated channel columns of --signals (default: all others)"
     )
     src.add_argument(
+        "--axes",
+        choices=["magnitude", "separate"],
+        help="robot/signals: one magnitude signal per 3-axis sensor, or every axis its own "
+        "signal (columns '<axis>_<feature>'; default magnitude)",
+    )
+    src.add_argument(
         "--conditions", help="robot loads in kg, e.g. 1+2+3 (default: all of 1, 2, 3, 5)"
     )
     src.add_argument(
@@ -47,6 +53,7 @@ _DATA_OPTIONS = {
     "sample_rate": ("signals",),
     "channels": ("signals",),
     "conditions": ("robot",),
+    "axes": ("robot", "signals"),
 }
 _SOURCE_NAMES = {"robot": "--data robot", "table": "--data FILE", "signals": "--signals"}
 
@@ -71,6 +78,7 @@ def dataset_from_args(args):
     check_seed(args.seed)
     source = _check_data_options(args)
     target = args.target if args.target is not None else "label"
+    magnitude = getattr(args, "axes", None) != "separate"
     if source == "signals":
         channels = [c.strip() for c in args.channels.split(",")] if args.channels else None
         log = data.load_signals(
@@ -81,7 +89,7 @@ def dataset_from_args(args):
             channels=channels,
         )
         return data.dataset_from_signals(
-            log, split=args.split, test_size=args.test_size, seed=args.seed
+            log, split=args.split, test_size=args.test_size, seed=args.seed, magnitude=magnitude
         )
     if source == "robot":
         return data.robot_dataset(
@@ -89,6 +97,7 @@ def dataset_from_args(args):
             seed=args.seed,
             split=args.split,
             test_size=args.test_size,
+            magnitude=magnitude,
         )
     return data.load_table(
         args.data, target=target, group=args.group, test_size=args.test_size, seed=args.seed

@@ -27,12 +27,15 @@ class SignalLog:
     class_names: tuple
     sample_rate_hz: float
 
-    def channel_groups(self) -> list[tuple[str, list[int]]]:
+    def channel_groups(self, magnitude: bool = True) -> list[tuple[str, list[int]]]:
         """3-axis groups become one magnitude signal each; a lone channel stays itself.
 
         Channels are grouped by their name minus the trailing axis letter (ax, ay, az → a;
         gyro_x, gyro_y, gyro_z → gyro); a group of exactly three becomes its magnitude.
+        ``magnitude=False``: every channel is a signal of its own.
         """
+        if not magnitude:
+            return [(name, [i]) for i, name in enumerate(self.channels)]
         groups: dict[str, list[int]] = {}
         for i, name in enumerate(self.channels):
             stem = name[:-1].rstrip("_") if name[-1:].lower() in "xyz" and len(name) > 1 else name
@@ -71,9 +74,11 @@ def dataset_from_signals(
     noise: bool = True,
     seed: int = 0,
     test_salt_pepper: float = 0.0,
+    magnitude: bool = True,
 ) -> Dataset:
     """Magnitude → slices → split → low-pass (each side on its own) → normalize (train) →
-    features.
+    features. ``magnitude=False``: each channel is its own signal, its columns named
+    ``<channel>_<feature>`` (per-axis features, for feature groups by sensor axis).
 
     ``test_salt_pepper`` > 0 corrupts the raw test-side signal with that fraction of
     salt-and-pepper samples (robustness experiments): the split, the normalization and the
@@ -91,7 +96,7 @@ def dataset_from_signals(
         if not 0 < cutoff_hz < fs / 2:
             raise JaxselError(f"low-pass cutoff {cutoff_hz} Hz must lie in (0, {fs / 2}) Hz")
         sos = sps.butter(filter_order, cutoff_hz, btype="low", fs=fs, output="sos")
-    groups = log.channel_groups()
+    groups = log.channel_groups(magnitude)
     runs = _sliced_runs(log, groups, slice_len, stride, seed, test_salt_pepper)
     run_col = np.concatenate([np.full(len(r.starts), r.run) for r in runs]).astype(np.int64)
     y = np.concatenate([r.labels for r in runs]).astype(np.int32)

@@ -39,6 +39,7 @@ def mask_document(
     dropped: list | None = None,
     front: list | None = None,
     stability: dict | None = None,
+    groups: dict | None = None,
 ) -> dict:
     """Assemble (and validate) the mask JSON document."""
     mask = [bool(b) for b in np.asarray(mask, dtype=bool)]
@@ -68,6 +69,8 @@ def mask_document(
         doc["front"] = front
     if stability:
         doc["stability"] = stability
+    if groups:
+        doc["groups"] = groups
     validate_document(doc, "mask document")
     return doc
 
@@ -91,6 +94,7 @@ def widen_document(doc: dict, names, dropped: list, fingerprint: dict | None = N
         dropped=dropped,
         front=doc.get("front"),
         stability=doc.get("stability"),
+        groups=doc.get("groups"),
     )
 
 

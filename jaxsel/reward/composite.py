@@ -2,6 +2,8 @@
 
 R(F) = λ1·(w1·acc + w2·prec + w3·rec + w4·F1) − λ2·λ·n − λ3·α·mean_{i≠j}|corr(x_i, x_j)|
 
+(n: the features, or the feature groups, ``RewardParams.count_weights``.)
+
 Empty subset: no features means the classifier can only predict the training prior, so R(∅)
 is the composite score of the majority-class predictor (count and correlation terms are 0).
 The proxy reproduces this exactly (all quadratic forms vanish), and so does the RF judge.
@@ -69,6 +71,9 @@ class RewardParams(struct.PyTreeNode):
     # Static (``RewardConfig.soft_map``): whether every reward also computes the proxy's soft
     # accuracy, for a map fitted on enough subsets to read (``calibration_fit.MIN_SOFT_ROWS``).
     soft_map: bool = struct.field(pytree_node=False, default=False)
+    # (d,) each feature's share of the size the count penalty counts: 1/|group| where it
+    # counts feature groups (``FeatureGroups.count_weights``); None: every feature counts 1.
+    count_weights: jnp.ndarray | None = None
 
     @property
     def n_features(self) -> int:
@@ -111,9 +116,10 @@ def score_metrics(params: RewardParams, metrics, soft, m):
     raw_cls = metrics @ params.weights.metric_weights
     cls = calibration.apply(params.calibration, raw_cls, m, soft)
     n = m.sum(-1)
+    counted = n if params.count_weights is None else m @ params.count_weights
     corr = correlation_term(params.proxy.abs_corr, m)
     return {
-        "reward": compose(params.weights, cls, n, corr),
+        "reward": compose(params.weights, cls, counted, corr),
         "classification": cls,
         "raw_classification": raw_cls,
         "soft_accuracy": soft,

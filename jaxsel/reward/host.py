@@ -74,9 +74,12 @@ class Reward:
         weights: RewardWeights | None = None,
         config: RewardConfig | None = None,
         forced=None,
+        count_weights=None,
     ):
         """``forced``: (d,) bool, features every searched subset holds (``--keep-features``):
-        the host searches never drop them (``neighbour_rewards``, the polish's moves)."""
+        the host searches never drop them (``neighbour_rewards``, the polish's moves).
+        ``count_weights``: (d,) each feature's share of the size the count penalty counts
+        (``FeatureGroups.count_weights``); None: each counts 1."""
         self.config = (config or RewardConfig()).validate()
         cfg = self.config
         ds = dataset
@@ -115,6 +118,9 @@ class Reward:
             proxy=proxy,
             calibration=Calibration.identity(self.n_features, cfg.calibration_capacity),
             soft_map=cfg.soft_map,
+            count_weights=None
+            if count_weights is None
+            else jnp.asarray(count_weights, jnp.float32),
         )
         self.judge = make_judge(
             cfg.judge_estimator(),
@@ -284,13 +290,15 @@ class Reward:
         cls = metrics @ w
         m = masks.astype(np.float64)
         n = m.sum(-1)
+        cw = self.params.count_weights
+        counted = n if cw is None else m @ np.asarray(cw, np.float64)
         abs_corr = np.asarray(self.params.proxy.abs_corr, np.float64)
         pair_sum = np.einsum("bi,ij,bj->b", m, abs_corr, m) - n
         corr = np.where(n >= 2, pair_sum / np.maximum(n * (n - 1), 1.0), 0.0)
         w = self.weights
         reward = (
             float(w.lambda_cls) * cls
-            - float(w.lambda_count) * float(w.count_penalty) * n
+            - float(w.lambda_count) * float(w.count_penalty) * counted
             - float(w.lambda_corr) * float(w.corr_penalty) * corr
         )
         return {

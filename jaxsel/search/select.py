@@ -19,12 +19,14 @@ from sklearn.ensemble import RandomForestClassifier
 
 from jaxsel import bitmask
 from jaxsel import env as E
+from jaxsel.groups import FeatureGroups
 from jaxsel.reward import METRICS
 from jaxsel.reward.host import Reward
 from jaxsel.reward.judge_spec import seeded_clone
 from jaxsel.reward.metrics import classification_metrics_np
 from jaxsel.search.candidates import candidates_fn, feature_scores, hill_climb
 from jaxsel.search.fixed_size import resize, swap_climb
+from jaxsel.search.group_space import GroupSpace
 from jaxsel.search.polish import POLISH_FITS, PolishConfig, polish
 
 
@@ -58,6 +60,7 @@ def select(
     count_penalties=None,
     k: int | None = None,
     front_polish_fits: float = 0,
+    groups: FeatureGroups | None = None,
 ) -> Selection:
     """Pick the subset from a (stacked, leading agent axis) runner state. ``progress``: a
     tqdm-like bar, advanced once per agent verified and once per polish. Each agent's
@@ -69,7 +72,8 @@ def select(
     (their searches then take its verdicts for free). The returned selection is the reward's
     own λ's (or, when that is not among them, the subset the reward's own weights judge best)
     with every λ's in ``front``. ``k``: every candidate is brought to exactly k features and
-    searched by swaps (``fixed_size``), as is the polish."""
+    searched by swaps (``fixed_size``), as is the polish. ``groups``: every search flips whole
+    groups (``GroupSpace``; ``k`` then counts groups); the selection is still of columns."""
     bar = progress if progress is not None else _NoBar()
     d = reward.n_features
     n_agents = int(np.asarray(runner.update).shape[0])
@@ -82,11 +86,16 @@ def select(
     cand = np.asarray(cand)  # (A, 1 + n_random, W)
     best = np.asarray(runner.best_words)  # (A, W)
     views = {lam: reward.with_count_penalty(lam) for lam in np.unique(lams)}
+    space = GroupSpace(reward, groups) if groups is not None else reward
+    spaces = {lam: space.with_count_penalty(lam) for lam in views}
+    to_columns = groups.expand if groups is not None else lambda m: m
     agents, winners = [], {}
     for a in range(n_agents):
         bar.set_postfix_str(f"agent {a}: proxy {'swaps' if k else 'hill-climb'}, RF check")
         masks = bitmask.unpack_np(np.concatenate([cand[a], best[a][None]]), d)
-        agents.append({"agent": a, **verify(views[lams[a]], masks, verify_top, k)})
+        if groups is not None:
+            masks = groups.project(masks)
+        agents.append({"agent": a, **verify(spaces[lams[a]], masks, verify_top, k)})
         bar.update(1)
         w = winners.get(lams[a])
         if w is None or agents[-1]["rf_reward"] > w[0]:
@@ -98,7 +107,8 @@ def select(
         view = views[lam]
         bar.set_postfix_str("RF polish" if len(winners) == 1 else f"RF polish, λ = {lam:g}")
         t0 = time.perf_counter()
-        mask, fits, starts = polish(view, start, budget)
+        mask, fits, starts = polish(spaces[lam], start, budget)
+        mask, start = to_columns(mask), to_columns(start)
         polish_s = time.perf_counter() - t0
         bar.update(1)
         rf = view.rf_reward(mask[None])
@@ -124,6 +134,8 @@ def select(
                 count_penalty=float(lam),
             )
         )
+    for x in agents:
+        x["mask"] = to_columns(x["mask"])
     if len(points) == 1:
         return points[0]
     points = best_of_front(sorted(points, key=lambda p: p.count_penalty), views)
