@@ -1,25 +1,26 @@
-"""Feature groups on the robot's sensor axes: which axes can come off, judged on data the
-selection never saw.
+"""Feature groups on the robot's signals: which can come off, judged on data the selection
+never saw.
 
-    python benchmarks/bench_groups.py                # 5 outer splits of robot_1_axes
+    python benchmarks/bench_groups.py                # 5 outer splits of robot_1_signals
     python benchmarks/bench_groups.py --splits 2 --methods groups,exhaustive
 
-The data: the simulated robot at 1 kg with every accelerometer axis its own signal
-(``quality_datasets.ROBOT_AXES``): 69 columns, 23 per axis, one group per axis
-(``--groups prefix``). The protocol is ``bench_quality.py``'s: outer splits by blocks, every
+The data: the simulated robot at 1 kg with four signals, the accelerometer's magnitude ``a``
+and each of its axes ``ax``, ``ay``, ``az`` (``quality_datasets.ROBOT_SIGNALS``, ``axes="both"``):
+92 columns, 23 per signal, one group per signal (``--groups prefix``). The protocol is ``bench_quality.py``'s: outer splits by blocks, every
 selector sees only the outer training part, the fixed judge (RandomForest(200) fitted on the
 outer training part) scores macro-F1 on the outer test part, mean ± standard error over
 splits, paired differences against ``groups``.
 
 Methods:
-- ``groups``: ``PPOSelector(feature_groups=axes)``, its count penalty counting axes;
-- ``groups_by_columns``: the same with ``count_by="features"`` (an axis costs its 23 columns);
-- ``exhaustive``: every non-empty set of axes (2³ − 1) scored by the same run's RF-judged
-  reward on its inner held-out rows, the best taken: what any search over axes on that reward
-  can reach;
-- ``skb_groups``: the axes ranked by the mean ANOVA F of their columns, as many as ``groups``
-  took;
-- ``columns``: ``PPOSelector()`` on the 69 columns, no groups (how many axes it touches);
+- ``groups``: ``PPOSelector(feature_groups=signals)``, its count penalty counting signals;
+- ``groups_by_columns``: the same with ``count_by="features"`` (a signal costs its 23
+  columns);
+- ``exhaustive``: every non-empty set of signals (2⁴ − 1) scored by the same reward as
+  ``groups`` (the RF judge on its inner held-out rows), the best taken: what any search over
+  signals on that reward can reach;
+- ``skb_groups``: the signals ranked by the mean ANOVA F of their columns, as many as
+  ``groups`` took;
+- ``columns``: ``PPOSelector()`` on the 92 columns, no groups (which signals it touches);
 - ``all``: every column.
 
 Writes ``--json`` (default ``benchmarks/results/groups.json``) and a markdown table beside it.
@@ -45,19 +46,19 @@ from machine import machine_line  # noqa: E402
 
 from jaxsel.io.atomic import write_json, write_text  # noqa: E402
 
-DATASET = "robot_1_axes"
-AXES = ("ax", "ay", "az")
+DATASET = "robot_1_signals"
+SIGNALS = ("a", "ax", "ay", "az")
 METHODS = ("groups", "groups_by_columns", "exhaustive", "skb_groups", "columns", "all")
 RESULTS = Path(__file__).parent / "results"
 
 
-def axis_groups(names) -> dict:
-    return {a: [n for n in names if n.startswith(f"{a}_")] for a in AXES}
+def signal_groups(names) -> dict:
+    return {s: [n for n in names if n.startswith(f"{s}_")] for s in SIGNALS}
 
 
 def run_split(r: int, methods, done: dict) -> dict:
     """``methods``' masks (and seconds) on outer split ``r``'s training part, beside those
-    ``done`` already (``skb_groups`` takes as many axes as ``groups`` did)."""
+    ``done`` already (``skb_groups`` takes as many signals as ``groups`` did)."""
     from sklearn.feature_selection import f_classif
 
     from jaxsel import PPOSelector
@@ -66,8 +67,9 @@ def run_split(r: int, methods, done: dict) -> dict:
 
     sp = Q.split(DATASET, r)
     names = list(sp.feature_names)
-    groups = axis_groups(names)
+    groups = signal_groups(names)
     fg = G.from_named(groups, names)
+    by_index = {a: [names.index(n) for n in cols] for a, cols in groups.items()}  # X is an array
     out = dict(done)
 
     def fit(**kw):
@@ -79,8 +81,8 @@ def run_split(r: int, methods, done: dict) -> dict:
         return sel, time.perf_counter() - t0
 
     for method, kw in (
-        ("groups", {"feature_groups": groups}),
-        ("groups_by_columns", {"feature_groups": groups, "count_by": "features"}),
+        ("groups", {"feature_groups": by_index}),
+        ("groups_by_columns", {"feature_groups": by_index, "count_by": "features"}),
         ("columns", {}),
     ):
         if method in methods:
@@ -88,7 +90,7 @@ def run_split(r: int, methods, done: dict) -> dict:
             out[method] = {"mask": sel.get_support().tolist(), "seconds": secs}
     if "exhaustive" in methods:
         t0 = time.perf_counter()
-        sel = PPOSelector(feature_groups=groups, random_state=0)
+        sel = PPOSelector(random_state=0)
         ds = sel.make_dataset(sp.X_train, sp.y_train, sp.groups_train)
         spec = sel.run_spec()
         reward = Reward(
@@ -103,7 +105,7 @@ def run_split(r: int, methods, done: dict) -> dict:
     if "skb_groups" in methods and "groups" in out:
         f, _ = f_classif(sp.X_train, sp.y_train)
         score = [np.nanmean(f[list(cols)]) for cols in fg.members]
-        k = int(fg.project(np.asarray(out["groups"]["mask"])).sum())  # axes groups took
+        k = int(fg.project(np.asarray(out["groups"]["mask"])).sum())  # signals groups took
         top = np.zeros(fg.n_groups, bool)
         top[np.argsort(score)[::-1][:k]] = True
         out["skb_groups"] = {"mask": fg.expand(top).tolist(), "seconds": 0.0}
@@ -111,17 +113,17 @@ def run_split(r: int, methods, done: dict) -> dict:
         out["all"] = {"mask": [True] * len(names), "seconds": 0.0}
     for res in out.values():
         m = np.asarray(res["mask"], bool)
-        res["axes"] = [a for a in AXES if m[[names.index(n) for n in groups[a]]].any()]
+        res["signals"] = [a for a in SIGNALS if m[[names.index(n) for n in groups[a]]].any()]
         res["k"] = int(m.sum())
     return out
 
 
 def markdown(result: dict) -> str:
     lines = [
-        f"Feature groups on `{DATASET}` (3 axes × 23 columns), {result['splits']} outer splits; "
+        f"Feature groups on `{DATASET}` (4 signals × 23 columns), {result['splits']} outer splits; "
         f"judge RandomForest(200) on the outer test part. {result['machine']}",
         "",
-        "| method | macro-F1 (mean ± SE) | vs groups (paired) | columns | axes per split | seconds |",
+        "| method | macro-F1 (mean ± SE) | vs groups (paired) | columns | signals per split | seconds |",
         "|---|---|---|---|---|---|",
     ]
     ref = result["methods"].get("groups", {}).get("f1")
@@ -135,11 +137,11 @@ def markdown(result: dict) -> str:
             dm, dse, _ = mean_se(d)
             tie = " (tie)" if abs(dm) <= dse else ""
             diff = f"{dm:+.3f} ± {dse:.3f}{tie}"
-        axes = "; ".join("+".join(a) or "none" for a in e["axes"])
+        used = "; ".join("+".join(a) or "none" for a in e["signals"])
         secs = mean_se(e["seconds"])[0]
         lines.append(
             f"| {method} | {m:.3f} ± {se:.3f} (n={n}) | {diff} | {mean_se(e['k'])[0]:.1f} | "
-            f"{axes} | {secs:.0f} |"
+            f"{used} | {secs:.0f} |"
         )
     return "\n".join(lines) + "\n"
 
@@ -157,7 +159,7 @@ def main(argv=None):
         ap.error(f"unknown method(s) {', '.join(unknown)}; methods: {', '.join(METHODS)}")
     args.out.mkdir(parents=True, exist_ok=True)
     judge = Judge(DATASET, args.out / "judge_cache.json")
-    per_method = {m: {"f1": [], "k": [], "axes": [], "seconds": []} for m in methods}
+    per_method = {m: {"f1": [], "k": [], "signals": [], "seconds": []} for m in methods}
     for r in range(args.splits):
         path = args.out / f"split_{r}.json"
         runs = json.loads(path.read_text()) if path.exists() else {}
@@ -173,12 +175,12 @@ def main(argv=None):
             for key, v in (
                 ("f1", f1),
                 ("k", res["k"]),
-                ("axes", res["axes"]),
+                ("signals", res["signals"]),
                 ("seconds", res["seconds"]),
             ):
                 per_method[m][key].append(v)
             print(
-                f"split {r} {m:18s} F1 {f1:.3f}  k {res['k']:2d}  axes {'+'.join(res['axes'])}",
+                f"split {r} {m:18s} F1 {f1:.3f}  k {res['k']:2d}  signals {'+'.join(res['signals'])}",
                 flush=True,
             )
     judge.save()

@@ -56,9 +56,10 @@ ROBOT_COMBOS = {
     "robot_1+2+3": (1.0, 2.0, 3.0),
     "robot_1+2+3+5": (1.0, 2.0, 3.0, 5.0),  # all loads
 }
-# The robot with every sensor axis its own signal (``magnitude=False``): 3 × 23 columns
-# named ``ax_…``, ``ay_…``, ``az_…``, for feature groups by axis (``bench_groups.py``).
-ROBOT_AXES = {"robot_1_axes": (1.0,)}
+# The robot with the magnitude and every sensor axis as signals (``axes="both"``): 4 × 23
+# columns named ``a_…``, ``ax_…``, ``ay_…``, ``az_…``, for feature groups by signal
+# (``bench_groups.py``).
+ROBOT_SIGNALS = {"robot_1_signals": (1.0,)}
 
 
 def _with_roles(prefix: str, X, y, n_inf: int, n_useful: int) -> Table:
@@ -123,7 +124,7 @@ TABLES = {
     "wide": lambda: _classification("w", **WIDE),
     "tiny": lambda: _classification("t", **TINY),
 }
-DATASETS = (*ROBOT_COMBOS, *ROBOT_AXES, *TABLES)
+DATASETS = (*ROBOT_COMBOS, *ROBOT_SIGNALS, *TABLES)
 
 
 @functools.lru_cache(maxsize=4)
@@ -136,18 +137,22 @@ def roles(name: str) -> Roles | None:
 
 
 def n_features(name: str) -> int:
-    if name in ROBOT_AXES:
-        return 69
+    if name in ROBOT_SIGNALS:
+        return 92
     return 23 if name in ROBOT_COMBOS else table(name).X.shape[1]
 
 
 @functools.lru_cache(maxsize=8)
 def split(name: str, r: int) -> Split:
     """Outer split ``r`` of dataset ``name``: the same for every method and every process."""
-    if name in ROBOT_COMBOS or name in ROBOT_AXES:
-        loads = ROBOT_COMBOS.get(name) or ROBOT_AXES[name]
+    if name in ROBOT_COMBOS or name in ROBOT_SIGNALS:
+        loads = ROBOT_COMBOS.get(name) or ROBOT_SIGNALS[name]
         ds = robot_dataset(
-            loads, seed=0, split_seed=r, test_size=TEST_SIZE, magnitude=name not in ROBOT_AXES
+            loads,
+            seed=0,
+            split_seed=r,
+            test_size=TEST_SIZE,
+            axes="both" if name in ROBOT_SIGNALS else "magnitude",
         )
         tr, te = ds.train(), ds.test()
         return Split(tr.X, tr.y, tr.block, te.X, te.y, tuple(ds.feature_names))

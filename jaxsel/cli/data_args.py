@@ -31,9 +31,9 @@ def add_data_arguments(ap: argparse.ArgumentParser) -> None:
     )
     src.add_argument(
         "--axes",
-        choices=["magnitude", "separate"],
-        help="robot/signals: one magnitude signal per 3-axis sensor, or every axis its own "
-        "signal (columns '<axis>_<feature>'; default magnitude)",
+        choices=["magnitude", "separate", "both"],
+        help="robot/signals: one magnitude signal per 3-axis sensor, every axis its own "
+        "signal (columns '<axis>_<feature>'), or both (default magnitude)",
     )
     src.add_argument(
         "--conditions", help="robot loads in kg, e.g. 1+2+3 (default: all of 1, 2, 3, 5)"
@@ -78,7 +78,7 @@ def dataset_from_args(args):
     check_seed(args.seed)
     source = _check_data_options(args)
     target = args.target if args.target is not None else "label"
-    magnitude = getattr(args, "axes", None) != "separate"
+    axes = getattr(args, "axes", None) or "magnitude"
     if source == "signals":
         channels = [c.strip() for c in args.channels.split(",")] if args.channels else None
         log = data.load_signals(
@@ -89,7 +89,7 @@ def dataset_from_args(args):
             channels=channels,
         )
         return data.dataset_from_signals(
-            log, split=args.split, test_size=args.test_size, seed=args.seed, magnitude=magnitude
+            log, split=args.split, test_size=args.test_size, seed=args.seed, axes=axes
         )
     if source == "robot":
         return data.robot_dataset(
@@ -97,7 +97,7 @@ def dataset_from_args(args):
             seed=args.seed,
             split=args.split,
             test_size=args.test_size,
-            magnitude=magnitude,
+            axes=axes,
         )
     return data.load_table(
         args.data, target=target, group=args.group, test_size=args.test_size, seed=args.seed

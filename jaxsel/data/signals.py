@@ -14,6 +14,8 @@ from jaxsel.data import features as feat
 from jaxsel.data.dataset import Dataset, block_split, contiguous_blocks, validate
 from jaxsel.errors import JaxselError
 
+AXES = ("magnitude", "separate", "both")
+
 
 @dataclasses.dataclass(frozen=True)
 class SignalLog:
@@ -27,14 +29,17 @@ class SignalLog:
     class_names: tuple
     sample_rate_hz: float
 
-    def channel_groups(self, magnitude: bool = True) -> list[tuple[str, list[int]]]:
+    def channel_groups(self, axes: str = "magnitude") -> list[tuple[str, list[int]]]:
         """3-axis groups become one magnitude signal each; a lone channel stays itself.
 
         Channels are grouped by their name minus the trailing axis letter (ax, ay, az → a;
         gyro_x, gyro_y, gyro_z → gyro); a group of exactly three becomes its magnitude.
-        ``magnitude=False``: every channel is a signal of its own.
+        ``axes="separate"``: every channel is a signal of its own; ``"both"``: the magnitude
+        and then each of its axes.
         """
-        if not magnitude:
+        if axes not in AXES:
+            raise JaxselError(f"axes must be one of {', '.join(AXES)}, got {axes!r}")
+        if axes == "separate":
             return [(name, [i]) for i, name in enumerate(self.channels)]
         groups: dict[str, list[int]] = {}
         for i, name in enumerate(self.channels):
@@ -44,6 +49,8 @@ class SignalLog:
         for stem, idx in groups.items():
             if len(idx) == 3:
                 out.append((stem, idx))
+                if axes == "both":
+                    out.extend((self.channels[i], [i]) for i in idx)
             else:
                 out.extend((self.channels[i], [i]) for i in idx)
         return out
@@ -74,11 +81,12 @@ def dataset_from_signals(
     noise: bool = True,
     seed: int = 0,
     test_salt_pepper: float = 0.0,
-    magnitude: bool = True,
+    axes: str = "magnitude",
 ) -> Dataset:
     """Magnitude → slices → split → low-pass (each side on its own) → normalize (train) →
-    features. ``magnitude=False``: each channel is its own signal, its columns named
-    ``<channel>_<feature>`` (per-axis features, for feature groups by sensor axis).
+    features. ``axes="separate"``: each channel is its own signal, its columns named
+    ``<channel>_<feature>`` (per-axis features, for feature groups by sensor axis); ``"both"``:
+    the magnitude's columns and each axis's.
 
     ``test_salt_pepper`` > 0 corrupts the raw test-side signal with that fraction of
     salt-and-pepper samples (robustness experiments): the split, the normalization and the
@@ -96,7 +104,7 @@ def dataset_from_signals(
         if not 0 < cutoff_hz < fs / 2:
             raise JaxselError(f"low-pass cutoff {cutoff_hz} Hz must lie in (0, {fs / 2}) Hz")
         sos = sps.butter(filter_order, cutoff_hz, btype="low", fs=fs, output="sos")
-    groups = log.channel_groups(magnitude)
+    groups = log.channel_groups(axes)
     runs = _sliced_runs(log, groups, slice_len, stride, seed, test_salt_pepper)
     run_col = np.concatenate([np.full(len(r.starts), r.run) for r in runs]).astype(np.int64)
     y = np.concatenate([r.labels for r in runs]).astype(np.int32)
