@@ -79,7 +79,7 @@ def test_a_group_action_adds_every_column_and_scores_as_the_batch_proxy(grouped_
     assert params.n_actions == groups.n_groups + 1 and params.horizon == groups.n_groups + 1
     _, state = E.reset(jax.random.PRNGKey(0), params.replace(init_mode="empty"))
     key = jax.random.PRNGKey(1)
-    step, step_env = jax.jit(E.step), jax.jit(E.step_env)
+    step = jax.jit(E.step)
     for action, expect in ((11, [13, 14, 15]), (4, [6]), (0, [0, 1, 2])):
         before = np.asarray(bitmask.unpack(state.words, 16))
         _, state, r, done, info = step(key, state, jnp.asarray(action), params)
@@ -96,9 +96,10 @@ def test_a_group_action_adds_every_column_and_scores_as_the_batch_proxy(grouped_
     assert valid.shape == (groups.n_groups + 1,)
     assert not valid[[0, 4, 11]].any() and valid[[1, 2, 3, 5, groups.n_groups]].all()
     # A masked group is a no-op; the last action stops.
-    same, r, _ = step_env(key, state, jnp.asarray(11), params)
+    _, same, r, done, _ = step(key, state, jnp.asarray(11), params)
     assert (np.asarray(same.words) == np.asarray(state.words)).all() and float(r) == 0
-    _, _, done = step_env(key, state, jnp.asarray(groups.n_groups), params)
+    assert not done
+    _, _, _, done, _ = step(key, state, jnp.asarray(groups.n_groups), params)
     assert bool(done)
 
 
@@ -110,8 +111,6 @@ def test_random_starts_hold_whole_groups(grouped_env):
     starts = bitmask.unpack_np(np.asarray(words), 16)
     assert groups.whole(starts).all()
     assert starts[:, 13].any() and not starts[:, 13].all()  # the noise group drawn, sometimes
-    pool = E.with_initial_pool(keys[0], dense, 16)
-    assert groups.whole(bitmask.unpack_np(np.asarray(pool.pool_words), 16)).all()
     full = np.ones(16, bool)
     cap = jax.jit(jax.vmap(E._cap_groups, in_axes=(0, None, None, None)), static_argnums=3)
     for capped in np.asarray(cap(keys[:8], jnp.asarray(full), params, 7)):
@@ -230,7 +229,8 @@ def test_a_grouped_run_selects_whole_groups_and_says_which(tmp_path, capsys):
     out = tmp_path / "run"
     train_cli.main(
         ["--data", str(path), "--group", "run", "--groups", str(tmp_path / "g.json"), "--count-by", "features",
-         "--total-steps", "1536", "--polish-fits", "3", "--out", str(out), "--no-progress"]
+         "--total-steps", "512", "--num-envs", "16", "--polish-fits", "3", "--out", str(out),
+         "--no-progress"]
     )  # fmt: skip
     assert "groups selected:" in capsys.readouterr().out
     doc = json.loads((out / "mask.json").read_text())

@@ -161,6 +161,11 @@ def test_json_round_trip(tmp_path):
     out = back.set_output(transform="pandas").transform(df)
     assert list(out.columns) == list(sel.get_feature_names_out()) and "n3" in out.columns
     np.testing.assert_array_equal(out.to_numpy(), sel.transform(df))
+    pl = pytest.importorskip("polars")  # and as a polars frame's, where polars is installed
+    frame = pl.DataFrame({c: df[c].to_numpy() for c in df.columns})
+    polar = back.set_output(transform="polars").transform(frame)
+    assert isinstance(polar, pl.DataFrame) and polar.columns == list(out.columns)
+    np.testing.assert_array_equal(polar.to_numpy(), sel.transform(df))
     np.testing.assert_allclose(back.feature_scores_, sel.feature_scores_, equal_nan=True)
     # The judge tested the subset: a tree's test metrics, seeded by random_state, not a
     # forest's, on the weighted rows.
