@@ -15,6 +15,7 @@ from jaxsel import bitmask
 from jaxsel import env as E
 from jaxsel import groups as G
 from jaxsel.errors import JaxselError
+from jaxsel.reward import RewardConfig
 from jaxsel.reward.composite import evaluate_jit
 from jaxsel.reward.host import Reward
 from jaxsel.search.candidates import hill_climb
@@ -138,6 +139,29 @@ def test_the_host_searches_flip_whole_groups(wine_blocks):
     assert groups.whole(groups.expand(polished))
     judged = space.rf_scored_masks()
     assert len(judged) and judged.shape[1] == groups.n_groups
+
+
+def test_a_group_polish_judges_every_move_before_taking_one(wine_blocks):
+    """With a handful of moves (groups) each round judges all of them and takes the best; the
+    default takes a judged move that gains at once (the others may stay unjudged)."""
+    ds, groups = wine_blocks
+    start = np.ones(groups.n_groups, bool)
+    flips = start[None] ^ np.eye(groups.n_groups, dtype=bool)
+    for every in (True, False):
+        space = GroupSpace(Reward(ds, config=RewardConfig(rf_trees=20)), groups)
+        best = flips[2]  # one move judged before the polish, as calibration may have
+        space.rf_reward(best[None])
+        first = float(space.rf_reward(start[None])["reward"][0])
+        cfg = PolishConfig(max_fits=40, judge_every_move=every, recheck_adds=False)
+        end, _ = rf_polish(space, start, cfg)
+        judged = [space.rf_cached(m) for m in flips]
+        if every:
+            assert all(judged)
+            r = space.rf_reward(flips)["reward"]
+            assert float(space.rf_reward(end[None])["reward"][0]) >= max(r.max(), first) - 1e-12
+        else:
+            assert float(space.rf_reward(best[None])["reward"][0]) > first  # it gains, so:
+            assert not all(judged)  # taken before the rest were judged
 
 
 def test_the_count_penalty_counts_a_group_once(wine_blocks):

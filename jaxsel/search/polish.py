@@ -33,6 +33,10 @@ class PolishConfig:
     swaps: int = 16  # swaps searched once no flip gains
     recheck_adds: bool = True  # at the end, judge a drop of each feature the search added
     fixed_size: bool = False  # swaps only, so the subset keeps its size (``--k``)
+    # Judge every move of a round before taking the best, instead of taking an already
+    # judged one that gains: for a handful of moves (feature groups), where a greedy walk
+    # through whichever moves calibration happened to judge can end a move from better.
+    judge_every_move: bool = False
 
 
 POLISH_FITS = int(PolishConfig.max_fits)
@@ -88,6 +92,9 @@ def rf_polish(
             neigh, kind = neigh[kind == _SWAP], kind[kind == _SWAP]
         keys = [bitmask.key_of(bitmask.pack_np(m)) for m in neigh]
         known = np.array([reward.rf_cached(m) for m in neigh], dtype=bool)
+        if cfg.judge_every_move and not known.all() and spent() < cfg.max_fits:
+            reward.rf_reward(neigh[~known])  # judged and cached
+            known[:] = True
         margin = np.where(kind == _DROP, 1e-9, cfg.add_margin)
         if known.any():
             judged = np.full(len(neigh), -np.inf)

@@ -101,6 +101,8 @@ def select(
         if w is None or agents[-1]["rf_reward"] > w[0]:
             winners[lams[a]] = (agents[-1]["rf_reward"], a, agents[-1]["mask"])
     config = PolishConfig(max_fits=polish_fits, fixed_size=k is not None)
+    if groups is not None:  # a handful of group moves: each judged before one is taken
+        config = dataclasses.replace(config, judge_every_move=True)
     points = []
     for lam, budget in polish_plan(list(winners), own, config, front_polish_fits):
         before, agent, start = winners[lam]
