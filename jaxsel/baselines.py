@@ -43,7 +43,9 @@ def main(argv=None):
     doc = widen_document(doc, full.feature_names, dropped, full.fingerprint())
     save_mask(args.out, doc)
     print(f"{args.method}: {', '.join(doc['selected'])}")
-    print(f"test macro-F1 {doc['metrics']['rf_test']['f1']:.3f}; wrote {args.out}")
+    test = doc["metrics"]["rf_test"]
+    label, value = ("R²", test["r2"]) if "r2" in test else ("macro-F1", test["f1"])
+    print(f"test {label} {value:.3f}; wrote {args.out}")
 
 
 if __name__ == "__main__":

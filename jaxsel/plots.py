@@ -69,26 +69,28 @@ def correlation_heatmap(X, names, out_dir) -> str:
 
 
 def front(points: list[dict], out_dir, selected_k: int | None = None) -> str:
-    """The accuracy–size front of a run (``mask.json``'s ``front``): macro-F1 against k on
-    the reward's held-out rows (RF-verified) and on the test split; the selected point ringed."""
+    """The accuracy–size front of a run (``mask.json``'s ``front``): macro-F1 (R² for a
+    regression target) against k on the reward's held-out rows (RF-verified) and on the test
+    split; the selected point ringed."""
     k = np.array([p["k"] for p in points])
+    head, metric = ("r2", "R²") if "r2" in points[0]["rf_test"] else ("f1", "macro-F1")
     fig, ax = plt.subplots(figsize=(5.5, 3.8))
     for key, label, style in (
         ("rf_validation", "reward rows (RF-verified)", "o-"),
         ("rf_test", "test split", "s--"),
     ):
-        ax.plot(k, [p[key]["f1"] for p in points], style, label=label)
+        ax.plot(k, [p[key][head] for p in points], style, label=label)
     if selected_k is not None:
-        at = [p["rf_test"]["f1"] for p in points if p["k"] == selected_k]
+        at = [p["rf_test"][head] for p in points if p["k"] == selected_k]
         if at:
             ax.plot([selected_k], at[:1], "o", ms=14, mfc="none", mec="black", label="selected")
     for p in points:
         lo, hi = min(p["count_penalty"]), max(p["count_penalty"])
         lams = f"λ = {lo:g}" if lo == hi else f"λ = {lo:g}–{hi:g}"
-        ax.annotate(lams, (p["k"], p["rf_validation"]["f1"]), fontsize=8,
+        ax.annotate(lams, (p["k"], p["rf_validation"][head]), fontsize=8,
                     textcoords="offset points", xytext=(4, 5))  # fmt: skip
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-    ax.set(xlabel="features kept (k)", ylabel="macro-F1", title="Accuracy–size front")
+    ax.set(xlabel="features kept (k)", ylabel=metric, title="Accuracy–size front")
     ax.legend(fontsize=8)
     path = f"{out_dir}/front.png"
     _save(fig, path)

@@ -40,7 +40,8 @@ from jaxsel.io.export import (
     widen_document,
 )
 from jaxsel.reward import RewardConfig, RewardWeights, agreement, compact
-from jaxsel.reward.host import Reward
+from jaxsel.reward.host import Reward, check_task
+from jaxsel.reward.metrics import headline
 from jaxsel.reward.rows import screen_columns
 from jaxsel.search import select as S
 from jaxsel.search.polish import POLISH_FITS, best_judged
@@ -193,6 +194,11 @@ def train_run(
         category=UserWarning,
     )
     spec.config.validate()
+    check_task(dataset.task, spec.reward_config)  # before anything is written
+    task = dataset.task
+    spec = dataclasses.replace(
+        spec, reward_config=dataclasses.replace(spec.reward_config, task=task)
+    )
     fingerprint = dataset.fingerprint()
     identity = spec.identity(fingerprint)
     full_names, whole = dataset.feature_names, dataset
@@ -225,9 +231,9 @@ def train_run(
     metrics = {
         "rf_test": test_job.result(),
         "rf_test_all_features": test_all_job.result(),
-        "rf_validation": named_metrics(sel.rf["metrics"]),
-        "rf_validation_all_features": named_metrics(judge_all),
-        "proxy_validation": named_metrics(sel.proxy["metrics"]),
+        "rf_validation": named_metrics(sel.rf["metrics"], task),
+        "rf_validation_all_features": named_metrics(judge_all, task),
+        "proxy_validation": named_metrics(sel.proxy["metrics"], task),
     }
     stable = stability_section(whole, spec, spec.stability, progress) if spec.stability else None
     doc = _document(run, sel, metrics, fingerprint, time.perf_counter() - t_start, front, stable)
@@ -518,7 +524,7 @@ def _front(sel: S.Selection, dataset, rc: RewardConfig) -> list[dict]:
             "k": int(p.mask.sum()),
             "selected": _names(dataset, p.mask),
             "rf_reward": float(p.rf["reward"]),
-            "rf_validation": named_metrics(p.rf["metrics"]),
+            "rf_validation": named_metrics(p.rf["metrics"], dataset.task),
             "rf_test": _test_metrics(dataset, p.mask, rc),
             "polish_rf_fits": float(p.polish["rf_fits"]),
         }
@@ -542,6 +548,7 @@ def _document(
     stability=None,
 ):
     spec, dataset = run.spec, run.dataset
+    head = headline(dataset.task)
     last = run.lines[-1]["episode_return_per_agent"] if run.lines else None
     agents = [
         {
@@ -549,7 +556,7 @@ def _document(
             "seed": int(run.seeds[a["agent"]]),
             "hyperparams": run.grid_rows[a["agent"]],
             "rf_reward": a["rf_reward"],
-            "rf_f1": a["rf_f1"],
+            f"rf_{head}": a[f"rf_{head}"],
             "selected": _names(dataset, a["mask"]),
             "final_episode_return": last[a["agent"]] if last else None,
         }
@@ -563,7 +570,8 @@ def _document(
         reward={
             "rf": reward_parts(sel.rf),
             "proxy": reward_parts(sel.proxy),
-            "weights": spec.resolved()["reward"],
+            "weights": spec.resolved()["reward"]
+            | {"metric_weights": [float(x) for x in np.asarray(run.reward.weights.metric_weights)]},
             "polish": {k: v for k, v in sel.polish.items() if k != "seconds"}
             | {"selected_before": _names(dataset, sel.start)},
         },

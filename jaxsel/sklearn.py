@@ -10,7 +10,7 @@ import numbers
 import numpy as np
 from sklearn.base import BaseEstimator
 from sklearn.feature_selection import SelectorMixin
-from sklearn.utils.multiclass import check_classification_targets
+from sklearn.utils.multiclass import check_classification_targets, type_of_target
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from jaxsel import data
@@ -21,6 +21,7 @@ from jaxsel.agents.config import (
     front_lambdas,
     parse_lambdas,
 )
+from jaxsel.data.readers import infer_task
 from jaxsel.errors import JaxselError
 from jaxsel.groups import COUNT_BY
 from jaxsel.io.export import load_mask, save_mask
@@ -53,7 +54,9 @@ class PPOSelector(SelectorMixin, BaseEstimator):
     ``feature_groups`` (lists of column names or positions, or ``{name: [columns]}``): each
     group is selected or left out whole (the agent adds groups, every search flips them);
     ``count_by`` says whether the count penalty counts groups or their columns;
-    ``selected_groups_`` names the groups selected.
+    ``selected_groups_`` names the groups selected. ``task``: "auto" selects for regression
+    where y is continuous (``type_of_target``), the reward's metric then R² or, with
+    ``regression_metric="mae"``, the MAE skill, and the judge a RandomForestRegressor.
     """
 
     def __init__(
@@ -87,6 +90,8 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         stability: int = 0,
         feature_groups=None,
         count_by: str = "groups",
+        task: str = "auto",
+        regression_metric: str = "r2",
         random_state: int = 0,
     ):
         self.total_steps = total_steps
@@ -118,6 +123,8 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         self.stability = stability
         self.feature_groups = feature_groups
         self.count_by = count_by
+        self.task = task
+        self.regression_metric = regression_metric
         self.random_state = random_state
 
     def run_spec(self):
@@ -169,6 +176,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
                 rf_trees=int(self.rf_trees),
                 teacher=self.teacher,
                 judge=self.judge,
+                regression_metric=self.regression_metric,
             ).validate(),
             selection_starts=int(self.selection_starts),
             verify_top=int(self.verify_top),
@@ -276,11 +284,15 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         """The ``Dataset`` that ``fit`` selects on: rows in time order, held-out blocks of
         ``block_rows`` rows (or ``groups``), labels coded 0..C−1 (``classes_``), the rows
         weighted by ``sample_weight``."""
-        X, y = validate_data(self, X, y, dtype=np.float64, ensure_min_samples=2)
-        check_classification_targets(y)
-        self.classes_, y_enc = np.unique(y, return_inverse=True)
-        if len(self.classes_) < 2:
-            raise JaxselError(f"need at least 2 classes, got {len(self.classes_)}")
+        X, y = validate_data(self, X, y, dtype=np.float64, ensure_min_samples=2, y_numeric=False)
+        task = self._task_of(y)
+        if task == "regression":
+            y_enc = np.asarray(y, np.float64)
+        else:
+            check_classification_targets(y)
+            self.classes_, y_enc = np.unique(y, return_inverse=True)
+            if len(self.classes_) < 2:
+                raise JaxselError(f"need at least 2 classes, got {len(self.classes_)}")
         n = len(y_enc)
         if groups is not None:
             block = np.unique(np.asarray(groups), return_inverse=True)[1].astype(np.int64)
@@ -297,13 +309,24 @@ class PPOSelector(SelectorMixin, BaseEstimator):
             y_enc,
             block=block,
             feature_names=names,
-            class_names=[str(c) for c in self.classes_],
+            class_names=None if task == "regression" else [str(c) for c in self.classes_],
             test_size=self.test_size,
             seed=int(self.random_state),
+            task=task,
         )
         if sample_weight is not None:
             ds = dataclasses.replace(ds, weight=_sample_weight(sample_weight, n))
         return data.validate(ds)
+
+    def _task_of(self, y) -> str:
+        """``task``, or for ``"auto"`` regression where scikit-learn's ``type_of_target`` calls
+        ``y`` continuous, or where it is numeric with more than 20 distinct values (said in a
+        warning, ``data.readers.infer_task``), else classification."""
+        if self.task not in ("auto", "classification", "regression"):
+            raise JaxselError(f"task must be auto, classification or regression, got {self.task!r}")
+        if self.task == "auto" and type_of_target(y) == "continuous":
+            return "regression"
+        return infer_task(y, self.task, "y", hint="task='classification'")
 
     def _set_from_document(self, doc):
         self.support_ = np.asarray(doc["mask"], dtype=bool)
@@ -392,6 +415,7 @@ _CONFIG_KEYS = {
     "stability": ("selection", "stability"),
     "feature_groups": ("selection", "groups"),
     "count_by": ("selection", "count_by"),
+    "regression_metric": ("reward_rows", "regression_metric"),
     "rf_trees": ("reward_rows", "rf_trees"),
     "teacher": ("reward_rows", "teacher"),
     "judge": ("reward_rows", "judge"),

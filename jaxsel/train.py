@@ -135,6 +135,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--judge-params", metavar="JSON", help="the --judge class's parameters, a JSON object"
     )
     run.add_argument(
+        "--regression-metric",
+        choices=["r2", "mae"],
+        help="a regression target's reward metric: R², or the MAE skill 1 − MAE / mean |y − ȳ| "
+        "(default r2)",
+    )
+    run.add_argument(
         "--constant-columns",
         choices=CONSTANT_COLUMNS,
         help="a feature column with no variance on the rows it is fitted on (the training "
@@ -233,6 +239,8 @@ def spec_from_args(args) -> RunSpec:
         reward_rows["judge"] = args.judge
     if args.judge_params is not None:
         reward_rows["judge_params"] = _json_object(args.judge_params, "--judge-params")
+    if args.regression_metric is not None:
+        reward_rows["regression_metric"] = args.regression_metric
     if not isinstance(reward_rows.get("judge", "rf"), str):
         raise JaxselError(
             f"reward_rows judge must be 'rf' or module:Class, got {reward_rows['judge']!r}"
@@ -303,12 +311,20 @@ def summary_text(doc: dict, out) -> str:
     m = doc["metrics"]
     judge = doc["config"].get("reward_rows", {}).get("judge", "rf")
     judge = "RF" if judge == "rf" else judge.split(":")[-1].split("(")[0]
+    regression = "r2" in m["rf_test"]
+    head, label = ("r2", "R²") if regression else ("f1", "macro-F1")
+    all_val = m.get("rf_validation_all_features", {}).get(head, float("nan"))
+    test = m["rf_test"]
     lines = [
         f"selected {len(doc['selected'])}/{len(doc['feature_names'])}: {', '.join(doc['selected'])}",
-        f"{judge}-verified (held-out reward rows) macro-F1 {m['rf_validation']['f1']:.3f} "
-        f"(all features {m.get('rf_validation_all_features', {}).get('f1', float('nan')):.3f}), reward {doc['reward']['rf']['total']:.4f}",
-        f"test macro-F1 {m['rf_test']['f1']:.3f} (all features {m['rf_test_all_features']['f1']:.3f}), "
-        f"accuracy {m['rf_test']['accuracy']:.3f}",
+        f"{judge}-verified (held-out reward rows) {label} {m['rf_validation'][head]:.3f} "
+        f"(all features {all_val:.3f}), reward {doc['reward']['rf']['total']:.4f}",
+        f"test {label} {test[head]:.3f} (all features {m['rf_test_all_features'][head]:.3f}), "
+        + (
+            f"MAE {test['mae']:.4g}, RMSE {test['rmse']:.4g}"
+            if regression
+            else f"accuracy {test['accuracy']:.3f}"
+        ),
         f"wall-clock {doc['provenance']['wall_clock_s']:.1f} s",
     ]
     if "stability" in doc:

@@ -319,7 +319,7 @@ def load_toml(path) -> dict:
         "train": {f.name for f in dataclasses.fields(TrainConfig)},
         "ppo": {f.name for f in dataclasses.fields(Hyperparams)} - set(REWARD_FIELDS),
         "reward": {f.name for f in dataclasses.fields(RewardWeights)},
-        "reward_rows": {f.name for f in dataclasses.fields(RewardConfig)} - {"seed"},
+        "reward_rows": {f.name for f in dataclasses.fields(RewardConfig)} - {"seed", "task"},
         "selection": set(SELECTION_KEYS),
     }
     for section, values in doc.items():

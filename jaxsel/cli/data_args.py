@@ -22,6 +22,12 @@ def add_data_arguments(ap: argparse.ArgumentParser) -> None:
     )
     src.add_argument("--target", help="label column of --data / --signals (default: label)")
     src.add_argument(
+        "--task",
+        choices=["auto", "classification", "regression"],
+        help="--data FILE's target: classes, a real value, or auto (regression for a numeric "
+        "target of more than 20 distinct values, said on stderr; default auto)",
+    )
+    src.add_argument(
         "--group", help="run/recording id column of --data (split keeps each group on one side)"
     )
     src.add_argument("--run-column", help="recording id column of --signals (default: run)")
@@ -48,6 +54,7 @@ def add_data_arguments(ap: argparse.ArgumentParser) -> None:
 # silently ignored.
 _DATA_OPTIONS = {
     "target": ("table", "signals"),
+    "task": ("table",),
     "group": ("table",),
     "run_column": ("signals",),
     "sample_rate": ("signals",),
@@ -100,5 +107,10 @@ def dataset_from_args(args):
             axes=axes,
         )
     return data.load_table(
-        args.data, target=target, group=args.group, test_size=args.test_size, seed=args.seed
+        args.data,
+        target=target,
+        group=args.group,
+        test_size=args.test_size,
+        seed=args.seed,
+        task=getattr(args, "task", None) or "auto",
     )

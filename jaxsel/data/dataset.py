@@ -13,13 +13,15 @@ import numpy as np
 
 from jaxsel.errors import JaxselError
 
+TASKS = ("classification", "regression")
+
 
 @dataclasses.dataclass(frozen=True)
 class Dataset:
     """Feature rows with labels, names, groups and the train/test split."""
 
     X: np.ndarray  # (n, d) float32
-    y: np.ndarray  # (n,) int32, 0..n_classes-1
+    y: np.ndarray  # (n,) int32, 0..n_classes-1; float64 for a regression target
     feature_names: tuple
     class_names: tuple
     run: np.ndarray  # (n,) recording id
@@ -28,6 +30,7 @@ class Dataset:
     is_test: np.ndarray  # (n,) bool
     meta: dict = dataclasses.field(default_factory=dict)
     weight: np.ndarray | None = None  # (n,) row weights (``sample_weight``); None: ones
+    task: str = "classification"  # or "regression": y real-valued, no classes
 
     @property
     def n_features(self) -> int:
@@ -36,6 +39,14 @@ class Dataset:
     @property
     def n_classes(self) -> int:
         return len(self.class_names)
+
+    @property
+    def is_regression(self) -> bool:
+        return self.task == "regression"
+
+    def strata(self) -> np.ndarray:
+        """(n,) int labels a split balances: the classes, or a regression target's quartile."""
+        return target_strata(self.y, self.task)
 
     def rows(self, mask) -> Dataset:
         mask = np.asarray(mask)
@@ -74,13 +85,25 @@ class Dataset:
             h.update(np.ascontiguousarray(self.weight, np.float64).tobytes())
         h.update("\x1f".join(self.feature_names).encode())
         h.update("\x1f".join(self.class_names).encode())
+        if self.is_regression:
+            h.update(b"regression")
         return {
             "sha256": h.hexdigest(),
             "shape": [int(s) for s in self.X.shape],
             "classes": list(self.class_names),
             "n_train": int((~self.is_test).sum()),
             "n_test": int(self.is_test.sum()),
-        }
+        } | ({"task": "regression"} if self.is_regression else {})
+
+
+def target_strata(y, task: str = "classification") -> np.ndarray:
+    """``y`` itself for classes; for a real-valued target its quartile (0..3), so that a
+    block split puts low and high targets on both sides."""
+    if task != "regression":
+        return np.asarray(y)
+    y = np.asarray(y, np.float64)
+    edges = np.quantile(y, [0.25, 0.5, 0.75]) if len(y) else []
+    return np.searchsorted(edges, y, side="right").astype(np.int64)
 
 
 def validate(ds: Dataset) -> Dataset:
@@ -101,6 +124,13 @@ def validate(ds: Dataset) -> Dataset:
         raise JaxselError(
             f"feature column '{col}' holds NaN or inf values ({int(bad.sum())} cells)"
         )
+    if ds.is_regression:
+        if not np.isfinite(ds.y).all():
+            raise JaxselError("the regression target holds NaN or inf values")
+        for side, rows in (("train", ~ds.is_test), ("test", ds.is_test)):
+            if len(np.unique(ds.y[rows])) < 2:
+                raise JaxselError(f"the {side} split's target takes fewer than 2 values")
+        return ds
     classes = np.unique(ds.y)
     if len(classes) < 2:
         raise JaxselError(f"need at least 2 classes, found {len(classes)}")
@@ -115,12 +145,22 @@ def validate(ds: Dataset) -> Dataset:
 
 
 def from_arrays(
-    X, y, block=None, feature_names=None, class_names=None, test_size=0.3, block_rows=20, seed=0
+    X,
+    y,
+    block=None,
+    feature_names=None,
+    class_names=None,
+    test_size=0.3,
+    block_rows=20,
+    seed=0,
+    task="classification",
 ) -> Dataset:
-    """A Dataset from in-memory arrays (y already coded 0..C−1). Without ``block`` ids, rows
-    are taken in time order and cut into consecutive blocks of ``block_rows``."""
+    """A Dataset from in-memory arrays (y already coded 0..C−1, or real-valued for
+    ``task="regression"``). Without ``block`` ids, rows are taken in time order and cut into
+    consecutive blocks of ``block_rows``."""
     X = np.asarray(X, np.float32)
-    y = np.asarray(y, np.int32)
+    regression = task == "regression"
+    y = np.asarray(y, np.float64 if regression else np.int32)
     n = len(y)
     block = (
         np.arange(n, dtype=np.int64) // max(1, block_rows)
@@ -131,11 +171,14 @@ def from_arrays(
         X=X,
         y=y,
         feature_names=tuple(feature_names or (f"f{i}" for i in range(X.shape[1]))),
-        class_names=tuple(class_names or (str(c) for c in range(int(y.max()) + 1))),
+        class_names=()
+        if regression
+        else tuple(class_names or (str(c) for c in range(int(y.max()) + 1))),
         run=np.zeros(n, np.int64),
         block=block,
         condition=np.zeros(n, np.int64),
-        is_test=block_split(y, block, test_size, seed),
+        is_test=block_split(target_strata(y, task), block, test_size, seed),
+        task=task,
     )
 
 

@@ -6,13 +6,21 @@ from __future__ import annotations
 
 import csv
 import io
+import warnings
 from pathlib import Path
 
 import numpy as np
 
-from jaxsel.data.dataset import Dataset, block_split, contiguous_blocks, validate
+from jaxsel.data.dataset import (
+    TASKS,
+    Dataset,
+    block_split,
+    contiguous_blocks,
+    target_strata,
+    validate,
+)
 from jaxsel.data.signals import SignalLog, signal_log_from_simulation
-from jaxsel.errors import JaxselError
+from jaxsel.errors import JaxselError, JaxselWarning
 
 
 def _read_csv(path: Path) -> dict[str, np.ndarray]:
@@ -105,6 +113,37 @@ def _require(cols, name, path, role):
     return cols[name]
 
 
+# A numeric target with more distinct values than this is taken for a regression target
+# (``task="auto"``), and the run says so.
+MAX_AUTO_CLASSES = 20
+
+
+def infer_task(
+    values, task: str = "auto", name: str = "target", hint: str = "--task classification"
+) -> str:
+    """``task`` as given, or for ``"auto"``: regression for a numeric target with more than
+    ``MAX_AUTO_CLASSES`` distinct values (a one-line warning says so), else classification."""
+    if task not in ("auto", *TASKS):
+        raise JaxselError(f"--task must be auto, classification or regression, got {task!r}")
+    vals = np.asarray(values)
+    numeric = all(_is_float(v) for v in vals)
+    if task == "regression" and not numeric:
+        bad = next(v for v in vals if not _is_float(v))
+        raise JaxselError(f"a regression target must be numeric; '{name}' holds {bad!r}")
+    if task != "auto":
+        return task
+    n = len(np.unique(vals.astype(np.float64) if numeric else vals.astype(str)))
+    if numeric and n > MAX_AUTO_CLASSES:
+        warnings.warn(
+            f"target '{name}' is numeric with {n} distinct values: selecting for regression "
+            f"({hint} treats its values as classes)",
+            JaxselWarning,
+            stacklevel=2,
+        )
+        return "regression"
+    return "classification"
+
+
 def load_table(
     path,
     target: str = "label",
@@ -112,15 +151,20 @@ def load_table(
     test_size: float = 0.3,
     block_rows: int = 50,
     seed: int = 0,
+    task: str = "auto",
 ) -> Dataset:
     """A ready feature table (CSV/NPZ): every numeric column but target/group is a feature.
 
     With ``group`` (a run or recording id) the split keeps each group on one side; without it,
-    consecutive blocks of ``block_rows`` rows (time order) are the units of the split.
+    consecutive blocks of ``block_rows`` rows (time order) are the units of the split. ``task``:
+    classification, regression, or auto (``infer_task``).
     """
     path = Path(path)
     cols = read_columns(path)
     y_raw = _require(cols, target, path, "target")
+    task = infer_task(y_raw, task, target)
+    if task == "regression":
+        return _regression_table(path, cols, target, group, test_size, block_rows, seed)
     y, class_names = _encode_labels(y_raw)
     if group is not None:
         g_raw = _require(cols, group, path, "group")
@@ -150,6 +194,33 @@ def load_table(
         condition=np.zeros(len(y), dtype=np.int64),
         is_test=is_test,
         meta={"source": str(path), "target": target, "group": group},
+    )
+    return validate(ds)
+
+
+def _regression_table(path, cols, target, group, test_size, block_rows, seed) -> Dataset:
+    y = _numeric(target, cols[target], path)
+    if group is not None:
+        run, _ = _encode_labels(_require(cols, group, path, "group"))
+        block = run.astype(np.int64)
+    else:
+        run = np.zeros(len(y), dtype=np.int64)
+        block = contiguous_blocks(run, block_rows)
+    names = [c for c in cols if c not in (target, group)]
+    if not names:
+        raise JaxselError(f"{path} has no feature columns besides '{target}'")
+    X = np.stack([_numeric(c, cols[c], path) for c in names], axis=1)
+    ds = Dataset(
+        X=X.astype(np.float32),
+        y=y,
+        feature_names=tuple(names),
+        class_names=(),
+        run=run.astype(np.int64),
+        block=block,
+        condition=np.zeros(len(y), dtype=np.int64),
+        is_test=block_split(target_strata(y, "regression"), block, test_size, seed),
+        meta={"source": str(path), "target": target, "group": group, "task": "regression"},
+        task="regression",
     )
     return validate(ds)
 

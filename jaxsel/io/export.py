@@ -11,7 +11,7 @@ import numpy as np
 
 from jaxsel.errors import JaxselError
 from jaxsel.io.atomic import write_json
-from jaxsel.reward.metrics import METRICS
+from jaxsel.reward.metrics import metric_names
 
 SCHEMA_VERSION = 2  # 2 adds the optional ``front``
 READS_VERSIONS = (1, 2)
@@ -162,9 +162,10 @@ def at_front_point(doc: dict, k: int, where: str = "mask") -> dict:
     }
 
 
-def named_metrics(vals) -> dict:
-    """The four classifier metrics (``METRICS`` order) as a name → value dict."""
-    return {k: float(v) for k, v in zip(METRICS, np.asarray(vals), strict=True)}
+def named_metrics(vals, task: str = "classification") -> dict:
+    """The task's metrics (``metric_names`` order: the four classifier metrics, or R² and
+    the MAE skill) as a name → value dict."""
+    return {k: float(v) for k, v in zip(metric_names(task), np.asarray(vals), strict=True)}
 
 
 def reward_parts(r) -> dict:

@@ -29,8 +29,7 @@ import numpy as np
 from jax.scipy.linalg import cho_solve, solve_triangular
 
 from jaxsel.reward.composite import RewardParams, score_metrics
-from jaxsel.reward.metrics import classification_metrics
-from jaxsel.reward.proxy import ProxyModel, class_scores, component_scores, soft_or_nan
+from jaxsel.reward.proxy import ProxyModel, class_scores, component_scores, metrics_of_scores
 
 MIN_D = 64  # at or below, the batch proxy's unrolled sweeps are as fast
 
@@ -91,8 +90,7 @@ def _reward(params: RewardParams, logdet, quad, masks, with_soft: bool = False):
     forms (G, B, n)."""
     p = params.proxy
     s = class_scores(p, component_scores(p, logdet, quad))
-    metrics = classification_metrics(p.y_val, jnp.argmax(s, axis=0), p.n_classes, p.w_val)
-    soft = soft_or_nan(p.y_val, s, with_soft or params.soft_map, p.w_val)
+    metrics, soft = metrics_of_scores(p, s, with_soft or params.soft_map)
     return score_metrics(params, metrics, soft, masks.astype(jnp.float32))
 
 

@@ -25,14 +25,15 @@ from jaxsel import bitmask
 from jaxsel.errors import JaxselError
 from jaxsel.reward import calibration
 from jaxsel.reward.calibration import Calibration
-from jaxsel.reward.metrics import classification_metrics
-from jaxsel.reward.proxy import ProxyModel, proxy_metrics, soft_or_nan
+from jaxsel.reward.proxy import ProxyModel, metrics_of_scores, proxy_metrics
 
 
 class RewardWeights(struct.PyTreeNode):
     """Weights of the composite reward (all may vary across agents)."""
 
-    metric_weights: jnp.ndarray  # (4,) w1..w4 for accuracy, precision, recall, F1
+    metric_weights: (
+        jnp.ndarray
+    )  # (4,) w1..w4 for accuracy, precision, recall, F1 ((2,), regression)
     lambda_cls: float = 1.0  # λ1
     lambda_count: float = 1.0  # λ2
     count_penalty: float = 0.004  # λ, per selected feature
@@ -58,6 +59,15 @@ class RewardWeights(struct.PyTreeNode):
             if not _non_negative_number(v):
                 raise JaxselError(f"reward {name} must be a non-negative number, got {v!r}")
         return cls(metric_weights=jnp.asarray(w, dtype=jnp.float32), **kw)
+
+    def for_task(self, task: str, regression_metric: str = "r2") -> RewardWeights:
+        """These weights for the dataset's task: a regression target's metrics are R² and the
+        MAE skill (``metrics.REGRESSION_METRICS``), weighted 1 for ``regression_metric`` and
+        0 for the other; classification keeps its four."""
+        if task != "regression":
+            return self
+        w = (1.0, 0.0) if regression_metric == "r2" else (0.0, 1.0)
+        return self.replace(metric_weights=jnp.asarray(w, jnp.float32))
 
 
 def _non_negative_number(v) -> bool:
@@ -104,10 +114,8 @@ def evaluate(params: RewardParams, masks, with_soft: bool = False):
 
 def score_class_scores(params: RewardParams, s, m):
     """The composite reward of (C, B, n_val) class log-scores for the (B, d) float masks."""
-    pred = jnp.argmax(s, axis=0)
-    p = params.proxy
-    metrics = classification_metrics(p.y_val, pred, p.n_classes, p.w_val)
-    return score_metrics(params, metrics, soft_or_nan(p.y_val, s, params.soft_map, p.w_val), m)
+    metrics, soft = metrics_of_scores(params.proxy, s, params.soft_map)
+    return score_metrics(params, metrics, soft, m)
 
 
 def score_metrics(params: RewardParams, metrics, soft, m):

@@ -8,6 +8,7 @@ from jaxsel.errors import JaxselError
 from jaxsel.reward import calibration
 
 TEACHERS = ("rf", "masked_net")
+REGRESSION_METRICS = ("r2", "mae")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -43,19 +44,25 @@ class RewardConfig:
     # unfitted scikit-learn classifier (``judge_spec``), cloned for every fit.
     judge: object = "rf"
     judge_params: dict = dataclasses.field(default_factory=dict)
+    # A regression target's reward metric: "r2", or "mae" (the MAE skill, 1 − MAE / mean
+    # |y − ȳ|, less swayed by a few large errors).
+    regression_metric: str = "r2"
     seed: int = 0
+    # The target's task (set from the dataset by ``Reward``, not a setting): the judge is a
+    # classifier or a regressor.
+    task: str = "classification"
 
     def judge_estimator(self):
         """A fresh, unfitted judge; None for the forest."""
         from jaxsel.reward.judge_spec import build_judge  # scikit-learn, host side only
 
-        return build_judge(self.judge, self.judge_params)
+        return build_judge(self.judge, self.judge_params, self.task)
 
     def as_dict(self) -> dict:
         """The [reward_rows] section, the judge by its name (``judge_spec.judge_label``)."""
         from jaxsel.reward.judge_spec import judge_label
 
-        doc = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        doc = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "task"}
         return doc | {"judge": judge_label(self.judge), "judge_params": dict(self.judge_params)}
 
     def validate(self) -> RewardConfig:
@@ -87,6 +94,11 @@ class RewardConfig:
         if self.teacher not in TEACHERS:
             raise JaxselError(
                 f"reward_rows.teacher must be one of {', '.join(TEACHERS)}, got {self.teacher!r}"
+            )
+        if self.regression_metric not in REGRESSION_METRICS:
+            raise JaxselError(
+                f"reward_rows.regression_metric must be one of {', '.join(REGRESSION_METRICS)}, "
+                f"got {self.regression_metric!r}"
             )
         if not isinstance(self.judge_params, dict):
             raise JaxselError(

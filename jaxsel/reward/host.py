@@ -5,6 +5,7 @@ the refit of the map on judged subsets."""
 from __future__ import annotations
 
 import copy
+import dataclasses
 
 import jax.numpy as jnp
 import numpy as np
@@ -20,7 +21,7 @@ from jaxsel.reward.config import RewardConfig
 from jaxsel.reward.judge import make_judge
 from jaxsel.reward.masked_net import MaskedNetConfig, fit_masked_net, score_masks
 from jaxsel.reward.metrics import agreement
-from jaxsel.reward.proxy_fit import fit_proxy
+from jaxsel.reward.proxy_fit import fit_proxy, fit_regression_proxy
 from jaxsel.reward.rows import reward_rows
 
 # Host calls' batch. Power-of-two buckets compiled a program per size (~2 s each on the robot
@@ -41,6 +42,20 @@ def _check_masks(masks, d):
     return masks.astype(bool)
 
 
+def check_task(task: str, cfg: RewardConfig) -> None:
+    """Refuse settings a regression target cannot use: the masked-network teacher, the soft
+    map (both read class probabilities), mixture components per class, a classifier judge."""
+    if task != "regression":
+        return
+    if cfg.teacher != "rf":
+        raise JaxselError("teacher 'masked_net' scores classes; a regression target uses 'rf'")
+    if cfg.soft_map:
+        raise JaxselError("soft_map reads class probabilities; a regression target has none")
+    if cfg.components != 1:
+        raise JaxselError("components are per class; a regression target takes components = 1")
+    dataclasses.replace(cfg, task=task).judge_estimator()  # a regressor, or refused
+
+
 def _check_weighted(reward, cfg: RewardConfig) -> None:
     """Refuse row weights that leave a class without weight, or a judge or teacher that
     cannot take them."""
@@ -48,7 +63,7 @@ def _check_weighted(reward, cfg: RewardConfig) -> None:
         ("fit", reward.y_fit, reward.w_fit, 2),  # a class's covariance needs two rows
         ("held-out", reward.y_rf_val, reward.w_rf_val, 1),
     )
-    for side, y, w, least in sides:
+    for side, y, w, least in sides if reward.task != "regression" else ():
         rows = np.bincount(y, weights=(w > 0).astype(float), minlength=reward.n_classes)
         if (rows < least).any():
             name = reward.dataset.class_names[int(np.argmin(rows))]
@@ -80,9 +95,11 @@ class Reward:
         the host searches never drop them (``neighbour_rewards``, the polish's moves).
         ``count_weights``: (d,) each feature's share of the size the count penalty counts
         (``FeatureGroups.count_weights``); None: each counts 1."""
-        self.config = (config or RewardConfig()).validate()
-        cfg = self.config
         ds = dataset
+        check_task(ds.task, config or RewardConfig())
+        self.config = dataclasses.replace(config or RewardConfig(), task=ds.task).validate()
+        cfg = self.config
+        self.task = ds.task
         if ds.n_features == 0:
             raise JaxselError("the dataset has no features (d = 0)")
         if not np.isfinite(ds.X).all():
@@ -102,7 +119,7 @@ class Reward:
         self.X_rf_val, self.y_rf_val = train.X[rows.rf_val], train.y[rows.rf_val]
         self.rf_rows = rows.rf_fit
         self.X_rf_fit, self.y_rf_fit = self.X_fit[self.rf_rows], self.y_fit[self.rf_rows]
-        self.weights = weights or RewardWeights.default()
+        self.weights = (weights or RewardWeights.default()).for_task(ds.task, cfg.regression_metric)
         w = None if ds.weight is None else train.weight
         self.w_fit = None if w is None else w[rows.fit]  # row weights (``sample_weight``)
         self.w_val = None if w is None else w[rows.val]
@@ -110,9 +127,14 @@ class Reward:
         self.w_rf_val = None if w is None else w[rows.rf_val]
         if w is not None:
             _check_weighted(self, cfg)
-        proxy = fit_proxy(
-            self.X_fit, self.y_fit, self.X_val, self.y_val, C, cfg, self.w_fit, self.w_val
-        )
+        if ds.is_regression:
+            proxy = fit_regression_proxy(
+                self.X_fit, self.y_fit, self.X_val, self.y_val, cfg, self.w_fit, self.w_val
+            )
+        else:
+            proxy = fit_proxy(
+                self.X_fit, self.y_fit, self.X_val, self.y_val, C, cfg, self.w_fit, self.w_val
+            )
         self.params = RewardParams(
             weights=self.weights,
             proxy=proxy,
@@ -131,9 +153,12 @@ class Reward:
             C,
             trees=cfg.rf_trees,
             seed=cfg.seed,
-            majority=np.bincount(self.y_fit, weights=self.w_fit).argmax(),
+            majority=np.average(self.y_fit, weights=self.w_fit)
+            if ds.is_regression
+            else np.bincount(self.y_fit, weights=self.w_fit).argmax(),
             w_fit=self.w_rf_fit,
             w_val=self.w_rf_val,
+            task=ds.task,
         )
         self.teacher, self.teacher_cache = None, {}
         if cfg.teacher == "masked_net":

@@ -10,11 +10,11 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from sklearn.ensemble import RandomForestClassifier
+from sklearn.ensemble import RandomForestClassifier, RandomForestRegressor
 
 from jaxsel import bitmask
 from jaxsel.reward.judge_spec import seeded_clone
-from jaxsel.reward.metrics import classification_metrics_np
+from jaxsel.reward.metrics import metric_names, task_metrics_np
 
 # Partial forests kept for a later full verdict (~1.4 MB each at 10 trees on the robot data).
 KEEP_PARTIAL = 8
@@ -25,16 +25,30 @@ def _key(mask) -> bytes:
 
 
 class ForestJudge:
-    """Verdicts (4 metrics) of the forest on (d,) bool subsets. Every cache holds metrics, not
-    rewards, so that rewards of any weights (a front's count penalties) share one judge."""
+    """Verdicts (the task's metrics, ``metric_names``) of the forest on (d,) bool subsets.
+    Every cache holds metrics, not rewards, so that rewards of any weights (a front's count
+    penalties) share one judge. ``task="regression"``: a RandomForestRegressor."""
 
     def __init__(
-        self, X_fit, y_fit, X_val, y_val, n_classes, trees, seed, majority, w_fit=None, w_val=None
+        self,
+        X_fit,
+        y_fit,
+        X_val,
+        y_val,
+        n_classes,
+        trees,
+        seed,
+        majority,
+        w_fit=None,
+        w_val=None,
+        task="classification",
     ):
         self.X_fit, self.y_fit, self.X_val, self.y_val = X_fit, y_fit, X_val, y_val
         self.w_fit, self.w_val = w_fit, w_val  # row weights (``sample_weight``); None: ones
         self.n_classes, self.trees, self.seed = n_classes, trees, seed
-        self.majority = majority  # the empty subset's prediction: the fit rows' majority class
+        self.task, self.n_metrics = task, len(metric_names(task))
+        # The empty subset's prediction: the fit rows' majority class, or their mean target.
+        self.majority = majority
         self.cache: dict[bytes, np.ndarray] = {}  # packed subset → metrics (4,)
         # The second opinion, asked only to confirm a selection step; recomputed, not
         # checkpointed (deterministic).
@@ -54,9 +68,9 @@ class ForestJudge:
         return np.array(rows, dtype=bool).reshape(len(rows), d)
 
     def metrics(self, masks, second_forest: bool = False) -> np.ndarray:
-        """(S, 4) verdicts, cached; ``second_forest``: by the forest with seed + 1."""
+        """(S, k) verdicts, cached; ``second_forest``: by the forest with seed + 1."""
         cache = self.second_cache if second_forest else self.cache
-        out = np.empty((len(masks), 4))
+        out = np.empty((len(masks), self.n_metrics))
         for i, m in enumerate(masks):
             key = _key(m)
             if key not in cache:
@@ -70,20 +84,20 @@ class ForestJudge:
         """One uncached verdict by the forest with ``forest_seed``."""
         if not m.any():
             pred = np.full(len(self.y_val), self.majority)
-            return classification_metrics_np(self.y_val, pred, self.n_classes, self.w_val)
+            return self._score(pred)
         partial = self._partial.pop(_key(m), None) if forest_seed == self.seed else None
         rf = partial[1] if partial else self._forest(self.trees, forest_seed)
         return self._grow(rf, m, self.trees)
 
     def screen(self, masks, trees: int) -> np.ndarray:
-        """(S, 4) metrics by the forest's first ``trees`` trees: a cheap and noisier ranking for
+        """(S, k) metrics by the forest's first ``trees`` trees: a cheap and noisier ranking for
         the full judge to decide among (robot data, the 113 flips and swaps of a 5-feature
         subset: Spearman with the full judge 0.87 at 10 of 100 trees, 0.94 at 20, at 0.15× and
         0.24× of its time; the calibrated proxy: 0.68). Cached; the best ``KEEP_PARTIAL``
         forests are kept and grown by a later full verdict."""
         if trees >= self.trees:
             return self.metrics(masks)
-        out = np.empty((len(masks), 4))
+        out = np.empty((len(masks), self.n_metrics))
         for i, m in enumerate(masks):
             key = _key(m)
             if (trees, key) not in self.screen_cache:
@@ -97,22 +111,23 @@ class ForestJudge:
             out[i] = self.screen_cache[trees, key]
         return out
 
-    def _forest(self, trees: int, forest_seed: int) -> RandomForestClassifier:
+    def _forest(self, trees: int, forest_seed: int):
         # warm_start: a forest grown to more trees later equals one fitted with them at once
         # (sklearn draws the tree seeds in the same order), so a screen's trees are reused.
-        return RandomForestClassifier(
-            n_estimators=trees, random_state=forest_seed, n_jobs=-1, warm_start=True
-        )
+        cls = RandomForestRegressor if self.task == "regression" else RandomForestClassifier
+        return cls(n_estimators=trees, random_state=forest_seed, n_jobs=-1, warm_start=True)
 
-    def _grow(self, rf: RandomForestClassifier, m, trees: int) -> np.ndarray:
+    def _score(self, pred) -> np.ndarray:
+        return task_metrics_np(self.task, self.y_val, pred, self.n_classes, self.w_val)
+
+    def _grow(self, rf, m, trees: int) -> np.ndarray:
         """Grow ``rf`` to ``trees`` trees on the fit rows; its held-out metrics."""
         done = len(getattr(rf, "estimators_", ()))
         rf.set_params(n_estimators=trees)
         rf.fit(self.X_fit[:, m], self.y_fit, sample_weight=self.w_fit)
         self.trees_grown += trees - done
         self.forest_fits += 1
-        pred = rf.predict(self.X_val[:, m])
-        return classification_metrics_np(self.y_val, pred, self.n_classes, self.w_val)
+        return self._score(rf.predict(self.X_val[:, m]))
 
     def _keep_partial(self, key: bytes, screen: float, rf) -> None:
         self._partial[key] = (screen, rf)
@@ -140,8 +155,7 @@ class EstimatorJudge(ForestJudge):
         est.fit(self.X_fit[:, m], self.y_fit, **weight)
         self.trees_grown += self.trees  # one full fit in the polish's unit
         self.forest_fits += 1
-        pred = est.predict(self.X_val[:, m])
-        return classification_metrics_np(self.y_val, pred, self.n_classes, self.w_val)
+        return self._score(est.predict(self.X_val[:, m]))
 
     def screen(self, masks, trees: int) -> np.ndarray:
         return self.metrics(masks)

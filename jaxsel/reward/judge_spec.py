@@ -6,16 +6,17 @@ from __future__ import annotations
 
 import importlib
 
-from sklearn.base import clone, is_classifier
+from sklearn.base import clone, is_classifier, is_regressor
 
 from jaxsel.errors import JaxselError
 
 FOREST = "rf"
 
 
-def build_judge(judge, params: dict | None = None):
-    """A fresh, unfitted classifier for ``judge`` (``module:Class`` or an estimator, cloned);
-    None for the forest (``"rf"``), which ``judge.ForestJudge`` builds itself."""
+def build_judge(judge, params: dict | None = None, task: str = "classification"):
+    """A fresh, unfitted classifier (regressor, for ``task="regression"``) for ``judge``
+    (``module:Class`` or an estimator, cloned); None for the forest (``"rf"``), which
+    ``judge.ForestJudge`` builds itself."""
     params = dict(params or {})
     if isinstance(judge, str):
         if judge == FOREST:
@@ -33,7 +34,7 @@ def build_judge(judge, params: dict | None = None):
                 "of an estimator on the estimator"
             )
         estimator = judge
-    check_judge(estimator, judge if isinstance(judge, str) else type(judge).__name__)
+    check_judge(estimator, judge if isinstance(judge, str) else type(judge).__name__, task)
     return clone(estimator)
 
 
@@ -57,15 +58,19 @@ def _instantiate(spec: str, params: dict):
         raise JaxselError(f"judge {spec}: bad judge_params ({exc})") from None
 
 
-def check_judge(estimator, label: str) -> None:
-    """Refuse what cannot judge a classification subset: no ``fit``/``predict``, or a
-    scikit-learn estimator that is not a classifier."""
+def check_judge(estimator, label: str, task: str = "classification") -> None:
+    """Refuse what cannot judge a subset of the ``task``: no ``fit``/``predict``, or a
+    scikit-learn estimator that is not a classifier (a regressor, for regression)."""
+    kind = "regressor" if task == "regression" else "classifier"
     for method in ("fit", "predict", "get_params"):
         if not callable(getattr(estimator, method, None)):
-            raise JaxselError(
-                f"judge {label} has no {method}(); it must be a scikit-learn classifier"
-            )
-    if not is_classifier(estimator):
+            raise JaxselError(f"judge {label} has no {method}(); it must be a scikit-learn {kind}")
+    if task == "regression" and not is_regressor(estimator):
+        raise JaxselError(
+            f"judge {label} is not a regressor (scikit-learn's is_regressor), and the target "
+            "is real-valued"
+        )
+    if task != "regression" and not is_classifier(estimator):
         raise JaxselError(f"judge {label} is not a classifier (scikit-learn's is_classifier)")
 
 

@@ -1,5 +1,6 @@
-"""Classification metrics of the reward: accuracy and macro precision / recall / F1, jitted
-for the proxy's batches and in NumPy for the judge, and the rank agreement of two rewards."""
+"""The reward's metrics, jitted for the proxy's batches and in NumPy for the judge:
+accuracy and macro precision / recall / F1 for classification, R² and the MAE skill for
+regression; and the rank agreement of two rewards."""
 
 from __future__ import annotations
 
@@ -9,6 +10,49 @@ import numpy as np
 from scipy import stats
 
 METRICS = ("accuracy", "precision", "recall", "f1")
+# R² and the MAE skill, 1 − MAE / mean |y − ȳ| (0: the mean's error, 1: exact), both scale
+# free and higher-is-better like the classification metrics they stand in for.
+REGRESSION_METRICS = ("r2", "mae_skill")
+
+
+def metric_names(task: str) -> tuple:
+    return REGRESSION_METRICS if task == "regression" else METRICS
+
+
+def headline(task: str) -> str:
+    """The metric a summary quotes: macro-F1, or R² for regression."""
+    return "r2" if task == "regression" else "f1"
+
+
+def regression_metrics(y_true, y_pred, weight):
+    """(..., 2) R² and MAE skill of ``y_pred`` (leading batch axes allowed) against the (n,)
+    ``y_true``, rows weighted by (n,) ``weight`` (0 for padding rows, which count nowhere);
+    both are measured against the weighted mean of ``y_true``, as scikit-learn's r2_score."""
+    w = weight / jnp.maximum(weight.sum(), 1e-30)
+    mean = (w * y_true).sum()
+    sst = (w * (y_true - mean) ** 2).sum()
+    sad = (w * jnp.abs(y_true - mean)).sum()
+    sse = (w * (y_true - y_pred) ** 2).sum(-1)
+    sae = (w * jnp.abs(y_true - y_pred)).sum(-1)
+    return jnp.stack([1.0 - sse / jnp.maximum(sst, 1e-30), 1.0 - sae / jnp.maximum(sad, 1e-30)], -1)
+
+
+def regression_metrics_np(y_true, y_pred, weight=None) -> np.ndarray:
+    """NumPy twin of ``regression_metrics`` (the judge, the test split)."""
+    y_true, y_pred = np.asarray(y_true, np.float64), np.asarray(y_pred, np.float64)
+    w = np.ones(len(y_true)) if weight is None else np.asarray(weight, np.float64)
+    w = w / w.sum()
+    mean = (w * y_true).sum()
+    sst, sad = (w * (y_true - mean) ** 2).sum(), (w * np.abs(y_true - mean)).sum()
+    sse, sae = (w * (y_true - y_pred) ** 2).sum(), (w * np.abs(y_true - y_pred)).sum()
+    return np.array([1.0 - sse / max(sst, 1e-300), 1.0 - sae / max(sad, 1e-300)])
+
+
+def task_metrics_np(task: str, y_true, y_pred, n_classes: int, weight=None) -> np.ndarray:
+    """The task's metrics (``metric_names``) in NumPy."""
+    if task == "regression":
+        return regression_metrics_np(y_true, y_pred, weight)
+    return classification_metrics_np(y_true, y_pred, n_classes, weight)
 
 
 def classification_metrics(y_true, y_pred, n_classes: int, weight=None):

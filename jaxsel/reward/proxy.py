@@ -12,7 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from jaxsel.reward.metrics import classification_metrics
+from jaxsel.reward.metrics import classification_metrics, regression_metrics
 from jaxsel.reward.sweep import sweep_inverse
 
 
@@ -29,6 +29,10 @@ class ProxyModel(struct.PyTreeNode):
     abs_corr: jnp.ndarray  # (d, d) |Pearson| on the fit rows, 1 on the diagonal
     n_classes: int = struct.field(pytree_node=False, default=2)
     w_val: jnp.ndarray | None = None  # (n_val,) row weights (``sample_weight``); None: ones
+    # "regression": the masked ridge regression of ``fit_regression_proxy``, two components
+    # whose score difference is its prediction (``metrics_of_scores``); y_val is the
+    # standardized target, w_val zero on padding rows.
+    task: str = struct.field(pytree_node=False, default="classification")
 
 
 def chunk_size(d: int, n_components: int) -> int:
@@ -177,14 +181,29 @@ def proxy_metrics(proxy: ProxyModel, m, with_soft: bool):
     B = 1024 than this, interleaved best-of-5 timings)."""
 
     def metrics(x):
-        s = class_scores(proxy, relative_scores(proxy, x))
-        pred = jnp.argmax(s, axis=0)
-        return (
-            classification_metrics(proxy.y_val, pred, proxy.n_classes, proxy.w_val),
-            soft_or_nan(proxy.y_val, s, with_soft, proxy.w_val),
-        )
+        return metrics_of_scores(proxy, class_scores(proxy, relative_scores(proxy, x)), with_soft)
 
     return _chunked(proxy, m, metrics)
+
+
+def metrics_of_scores(proxy: ProxyModel, s, with_soft: bool):
+    """(C, ..., n_val) class log-scores (any per-row offset) → the task's (..., k) held-out
+    metrics and (...,) soft accuracy (NaN unless ``with_soft``; always for regression).
+
+    Regression: components ± hold the means x̄ ∓ c (c = Cov(x, y) of the standardized target)
+    and one shared covariance Σ, so with P the chosen block's precision the score difference
+    s₋ − s₊ = ½((z + c)ᵀP(z + c) − (z − c)ᵀP(z − c)) = 2 zᵀP c, twice the masked ridge
+    prediction zᵀ Σ_SS⁻¹ c_S: every batched, rank-1 and block path of the classifier scores
+    the regression unchanged."""
+    if proxy.task == "regression":
+        pred = 0.5 * (s[1] - s[0])
+        nan = jnp.full(s.shape[1:-1], jnp.nan, s.dtype)
+        return regression_metrics(proxy.y_val, pred, proxy.w_val), nan
+    pred = jnp.argmax(s, axis=0)
+    return (
+        classification_metrics(proxy.y_val, pred, proxy.n_classes, proxy.w_val),
+        soft_or_nan(proxy.y_val, s, with_soft, proxy.w_val),
+    )
 
 
 def soft_or_nan(y_true, s, with_soft: bool, weight=None):

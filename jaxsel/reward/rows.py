@@ -37,7 +37,7 @@ def reward_rows(dataset: Dataset, config: RewardConfig) -> RewardRows:
     """The inner block split of the training rows and the samples each part of the reward
     uses; every class must appear on the fit and the validation side."""
     train = dataset.train()
-    inner_test = block_split(train.y, train.block, config.val_fraction, config.seed)
+    inner_test = block_split(train.strata(), train.block, config.val_fraction, config.seed)
     rng = np.random.default_rng([config.seed, 11])
     fit = _subsample(rng, np.flatnonzero(~inner_test), config.max_fit_rows)
     rf_val = _subsample(
@@ -45,6 +45,10 @@ def reward_rows(dataset: Dataset, config: RewardConfig) -> RewardRows:
     )
     val = _subsample(rng, rf_val, config.max_val_rows)
     for side, rows in (("fit", fit), ("validation", val)):
+        if dataset.is_regression:
+            if len(np.unique(train.y[rows])) < 2:
+                raise JaxselError(f"the reward's {side} rows hold fewer than 2 target values")
+            continue
         missing = sorted(set(range(dataset.n_classes)) - set(np.unique(train.y[rows]).tolist()))
         if missing:
             names = ", ".join(dataset.class_names[i] for i in missing)

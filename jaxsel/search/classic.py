@@ -18,8 +18,8 @@ import sys
 
 import jax
 import numpy as np
-from sklearn.ensemble import RandomForestClassifier
-from sklearn.feature_selection import RFE, SequentialFeatureSelector, f_classif
+from sklearn.ensemble import RandomForestClassifier, RandomForestRegressor
+from sklearn.feature_selection import RFE, SequentialFeatureSelector, f_classif, f_regression
 from sklearn.model_selection import GroupKFold, cross_val_score
 
 from jaxsel import __version__
@@ -39,32 +39,43 @@ def _rows(train, seed: int, limit: int = MAX_ROWS):
     return train.X[rows], train.y[rows], train.block[rows]
 
 
-def _forest(seed: int, trees: int = 100) -> RandomForestClassifier:
-    return RandomForestClassifier(n_estimators=trees, random_state=seed, n_jobs=-1)
+def _forest(seed: int, trees: int = 100, task: str = "classification"):
+    cls = RandomForestRegressor if task == "regression" else RandomForestClassifier
+    return cls(n_estimators=trees, random_state=seed, n_jobs=-1)
+
+
+def _relevance(X, y, task: str = "classification") -> np.ndarray:
+    """Each column's F-statistic: ANOVA against the classes, or f_regression's."""
+    return (f_regression if task == "regression" else f_classif)(X, y)[0]
+
+
+def _scoring(task: str) -> str:
+    return "r2" if task == "regression" else "f1_macro"
 
 
 def ranking(method: str, train, seed: int = 0) -> np.ndarray:
     """Feature indices, best first, by the method's own criterion (train split only)."""
     X, y, _ = _rows(train, seed)
+    task = train.task
     if method == "skb":
-        f, _ = f_classif(X, y)
+        f = _relevance(X, y, task)
         return np.argsort(-np.nan_to_num(f, nan=-np.inf), kind="stable")
     if method == "rffi":
-        imp = _forest(seed).fit(X, y).feature_importances_
+        imp = _forest(seed, task=task).fit(X, y).feature_importances_
         return np.argsort(-imp, kind="stable")
     if method == "rfe":
-        rfe = RFE(_forest(seed), n_features_to_select=1, step=1).fit(X, y)
+        rfe = RFE(_forest(seed, task=task), n_features_to_select=1, step=1).fit(X, y)
         return np.argsort(rfe.ranking_, kind="stable")
     if method == "mrmr":
-        return mrmr_order(X, y)
+        return mrmr_order(X, y, task)
     if method == "boruta":
-        return boruta_fit(X, y, seed)[1]
+        return boruta_fit(X, y, seed, task=task)[1]
     raise JaxselError(f"method '{method}' has no ranking; methods: {', '.join(METHODS)}")
 
 
-def mrmr_order(X, y) -> np.ndarray:
+def mrmr_order(X, y, task: str = "classification") -> np.ndarray:
     """Greedy mRMR: next feature maximizes F-statistic / mean |corr| with those chosen."""
-    f, _ = f_classif(X, y)
+    f = _relevance(X, y, task)
     f = np.nan_to_num(f, nan=0.0)
     corr = np.abs(np.nan_to_num(np.corrcoef(X, rowvar=False)))
     d = X.shape[1]
@@ -76,14 +87,15 @@ def mrmr_order(X, y) -> np.ndarray:
     return np.asarray(chosen)
 
 
-def boruta_fit(X, y, seed: int, max_iter: int = 50):
+def boruta_fit(X, y, seed: int, max_iter: int = 50, task: str = "classification"):
     """Boruta's confirmed set and a full order (confirmed, tentative, rejected; RF importance
     breaks ties within a Boruta rank)."""
     from boruta import BorutaPy
 
-    forest = RandomForestClassifier(n_jobs=-1, max_depth=7, random_state=seed)
+    cls = RandomForestRegressor if task == "regression" else RandomForestClassifier
+    forest = cls(n_jobs=-1, max_depth=7, random_state=seed)
     b = BorutaPy(forest, n_estimators="auto", max_iter=max_iter, random_state=seed).fit(X, y)
-    imp = _forest(seed).fit(X, y).feature_importances_
+    imp = _forest(seed, task=task).fit(X, y).feature_importances_
     order = np.lexsort((-imp, b.ranking_))
     return np.asarray(b.support_, dtype=bool), order
 
@@ -91,23 +103,24 @@ def boruta_fit(X, y, seed: int, max_iter: int = 50):
 def boruta(train, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """Boruta on the training rows (``MAX_ROWS`` of them): its confirmed set and full order."""
     X, y, _ = _rows(train, seed)
-    return boruta_fit(X, y, seed)
+    return boruta_fit(X, y, seed, task=train.task)
 
 
 def sfs_mask(train, k, seed: int = 0, tol: float = 0.002) -> np.ndarray:
-    """scikit-learn's forward SequentialFeatureSelector, RF(25) scored by macro-F1 with
-    block-grouped 3-fold CV; ``k=None`` stops when a feature adds less than ``tol``."""
+    """scikit-learn's forward SequentialFeatureSelector, RF(25) scored by macro-F1 (R² for a
+    regression target) with block-grouped 3-fold CV; ``k=None`` stops when a feature adds less
+    than ``tol``."""
     X, y, groups = _rows(train, seed, limit=3000)
     d = X.shape[1]
     if k is not None and k >= d:
         return np.ones(d, dtype=bool)
     cv = list(GroupKFold(n_splits=3).split(X, y, groups))
     sfs = SequentialFeatureSelector(
-        _forest(seed, trees=25),
+        _forest(seed, trees=25, task=train.task),
         n_features_to_select="auto" if k is None else int(k),
         tol=tol if k is None else None,
         direction="forward",
-        scoring="f1_macro",
+        scoring=_scoring(train.task),
         cv=cv,
         n_jobs=1,
     ).fit(X, y)
@@ -141,7 +154,11 @@ def sfs_order(train, k_max: int, seed: int = 0) -> np.ndarray:
         rest = [j for j in range(X.shape[1]) if j not in chosen]
         scores = [
             cross_val_score(
-                _forest(seed, trees=25), X[:, sorted([*chosen, j])], y, cv=cv, scoring="f1_macro"
+                _forest(seed, trees=25, task=train.task),
+                X[:, sorted([*chosen, j])],
+                y,
+                cv=cv,
+                scoring=_scoring(train.task),
             ).mean()
             for j in rest
         ]
@@ -194,8 +211,8 @@ def mask_doc(method: str, dataset, reward: Reward, mask, k, seed: int, seconds: 
         mask.astype(float),  # a classic selector's score: chosen or not
         metrics={
             "rf_test": S.heldout_metrics(dataset, mask, seed=seed),
-            "rf_validation": named_metrics(rf["metrics"]),
-            "proxy_validation": named_metrics(proxy["metrics"]),
+            "rf_validation": named_metrics(rf["metrics"], dataset.task),
+            "proxy_validation": named_metrics(proxy["metrics"], dataset.task),
         },
         reward={
             "rf": reward_parts(rf),

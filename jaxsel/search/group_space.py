@@ -26,6 +26,7 @@ class GroupSpace:
         self.weights = reward.weights
         self.teacher = reward.teacher
         self.dataset = reward.dataset
+        self.task = reward.task
 
     def _cols(self, masks) -> np.ndarray:
         return self.groups.expand(_check_masks(masks, self.n_features))

@@ -15,15 +15,14 @@ import time
 import jax
 import jax.numpy as jnp
 import numpy as np
-from sklearn.ensemble import RandomForestClassifier
+from sklearn.ensemble import RandomForestClassifier, RandomForestRegressor
 
 from jaxsel import bitmask
 from jaxsel import env as E
 from jaxsel.groups import FeatureGroups
-from jaxsel.reward import METRICS
 from jaxsel.reward.host import Reward
 from jaxsel.reward.judge_spec import seeded_clone
-from jaxsel.reward.metrics import classification_metrics_np
+from jaxsel.reward.metrics import headline, metric_names, task_metrics_np
 from jaxsel.search.candidates import candidates_fn, feature_scores, hill_climb
 from jaxsel.search.fixed_size import resize, swap_climb
 from jaxsel.search.group_space import GroupSpace
@@ -220,9 +219,10 @@ def verify(reward: Reward, masks, verify_top: int, k: int | None = None) -> dict
     top = masks[np.argsort(-proxy_r, kind="stable")[:verify_top]]
     rf = reward.rf_reward(top)
     i = int(np.argmax(rf["reward"]))
+    head = headline(reward.task)
     return {
         "rf_reward": float(rf["reward"][i]),
-        "rf_f1": float(rf["metrics"][i, 3]),
+        f"rf_{head}": float(rf["metrics"][i, metric_names(reward.task).index(head)]),
         "mask": top[i],
         "candidates": int(len(masks)),
     }
@@ -249,21 +249,34 @@ def select_from_random_starts(
 def heldout_metrics(
     dataset, mask, seed: int = 0, trees: int = 100, n_jobs: int = -1, judge=None
 ) -> dict:
-    """RF(trees), or a clone of the classifier ``judge`` (its ``random_state`` set to
+    """RF(trees) (a regressor for a regression target), or a clone of the ``judge`` (its ``random_state`` set to
     ``seed``), fitted on the train split with the masked columns and scored on the test
     split, both weighted by the dataset's row weights where it has them. The forest, and so
     the result, does not depend on ``n_jobs``."""
     mask = np.asarray(mask, dtype=bool)
     tr, te = dataset.train(), dataset.test()
     weight = {} if tr.weight is None else {"sample_weight": tr.weight}
+    regression = dataset.is_regression
     if not mask.any():
-        pred = np.full(len(te.y), np.bincount(tr.y, weights=tr.weight).argmax())
+        empty = (
+            np.average(tr.y, weights=tr.weight)
+            if regression
+            else np.bincount(tr.y, weights=tr.weight).argmax()
+        )
+        pred = np.full(len(te.y), empty)
     else:
         if judge is None:
-            model = RandomForestClassifier(n_estimators=trees, random_state=seed, n_jobs=n_jobs)
+            forest = RandomForestRegressor if regression else RandomForestClassifier
+            model = forest(n_estimators=trees, random_state=seed, n_jobs=n_jobs)
         else:
             model = seeded_clone(judge, seed)
         model.fit(tr.X[:, mask], tr.y, **weight)
         pred = model.predict(te.X[:, mask])
-    vals = classification_metrics_np(te.y, pred, dataset.n_classes, te.weight)
-    return {name: float(v) for name, v in zip(METRICS, vals, strict=True)}
+    vals = task_metrics_np(dataset.task, te.y, pred, dataset.n_classes, te.weight)
+    out = {name: float(v) for name, v in zip(metric_names(dataset.task), vals, strict=True)}
+    if regression:  # and the errors themselves, in the target's units
+        w = np.ones(len(te.y)) if te.weight is None else te.weight
+        err = np.asarray(pred, np.float64) - te.y
+        out["mae"] = float(np.average(np.abs(err), weights=w))
+        out["rmse"] = float(np.sqrt(np.average(err**2, weights=w)))
+    return out
