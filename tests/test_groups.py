@@ -26,6 +26,8 @@ from jaxsel.search.polish import PolishConfig, rf_polish
 from .test_reward import table
 
 NAMES = [f"f{i}" for i in range(16)]
+# The judge's forests fitted beside the polish warn once a tree (scikit-learn issue #32631).
+pytestmark = pytest.mark.filterwarnings("ignore:`sklearn.utils.parallel.delayed` should be used")
 
 
 @pytest.fixture(scope="module")
