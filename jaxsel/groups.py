@@ -167,11 +167,12 @@ def restrict(groups: dict, kept_names) -> dict:
 
 
 def check_forced(groups: FeatureGroups, forced) -> None:
-    """Refuse a kept column whose group holds columns not kept: a group is in or out whole."""
+    """Refuse a forced column (``--keep-features``) whose group also holds unforced ones: a
+    group is in or out whole."""
     forced = np.asarray(forced, bool)
     for name, cols in zip(groups.names, groups.members, strict=True):
-        kept = forced[list(cols)]
-        if kept.any() and not kept.all():
+        some = forced[list(cols)]
+        if some.any() and not some.all():
             raise JaxselError(
                 f"--keep-features keeps part of feature group '{name}'; keep all of its "
                 "columns or none"

@@ -164,42 +164,9 @@ def load_table(
     y_raw = _require(cols, target, path, "target")
     task = infer_task(y_raw, task, target)
     if task == "regression":
-        return _regression_table(path, cols, target, group, test_size, block_rows, seed)
-    y, class_names = _encode_labels(y_raw)
-    if group is not None:
-        g_raw = _require(cols, group, path, "group")
-        run, _ = _encode_labels(g_raw)
-        block = run.astype(np.int64)
+        y, class_names = _numeric(target, y_raw, path), ()
     else:
-        run = np.zeros(len(y), dtype=np.int64)
-        block = contiguous_blocks(run, block_rows)
-    names = [c for c in cols if c not in (target, group)]
-    if not names:
-        raise JaxselError(f"{path} has no feature columns besides '{target}'")
-    X = np.stack([_numeric(c, cols[c], path) for c in names], axis=1)
-    if len(np.unique(y)) < 2:
-        raise JaxselError(f"target column '{target}' has only one class; need at least 2")
-    if len(y) < 2 * len(class_names):
-        raise JaxselError(
-            f"{len(y)} rows are too few for {len(class_names)} classes (need 2 per class)"
-        )
-    is_test = block_split(y, block, test_size, seed)
-    ds = Dataset(
-        X=X.astype(np.float32),
-        y=y,
-        feature_names=tuple(names),
-        class_names=class_names,
-        run=run.astype(np.int64),
-        block=block,
-        condition=np.zeros(len(y), dtype=np.int64),
-        is_test=is_test,
-        meta={"source": str(path), "target": target, "group": group},
-    )
-    return validate(ds)
-
-
-def _regression_table(path, cols, target, group, test_size, block_rows, seed) -> Dataset:
-    y = _numeric(target, cols[target], path)
+        y, class_names = _encode_labels(y_raw)
     if group is not None:
         run, _ = _encode_labels(_require(cols, group, path, "group"))
         block = run.astype(np.int64)
@@ -210,17 +177,25 @@ def _regression_table(path, cols, target, group, test_size, block_rows, seed) ->
     if not names:
         raise JaxselError(f"{path} has no feature columns besides '{target}'")
     X = np.stack([_numeric(c, cols[c], path) for c in names], axis=1)
+    if task == "classification":
+        if len(np.unique(y)) < 2:
+            raise JaxselError(f"target column '{target}' has only one class; need at least 2")
+        if len(y) < 2 * len(class_names):
+            raise JaxselError(
+                f"{len(y)} rows are too few for {len(class_names)} classes (need 2 per class)"
+            )
     ds = Dataset(
         X=X.astype(np.float32),
         y=y,
         feature_names=tuple(names),
-        class_names=(),
+        class_names=class_names,
         run=run.astype(np.int64),
         block=block,
         condition=np.zeros(len(y), dtype=np.int64),
-        is_test=block_split(target_strata(y, "regression"), block, test_size, seed),
-        meta={"source": str(path), "target": target, "group": group, "task": "regression"},
-        task="regression",
+        is_test=block_split(target_strata(y, task), block, test_size, seed),
+        meta={"source": str(path), "target": target, "group": group}
+        | ({"task": task} if task == "regression" else {}),
+        task=task,
     )
     return validate(ds)
 
