@@ -23,7 +23,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsel import __version__, bitmask, plots
+from jaxsel import __version__, bitmask, distributed, plots
 from jaxsel import env as E
 from jaxsel import groups as G
 from jaxsel.agents.config import Hyperparams, TrainConfig, expand_grid
@@ -125,8 +125,9 @@ class RunSpec:
 # --------------------------------------------------------------------------- output folder
 
 
-def prepare_out(out: Path, identity: str, resume: bool) -> None:
-    """Refuse a folder that holds something else; on a fresh start clear this run's own files."""
+def prepare_out(out: Path, identity: str, resume: bool, clear: bool = True) -> None:
+    """Refuse a folder that holds something else; on a fresh start (and with ``clear``) clear
+    this run's own files."""
     if out.exists() and not out.is_dir():
         raise JaxselError(f"--out {out} exists and is not a folder")
     entries = {p.name for p in out.iterdir()} if out.exists() else set()
@@ -147,6 +148,8 @@ def prepare_out(out: Path, identity: str, resume: bool) -> None:
     if resume:
         if not (out / "checkpoints").exists():
             raise JaxselError(f"--resume: no checkpoint in {out / 'checkpoints'}")
+        return
+    if not clear:
         return
     for name in entries:
         p = out / name
@@ -207,6 +210,9 @@ def train_run(
     forced = forced_mask(dataset, spec)  # bad input refused before anything is written
     groups = feature_groups(whole, dataset, spec, forced)
     check_choices(dataset, spec, groups)
+    primary = distributed.is_primary()
+    if spec.stability and distributed.multi_process():
+        raise JaxselError("stability resamples run in one process: leave out --stability")
     if out is not None:
         _open_out(out, identity, spec, fingerprint, resume)
     run = _build(dataset, spec, out, identity, forced, groups)
@@ -215,13 +221,21 @@ def train_run(
     # The all-features test baseline depends on the data alone: fit it on a spare thread, one
     # core, while the training loop (mostly on the other) compiles and runs.
     rc = spec.reward_config
-    test_all_job = _in_background(
-        _test_metrics, dataset, np.ones(dataset.n_features, bool), rc, n_jobs=1
+    progress = progress and primary
+    test_all_job = (
+        _in_background(_test_metrics, dataset, np.ones(dataset.n_features, bool), rc, n_jobs=1)
+        if primary
+        else None
     )
     _train_chunks(run, progress)
     sel = _select(run, progress)
-    test_job = _in_background(_test_metrics, dataset, sel.mask, rc)
     judge_all = run.reward.rf_metrics(np.ones((1, dataset.n_features), bool))[0]
+    distributed.check_same(sel.mask, "the selected subset")
+    rf_seconds = distributed.each_process(run.reward.judge.seconds)
+    if not primary:  # the files and the test split's metrics are process 0's
+        distributed.finish()
+        return None
+    test_job = _in_background(_test_metrics, dataset, sel.mask, rc)
     front = _front(sel, dataset, rc) if sel.front else None
     if out is not None:
         plots.training_curves(run.curves, out)
@@ -236,21 +250,31 @@ def train_run(
         "proxy_validation": named_metrics(sel.proxy["metrics"], task),
     }
     stable = stability_section(whole, spec, spec.stability, progress) if spec.stability else None
-    doc = _document(run, sel, metrics, fingerprint, time.perf_counter() - t_start, front, stable)
+    doc = _document(
+        run, sel, metrics, fingerprint, time.perf_counter() - t_start, front, stable, rf_seconds
+    )
     doc = widen_document(doc, full_names, dropped)
     if out is not None:
         if stable:
             plots.stability(stable, doc["selected"], out)
         save_mask(out / "mask.json", doc)
+    distributed.finish()
     return doc
 
 
 def _open_out(out: Path, identity: str, spec: RunSpec, fingerprint: dict, resume: bool) -> None:
-    prepare_out(out, identity, resume)
-    out.mkdir(parents=True, exist_ok=True)
-    write_json(
-        out / "run.json", {"identity": identity, "config": spec.resolved(), "dataset": fingerprint}
-    )
+    """Check the output folder (every process), then clear it and write run.json (process 0);
+    every process waits for that before going on."""
+    prepare_out(out, identity, resume, clear=False)
+    distributed.barrier("jaxsel-out-checked")
+    if distributed.is_primary():
+        prepare_out(out, identity, resume)
+        out.mkdir(parents=True, exist_ok=True)
+        write_json(
+            out / "run.json",
+            {"identity": identity, "config": spec.resolved(), "dataset": fingerprint},
+        )
+    distributed.barrier("jaxsel-out-written")
 
 
 def check_kept(names, feature_names, dropped=None) -> None:
@@ -349,7 +373,7 @@ def _build(dataset, spec: RunSpec, out: Path | None, identity: str, forced, grou
     keys = jnp.stack([jax.random.PRNGKey(int(s)) for s in seeds])
     runner = init_v(keys, hps, env_params)
     if sharding is not None:
-        runner, hps = jax.device_put((runner, hps), sharding)
+        runner, hps = distributed.to_global((runner, hps), sharding)
     ckpt = (
         Checkpoints(out / "checkpoints", config.keep_checkpoints)
         if out is not None and config.checkpoint_every
@@ -369,18 +393,21 @@ def _resume(run: _Run) -> None:
     _, state, host = run.ckpt.restore_latest(like)
     if host.get("identity") != run.identity:
         raise JaxselError("--resume: the checkpoint is from a different config or dataset")
-    run.runner = jax.tree_util.tree_map(jnp.asarray, state["runner"])
-    if run.sharding is not None:
-        run.runner = jax.device_put(run.runner, run.sharding)
+    if distributed.multi_process():  # restored onto the global mesh, as saved
+        run.runner = state["runner"]
+    else:
+        run.runner = jax.tree_util.tree_map(jnp.asarray, state["runner"])
+        if run.sharding is not None:
+            run.runner = jax.device_put(run.runner, run.sharding)
     run.reward.params = run.reward.params.replace(
         calibration=jax.tree_util.tree_map(jnp.asarray, state["calibration"])
     )
     run.reward.judge.cache = _cache_load(host["rf_cache"])
     run.reward.teacher_cache = _cache_load(host.get("teacher_cache", []))
     run.start_chunk = int(host["chunk"])
-    run.lines = _read_metrics(run.out / "metrics.jsonl", run.start_chunk)
+    run.lines = _read_metrics(run.out / "metrics.jsonl", run.start_chunk, distributed.is_primary())
     run.curves = [u for line in run.lines for u in line["updates"]]
-    if host["skipped"]:
+    if host["skipped"] and distributed.is_primary():
         print(
             f"warning: skipped unreadable checkpoint(s): {', '.join(host['skipped'])}",
             file=sys.stderr,
@@ -398,7 +425,9 @@ def _train_chunks(run: _Run, progress: bool) -> None:
     for chunk in range(run.start_chunk, config.num_chunks):
         run.env_params = run.env_params.replace(reward=run.reward.params)
         t0 = time.perf_counter()
-        run.runner, (metrics, visited) = run.chunk_fn(run.runner, run.hps, run.env_params)
+        run.runner, (metrics, visited) = run.chunk_fn(
+            run.runner, run.hps, distributed.replicated(run.env_params)
+        )
         line = _chunk_line(run, chunk, _host(metrics), time.perf_counter() - t0)
         if config.calibrate_every and (chunk + 1) % config.calibrate_every == 0:
             rng = np.random.default_rng([int(run.spec.seeds[0]), chunk, 5])
@@ -411,7 +440,9 @@ def _train_chunks(run: _Run, progress: bool) -> None:
                 rng,
             )
             run.env_params = run.env_params.replace(reward=run.reward.params)
-            run.runner = compiled_rescore()(run.runner, run.hps, run.env_params)
+            run.runner = compiled_rescore()(
+                run.runner, run.hps, distributed.replicated(run.env_params)
+            )
             line["calibration"]["seconds"] = time.perf_counter() - t1
             best = best_judged(run.reward)
             line["calibration"]["best_rf_reward"] = None if best is None else best[0]
@@ -419,7 +450,7 @@ def _train_chunks(run: _Run, progress: bool) -> None:
             if why:
                 line["stopped"] = why
         run.lines.append(line)
-        if run.out is not None:
+        if run.out is not None and distributed.is_primary():
             with open(run.out / "metrics.jsonl", "a") as f:
                 f.write(json.dumps(line) + "\n")
         last = chunk + 1 == config.num_chunks or "stopped" in line
@@ -466,7 +497,7 @@ def _chunk_line(run: _Run, chunk: int, metrics: dict, train_s: float) -> dict:
     chunk_curves, summary = _agent_means(metrics)
     run.curves += chunk_curves
     steps_per_chunk = config.num_envs * config.num_steps * config.updates_per_chunk
-    best = bitmask.unpack_np(np.asarray(run.runner.best_words), run.dataset.n_features)
+    best = bitmask.unpack_np(_host(run.runner.best_words), run.dataset.n_features)
     return {
         "chunk": chunk,
         "updates": chunk_curves,
@@ -546,8 +577,10 @@ def _document(
     wall_s: float,
     front=None,
     stability=None,
+    rf_seconds=None,
 ):
     spec, dataset = run.spec, run.dataset
+    rf_seconds = rf_seconds or [run.reward.judge.seconds]
     head = headline(dataset.task)
     last = run.lines[-1]["episode_return_per_agent"] if run.lines else None
     agents = [
@@ -584,14 +617,22 @@ def _document(
             "seeds": [int(s) for s in spec.seeds],
             "created": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
             "wall_clock_s": round(wall_s, 3),
-            "rf_seconds": round(run.reward.judge.seconds, 3),
+            "rf_seconds": round(rf_seconds[0], 3),
             "polish_seconds": round(
                 sum(p.polish["seconds"] for p in sel.front) if sel.front else sel.polish["seconds"],
                 3,
             ),
             "python": sys.version.split()[0],
             "platform": jax.default_backend(),
-        },
+        }
+        | (
+            {
+                "processes": len(rf_seconds),
+                "rf_seconds_per_process": [round(x, 3) for x in rf_seconds],
+            }
+            if len(rf_seconds) > 1
+            else {}
+        ),
         agents=agents,
         front=front,
         stability=stability,
@@ -602,7 +643,8 @@ def _document(
 
 
 def _host(tree):
-    return jax.tree_util.tree_map(np.asarray, tree)
+    """Numpy copies, whole on every process (``distributed.gather``)."""
+    return distributed.gather(tree)
 
 
 def _agent_means(metrics: dict) -> tuple[list[dict], dict]:
@@ -733,9 +775,9 @@ def _in_background(fn, *args, **kwargs) -> Future:
     return job
 
 
-def _read_metrics(path: Path, upto: int) -> list:
-    """Lines of a metrics.jsonl for chunks before ``upto``; a torn last line is dropped. The
-    file is rewritten with exactly those lines, so appends continue cleanly."""
+def _read_metrics(path: Path, upto: int, rewrite: bool = True) -> list:
+    """Lines of a metrics.jsonl for chunks before ``upto``; a torn last line is dropped. With
+    ``rewrite``, the file is rewritten with exactly those lines, so appends continue cleanly."""
     lines = []
     if path.exists():
         for raw in path.read_text().splitlines():
@@ -745,22 +787,30 @@ def _read_metrics(path: Path, upto: int) -> list:
                 continue
             if line.get("chunk", upto) < upto:
                 lines.append(line)
-    write_text(path, "".join(json.dumps(x) + "\n" for x in lines))
+    if rewrite:
+        write_text(path, "".join(json.dumps(x) + "\n" for x in lines))
     return lines
 
 
 def agent_sharding(devices: int, n_agents: int):
-    if devices <= 1:
+    """The agents' axis split over ``devices`` devices (of every process, where the run spans
+    processes); None for one device of one process."""
+    if distributed.multi_process():
+        chosen = distributed.global_devices(devices)
+    elif devices <= 1:
         return None
-    available = jax.devices()
-    if devices > len(available):
-        raise JaxselError(
-            f"--devices {devices}: only {len(available)} device(s) visible "
-            "(on CPU set XLA_FLAGS=--xla_force_host_platform_device_count=N)"
-        )
+    else:
+        available = jax.devices()
+        if devices > len(available):
+            raise JaxselError(
+                f"--devices {devices}: only {len(available)} device(s) visible "
+                "(on CPU set XLA_FLAGS=--xla_force_host_platform_device_count=N)"
+            )
+        chosen = available[:devices]
+    devices = len(chosen)
     if n_agents % devices:
         raise JaxselError(f"{n_agents} agents do not split evenly over {devices} devices")
-    mesh = jax.sharding.Mesh(np.array(available[:devices]), ("agents",))
+    mesh = jax.sharding.Mesh(np.array(chosen), ("agents",))
     return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("agents"))
 
 

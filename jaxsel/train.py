@@ -9,11 +9,14 @@ over devices. The run itself is ``jaxsel.run.train_run``; this module parses the
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
+import warnings
 from pathlib import Path
 
 import jax
 
+from jaxsel import distributed
 from jaxsel.agents.config import (
     Hyperparams,
     TrainConfig,
@@ -25,7 +28,7 @@ from jaxsel.agents.config import (
     parse_seeds,
 )
 from jaxsel.cli.data_args import add_data_arguments, dataset_from_args
-from jaxsel.errors import HelpFormatter, JaxselError, cli_main
+from jaxsel.errors import HelpFormatter, JaxselError, JaxselWarning, cli_main
 from jaxsel.groups import COUNT_BY, load_groups
 from jaxsel.reward import RewardConfig, RewardWeights
 from jaxsel.reward.rows import CONSTANT_COLUMNS
@@ -58,12 +61,41 @@ def build_parser() -> argparse.ArgumentParser:
         "--grid", nargs="+", metavar="NAME=V1,V2", help="hyperparameter grid: lr, clip, ent, gamma"
     )
     run.add_argument(
-        "--devices", type=int, default=1, help="shard the agents over this many devices"
+        "--devices",
+        type=int,
+        help="shard the agents over this many devices (default 1; over several processes: "
+        "every device of every process)",
     )
     run.add_argument(
         "--resume", action="store_true", help="continue from the newest good checkpoint in --out"
     )
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    dist = ap.add_argument_group(
+        "several processes (hosts)",
+        "one run over N processes on JAX's distributed runtime, started once per process with "
+        "its own --process-id (or with python -m jaxsel.launch -n N); they need a shared --out",
+    )
+    dist.add_argument(
+        "--coordinator",
+        metavar="HOST:PORT",
+        help="process 0's address; jaxsel also uses PORT + 1 (env JAX_COORDINATOR_ADDRESS)",
+    )
+    dist.add_argument(
+        "--num-processes",
+        type=int,
+        metavar="N",
+        help="processes in the run (env JAX_NUM_PROCESSES)",
+    )
+    dist.add_argument(
+        "--process-id", type=int, metavar="I", help="this process, 0..N-1 (env JAX_PROCESS_ID)"
+    )
+    dist.add_argument(
+        "--distributed-timeout",
+        type=float,
+        default=120.0,
+        metavar="S",
+        help="seconds to wait for the coordinator and for every process to join",
+    )
     run.add_argument(
         "--polish-fits",
         type=int,
@@ -274,7 +306,7 @@ def spec_from_args(args) -> RunSpec:
             "--k selects one subset of K features, a front one per count penalty: use one"
         )
     seeds = parse_seeds(args.seeds) if args.seeds else [args.seed]
-    if args.devices < 1:
+    if args.devices is not None and args.devices < 1:
         raise JaxselError(f"--devices must be at least 1, got {args.devices}")
     return RunSpec(
         config=config,
@@ -283,7 +315,7 @@ def spec_from_args(args) -> RunSpec:
         seeds=seeds,
         weights=weights,
         reward_config=reward_config,
-        devices=args.devices,
+        devices=1 if args.devices is None else args.devices,
         selection_starts=selection.get("starts", RunSpec.selection_starts),
         verify_top=selection.get("verify_top", RunSpec.verify_top),
         polish_fits=selection.get("polish_fits", RunSpec.polish_fits),
@@ -345,16 +377,38 @@ def summary_text(doc: dict, out) -> str:
 @cli_main
 def main(argv=None):
     args = build_parser().parse_args(argv)
+    cluster = distributed.cluster_from(
+        args.coordinator, args.num_processes, args.process_id, args.distributed_timeout
+    )
+    if cluster is not None:  # before anything starts JAX's backend
+        distributed.start(cluster)
+        if cluster.process_id:  # process 0 reports what the data's reading worked around
+            warnings.filterwarnings("ignore", category=JaxselWarning)
     spec = spec_from_args(args)
+    if cluster is not None and spec.stability:
+        raise JaxselError("stability resamples run in one process: leave out --stability")
+    if cluster is not None and args.devices is None:
+        spec = dataclasses.replace(spec, devices=jax.device_count())
     if spec.devices > len(jax.devices()):
         raise JaxselError(
             f"--devices {spec.devices}: {len(jax.devices())} device(s) visible "
-            "(on CPU set XLA_FLAGS=--xla_force_host_platform_device_count=N)"
+            + (
+                f"in the global mesh of {jax.process_count()} processes"
+                if cluster is not None
+                else "(on CPU set XLA_FLAGS=--xla_force_host_platform_device_count=N)"
+            )
         )
     dataset = dataset_from_args(args)
     out = Path(args.out)
-    doc = train_run(dataset, spec, out=out, resume=args.resume, progress=not args.no_progress)
-    print(summary_text(doc, out))
+    try:
+        doc = train_run(dataset, spec, out=out, resume=args.resume, progress=not args.no_progress)
+    except jax.errors.JaxRuntimeError as exc:
+        if cluster is None:
+            raise
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise JaxselError(f"a step across the processes failed: {first}") from None
+    if doc is not None:  # process 0 writes the files and prints the summary
+        print(summary_text(doc, out))
 
 
 if __name__ == "__main__":

@@ -4,6 +4,10 @@ Each checkpoint holds ``state`` (the stacked PPO runner state and the reward cal
 pytree) and ``host`` (JSON: chunk index, the RF cache, the run identity). Orbax writes into a
 temp directory and renames it, so a kill mid-save leaves the previous checkpoint intact. A
 checkpoint that fails to restore is skipped in favour of the next older one.
+
+Where the run spans processes, every process saves and restores together (orbax's
+multi-process mode, into a folder they share): each writes its own agents' shards of the
+global arrays, process 0 the rest, and a restore puts the agents back on the same mesh.
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ import jax
 import numpy as np
 import orbax.checkpoint as ocp
 
+from jaxsel import distributed
 from jaxsel.errors import JaxselError
 
 logging.getLogger("absl").setLevel(logging.ERROR)
@@ -30,7 +35,7 @@ class Checkpoints:
         )
 
     def save(self, step: int, state, host: dict) -> None:
-        state = jax.tree_util.tree_map(np.asarray, state)
+        state = jax.tree_util.tree_map(_storable, state)
         self.manager.save(
             step,
             args=ocp.args.Composite(
@@ -47,7 +52,7 @@ class Checkpoints:
     def restore_latest(self, like):
         """(step, state, host) from the newest checkpoint that restores; skipped ones are
         reported in ``host['skipped']``. Raises JaxselError when none does."""
-        like = jax.tree_util.tree_map(np.asarray, like)
+        like = jax.tree_util.tree_map(_storable, like)
         skipped = []
         absl_logger = logging.getLogger("absl")
         level = absl_logger.level
@@ -81,10 +86,20 @@ class Checkpoints:
     def _drop_newer_than(self, step):
         """Remove unreadable checkpoints newer than the one restored, so training can save
         those steps again."""
-        for other in self.steps():
-            if other > step:
-                shutil.rmtree(self.directory / str(other), ignore_errors=True)
+        if distributed.is_primary():
+            for other in self.steps():
+                if other > step:
+                    shutil.rmtree(self.directory / str(other), ignore_errors=True)
+        distributed.barrier("jaxsel-checkpoints-pruned")
         self.manager.reload()
 
     def close(self):
         self.manager.close()
+
+
+def _storable(x):
+    """Numpy, except an array spread over processes, which orbax saves (and restores) shard by
+    shard from each."""
+    if isinstance(x, jax.Array) and not x.is_fully_addressable:
+        return x
+    return np.asarray(x)

@@ -12,7 +12,7 @@ import time
 import numpy as np
 from sklearn.ensemble import RandomForestClassifier, RandomForestRegressor
 
-from jaxsel import bitmask
+from jaxsel import bitmask, distributed
 from jaxsel.reward.judge_spec import seeded_clone
 from jaxsel.reward.metrics import metric_names, task_metrics_np
 
@@ -22,6 +22,17 @@ KEEP_PARTIAL = 8
 
 def _key(mask) -> bytes:
     return bitmask.key_of(bitmask.pack_np(mask))
+
+
+def _uncached(masks, cached) -> list[tuple[bytes, np.ndarray]]:
+    """(key, mask) of each distinct subset of ``masks`` that ``cached(key)`` lacks, in order."""
+    todo, seen = [], set()
+    for m in masks:
+        key = _key(m)
+        if key not in seen and not cached(key):
+            seen.add(key)
+            todo.append((key, np.asarray(m, bool)))
+    return todo
 
 
 class ForestJudge:
@@ -54,7 +65,8 @@ class ForestJudge:
         # checkpointed (deterministic).
         self.second_cache: dict[bytes, np.ndarray] = {}
         self.screen_cache: dict[tuple[int, bytes], np.ndarray] = {}  # (trees, subset) → metrics
-        self._partial: dict[bytes, tuple[float, RandomForestClassifier]] = {}
+        # subset → (screen score, partial forest or None, its trees, the process holding it)
+        self._partial: dict[bytes, tuple] = {}
         self.seconds = 0.0
         self.trees_grown = 0  # every tree fitted, and in how many fit calls: the cost counters
         self.forest_fits = 0
@@ -68,25 +80,47 @@ class ForestJudge:
         return np.array(rows, dtype=bool).reshape(len(rows), d)
 
     def metrics(self, masks, second_forest: bool = False) -> np.ndarray:
-        """(S, k) verdicts, cached; ``second_forest``: by the forest with seed + 1."""
+        """(S, k) verdicts, cached; ``second_forest``: by the forest with seed + 1. Where the
+        run spans processes the uncached ones are shared out (``distributed.spread_rows``) and
+        every process gets every verdict."""
         cache = self.second_cache if second_forest else self.cache
-        out = np.empty((len(masks), self.n_metrics))
-        for i, m in enumerate(masks):
-            key = _key(m)
-            if key not in cache:
-                t0 = time.perf_counter()
-                cache[key] = self.verdict(m, self.seed + int(second_forest))
-                self.seconds += time.perf_counter() - t0
-            out[i] = cache[key]
-        return out
+        seed = self.seed + int(second_forest)
+        todo = _uncached(masks, cache.__contains__)
+        if todo:
+            owners = self._owners([k for k, _ in todo], seed)
+            jobs = []
+            for key, m in todo:  # the bookkeeping every process keeps alike
+                trees, fits = self._verdict_cost(m, seed)
+                self.trees_grown += trees
+                self.forest_fits += fits
+                partial = self._partial.pop(key, None) if seed == self.seed else None
+                jobs.append((m, None if partial is None else partial[1]))
+            rows = distributed.spread_rows(
+                jobs, owners, self._timed(lambda job: self._fit_verdict(*job, seed)), self.n_metrics
+            )
+            for (key, _), row in zip(todo, rows, strict=True):
+                cache[key] = row
+        return np.array([cache[_key(m)] for m in masks]).reshape(len(masks), self.n_metrics)
 
     def verdict(self, m, forest_seed: int) -> np.ndarray:
-        """One uncached verdict by the forest with ``forest_seed``."""
-        if not m.any():
-            pred = np.full(len(self.y_val), self.majority)
-            return self._score(pred)
+        """One uncached verdict by the forest with ``forest_seed``, on this process."""
+        trees, fits = self._verdict_cost(m, forest_seed)
+        self.trees_grown += trees
+        self.forest_fits += fits
         partial = self._partial.pop(_key(m), None) if forest_seed == self.seed else None
-        rf = partial[1] if partial else self._forest(self.trees, forest_seed)
+        return self._fit_verdict(m, None if partial is None else partial[1], forest_seed)
+
+    def _verdict_cost(self, m, forest_seed: int) -> tuple[int, int]:
+        """(trees grown, fits) of the verdict on ``m``: a kept partial forest is grown on."""
+        if not m.any():
+            return 0, 0
+        partial = self._partial.get(_key(m)) if forest_seed == self.seed else None
+        return self.trees - (partial[2] if partial else 0), 1
+
+    def _fit_verdict(self, m, partial_forest, forest_seed: int) -> np.ndarray:
+        if not m.any():
+            return self._score(np.full(len(self.y_val), self.majority))
+        rf = partial_forest if partial_forest is not None else self._forest(self.trees, forest_seed)
         return self._grow(rf, m, self.trees)
 
     def screen(self, masks, trees: int) -> np.ndarray:
@@ -94,22 +128,57 @@ class ForestJudge:
         the full judge to decide among (robot data, the 113 flips and swaps of a 5-feature
         subset: Spearman with the full judge 0.87 at 10 of 100 trees, 0.94 at 20, at 0.15× and
         0.24× of its time; the calibrated proxy: 0.68). Cached; the best ``KEEP_PARTIAL``
-        forests are kept and grown by a later full verdict."""
+        forests are kept (by the process that grew them) and grown by a later full verdict."""
         if trees >= self.trees:
             return self.metrics(masks)
-        out = np.empty((len(masks), self.n_metrics))
-        for i, m in enumerate(masks):
-            key = _key(m)
-            if (trees, key) not in self.screen_cache:
-                t0 = time.perf_counter()
-                rf = self._forest(trees, self.seed) if m.any() else None
-                metrics = self._grow(rf, m, trees) if rf is not None else self.verdict(m, self.seed)
+        todo = _uncached(masks, lambda key: (trees, key) in self.screen_cache)
+        if todo:
+            owners = self._owners([k for k, _ in todo], None)
+            grown: dict[bytes, object] = {}
+
+            def partial_forest(m):
+                if not m.any():
+                    return self._fit_verdict(m, None, self.seed)
+                rf = self._forest(trees, self.seed)
+                grown[_key(m)] = rf
+                return self._grow(rf, m, trees)
+
+            rows = distributed.spread_rows(
+                [m for _, m in todo], owners, self._timed(partial_forest), self.n_metrics
+            )
+            for (key, m), row, owner in zip(todo, rows, owners, strict=True):
+                self.screen_cache[trees, key] = row
+                if m.any():
+                    self.trees_grown += trees
+                    self.forest_fits += 1
+                    self._keep_partial(key, float(row.mean()), grown.pop(key, None), trees, owner)
+        return np.array([self.screen_cache[trees, _key(m)] for m in masks]).reshape(
+            len(masks), self.n_metrics
+        )
+
+    def _owners(self, keys, forest_seed) -> list[int]:
+        """The process that fits each of ``keys``: the one holding its partial forest (for a
+        full verdict), else the processes in turn."""
+        n = distributed.process_count()
+        owners, turn = [], 0
+        for key in keys:
+            partial = self._partial.get(key) if forest_seed == self.seed else None
+            if partial is not None:
+                owners.append(partial[3])
+            else:
+                owners.append(turn % n)
+                turn += 1
+        return owners
+
+    def _timed(self, fn):
+        def timed(item):
+            t0 = time.perf_counter()
+            try:
+                return fn(item)
+            finally:
                 self.seconds += time.perf_counter() - t0
-                self.screen_cache[trees, key] = metrics
-                if rf is not None:
-                    self._keep_partial(key, float(metrics.mean()), rf)
-            out[i] = self.screen_cache[trees, key]
-        return out
+
+        return timed
 
     def _forest(self, trees: int, forest_seed: int):
         # warm_start: a forest grown to more trees later equals one fitted with them at once
@@ -122,15 +191,14 @@ class ForestJudge:
 
     def _grow(self, rf, m, trees: int) -> np.ndarray:
         """Grow ``rf`` to ``trees`` trees on the fit rows; its held-out metrics."""
-        done = len(getattr(rf, "estimators_", ()))
         rf.set_params(n_estimators=trees)
         rf.fit(self.X_fit[:, m], self.y_fit, sample_weight=self.w_fit)
-        self.trees_grown += trees - done
-        self.forest_fits += 1
         return self._score(rf.predict(self.X_val[:, m]))
 
-    def _keep_partial(self, key: bytes, screen: float, rf) -> None:
-        self._partial[key] = (screen, rf)
+    def _keep_partial(self, key: bytes, screen: float, rf, trees: int, holder: int) -> None:
+        """Every process keeps the same table (screen score, trees, holder); only the holder
+        has the forest itself (``rf``; None elsewhere)."""
+        self._partial[key] = (screen, rf, trees, holder)
         if len(self._partial) > KEEP_PARTIAL:
             worst = min(self._partial, key=lambda k: self._partial[k][0])
             del self._partial[worst]
@@ -147,14 +215,15 @@ class EstimatorJudge(ForestJudge):
         super().__init__(*args, **kwargs)
         self.estimator = estimator
 
-    def verdict(self, m, forest_seed: int) -> np.ndarray:
+    def _verdict_cost(self, m, forest_seed: int) -> tuple[int, int]:
+        return (self.trees, 1) if m.any() else (0, 0)  # one full fit in the polish's unit
+
+    def _fit_verdict(self, m, partial_forest, forest_seed: int) -> np.ndarray:
         if not m.any():
-            return super().verdict(m, forest_seed)
+            return super()._fit_verdict(m, None, forest_seed)
         est = seeded_clone(self.estimator, forest_seed)
         weight = {} if self.w_fit is None else {"sample_weight": self.w_fit}
         est.fit(self.X_fit[:, m], self.y_fit, **weight)
-        self.trees_grown += self.trees  # one full fit in the polish's unit
-        self.forest_fits += 1
         return self._score(est.predict(self.X_val[:, m]))
 
     def screen(self, masks, trees: int) -> np.ndarray:

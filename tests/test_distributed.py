@@ -1,0 +1,189 @@
+"""One run over two processes on 127.0.0.1: the same selection as one process, a killed process
+stopping the other at once, ``--resume`` on both, and the refusals of a bad cluster."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+
+import pytest
+
+from jaxsel import distributed, launch
+from jaxsel import train as train_cli
+from jaxsel.errors import JaxselError
+
+from .test_cli import CONFIG, write_table
+
+GRID = ["--grid", "lr=1e-3,3e-3", "--seeds", "0,1"]  # 4 agents, 2 per process
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    d = tmp_path_factory.mktemp("dist")
+    table = write_table(d / "table.csv")
+    cfg = d / "tiny.toml"
+    cfg.write_text(CONFIG.format(total=16 * 8 * 2 * 4))
+    return d, table, cfg
+
+
+def args_for(files, out) -> list[str]:
+    d, table, cfg = files
+    return [
+        "--data", str(table), "--target", "label", "--group", "run", "--config", str(cfg),
+        "--polish-fits", "8", "--no-progress", *GRID, "--out", str(d / out),
+    ]  # fmt: skip
+
+
+def env() -> dict:
+    return {**os.environ, "JAX_PLATFORMS": "cpu"}
+
+
+def run(cmd, check=True, timeout=600):
+    res = subprocess.run(
+        [sys.executable, "-m", *cmd], capture_output=True, text=True, timeout=timeout, env=env()
+    )
+    if check:
+        assert res.returncode == 0, res.stderr[-3000:]
+    return res
+
+
+def mask_doc(files, out) -> dict:
+    return json.loads((files[0] / out / "mask.json").read_text())
+
+
+@pytest.fixture(scope="module")
+def one_process(files):
+    run(["jaxsel.train", *args_for(files, "one")])
+    return mask_doc(files, "one")
+
+
+def same_selection(a: dict, b: dict) -> None:
+    assert a["selected"] == b["selected"]
+    assert a["mask"] == b["mask"]
+    for x, y in zip(a["agents"], b["agents"], strict=True):
+        assert (x["selected"], x["rf_reward"], x["hyperparams"]) == (
+            y["selected"],
+            y["rf_reward"],
+            y["hyperparams"],
+        )
+    assert a["reward"]["rf"] == b["reward"]["rf"]
+
+
+def test_two_processes_select_what_one_does(files, one_process):
+    res = run(["jaxsel.launch", "-n", "2", "--", *args_for(files, "two")])
+    assert "wrote" in res.stdout and res.stdout.count("selected ") == 1  # process 0 reports
+    two = mask_doc(files, "two")
+    same_selection(one_process, two)
+    prov = two["provenance"]
+    assert prov["processes"] == 2
+    assert all(s > 0 for s in prov["rf_seconds_per_process"])  # both judged subsets
+
+
+def start(files, out, port, pid):
+    cmd = [
+        sys.executable, "-m", "jaxsel.train", *args_for(files, out),
+        "--coordinator", f"127.0.0.1:{port}", "--num-processes", "2", "--process-id", str(pid),
+    ]  # fmt: skip
+    return subprocess.Popen(
+        cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env()
+    )
+
+
+@pytest.mark.slow  # ~80 s on 2 cores (a killed run, then a resumed one); -m slow
+def test_a_killed_process_stops_the_other_and_both_resume(files, one_process):
+    port = launch.free_port_pair()
+    p0, p1 = start(files, "killed", port, 0), start(files, "killed", port, 1)
+    ckpt = files[0] / "killed" / "checkpoints"
+    deadline = time.time() + 300
+    while time.time() < deadline and p0.poll() is None:
+        if ckpt.exists() and any(p.name.isdigit() for p in ckpt.iterdir()):
+            break
+        time.sleep(0.05)
+    p1.kill()
+    t0 = time.monotonic()
+    _, err = p0.communicate(timeout=60)
+    p1.wait()
+    assert time.monotonic() - t0 < 30
+    assert p0.returncode == 2, err[-2000:]
+    last = err.strip().splitlines()[-1]
+    assert last.startswith("error: process 1 of 2 stopped before the run ended"), err[-2000:]
+    assert not (files[0] / "killed" / "mask.json").exists()
+    run(["jaxsel.launch", "-n", "2", "--", *args_for(files, "killed"), "--resume"])
+    same_selection(one_process, mask_doc(files, "killed"))
+
+
+def pair(files, out, extra0=(), extra1=(), n1="2", timeout=60):
+    """Processes 0 and 1 of a run started with the given extra arguments; their results."""
+    port = launch.free_port_pair()
+    base = [
+        *args_for(files, out),
+        "--coordinator",
+        f"127.0.0.1:{port}",
+        "--distributed-timeout",
+        "20",
+    ]
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-m", "jaxsel.train", *base, "--num-processes", n, "--process-id", pid, *extra],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env(),
+        )
+        for pid, n, extra in (("0", "2", extra0), ("1", n1, extra1))
+    ]  # fmt: skip
+    return [(p.wait(timeout=timeout), p.communicate()[1]) for p in procs]
+
+
+def test_mismatched_process_counts_are_refused(files):
+    (rc0, err0), (rc1, err1) = pair(files, "mismatch", n1="3")
+    for rc, err in ((rc0, err0), (rc1, err1)):
+        assert rc == 2, err[-2000:]
+        assert (
+            "error: mismatched process counts: process 1 was started with --num-processes 3" in err
+        )
+
+
+def test_more_devices_than_the_global_mesh_are_refused(files):
+    (rc0, err0), (rc1, _) = pair(
+        files, "devices", extra0=["--devices", "4"], extra1=["--devices", "4"]
+    )
+    assert rc0 == 2 and rc1 == 2
+    assert "error: --devices 4: 2 device(s) visible in the global mesh of 2 processes" in err0
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--num-processes", "2", "--process-id", "2"], "--process-id must lie in 0..1"),
+        (["--num-processes", "2", "--process-id", "-1"], "--process-id must lie in 0..1"),
+        (["--num-processes", "0", "--process-id", "0"], "--num-processes must be at least 1"),
+        (["--process-id", "0"], "needs all of --coordinator HOST:PORT, --num-processes N"),
+        (["--num-processes", "2", "--process-id", "1", "--coordinator", "nohost"], "HOST:PORT"),
+    ],
+)
+def test_bad_cluster_flags_are_refused(files, capsys, extra, message):
+    argv = [*args_for(files, "bad"), *extra]
+    if "--coordinator" not in extra:
+        argv += ["--coordinator", "127.0.0.1:9"]
+    with pytest.raises(SystemExit) as exc:
+        train_cli.main(argv)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert message in err and err.startswith("error: ") and err.count("\n") == 1
+
+
+def test_an_unreachable_coordinator_is_refused_after_the_timeout(files, capsys):
+    port = launch.free_port_pair()  # nobody listens there
+    t0 = time.monotonic()
+    cluster = distributed.cluster_from(f"127.0.0.1:{port}", 2, 1, timeout=1.5)
+    with pytest.raises(JaxselError, match="unreachable: no jaxsel process 0"):
+        distributed.start(cluster)
+    assert 1.5 <= time.monotonic() - t0 < 10
+
+
+def test_launch_refuses_the_flags_it_sets(capsys):
+    with pytest.raises(SystemExit) as exc:
+        launch.main(["-n", "2", "--", "--coordinator", "127.0.0.1:5000"])
+    assert exc.value.code == 2
+    assert "jaxsel.launch sets --coordinator itself" in capsys.readouterr().err
