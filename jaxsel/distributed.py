@@ -388,14 +388,23 @@ def spread_rows(items: list, owners: list[int], compute, width: int) -> np.ndarr
         for i, item in enumerate(items):
             out[i] = compute(item)
         return out
-    from jax.experimental import multihost_utils
 
     me = jax.process_index()
     for i, item in enumerate(items):
         if owners[i] == me:
             out[i] = compute(item)
-    every = np.asarray(multihost_utils.process_allgather(out))  # (P, n, width)
+    every = _allgather_exact(out)  # (P, n, width)
     return every[np.asarray(owners, int), np.arange(len(items))]
+
+
+def _allgather_exact(x: np.ndarray) -> np.ndarray:
+    """(P, *x.shape) float64 from every process, bit for bit: sent as uint32 words, since JAX
+    without x64 would carry float64 as float32."""
+    from jax.experimental import multihost_utils
+
+    words = np.ascontiguousarray(x, np.float64).view(np.uint32)  # last axis doubled
+    every = np.asarray(multihost_utils.process_allgather(words))
+    return np.ascontiguousarray(every, np.uint32).view(np.float64)
 
 
 def barrier(name: str) -> None:
@@ -412,9 +421,8 @@ def check_same(value, what: str) -> None:
     host runs the same software on the same kind of CPU."""
     if not multi_process():
         return
-    from jax.experimental import multihost_utils
 
-    every = np.asarray(multihost_utils.process_allgather(np.asarray(value, np.float64)))
+    every = _allgather_exact(np.asarray(value, np.float64).reshape(1, -1))
     if not (every == every[:1]).all():
         raise JaxselError(
             f"the processes disagree on {what}: run every process with the same jaxsel, jax and "
@@ -426,7 +434,5 @@ def each_process(value: float) -> list[float]:
     """Every process's ``value``, in process order (a collective); one process: [value]."""
     if not multi_process():
         return [float(value)]
-    from jax.experimental import multihost_utils
 
-    every = multihost_utils.process_allgather(np.asarray([value], np.float64))
-    return [float(x) for x in np.asarray(every).ravel()]
+    return [float(x) for x in _allgather_exact(np.asarray([value], np.float64)).ravel()]

@@ -70,6 +70,7 @@ def same_selection(a: dict, b: dict) -> None:
             y["hyperparams"],
         )
     assert a["reward"]["rf"] == b["reward"]["rf"]
+    assert a["metrics"] == b["metrics"]  # the verdicts travel bit for bit
 
 
 def test_two_processes_select_what_one_does(files, one_process):

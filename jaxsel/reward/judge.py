@@ -67,6 +67,7 @@ class ForestJudge:
         self.screen_cache: dict[tuple[int, bytes], np.ndarray] = {}  # (trees, subset) → metrics
         # subset → (screen score, partial forest or None, its trees, the process holding it)
         self._partial: dict[bytes, tuple] = {}
+        self._turn = 0  # the next process to fit a subset no process holds
         self.seconds = 0.0
         self.trees_grown = 0  # every tree fitted, and in how many fit calls: the cost counters
         self.forest_fits = 0
@@ -158,16 +159,17 @@ class ForestJudge:
 
     def _owners(self, keys, forest_seed) -> list[int]:
         """The process that fits each of ``keys``: the one holding its partial forest (for a
-        full verdict), else the processes in turn."""
+        full verdict), else the processes in turn (the same on every process: every process
+        makes the same calls)."""
         n = distributed.process_count()
-        owners, turn = [], 0
+        owners = []
         for key in keys:
             partial = self._partial.get(key) if forest_seed == self.seed else None
             if partial is not None:
                 owners.append(partial[3])
-            else:
-                owners.append(turn % n)
-                turn += 1
+            else:  # the turn carries over calls, so that the polish's single fits alternate
+                owners.append(self._turn % n)
+                self._turn += 1
         return owners
 
     def _timed(self, fn):

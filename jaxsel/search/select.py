@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 from sklearn.ensemble import RandomForestClassifier, RandomForestRegressor
 
-from jaxsel import bitmask
+from jaxsel import bitmask, distributed
 from jaxsel import env as E
 from jaxsel.groups import FeatureGroups
 from jaxsel.reward.host import Reward
@@ -88,13 +88,30 @@ def select(
     space = GroupSpace(reward, groups) if groups is not None else reward
     spaces = {lam: space.with_count_penalty(lam) for lam in views}
     to_columns = groups.expand if groups is not None else lambda m: m
-    agents, winners = [], {}
-    for a in range(n_agents):
-        bar.set_postfix_str(f"agent {a}: proxy {'swaps' if k else 'hill-climb'}, RF check")
+    width = d if groups is None else groups.n_groups
+
+    def agent_shortlist(a):
         masks = bitmask.unpack_np(np.concatenate([cand[a], best[a][None]]), d)
         if groups is not None:
             masks = groups.project(masks)
-        agents.append({"agent": a, **verify(spaces[lams[a]], masks, verify_top, k)})
+        return _packed(*shortlist(spaces[lams[a]], masks, verify_top, k), verify_top, width)
+
+    # Each process climbs its own agents' candidates; every process gets every shortlist, and
+    # the judge then fits all of them in one batch (shared out over the processes too).
+    bar.set_postfix_str(f"proxy {'swaps' if k else 'hill-climb'} of every agent's candidates")
+    rows = distributed.spread_rows(
+        list(range(n_agents)),
+        [a % distributed.process_count() for a in range(n_agents)],
+        agent_shortlist,
+        verify_top * width + 2,
+    )
+    shortlists = [_unpacked(row, width) for row in rows]
+    every_top = np.concatenate([top for top, _ in shortlists])
+    reward.rf_metrics(to_columns(every_top))
+    agents, winners = [], {}
+    for a, (top, n_candidates) in enumerate(shortlists):
+        bar.set_postfix_str(f"agent {a}: RF check")
+        agents.append({"agent": a, **pick(spaces[lams[a]], top, n_candidates)})
         bar.update(1)
         w = winners.get(lams[a])
         if w is None or agents[-1]["rf_reward"] > w[0]:
@@ -209,6 +226,11 @@ def verify(reward: Reward, masks, verify_top: int, k: int | None = None) -> dict
     ``verify_top`` (ranked by the masked-network teacher where the reward has one, else by the
     proxy): the best verified subset, its RF reward and F1, and the candidates seen. ``k``:
     the candidates are first brought to k features and climbed by swaps, which keep it."""
+    return pick(reward, *shortlist(reward, masks, verify_top, k))
+
+
+def shortlist(reward: Reward, masks, verify_top: int, k: int | None = None):
+    """``verify``'s proxy part: (the top ``verify_top`` climbed subsets, the candidates seen)."""
     if k is not None:
         masks = np.unique(resize(reward, masks, k), axis=0)
         masks = np.unique(np.concatenate([masks, swap_climb(reward, masks)]), axis=0)
@@ -216,7 +238,11 @@ def verify(reward: Reward, masks, verify_top: int, k: int | None = None) -> dict
         masks = np.unique(np.concatenate([masks, hill_climb(reward, masks)]), axis=0)
     rank_by = reward.teacher_reward if reward.teacher is not None else reward.proxy
     proxy_r = rank_by(masks)["reward"]
-    top = masks[np.argsort(-proxy_r, kind="stable")[:verify_top]]
+    return masks[np.argsort(-proxy_r, kind="stable")[:verify_top]], int(len(masks))
+
+
+def pick(reward: Reward, top, candidates: int) -> dict:
+    """``verify``'s RF part: the best of ``top`` by the judge."""
     rf = reward.rf_reward(top)
     i = int(np.argmax(rf["reward"]))
     head = headline(reward.task)
@@ -224,8 +250,22 @@ def verify(reward: Reward, masks, verify_top: int, k: int | None = None) -> dict
         "rf_reward": float(rf["reward"][i]),
         f"rf_{head}": float(rf["metrics"][i, metric_names(reward.task).index(head)]),
         "mask": top[i],
-        "candidates": int(len(masks)),
+        "candidates": int(candidates),
     }
+
+
+def _packed(top, candidates: int, verify_top: int, width: int) -> np.ndarray:
+    """A shortlist as one row of floats (``distributed.spread_rows``): the masks, padded to
+    ``verify_top``, then how many there are and the candidates seen."""
+    row = np.zeros(verify_top * width + 2)
+    row[: top.size] = np.asarray(top, np.float64).ravel()
+    row[-2:] = len(top), candidates
+    return row
+
+
+def _unpacked(row, width: int):
+    n = int(row[-2])
+    return row[: n * width].reshape(n, width) > 0.5, int(row[-1])
 
 
 def select_from_random_starts(
