@@ -11,9 +11,8 @@ import time
 
 import pytest
 
-from jaxsel import distributed, launch
+from jaxsel import launch
 from jaxsel import train as train_cli
-from jaxsel.errors import JaxselError
 
 from .test_cli import CONFIG, write_table
 
@@ -176,11 +175,19 @@ def test_bad_cluster_flags_are_refused(files, capsys, extra, message):
 
 def test_an_unreachable_coordinator_is_refused_after_the_timeout(files, capsys):
     port = launch.free_port_pair()  # nobody listens there
+    argv = [
+        *args_for(files, "unreachable"), "--coordinator", f"127.0.0.1:{port}",
+        "--num-processes", "2", "--process-id", "1", "--distributed-timeout", "1.5",
+    ]  # fmt: skip
     t0 = time.monotonic()
-    cluster = distributed.cluster_from(f"127.0.0.1:{port}", 2, 1, timeout=1.5)
-    with pytest.raises(JaxselError, match="unreachable: no jaxsel process 0"):
-        distributed.start(cluster)
+    with pytest.raises(SystemExit) as exc:
+        train_cli.main(argv)
     assert 1.5 <= time.monotonic() - t0 < 10
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert (
+        err.startswith(f"error: coordinator 127.0.0.1:{port} unreachable") and err.count("\n") == 1
+    )
 
 
 def test_launch_refuses_the_flags_it_sets(capsys):
