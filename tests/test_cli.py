@@ -45,13 +45,17 @@ def write_table(path, n=800, seed=0):
     return path
 
 
-@pytest.fixture(scope="module")
-def files(tmp_path_factory):
-    d = tmp_path_factory.mktemp("cli")
+def table_and_config(d, chunks: int):
+    """(d, the shared table, a tiny config of ``chunks`` chunks) in folder ``d``."""
     table = write_table(d / "table.csv")
     cfg = d / "tiny.toml"
-    cfg.write_text(CONFIG.format(total=16 * 8 * 2 * 6))
+    cfg.write_text(CONFIG.format(total=16 * 8 * 2 * chunks))
     return d, table, cfg
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    return table_and_config(tmp_path_factory.mktemp("cli"), chunks=6)
 
 
 def run_args(table, cfg):

@@ -14,18 +14,14 @@ import pytest
 from jaxsel import launch
 from jaxsel import train as train_cli
 
-from .test_cli import CONFIG, write_table
+from .test_cli import table_and_config
 
 GRID = ["--grid", "lr=1e-3,3e-3", "--seeds", "0,1"]  # 4 agents, 2 per process
 
 
 @pytest.fixture(scope="module")
 def files(tmp_path_factory):
-    d = tmp_path_factory.mktemp("dist")
-    table = write_table(d / "table.csv")
-    cfg = d / "tiny.toml"
-    cfg.write_text(CONFIG.format(total=16 * 8 * 2 * 4))
-    return d, table, cfg
+    return table_and_config(tmp_path_factory.mktemp("dist"), chunks=4)
 
 
 def args_for(files, out) -> list[str]:
