@@ -196,7 +196,10 @@ def _host_rendezvous(cluster: Cluster) -> dict[int, socket.socket]:
                     f"not join within {cluster.timeout:g} s (--distributed-timeout)"
                 ) from None
             conn.settimeout(max(0.01, deadline - time.monotonic()))
-            hello = _read_line(conn)
+            try:
+                hello = _read_line(conn)
+            except TimeoutError:  # connected but said nothing: not a jaxsel process
+                hello = None
             problem = _check_hello(hello, cluster, peers)
             if problem:
                 _send_line(conn, {"error": problem})
@@ -277,7 +280,7 @@ def _read_line(conn: socket.socket):
     while not buf.endswith(b"\n"):
         try:
             part = conn.recv(4096)
-        except TimeoutError:
+        except TimeoutError:  # an OSError too, but the caller's to report
             raise
         except OSError:
             return None

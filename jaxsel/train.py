@@ -385,8 +385,6 @@ def main(argv=None):
         if cluster.process_id:  # process 0 reports what the data's reading worked around
             warnings.filterwarnings("ignore", category=JaxselWarning)
     spec = spec_from_args(args)
-    if cluster is not None and spec.stability:
-        raise JaxselError("stability resamples run in one process: leave out --stability")
     if cluster is not None and args.devices is None:
         spec = dataclasses.replace(spec, devices=jax.device_count())
     if spec.devices > len(jax.devices()):

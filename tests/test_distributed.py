@@ -191,3 +191,28 @@ def test_launch_refuses_the_flags_it_sets(capsys):
         launch.main(["-n", "2", "--", "--coordinator", "127.0.0.1:5000"])
     assert exc.value.code == 2
     assert "jaxsel.launch sets --coordinator itself" in capsys.readouterr().err
+
+
+def test_a_silent_stranger_on_the_rendezvous_port_is_refused():
+    import socket
+    import threading
+
+    from jaxsel import distributed
+    from jaxsel.errors import JaxselError
+
+    port = launch.free_port_pair()
+    cluster = distributed.cluster_from(f"127.0.0.1:{port}", 2, 0, timeout=1.5)
+    stranger = socket.socket()
+
+    def connect():
+        for _ in range(50):
+            try:
+                stranger.connect(("127.0.0.1", port + 1))
+                return
+            except OSError:
+                time.sleep(0.05)
+
+    threading.Thread(target=connect, daemon=True).start()
+    with pytest.raises(JaxselError, match="not a jaxsel process connected"):
+        distributed.start(cluster)
+    stranger.close()
