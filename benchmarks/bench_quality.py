@@ -419,14 +419,13 @@ def front_versus_classic(result: dict, runs: dict, judge: Judge, d: int) -> dict
         if best is None:
             continue
         mean, se, n = mean_se(best[2])
-        tie = not np.isfinite(se) or abs(mean) <= se * (1 + 1e-9)
         out[lam] = {
             "best_classic": best[0],
             "its_f1": best[1],
             "mean": mean,
             "se": se,
             "splits": n,
-            "verdict": "tie" if tie else ("win" if mean > 0 else "loss"),
+            "verdict": verdict(mean, se, n),
         }
     judge.save()
     return out
@@ -448,9 +447,15 @@ def versus(result: dict, a: str, b: str) -> dict | None:
     if not diffs:
         return None
     mean, se, n = mean_se(diffs)
+    return {"mean": mean, "se": se, "splits": n, "verdict": verdict(mean, se, n)}
+
+
+def verdict(mean: float, se: float, splits: int) -> str:
+    """A tie within one SE; one split has no SE, so it decides nothing."""
+    if splits < 2:
+        return "one split"
     tie = not np.isfinite(se) or abs(mean) <= se * (1 + 1e-9)
-    verdict = "tie" if tie else ("win" if mean > 0 else "loss")
-    return {"mean": mean, "se": se, "splits": n, "verdict": verdict}
+    return "tie" if tie else ("win" if mean > 0 else "loss")
 
 
 def summarize(result: dict) -> dict:

@@ -171,6 +171,7 @@ def test_apply_carries_the_target_and_group_the_mask_records(finished, files, tm
         select_columns(doc, cols | {"label": np.zeros(2), "timestamp": np.zeros(2)})
 
 
+@pytest.mark.slow  # a killed and a resumed run, ~40 s on 2 cores (resume: the test below); -m slow
 def test_resume_after_sigkill_matches_uninterrupted(files, finished):
     d, table, cfg = files
     out = d / "killed"

@@ -68,6 +68,7 @@ def same_selection(a: dict, b: dict) -> None:
     assert a["metrics"] == b["metrics"]  # the verdicts travel bit for bit
 
 
+@pytest.mark.slow  # a 1-process and a 2-process CLI run, ~110 s on 2 cores; -m slow
 def test_two_processes_select_what_one_does(files, one_process):
     res = run(["jaxsel.launch", "-n", "2", "--", *args_for(files, "two")])
     assert "wrote" in res.stdout and res.stdout.count("selected ") == 1  # process 0 reports
