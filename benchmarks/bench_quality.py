@@ -141,14 +141,14 @@ def run_method(
             m = select_from_random_starts(
                 reward,
                 seed=spec.reward_config.seed,
-                n_starts=spec.selection_starts + 2,
+                n_starts=spec.selection.starts + 2,
                 init_p=float(
                     E.start_probability(
                         spec.base.init_p, screened.n_features, spec.config.start_features
                     )
                 ),
-                verify_top=spec.verify_top,
-                polish_fits=spec.polish_fits,
+                verify_top=spec.selection.verify_top,
+                polish_fits=spec.selection.polish_fits,
             )
         full = np.zeros(d, bool)
         full[kept[np.asarray(m, bool)]] = True

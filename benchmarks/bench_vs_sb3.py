@@ -33,7 +33,7 @@ from jaxsel import env as E  # noqa: E402
 from jaxsel.agents.config import Hyperparams, TrainConfig, expand_grid  # noqa: E402
 from jaxsel.io.atomic import write_json  # noqa: E402
 from jaxsel.reward.host import Reward  # noqa: E402
-from jaxsel.run import compiled_train  # noqa: E402
+from jaxsel.run.training import compiled_train  # noqa: E402
 
 
 def _sb3_model(venv, seed=0):

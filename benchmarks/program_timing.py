@@ -10,7 +10,7 @@ import jax.numpy as jnp
 
 from jaxsel import env as E
 from jaxsel.agents.config import TrainConfig
-from jaxsel.run import agent_sharding, compiled_train
+from jaxsel.run.training import agent_sharding, compiled_train
 
 
 def time_chunks(

@@ -33,7 +33,8 @@ from jaxsel.reward import RewardConfig, RewardWeights
 from jaxsel.reward.host import Reward
 from jaxsel.run import RunSpec, train_run
 from jaxsel.search import classic as B
-from jaxsel.search.select import heldout_metrics
+from jaxsel.search.config import SelectionConfig
+from jaxsel.search.heldout import heldout_metrics
 
 HERE = Path(__file__).resolve().parent
 COMBOS = {"1": (1.0,), "1+2": (1.0, 2.0), "1+2+3": (1.0, 2.0, 3.0), "1+2+3+5": (1.0, 2.0, 3.0, 5.0)}
@@ -51,7 +52,7 @@ class Mode:
     combos: tuple
     methods: tuple
     updates_per_chunk: int = TrainConfig.updates_per_chunk
-    polish_fits: int = RunSpec.polish_fits
+    polish_fits: int = SelectionConfig.polish_fits
 
     def train_config(self, **kw) -> TrainConfig:
         return TrainConfig(
@@ -179,7 +180,7 @@ def ppo_mask(combo: str, mode: Mode, results: Path) -> dict:
         seeds=[0],
         weights=RewardWeights.default(),
         reward_config=RewardConfig(seed=0),
-        polish_fits=mode.polish_fits,
+        selection=SelectionConfig(polish_fits=mode.polish_fits),
     )
     doc = train_run(ds, spec, out=None, progress=False)
     save_mask(path, doc)

@@ -27,7 +27,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from jaxsel.io.atomic import atomic_path, write_json, write_text  # noqa: E402
-from jaxsel.search.select import heldout_metrics  # noqa: E402
+from jaxsel.search.heldout import heldout_metrics  # noqa: E402
 
 LEVELS = (0.0, 0.02, 0.06, 0.10)
 

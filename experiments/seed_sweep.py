@@ -18,8 +18,8 @@ import time
 
 import numpy as np
 
+from jaxsel.cli.train import build_parser, dataset_from_args, spec_from_args
 from jaxsel.run import train_run
-from jaxsel.train import build_parser, dataset_from_args, spec_from_args
 
 
 def main():

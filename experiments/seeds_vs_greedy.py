@@ -19,10 +19,10 @@ import time
 import numpy as np
 from selection_report import test_split
 
+from jaxsel.cli.train import build_parser, dataset_from_args, spec_from_args
 from jaxsel.reward.host import Reward
 from jaxsel.run import train_run
 from jaxsel.search.classic import greedy_forward
-from jaxsel.train import build_parser, dataset_from_args, spec_from_args
 
 
 def main():

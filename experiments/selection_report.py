@@ -26,7 +26,7 @@ from jaxsel.io.export import load_mask
 from jaxsel.reward import METRICS, RewardConfig, RewardWeights
 from jaxsel.reward.host import Reward
 from jaxsel.search.classic import greedy_forward
-from jaxsel.search.select import heldout_metrics
+from jaxsel.search.heldout import heldout_metrics
 
 
 def test_split(reward: Reward, ds, mask, forests: int) -> tuple[float, np.ndarray]:

@@ -119,8 +119,9 @@ def by_prefix(feature_names, signals) -> dict:
     signal-log path names its columns (``dataset_from_signals``)."""
     if not signals or len(signals) < 2:
         raise JaxselError(
-            "--groups prefix needs columns named '<signal>_…' from a log of two or more "
-            "signals; give the groups as a JSON file instead"
+            "groups 'prefix' needs columns named '<signal>_…' from a log of two or more "
+            "signals; give the groups as a JSON file instead",
+            "groups",
         )
     out = {}
     for s in sorted(signals, key=len, reverse=True):  # 'gyro_a' before 'gyro'
@@ -143,11 +144,11 @@ def load_groups(spec, feature_names, signals=None) -> dict:
     if isinstance(spec, str | Path):
         path = Path(spec)
         if not path.is_file():
-            raise JaxselError(f"--groups: '{spec}' is neither 'prefix' nor a JSON file")
+            raise JaxselError(f"groups: '{spec}' is neither 'prefix' nor a JSON file", "groups")
         try:
             spec = json.loads(path.read_text())
         except (json.JSONDecodeError, UnicodeDecodeError) as e:
-            raise JaxselError(f"--groups: {path} is not valid JSON ({e})") from None
+            raise JaxselError(f"groups: {path} is not valid JSON ({e})", "groups") from None
     if isinstance(spec, list | tuple):
         spec = {f"group_{i + 1}": cols for i, cols in enumerate(spec)}
     if not isinstance(spec, dict) or not spec:
@@ -167,13 +168,14 @@ def restrict(groups: dict, kept_names) -> dict:
 
 
 def check_forced(groups: FeatureGroups, forced) -> None:
-    """Refuse a forced column (``--keep-features``) whose group also holds unforced ones: a
+    """Refuse a forced column (``keep_features``) whose group also holds unforced ones: a
     group is in or out whole."""
     forced = np.asarray(forced, bool)
     for name, cols in zip(groups.names, groups.members, strict=True):
         some = forced[list(cols)]
         if some.any() and not some.all():
             raise JaxselError(
-                f"--keep-features keeps part of feature group '{name}'; keep all of its "
-                "columns or none"
+                f"keep_features keeps part of feature group '{name}'; keep all of its "
+                "columns or none",
+                "keep_features",
             )

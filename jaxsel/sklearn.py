@@ -17,9 +17,9 @@ from jaxsel import data
 from jaxsel.agents.config import (
     Hyperparams,
     TrainConfig,
+    check_lambdas,
     check_seed,
     front_lambdas,
-    parse_lambdas,
 )
 from jaxsel.data.readers import infer_task
 from jaxsel.errors import JaxselError
@@ -27,7 +27,7 @@ from jaxsel.groups import COUNT_BY
 from jaxsel.io.export import load_mask, save_mask
 from jaxsel.reward import RewardConfig, RewardWeights
 from jaxsel.reward.judge_spec import judge_label
-from jaxsel.search.polish import POLISH_FITS
+from jaxsel.search.config import SelectionConfig, estimator_names
 
 
 class PPOSelector(SelectorMixin, BaseEstimator):
@@ -69,15 +69,15 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         clip: float = 0.2,
         ent_coef: float = 0.01,
         gamma: float = 0.95,
-        count_penalty: float = 0.004,
-        corr_penalty: float = 0.02,
+        count_penalty: float = RewardWeights.count_penalty,
+        corr_penalty: float = RewardWeights.corr_penalty,
         calibrate_every: int = 3,
         patience: int = 0,
         test_size: float = 0.3,
         block_rows: int | None = None,
-        selection_starts: int = 16,
-        verify_top: int = 6,
-        polish_fits: int = POLISH_FITS,
+        selection_starts: int = SelectionConfig.starts,
+        verify_top: int = SelectionConfig.verify_top,
+        polish_fits: int = SelectionConfig.polish_fits,
         rf_trees: int = 100,
         teacher: str = "rf",
         judge="rf",
@@ -127,10 +127,18 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         self.regression_metric = regression_metric
         self.random_state = random_state
 
-    def run_spec(self):
-        """The ``RunSpec`` that ``fit`` trains with."""
+    def run_spec(self, feature_names=None):
+        """The ``RunSpec`` that ``fit`` trains with (``feature_names``: the columns of X, for
+        ``fixed_features`` and ``feature_groups`` given by position). A refusal names this
+        estimator's parameter."""
         from jaxsel.run import RunSpec
 
+        try:
+            return self._run_spec(RunSpec, feature_names).validate()
+        except JaxselError as exc:
+            raise exc.renamed(_ESTIMATOR_NAMES) from None
+
+    def _run_spec(self, RunSpec, feature_names):
         config = TrainConfig(
             num_envs=self.num_envs,
             num_steps=self.num_steps,
@@ -148,21 +156,22 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         grid = {}
         if self.front or self.front_lambdas is not None:
             grid["count_penalty"] = (
-                parse_lambdas(",".join(map(str, self.front_lambdas)), "front_lambdas")
+                check_lambdas(list(self.front_lambdas), "front_lambdas")
                 if self.front_lambdas is not None
                 else front_lambdas(weights.count_penalty)
             )
-        if self.k is not None:
-            if isinstance(self.k, bool) or not isinstance(self.k, numbers.Integral) or self.k < 1:
-                raise JaxselError(f"k must be an integer ≥ 1, got {self.k!r}")
-            if grid:
-                raise JaxselError("k selects one subset of k features, a front one per penalty")
-        st = self.stability
-        if isinstance(st, bool) or not isinstance(st, numbers.Integral) or st == 1 or st < 0:
-            raise JaxselError(f"stability must be 0 (off) or an integer ≥ 2, got {st!r}")
-        fpf = self.front_polish_fits
-        if isinstance(fpf, bool) or not isinstance(fpf, numbers.Integral) or fpf < 0:
-            raise JaxselError(f"front_polish_fits must be an integer ≥ 0, got {fpf!r}")
+        selection = SelectionConfig(
+            starts=self.selection_starts,
+            verify_top=self.verify_top,
+            polish_fits=self.polish_fits,
+            front_polish_fits=self.front_polish_fits,
+            constant_columns=self.constant_columns,
+            k=self.k,
+            keep_features=self._fixed_names(feature_names),
+            stability=self.stability,
+            groups=self._group_names(feature_names),
+            count_by=self.count_by,
+        )
         return RunSpec(
             config=config,
             base=Hyperparams(
@@ -177,17 +186,8 @@ class PPOSelector(SelectorMixin, BaseEstimator):
                 teacher=self.teacher,
                 judge=self.judge,
                 regression_metric=self.regression_metric,
-            ).validate(),
-            selection_starts=int(self.selection_starts),
-            verify_top=int(self.verify_top),
-            polish_fits=int(self.polish_fits),
-            constant_columns=self.constant_columns,
-            k=None if self.k is None else int(self.k),
-            front_polish_fits=int(fpf),
-            keep_features=self._fixed_names(),
-            stability=int(st),
-            groups=self._group_names(),
-            count_by=self.count_by,
+            ),
+            selection=selection,
         )
 
     def _fixed_names(self, feature_names=None) -> tuple:
@@ -262,14 +262,13 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         split's metrics; a row of weight 0 counts as if it were not there."""
         from jaxsel.run import train_run
 
-        spec = self.run_spec()  # the parameters are checked before the data
+        self.run_spec()  # the parameters are checked before the data
         ds = self.make_dataset(X, y, groups, sample_weight)
-        spec = dataclasses.replace(
-            spec,
-            keep_features=self._fixed_names(ds.feature_names),
-            groups=self._group_names(ds.feature_names),
-        )
-        doc = train_run(ds, spec, out=None, progress=False)
+        spec = self.run_spec(ds.feature_names)
+        try:
+            doc = train_run(ds, spec, out=None, progress=False)
+        except JaxselError as exc:
+            raise exc.renamed(_ESTIMATOR_NAMES) from None
         params = {
             k: list(v) if isinstance(v, tuple) else v
             for k, v in self.get_params(deep=False).items()
@@ -391,6 +390,9 @@ def _sample_weight(sample_weight, n: int) -> np.ndarray | None:
     return None if (w == w[0]).all() else w
 
 
+# A library parameter → this estimator's, for its one-line errors.
+_ESTIMATOR_NAMES = {k: v for k, v in estimator_names().items() if k != v}
+
 # A CLI run's resolved config, by section and key, for the parameters it records.
 _CONFIG_KEYS = {
     "total_steps": ("train", "total_steps"),
@@ -405,22 +407,12 @@ _CONFIG_KEYS = {
     "gamma": ("ppo", "gamma"),
     "count_penalty": ("reward", "count_penalty"),
     "corr_penalty": ("reward", "corr_penalty"),
-    "selection_starts": ("selection", "starts"),
-    "verify_top": ("selection", "verify_top"),
-    "polish_fits": ("selection", "polish_fits"),
-    "constant_columns": ("selection", "constant_columns"),
-    "k": ("selection", "k"),
-    "fixed_features": ("selection", "keep_features"),
-    "front_polish_fits": ("selection", "front_polish_fits"),
-    "stability": ("selection", "stability"),
-    "feature_groups": ("selection", "groups"),
-    "count_by": ("selection", "count_by"),
     "regression_metric": ("reward_rows", "regression_metric"),
     "rf_trees": ("reward_rows", "rf_trees"),
     "teacher": ("reward_rows", "teacher"),
     "judge": ("reward_rows", "judge"),
     "random_state": ("reward_rows", "seed"),
-}
+} | {param: ("selection", field) for field, param in estimator_names().items()}
 
 
 def _params_from_config(config: dict) -> dict:

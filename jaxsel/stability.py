@@ -1,6 +1,6 @@
-"""How stable a selection is (``--stability B``): the whole selection repeated on B block
-bootstrap resamples of the training rows, each feature's selection frequency, and Nogueira's
-stability index with its confidence interval (Nogueira, Sechidis & Brown, JMLR 2018).
+"""How stable a selection is: the block bootstrap resamples of the training rows a selection
+is repeated on (``run.stability``), and Nogueira's stability index of the selections with its
+confidence interval (Nogueira, Sechidis & Brown, JMLR 2018).
 
 A resample draws the training side's blocks with replacement and keeps each copy's block id,
 so that the reward's inner block split keeps every copy of a block on one side (a row in both
@@ -8,8 +8,6 @@ the fit and the held-out part would flatter every subset). The test split is unt
 """
 
 from __future__ import annotations
-
-import dataclasses
 
 import numpy as np
 from scipy.stats import norm
@@ -50,31 +48,3 @@ def nogueira(masks, alpha: float = 0.05) -> dict:
     variance = 4 / M**2 * np.sum((gamma - gamma.mean()) ** 2)
     half = norm.ppf(1 - alpha / 2) * np.sqrt(variance)
     return {"index": float(index), "variance": float(variance), "ci": [index - half, index + half]}
-
-
-def stability_section(dataset, spec, resamples: int, progress: bool = False) -> dict:
-    """The run of ``spec`` repeated on ``resamples`` block bootstrap resamples of ``dataset``
-    (seeds 0…B−1 of the resampling; the agents' seeds unchanged): mask.json's ``stability``."""
-    from jaxsel.run import progress_bar, train_run
-
-    if resamples < 2:
-        raise JaxselError(f"--stability needs at least 2 resamples, got {resamples}")
-    names = list(dataset.feature_names)
-    inner = dataclasses.replace(spec, stability=0)
-    selected = []
-    bar = progress_bar(resamples, 0, progress, desc="stability", unit="resample")
-    for b in range(resamples):
-        doc = train_run(resample_blocks(dataset, b), inner, out=None, progress=False)
-        selected.append(doc["selected"])
-        bar.update(1)
-    bar.close()
-    masks = np.array([[n in set(s) for n in names] for s in selected], bool)
-    est = nogueira(masks)
-    return {
-        "resamples": resamples,
-        "frequency": dict(zip(names, masks.mean(0).round(6).tolist(), strict=True)),
-        "sizes": masks.sum(1).tolist(),
-        "index": est["index"],
-        "index_ci95": est["ci"],
-        "selected": selected,
-    }

@@ -8,9 +8,9 @@ import json
 import numpy as np
 import pytest
 
-from jaxsel import apply as apply_cli
 from jaxsel import data
-from jaxsel import train as train_cli
+from jaxsel.cli import apply as apply_cli
+from jaxsel.cli import train as train_cli
 from jaxsel.errors import JaxselError
 from jaxsel.io.export import load_mask
 
@@ -90,7 +90,7 @@ def test_constant_column_refused_when_asked(tmp_path, capsys):
         (["--grid", "momentum=0.9"], "unknown grid parameter"),
         (["--test-size", "1.5"], "--test-size"),
         (["--num-envs", "0"], "num_envs"),
-        (["--polish-fits", "-1"], "--polish-fits must be at least 0"),
+        (["--polish-fits", "-1"], "--polish-fits must be an integer ≥ 0, got -1"),
         (["--resume"], "no checkpoint"),
         (["--conditions", "1+2"], "--conditions applies only"),
         (["--run-column", "run"], "--run-column applies only to --signals, not --data FILE"),
@@ -119,14 +119,14 @@ def test_constant_column_refused_when_asked(tmp_path, capsys):
             "--front-polish-fits polishes a front's points: add --front",
         ),
         (["--k", "6"], "--k must lie in 1..5 (the feature columns searched), got 6"),
-        (["--k", "2", "--front"], "--k selects one subset of K features"),
-        (["--k", "2", "--grid", "count=0,0.01"], "--k selects one subset of K features"),
+        (["--k", "2", "--front"], "--k selects one subset of k features"),
+        (["--k", "2", "--grid", "count=0,0.01"], "--k selects one subset of k features"),
         (["--front", "--grid", "count=0,0.01"], "give them once"),
         (["--front-lambdas", "0.01"], "at least two distinct values"),
         (["--front-lambdas", "0,-0.01"], "--front-lambdas must be non-negative numbers"),
         (["--front-lambdas", "0,x"], "--front-lambdas must be comma-separated numbers"),
         (["--grid", "count=-1"], "reward count_penalty (grid count, --front-lambdas) must lie"),
-        (["--stability", "1"], "--stability must be an integer ≥ 2, got 1"),
+        (["--stability", "1"], "--stability must be 0 (off) or an integer ≥ 2, got 1"),
         (["--judge", "nowhere_pkg:Tree"], "judge nowhere_pkg:Tree: cannot import nowhere_pkg"),
         (["--judge", "sklearn.tree:Nope"], "judge sklearn.tree:Nope: sklearn.tree has no class"),
         (["--judge", "ExtraTreesClassifier"], "judge must be 'rf' or module:Class"),
@@ -379,7 +379,7 @@ def test_bad_reward_rows_and_selection_sections(tmp_path, capsys, text, message)
 
 
 def test_unwritable_output_is_refused_before_any_work(tmp_path, capsys):
-    from jaxsel import baselines
+    from jaxsel.cli import baselines
 
     blocker = tmp_path / "file"
     blocker.write_text("x")
@@ -391,7 +391,7 @@ def test_unwritable_output_is_refused_before_any_work(tmp_path, capsys):
 
 
 def test_seed_lists_are_checked():
-    from jaxsel.agents.config import parse_seeds
+    from jaxsel.cli.parsers import parse_seeds
 
     assert parse_seeds("2, 0,1") == [2, 0, 1]
     for text, message in (("0,1,0", "repeats 0"), ("1,-1", "non-negative"), (",", "is empty")):
@@ -400,7 +400,7 @@ def test_seed_lists_are_checked():
 
 
 def test_simulate_refuses_a_negative_seed_and_an_unwritable_out(tmp_path, capsys):
-    from jaxsel import simulate
+    from jaxsel.cli import simulate
 
     out = tmp_path / "s.npz"
     err = run_cli(simulate.main, ["--out", out, "--seed", "-1"], capsys)
@@ -417,7 +417,7 @@ def test_simulate_refuses_a_negative_seed_and_an_unwritable_out(tmp_path, capsys
         ({"a": ["f0", "f1"]}, ["--keep-features", "f0"], "keeps part of feature group 'a'"),
         ({"a": ["f0", "f1"]}, ["--k", "5"], "--k must lie in 1..4 (the groups searched), got 5"),
         ({"a": ["f0", "f1", "f2", "f3", "run"]}, [], "fewer than 2 groups"),
-        (None, ["--groups", "prefix"], "--groups prefix needs columns named '<signal>_"),
+        (None, ["--groups", "prefix"], "--groups 'prefix' needs columns named '<signal>_"),
         (None, ["--groups", "nowhere.json"], "'nowhere.json' is neither 'prefix' nor a JSON"),
         (None, ["--count-by", "features"], "--count-by says what the count penalty counts"),
     ],

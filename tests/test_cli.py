@@ -13,9 +13,10 @@ import time
 import numpy as np
 import pytest
 
-from jaxsel import train as train_cli
+from jaxsel.cli import train as train_cli
 from jaxsel.errors import JaxselError
 from jaxsel.io.export import load_mask
+from jaxsel.search.config import SelectionConfig
 
 from .conftest import xor_table
 
@@ -287,7 +288,8 @@ def test_config_file_sets_reward_rows_and_selection(tmp_path):
     spec = train_cli.spec_from_args(parse(["--config", str(cfg), "--seed", "5"]))
     assert (spec.reward_config.rf_max_fit_rows, spec.reward_config.shrinkage) == (9000, 0.5)
     assert spec.reward_config.seed == 5
-    assert (spec.selection_starts, spec.verify_top, spec.polish_fits) == (4, 3, 7)
+    sel = spec.selection
+    assert (sel.starts, sel.verify_top, sel.polish_fits) == (4, 3, 7)
     assert spec.resolved()["selection"] == {
         "starts": 4,
         "verify_top": 3,
@@ -296,9 +298,9 @@ def test_config_file_sets_reward_rows_and_selection(tmp_path):
     }
     flags = ["--polish-fits", "2", "--constant-columns", "drop"]
     spec = train_cli.spec_from_args(parse(["--config", str(cfg), *flags]))
-    assert (spec.polish_fits, spec.constant_columns) == (2, "drop")
+    assert (spec.selection.polish_fits, spec.selection.constant_columns) == (2, "drop")
     default = train_cli.spec_from_args(parse([]))
-    assert default.polish_fits == train_cli.RunSpec.polish_fits
+    assert default.selection.polish_fits == SelectionConfig.polish_fits
 
 
 @pytest.mark.slow  # a CLI run of its own, ~90 s on 2 cores; the signal reader's tests run by default

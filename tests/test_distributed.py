@@ -11,8 +11,8 @@ import time
 
 import pytest
 
-from jaxsel import launch
-from jaxsel import train as train_cli
+from jaxsel.cli import launch
+from jaxsel.cli import train as train_cli
 
 from .test_cli import table_and_config
 

@@ -8,7 +8,7 @@ import json
 import pytest
 
 from jaxsel.io.export import load_mask
-from jaxsel.run import _early_stop
+from jaxsel.run.training import early_stop as _early_stop
 
 
 def _lines(*best):
@@ -20,12 +20,16 @@ def test_the_rule_counts_calibrations_without_a_rise():
     assert "has not risen for 2 calibration(s)" in _early_stop(_lines(0.5, 0.6, 0.6, 0.59), 2)
     assert _early_stop(_lines(0.5, 0.6, 0.6, 0.61), 2) is None  # the last one rose
     assert _early_stop(_lines(0.5, 0.6, 0.6, 0.6), 0) is None  # off
-    assert _early_stop([{"chunk": 0}, *_lines(0.5, 0.5)], 1) is not None  # lines without one
+    # A line without a calibration is skipped: the second 0.5 did not rise over the first.
+    why = _early_stop([{"chunk": 0}, *_lines(0.5, 0.5)], 1)
+    assert (
+        why == "early stop: the best RF-judged reward (0.5000) has not risen for 1 calibration(s)"
+    )
 
 
 @pytest.mark.slow  # two CLI runs, ~45 s on 2 cores; -m slow
 def test_a_run_stops_early_and_a_resume_selects_without_training_on(tmp_path, capsys):
-    from jaxsel import train as train_cli
+    from jaxsel.cli import train as train_cli
 
     from .test_cli import CONFIG, write_table
 

@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 from jaxsel import bitmask
-from jaxsel.agents.config import Hyperparams, expand_grid, front_lambdas, parse_grid
+from jaxsel.agents.config import Hyperparams, expand_grid, front_lambdas
 from jaxsel.agents.ppo import agent_env
+from jaxsel.cli.parsers import parse_grid
 from jaxsel.io.export import load_mask
 from jaxsel.reward.host import Reward
 from jaxsel.search.fixed_size import resize, swap_climb
@@ -123,7 +124,7 @@ def test_each_agent_of_a_count_grid_sees_its_own_penalty(wine_reward):
 def front_run(tmp_path_factory):
     """One ``--front`` run (four penalties) and one ``--k 3`` run on the XOR table, with the
     training config of ``test_cli.py`` (whose compiled programs the test run's XLA cache holds)."""
-    from jaxsel import train as train_cli
+    from jaxsel.cli import train as train_cli
 
     from .test_cli import CONFIG, write_table
 
@@ -163,7 +164,7 @@ def test_a_front_run_lists_a_subset_per_penalty_and_keeps_its_own_as_selected(fr
 
 @pytest.mark.slow  # a 4-agent and a 1-agent CLI run, ~130 s on 2 cores; -m slow
 def test_apply_takes_a_front_point_by_its_size(front_run, tmp_path, capsys):
-    from jaxsel import apply as apply_cli
+    from jaxsel.cli import apply as apply_cli
 
     doc = load_mask(front_run / "front" / "mask.json")
     point = doc["front"][0]
@@ -214,8 +215,8 @@ def test_the_selector_takes_k_and_a_front_and_refuses_bad_ones():
     grid = PPOSelector(front=True).run_spec().grid
     assert grid == {"count_penalty": front_lambdas(0.004)} and len(grid["count_penalty"]) == 8
     assert PPOSelector(front_lambdas=(0.01, 0)).run_spec().grid["count_penalty"] == [0.0, 0.01]
-    assert PPOSelector(k=3).run_spec().k == 3
-    assert PPOSelector(front=True, front_polish_fits=5).run_spec().front_polish_fits == 5
+    assert PPOSelector(k=3).run_spec().selection.k == 3
+    assert PPOSelector(front=True, front_polish_fits=5).run_spec().selection.front_polish_fits == 5
     for params, message in (
         ({"k": 0}, "k must be an integer ≥ 1, got 0"),
         ({"k": 2.5}, "k must be an integer ≥ 1, got 2.5"),

@@ -19,6 +19,7 @@ from jaxsel.reward import RewardConfig
 from jaxsel.reward.composite import evaluate_jit
 from jaxsel.reward.host import Reward
 from jaxsel.search.candidates import hill_climb
+from jaxsel.search.config import SelectionConfig
 from jaxsel.search.fixed_size import swap_climb
 from jaxsel.search.group_space import GroupSpace
 from jaxsel.search.polish import PolishConfig, rf_polish
@@ -202,23 +203,22 @@ def test_bad_groups_are_refused():
 
 
 def test_run_refusals_and_a_constant_column_left_out_of_its_group():
-    from jaxsel.run import feature_groups
+    from jaxsel.run.inputs import feature_groups
     from jaxsel.sklearn import PPOSelector
 
     rng = np.random.default_rng(0)
     X = rng.standard_normal((200, 4))
     X[:, 3] = 1.0  # constant: screened out, not "missing" from its group
     ds = table(X, np.arange(200) % 2)
-    spec = dataclasses.replace(PPOSelector().run_spec(), groups={"g": ["f2", "f3"]})
+    spec = SelectionConfig(groups={"g": ["f2", "f3"]})
     screened = table(X[:, :3], np.arange(200) % 2)
     got = feature_groups(ds, screened, spec, np.zeros(3, bool))
     assert got.names == ("f0", "f1", "g") and got.members[-1] == (2,)
     everything = dataclasses.replace(spec, groups={"g": ["f0", "f1", "f2"]})
     with pytest.raises(JaxselError, match="fewer than 2 groups"):
         feature_groups(ds, screened, everything, np.zeros(3, bool))
-    bad = dataclasses.replace(spec, count_by="columns")
     with pytest.raises(JaxselError, match="count_by must be one of groups, features"):
-        feature_groups(ds, screened, bad, np.zeros(3, bool))
+        dataclasses.replace(spec, count_by="columns").validate()
     sel = PPOSelector(feature_groups=[[0, 1], ["x3"]])
     assert sel._group_names(["x0", "x1", "x2", "x3"]) == {
         "group_1": ["x0", "x1"],
@@ -235,7 +235,7 @@ def test_a_grouped_run_selects_whole_groups_and_says_which(tmp_path, capsys):
     groups and its ``groups`` section names them; ``PPOSelector`` reads them back."""
     from sklearn.datasets import load_wine
 
-    from jaxsel import train as train_cli
+    from jaxsel.cli import train as train_cli
     from jaxsel.sklearn import PPOSelector
 
     X, y = load_wine(return_X_y=True)  # sorted by class: shuffled, so blocks mix the classes

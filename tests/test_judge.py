@@ -16,7 +16,7 @@ from jaxsel.errors import JaxselError
 from jaxsel.reward import RewardConfig
 from jaxsel.reward.host import Reward
 from jaxsel.reward.metrics import classification_metrics_np
-from jaxsel.search.select import heldout_metrics
+from jaxsel.search.heldout import heldout_metrics
 
 from .test_reward import table
 from .test_selector import FAST, xor_data

@@ -73,27 +73,25 @@ def test_the_host_searches_never_drop_a_forced_feature(wine_noise):
 
 
 def test_bad_forced_features_are_refused_before_a_run():
-    from jaxsel.run import check_kept, forced_mask
+    from jaxsel.run.inputs import check_kept, forced_mask
     from jaxsel.sklearn import PPOSelector
 
     names = ["a", "b", "c"]
     for kept, dropped, message in (
-        (["a", "a"], None, "--keep-features repeats 'a'"),
-        (["z"], None, "--keep-features: 'z' is not a feature column"),
+        (["a", "a"], None, "keep_features repeats 'a'"),
+        (["z"], None, "keep_features: 'z' is not a feature column"),
         (["c"], [{"name": "c", "constant_on": "the training rows"}], "'c' is constant on"),
     ):
         with pytest.raises(JaxselError, match=message):
             check_kept(kept, [n for n in names if not dropped or n != "c"], dropped)
-    spec = PPOSelector().run_spec()
     ds = table(np.random.default_rng(0).standard_normal((200, 3)), np.arange(200) % 2)
     for kept, k, message in (
         (("f0", "f1", "f2"), None, "nothing to select"),
-        (("f0", "f1"), 1, "--k 1 is fewer than the 2 features"),
+        (("f0", "f1"), 1, "k 1 is fewer than the 2 features"),
     ):
         with pytest.raises(JaxselError, match=message):
-            forced_mask(ds, dataclasses.replace(spec, keep_features=kept, k=k))
-    good = dataclasses.replace(spec, keep_features=("f2",), k=1)
-    assert forced_mask(ds, good).tolist() == [False, False, True]
+            forced_mask(ds, kept, k)
+    assert forced_mask(ds, ("f2",), 1).tolist() == [False, False, True]
     sel = PPOSelector(fixed_features=[2, "x0"])
     assert sel._fixed_names(["x0", "x1", "x2"]) == ("x2", "x0")
     with pytest.raises(JaxselError, match="fixed_features index 5 is out of range for 3"):

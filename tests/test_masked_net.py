@@ -11,10 +11,10 @@ from sklearn.metrics import accuracy_score, f1_score, precision_score, recall_sc
 
 from jaxsel import bitmask, data
 from jaxsel.errors import JaxselError
+from jaxsel.reward.calibrate import calibrate, visited_masks
 from jaxsel.reward.config import RewardConfig
 from jaxsel.reward.host import Reward
 from jaxsel.reward.masked_net import MaskedNetConfig, fit_masked_net, net_logits, net_metrics
-from jaxsel.run import _calibrate
 
 from .conftest import xor_table
 
@@ -104,7 +104,9 @@ def test_a_reward_with_a_teacher_fits_its_map_to_the_network_not_the_forest():
     rw.teacher_cache.clear()
     words = bitmask.pack_np(masks)
     visited = {"words": np.stack([words, words]), "done": np.ones((2, 16), bool)}
-    info = _calibrate(rw, visited, words[-1:], count=5, rng=np.random.default_rng(0))
+    d = rw.n_features
+    best = bitmask.unpack_np(words[-1:], d)
+    info = calibrate(rw, visited_masks(visited, d), best, count=5, rng=np.random.default_rng(0))
     assert info["target"] == "teacher" and info["n_subsets"] == len(rw.teacher_cache)
     assert len(rw.teacher_cache) in (6, 7) and bitmask.key_of(words[-1]) in rw.teacher_cache
     assert not rw.judge.cache and rw.judge.forest_fits == 0

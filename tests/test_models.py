@@ -10,7 +10,8 @@ import pytest
 from sklearn.ensemble import RandomForestClassifier
 from sklearn.feature_selection import SelectKBest, f_classif
 
-from jaxsel import baselines, classify, data
+from jaxsel import data
+from jaxsel.cli import baselines, classify
 from jaxsel.errors import JaxselError
 from jaxsel.io.export import load_mask, save_mask
 from jaxsel.models import sequences

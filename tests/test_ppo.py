@@ -12,10 +12,14 @@ import jax
 import numpy as np
 import pytest
 
-from jaxsel import run as T
-from jaxsel.agents.config import Hyperparams, TrainConfig, parse_grid
+from jaxsel.agents.config import Hyperparams, TrainConfig
+from jaxsel.cli.parsers import parse_grid
 from jaxsel.errors import JaxselError
 from jaxsel.reward import RewardConfig, RewardWeights
+from jaxsel.run import RunSpec, train_run
+from jaxsel.run.training import agent_sharding, compiled_rescore, compiled_train
+from jaxsel.search import select as S
+from jaxsel.search.config import SelectionConfig
 
 from .conftest import xor_table
 from .test_reward import table
@@ -41,15 +45,15 @@ def xor_dataset(extra_noise=6, n=800):
 
 
 def spec(config=TINY, grid=None, seeds=(0,), devices=1):
-    return T.RunSpec(
+    return RunSpec(
         config=config,
         base=Hyperparams(),
         grid=parse_grid(grid),
         seeds=list(seeds),
         weights=RewardWeights.default(),
         reward_config=RewardConfig(),
+        selection=SelectionConfig(polish_fits=8),
         devices=devices,
-        polish_fits=8,
     )
 
 
@@ -60,7 +64,7 @@ def xor():
 
 def test_learns_the_xor_pair(xor, tmp_path, capsys):
     cfg = TrainConfig(**{**TINY.__dict__, "total_steps": 16 * 8 * 2 * 15, "calibrate_every": 0})
-    doc = T.train_run(xor, spec(cfg), out=tmp_path, progress=True)
+    doc = train_run(xor, spec(cfg), out=tmp_path, progress=True)
     err = capsys.readouterr().err  # progress bars through training and through selection
     assert "chunks: 100%" in err and "selection: 100%" in err and "RF polish" in err
     # Both XOR features, at most two of the eight noise columns: at this tiny budget a noise
@@ -95,15 +99,15 @@ def test_grid_trains_every_combination_in_one_program(xor, tmp_path, monkeypatch
     from jaxsel.reward import reward_of_words
 
     seen = {}
-    real_select = T.S.select
+    real_select = S.select
 
     def spy(reward, runner, env_params, *args, **kwargs):
         seen.update(runner=runner, env_params=env_params)
         return real_select(reward, runner, env_params, *args, **kwargs)
 
-    monkeypatch.setattr(T.S, "select", spy)
+    monkeypatch.setattr(S, "select", spy)
     s = spec(grid=["lr=1e-3,3e-3"])
-    doc = T.train_run(xor, s, out=tmp_path / "a", progress=False)
+    doc = train_run(xor, s, out=tmp_path / "a", progress=False)
     runner, params = seen["runner"], seen["env_params"]
     best = jax.vmap(reward_of_words, in_axes=(None, 0))(params.reward, runner.best_words)
     np.testing.assert_allclose(runner.best_score, np.asarray(best), atol=1e-5)
@@ -154,9 +158,9 @@ def two_chunks(devices: int) -> list:
     reward = Reward(xor_dataset())
     hps, seeds, _ = expand_grid(Hyperparams(), parse_grid(["lr=1e-3,3e-3"]), [0])
     env_params = E.EnvParams(reward=reward.params)
-    init_v, chunk_v = T.compiled_train(TINY)
+    init_v, chunk_v = compiled_train(TINY)
     rs = init_v(jax.numpy.stack([jax.random.PRNGKey(s) for s in seeds]), hps, env_params)
-    sharding = T.agent_sharding(devices, len(seeds))
+    sharding = agent_sharding(devices, len(seeds))
     if sharding is not None:
         rs, hps = jax.device_put((rs, hps), sharding)
     for _ in range(2):
@@ -176,11 +180,14 @@ def test_two_devices_match_one():
         import jax
         sys.path.insert(0, ".")
         from tests.test_ppo import spec, two_chunks, xor_dataset
-        from jaxsel import run as T
+        from jaxsel.run import RunSpec, train_run
+from jaxsel.run.training import agent_sharding, compiled_rescore, compiled_train
+from jaxsel.search import select as S
+from jaxsel.search.config import SelectionConfig
         assert len(jax.devices()) == 2
         out = {"state": two_chunks(2)}
         try:
-            T.train_run(xor_dataset(), spec(grid=["lr=1e-3,2e-3,3e-3"], devices=2), progress=False)
+            train_run(xor_dataset(), spec(grid=["lr=1e-3,2e-3,3e-3"], devices=2), progress=False)
         except Exception as exc:
             out["uneven"] = str(exc)
         print(json.dumps(out))
@@ -205,7 +212,7 @@ def test_two_devices_match_one():
 def test_more_devices_than_visible_are_refused(xor):
     n = len(jax.devices())
     with pytest.raises(JaxselError, match=f"only {n} device"):
-        T.train_run(xor, spec(devices=n + 1), progress=False)
+        train_run(xor, spec(devices=n + 1), progress=False)
 
 
 def _np_gae(rewards, values, dones, last_value, gamma, lam):
@@ -284,12 +291,12 @@ def test_best_subset_is_rescored_when_the_map_changes(xor):
     for grid in (["lr=1e-3,3e-3"], ["count=0.001,0.2"]):  # the reward's λ, then each agent's
         hps, seeds, _ = expand_grid(Hyperparams(), parse_grid(grid), [0])
         before = E.EnvParams(reward=reward.params)
-        init_v, chunk_v = T.compiled_train(TINY)  # the 2-agent program other tests compile too
+        init_v, chunk_v = compiled_train(TINY)  # the 2-agent program other tests compile too
         rs = init_v(jax.numpy.stack([jax.random.PRNGKey(s) for s in seeds]), hps, before)
         rs, _ = chunk_v(rs, hps, before)
         harsher = reward.params.weights.replace(count_penalty=0.2, corr_penalty=0.3)
         after = before.replace(reward=reward.params.replace(weights=harsher))
-        rs = T.compiled_rescore()(rs, hps, after)  # what the run does after each refit of the map
+        rs = compiled_rescore()(rs, hps, after)  # what the run does after each refit of the map
         rs, _ = chunk_v(rs, hps, after)
         own = jax.vmap(agent_env, in_axes=(None, 0))(after, hps).reward
         want = jax.vmap(reward_of_words)(own, rs.best_words)
@@ -323,7 +330,7 @@ def test_training_program_has_no_lapack_calls(xor):
     reward = Reward(xor)
     hps, seeds, _ = expand_grid(Hyperparams(), parse_grid(["lr=1e-3,3e-3"]), [0])
     env_params = E.EnvParams(reward=reward.params)
-    init_v, chunk_v = T.compiled_train(TINY)
+    init_v, chunk_v = compiled_train(TINY)
     keys = jax.numpy.stack([jax.random.PRNGKey(s) for s in seeds])
     assert "lapack" not in init_v.lower(keys, hps, env_params).as_text().lower()
     rs = init_v(keys, hps, env_params)

@@ -119,7 +119,7 @@ def test_the_judge_is_a_forest_regressor(reward):
 
 
 def test_a_float_target_is_selected_for_regression_and_said_so(diabetes, tmp_path, capsys):
-    from jaxsel import train as train_cli
+    from jaxsel.cli import train as train_cli
 
     X, y = diabetes
     path = tmp_path / "t.csv"

@@ -153,17 +153,40 @@ def test_empty_set_is_majority_predictor(cancer_reward):
     assert proxy["n_features"][0] == 0 and proxy["correlation"][0] == 0
 
 
-def test_reward_composition(cancer_reward):
-    rw = cancer_reward
+def test_reward_composition_follows_the_papers_formula(cancer_reward):
+    """reward = λ1·Σ wᵢ·metricᵢ − λ2·λ·k − λ3·α·mean |corr|, with every weight away from its
+    default, for the proxy and for the judge; the judge's metrics are refitted with
+    scikit-learn and the correlations recomputed with NumPy."""
+    from jaxsel.reward import RewardWeights
+    from jaxsel.reward.judge_spec import make_estimator
+
+    weights = RewardWeights.default(
+        metric_weights=(0.1, 0.2, 0.3, 0.4), lambda_cls=0.8, lambda_count=1.5,
+        count_penalty=0.01, lambda_corr=2.0, corr_penalty=0.05,
+    )  # fmt: skip
+    rw = Reward(cancer_reward.dataset, weights)
+    cols = [0, 3, 7]
     m = np.zeros((1, rw.n_features), bool)
-    m[0, [0, 3, 7]] = True
-    out = rw.proxy(m)
-    w = rw.weights
-    corr = np.asarray(rw.params.proxy.abs_corr)[np.ix_([0, 3, 7], [0, 3, 7])]
+    m[0, cols] = True
+    corr = np.abs(np.corrcoef(rw.X_fit[:, cols].T))
     mean_corr = (corr.sum() - 3) / 6
-    want = out["classification"][0] - w.count_penalty * 3 - w.corr_penalty * mean_corr
-    np.testing.assert_allclose(out["reward"][0], want, atol=1e-6)
-    np.testing.assert_allclose(out["correlation"][0], mean_corr, atol=1e-6)
+    w = np.array([0.1, 0.2, 0.3, 0.4])
+
+    def formula(metrics):
+        return 0.8 * metrics @ w - 1.5 * 0.01 * 3 - 2.0 * 0.05 * mean_corr
+
+    proxy = rw.proxy(m)
+    np.testing.assert_allclose(proxy["correlation"][0], mean_corr, atol=1e-5)
+    np.testing.assert_allclose(proxy["reward"][0], formula(proxy["metrics"][0]), atol=1e-5)
+    forest = make_estimator(trees=rw.config.rf_trees, seed=rw.config.seed)
+    pred = forest.fit(rw.X_rf_fit[:, cols], rw.y_rf_fit).predict(rw.X_rf_val[:, cols])
+    want = np.array(
+        [accuracy_score(rw.y_rf_val, pred)]
+        + [f(rw.y_rf_val, pred, average="macro") for f in (precision_score, recall_score, f1_score)]
+    )
+    rf = rw.rf_reward(m)
+    np.testing.assert_allclose(rf["metrics"][0], want, atol=1e-9)
+    np.testing.assert_allclose(rf["reward"][0], formula(want), atol=1e-5)
 
 
 def test_xor_pair_beats_either_alone():
@@ -203,7 +226,7 @@ def test_a_calibration_after_a_chunk_where_no_episode_ended_scores_the_best_subs
     """Long episodes (wide data) may all still run at a calibration: no visited subset, so
     only the agents' best ones are judged, and an empty batch of words unpacks to no masks."""
     from jaxsel import bitmask
-    from jaxsel.run import _calibrate
+    from jaxsel.reward.calibrate import calibrate, visited_masks
 
     rw, params = copy.copy(cancer_reward), cancer_reward.params  # the refit map is the copy's
     d = rw.n_features
@@ -212,7 +235,8 @@ def test_a_calibration_after_a_chunk_where_no_episode_ended_scores_the_best_subs
     assert bitmask.pack_np(np.zeros((0, d), bool)).shape == (0, w)
     visited = {"words": np.zeros((10, 16, 4, w), np.uint32), "done": np.zeros((10, 16, 4), bool)}
     best = bitmask.pack_np(np.arange(d) % 3 == 0)[None]
-    info = _calibrate(rw, visited, best, 5, np.random.default_rng(0))
+    best = bitmask.unpack_np(best, d)
+    info = calibrate(rw, visited_masks(visited, d), best, 5, np.random.default_rng(0))
     assert info["new_subsets"] <= 1
     assert rw.rf_cached(np.arange(d) % 3 == 0)
     assert cancer_reward.params is params  # the module's reward keeps its identity map

@@ -22,7 +22,7 @@ from jaxsel.reward.composite import RewardParams, RewardWeights, evaluate_jit
 from jaxsel.reward.host import Reward
 from jaxsel.reward.metrics import classification_metrics_np
 from jaxsel.reward.proxy_fit import fit_proxy
-from jaxsel.search.select import heldout_metrics
+from jaxsel.search.heldout import heldout_metrics
 
 from .test_reward import table
 

@@ -11,7 +11,7 @@ from sklearn.tree import DecisionTreeClassifier
 from sklearn.utils.estimator_checks import estimator_checks_generator
 
 from jaxsel import PPOSelector
-from jaxsel.search.select import heldout_metrics
+from jaxsel.search.heldout import heldout_metrics
 
 from .conftest import xor_table
 

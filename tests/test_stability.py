@@ -3,17 +3,16 @@ split clean, Nogueira's index, and the section a run writes."""
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 
 from jaxsel import PPOSelector
-from jaxsel import run as run_module
 from jaxsel.data import block_split
 from jaxsel.errors import JaxselError
 from jaxsel.io.export import validate_document
-from jaxsel.stability import nogueira, resample_blocks, stability_section
+from jaxsel.run import stability as run_stability
+from jaxsel.run.stability import stability_section
+from jaxsel.stability import nogueira, resample_blocks
 
 from .test_reward import table
 from .test_selector import FAST, xor_data
@@ -64,15 +63,15 @@ def test_the_section_repeats_the_run_on_each_resample(monkeypatch):
     ds = table(X, y)
     seen = []
 
-    def fake_run(dataset, spec, out=None, progress=True):
+    def fake_selection(dataset, spec):
         seen.append((dataset, spec))
         first = int(dataset.train().block[0]) % 3  # a selection that depends on the resample
-        return {"selected": [ds.feature_names[first], ds.feature_names[5]]}
+        return [ds.feature_names[first], ds.feature_names[5]]
 
-    monkeypatch.setattr(run_module, "train_run", fake_run)
-    spec = dataclasses.replace(PPOSelector(**FAST).run_spec(), stability=4)
-    section = stability_section(ds, spec, 4)
-    assert len(seen) == 4 and all(s.stability == 0 for _, s in seen)  # no nested repeats
+    monkeypatch.setattr(run_stability, "select_subset", fake_selection)
+    spec = PPOSelector(**FAST, stability=4).run_spec()
+    section = stability_section(ds, spec)
+    assert len(seen) == 4 and all(s.selection.stability == 0 for _, s in seen)  # no nesting
     firsts = [int(d.train().block[0]) % 3 for d, _ in seen]
     assert len({d.train().X.tobytes() for d, _ in seen}) == 4
     assert section["sizes"] == [2] * 4 and section["resamples"] == 4

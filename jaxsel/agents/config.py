@@ -12,6 +12,7 @@ import numpy as np
 from flax import struct
 
 from jaxsel.errors import JaxselError
+from jaxsel.reward.composite import RewardWeights
 
 
 @dataclasses.dataclass(frozen=True)
@@ -175,70 +176,11 @@ def _hp_label(name: str) -> str:
     return f"{section} {name} ({_FLAGS[name]})" if name in _FLAGS else f"{section} {name}"
 
 
-GRID_KEYS = {
-    "lr": "lr",
-    "clip": "clip_eps",
-    "ent": "ent_coef",
-    "ent_coef": "ent_coef",
-    "clip_eps": "clip_eps",
-    "gamma": "gamma",
-    "count": "count_penalty",
-    "count_penalty": "count_penalty",
-}
-
-
-def parse_grid(tokens: list[str] | None) -> dict[str, list[float]]:
-    """['lr=1e-4,1e-3', 'clip=0.2,0.3'] → {'lr': [...], 'clip_eps': [...]}."""
-    grid: dict[str, list[float]] = {}
-    for tok in tokens or []:
-        if "=" not in tok:
-            raise JaxselError(
-                f"grid entry '{tok}' must look like name=v1,v2 (names: lr, clip, ent, gamma, count)"
-            )
-        name, values = tok.split("=", 1)
-        field = GRID_KEYS.get(name.strip())
-        if field is None:
-            raise JaxselError(
-                f"unknown grid parameter '{name}' (use lr, clip, ent, gamma or count)"
-            )
-        try:
-            vals = [float(v) for v in values.split(",") if v.strip()]
-        except ValueError:
-            raise JaxselError(f"grid values for '{name}' must be numbers, got '{values}'") from None
-        if not vals:
-            raise JaxselError(f"grid parameter '{name}' has no values")
-        if field in grid:
-            raise JaxselError(f"grid parameter '{name}' is given twice")
-        if len(set(vals)) < len(vals):
-            raise JaxselError(f"grid values for '{name}' repeat a value: '{values}'")
-        for v in vals:
-            Hyperparams(**{field: v}).validate()
-        grid[field] = vals
-    return grid
-
-
-def check_seed(seed: int, flag: str = "--seed") -> int:
+def check_seed(seed: int, param: str = "seed") -> int:
     """A seed must be a non-negative integer (numpy's generators take no other)."""
     if seed < 0:
-        raise JaxselError(f"{flag} must be a non-negative integer, got {seed}")
+        raise JaxselError(f"{param} must be a non-negative integer, got {seed}", param)
     return seed
-
-
-def parse_seeds(text: str, flag: str = "--seeds") -> list[int]:
-    """'0,1,2' → [0, 1, 2]: non-negative, each once (a repeated seed repeats an agent)."""
-    try:
-        seeds = [int(s) for s in text.split(",") if s.strip()]
-    except ValueError:
-        raise JaxselError(f"{flag} must be comma-separated integers, got '{text}'") from None
-    if not seeds:
-        raise JaxselError(f"{flag} is empty")
-    negative = [s for s in seeds if s < 0]
-    if negative:
-        raise JaxselError(f"{flag} must be non-negative integers, got {negative[0]}")
-    repeated = sorted({s for s in seeds if seeds.count(s) > 1})
-    if repeated:
-        raise JaxselError(f"{flag} repeats {', '.join(map(str, repeated))}: each run needs its own")
-    return seeds
 
 
 def expand_grid(base: Hyperparams, grid: dict[str, list[float]], seeds: list[int]):
@@ -260,16 +202,12 @@ def _stack(hps):
     )
 
 
-SELECTION_KEYS = (
-    "starts", "verify_top", "polish_fits", "front_polish_fits", "constant_columns", "k",
-    "keep_features", "stability", "groups", "count_by",
-)  # fmt: skip
-
 # A front's default count penalties, as multiples of the reward's own λ: from none (nearly
 # every feature that helps at all) to 16× (one or two features on the robot data), the own λ
 # among them so that the front holds the default run's point.
 FRONT_SCALES = (0.0, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0)
-FRONT_BASE = 0.004  # the λ the scales multiply when the reward's own is 0
+# The λ the scales multiply when the reward's own is 0: the default reward's.
+FRONT_BASE = float(RewardWeights.count_penalty)
 
 
 def front_lambdas(count_penalty: float) -> list[float]:
@@ -278,58 +216,19 @@ def front_lambdas(count_penalty: float) -> list[float]:
     return [base * s for s in FRONT_SCALES]
 
 
-def parse_lambdas(text: str, flag: str = "--front-lambdas") -> list[float]:
-    """'0,0.002,0.004' → [0.0, 0.002, 0.004]: at least two distinct non-negative numbers."""
+def check_lambdas(values, param: str = "front_lambdas", shown: str | None = None) -> list[float]:
+    """A front's count penalties, sorted: at least two distinct non-negative numbers.
+    ``shown``: how a refusal quotes the values (default their repr)."""
+    shown = repr(values) if shown is None else shown
     try:
-        vals = [float(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise JaxselError(f"{flag} must be comma-separated numbers, got '{text}'") from None
+        vals = [float(v) for v in values]
+    except (TypeError, ValueError):
+        raise JaxselError(f"{param} must be numbers, got {values!r}", param) from None
     bad = [v for v in vals if not (np.isfinite(v) and v >= 0)]
     if bad:
-        raise JaxselError(f"{flag} must be non-negative numbers, got {bad[0]:g}")
+        raise JaxselError(f"{param} must be non-negative numbers, got {bad[0]:g}", param)
     if len(set(vals)) < 2:
-        raise JaxselError(f"{flag} needs at least two distinct values, got '{text}'")
+        raise JaxselError(f"{param} needs at least two distinct values, got {shown}", param)
     if len(set(vals)) < len(vals):
-        raise JaxselError(f"{flag} repeats a value: '{text}'")
+        raise JaxselError(f"{param} repeats a value: {shown}", param)
     return sorted(vals)
-
-
-def load_toml(path) -> dict:
-    """Read a config TOML with optional sections [train] (TrainConfig), [ppo] (Hyperparams),
-    [reward] (RewardWeights), [reward_rows] (RewardConfig, less its seed: --seed sets it) and
-    [selection] (starts, verify_top, polish_fits, …): the sections of the resolved config in
-    mask.json, so a run's config can be copied into a file. Unknown sections or keys are errors."""
-    import sys
-    from pathlib import Path
-
-    if sys.version_info >= (3, 11):
-        import tomllib
-    else:  # pragma: no cover
-        import tomli as tomllib
-    path = Path(path)
-    try:
-        doc = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise JaxselError(f"config file not found: {path}") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise JaxselError(f"config file {path} is not valid TOML: {exc}") from None
-    from jaxsel.reward import RewardConfig, RewardWeights
-
-    known = {
-        "train": {f.name for f in dataclasses.fields(TrainConfig)},
-        "ppo": {f.name for f in dataclasses.fields(Hyperparams)} - set(REWARD_FIELDS),
-        "reward": {f.name for f in dataclasses.fields(RewardWeights)},
-        "reward_rows": {f.name for f in dataclasses.fields(RewardConfig)} - {"seed", "task"},
-        "selection": set(SELECTION_KEYS),
-    }
-    for section, values in doc.items():
-        if section not in known or not isinstance(values, dict):
-            raise JaxselError(
-                f"config file {path}: unknown section [{section}] (use {', '.join(known)})"
-            )
-        unknown = sorted(set(values) - known[section])
-        if unknown:
-            raise JaxselError(
-                f"config file {path}: unknown key(s) in [{section}]: {', '.join(unknown)}"
-            )
-    return doc

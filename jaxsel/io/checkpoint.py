@@ -81,7 +81,7 @@ class Checkpoints:
             raise JaxselError(
                 f"no checkpoint in {self.directory} could be restored ({'; '.join(skipped)})"
             )
-        raise JaxselError(f"--resume: no checkpoint in {self.directory}")
+        raise JaxselError(f"resume: no checkpoint in {self.directory}", "resume")
 
     def _drop_newer_than(self, step):
         """Remove unreadable checkpoints newer than the one restored, so training can save

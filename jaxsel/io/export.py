@@ -183,3 +183,26 @@ def jsonable(obj):
     return json.loads(
         json.dumps(obj, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o))
     )
+
+
+def provenance(seeds, wall_s: float, **extra) -> dict:
+    """``mask.json``'s provenance, for every writer (a PPO run, a classic selector): the
+    versions, the seeds, when, how long and on which JAX platform; ``extra`` appended."""
+    import datetime as dt
+    import sys
+
+    import jax
+
+    from jaxsel import __version__
+
+    seeds = [int(s) for s in seeds]
+    return {
+        "jaxsel_version": __version__,
+        "jax_version": jax.__version__,
+        "seed": seeds[0],
+        "seeds": seeds,
+        "created": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
+        "wall_clock_s": round(float(wall_s), 3),
+        "python": sys.version.split()[0],
+        "platform": jax.default_backend(),
+    } | extra

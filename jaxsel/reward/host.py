@@ -33,7 +33,7 @@ PROXY_CHUNK = 64
 BLOCK_CHUNK = NEIGHBOUR_CHUNK = 8
 
 
-def _check_masks(masks, d):
+def check_masks(masks, d):
     masks = np.asarray(masks)
     if masks.ndim == 1:
         masks = masks[None]
@@ -78,6 +78,14 @@ def _check_weighted(reward, cfg: RewardConfig) -> None:
         raise JaxselError(
             f"judge {type(judge).__name__}'s fit takes no sample_weight; choose another judge"
         )
+
+
+def _cache_json(cache: dict) -> list:
+    return [[k.hex(), [float(x) for x in v]] for k, v in cache.items()]
+
+
+def _cache_load(rows: list) -> dict:
+    return {bytes.fromhex(k): np.asarray(v, dtype=np.float64) for k, v in rows}
 
 
 class Reward:
@@ -185,7 +193,7 @@ class Reward:
         the call it came in. ``with_soft``: compute the soft accuracy even where the map does
         not read it. On wide data (``compact``) a subset is scored by its block alone, padded
         to a size from its own (``compact.bucket``): the same reward to float32 rounding."""
-        masks = _check_masks(masks, self.n_features)
+        masks = check_masks(masks, self.n_features)
         params = params or self.params
         buckets = compact.bucket(masks.sum(1), self.n_features)
         groups = [np.flatnonzero(buckets == K) for K in np.unique(buckets)]
@@ -219,7 +227,7 @@ class Reward:
         from each of the (B, d) masks; −inf for a flip of a forced feature, which is no move.
         On wide data all d from the mask's block at the price of about one evaluation
         (``compact.neighbour_rewards``); else the d flips by ``proxy``."""
-        masks = _check_masks(masks, self.n_features)
+        masks = check_masks(masks, self.n_features)
         n, d = masks.shape
         out = np.empty((n, d), np.float32)
         buckets = compact.bucket(masks.sum(1), d)
@@ -243,7 +251,7 @@ class Reward:
         """(S, 4) the masked network's metrics on the judge's rows, cached by bitmask."""
         if self.teacher is None:
             raise JaxselError("this reward has no teacher (RewardConfig.teacher is 'rf')")
-        masks = _check_masks(masks, self.n_features)
+        masks = check_masks(masks, self.n_features)
         keys = [bitmask.key_of(bitmask.pack_np(m)) for m in masks]
         todo = [i for i, k in enumerate(keys) if k not in self.teacher_cache]
         if todo:
@@ -254,7 +262,7 @@ class Reward:
 
     def teacher_reward(self, masks) -> dict:
         """The masked network's composite reward, same weights and penalties as the judge's."""
-        masks = _check_masks(masks, self.n_features)
+        masks = check_masks(masks, self.n_features)
         return self.compose_metrics(self.teacher_metrics(masks), masks)
 
     def teacher_scored_masks(self) -> np.ndarray:
@@ -265,6 +273,38 @@ class Reward:
         return bitmask.unpack_np(
             np.stack([np.frombuffer(k, np.uint32) for k in keys]), self.n_features
         )
+
+    # ------------------------------------------------------------------ the map's target
+
+    @property
+    def target(self) -> str:
+        """What the calibration map is fitted to: "rf" (the judge) or "teacher"."""
+        return "rf" if self.teacher is None else "teacher"
+
+    def target_reward(self, masks) -> dict:
+        """The composite reward of the map's target (``target``) on (S, d) masks, cached."""
+        return self.teacher_reward(masks) if self.teacher is not None else self.rf_reward(masks)
+
+    def target_scored(self, mask) -> bool:
+        """Whether the map's target has already scored this (d,) bool subset."""
+        key = bitmask.key_of(bitmask.pack_np(np.asarray(mask, bool)))
+        return key in self.teacher_cache if self.teacher is not None else self.judge.cached(mask)
+
+    def target_scored_masks(self) -> np.ndarray:
+        """(S, d) bool: every subset the map's target has scored, in scoring order."""
+        return self.teacher_scored_masks() if self.teacher is not None else self.rf_scored_masks()
+
+    def cache_state(self) -> dict:
+        """The judge's and the teacher's verdicts as JSON (a checkpoint's), by packed subset."""
+        return {
+            "rf_cache": _cache_json(self.judge.cache),
+            "teacher_cache": _cache_json(self.teacher_cache),
+        }
+
+    def restore_cache_state(self, state: dict) -> None:
+        """The verdicts of ``cache_state``, restored (a resumed run asks for none again)."""
+        self.judge.cache = _cache_load(state["rf_cache"])
+        self.teacher_cache = _cache_load(state.get("teacher_cache", []))
 
     def rf_cached(self, mask) -> bool:
         """Whether the RF judge has already scored this (d,) bool subset."""
@@ -277,11 +317,11 @@ class Reward:
     def rf_metrics(self, masks, second_forest: bool = False) -> np.ndarray:
         """(S, 4) RandomForest metrics on the held-out reward rows, cached by bitmask;
         ``second_forest``: by the same forest with seed + 1 (its own cache)."""
-        return self.judge.metrics(_check_masks(masks, self.n_features), second_forest)
+        return self.judge.metrics(check_masks(masks, self.n_features), second_forest)
 
     def rf_screen(self, masks, trees: int) -> np.ndarray:
         """(S,) rewards by the judge's first ``trees`` trees (``ForestJudge.screen``)."""
-        masks = _check_masks(masks, self.n_features)
+        masks = check_masks(masks, self.n_features)
         return self.compose_metrics(self.judge.screen(masks, trees), masks)["reward"]
 
     def rf_work(self) -> tuple[int, int]:
@@ -290,14 +330,14 @@ class Reward:
 
     def rf_reward(self, masks, second_forest: bool = False) -> dict:
         """The RF judge's composite reward, same weights and penalties as the proxy's."""
-        masks = _check_masks(masks, self.n_features)
+        masks = check_masks(masks, self.n_features)
         return self.compose_metrics(self.rf_metrics(masks, second_forest), masks)
 
     def rf_reward_other_forests(self, masks, forests: int) -> np.ndarray:
         """(forests, S) RF rewards by the judge with forest seeds + 1 … + ``forests`` on the
         same rows (uncached, beyond the second forest's): how much of a gap between two
         subsets is one forest's chance, for reports."""
-        masks = _check_masks(masks, self.n_features)
+        masks = check_masks(masks, self.n_features)
         out = []
         for k in range(1, forests + 1):
             if k == 1:
@@ -352,7 +392,7 @@ class Reward:
         it compile once more).
         """
         params = params or self.params
-        masks = _check_masks(masks, self.n_features)
+        masks = check_masks(masks, self.n_features)
         rf = self.teacher_reward(masks) if target == "teacher" else self.rf_reward(masks)
         before = self.proxy(masks, params)
         cal, fit_info = calibration_fit.fit(

@@ -10,10 +10,9 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from sklearn.ensemble import RandomForestClassifier, RandomForestRegressor
 
 from jaxsel import bitmask, distributed
-from jaxsel.reward.judge_spec import seeded_clone
+from jaxsel.reward.judge_spec import make_estimator, seeded_clone
 from jaxsel.reward.metrics import metric_names, task_metrics_np
 
 # Partial forests kept for a later full verdict (~1.4 MB each at 10 trees on the robot data).
@@ -183,10 +182,8 @@ class ForestJudge:
         return timed
 
     def _forest(self, trees: int, forest_seed: int):
-        # warm_start: a forest grown to more trees later equals one fitted with them at once
-        # (sklearn draws the tree seeds in the same order), so a screen's trees are reused.
-        cls = RandomForestRegressor if self.task == "regression" else RandomForestClassifier
-        return cls(n_estimators=trees, random_state=forest_seed, n_jobs=-1, warm_start=True)
+        # Warm-started, so that a screen's trees are reused by the full verdict.
+        return make_estimator(task=self.task, trees=trees, seed=forest_seed, warm_start=True)
 
     def _score(self, pred) -> np.ndarray:
         return task_metrics_np(self.task, self.y_val, pred, self.n_classes, self.w_val)

@@ -88,3 +88,23 @@ def seeded_clone(estimator, seed: int):
     est = clone(estimator)
     names = [k for k in est.get_params() if k.split("__")[-1] == "random_state"]
     return est.set_params(**dict.fromkeys(names, seed))
+
+
+def make_estimator(
+    judge=None,
+    task: str = "classification",
+    trees: int = 100,
+    seed: int = 0,
+    n_jobs: int = -1,
+    warm_start: bool = False,
+):
+    """Every forest and judge the project fits, unfitted: a seeded clone of the estimator
+    ``judge`` (``seeded_clone``) or, with none, RandomForest(``trees``) for the ``task`` (a
+    regressor for regression). ``warm_start``: a forest grown to more trees later equals one
+    fitted with them at once (scikit-learn draws the tree seeds in the same order)."""
+    if judge is not None:
+        return seeded_clone(judge, seed)
+    from sklearn.ensemble import RandomForestClassifier, RandomForestRegressor
+
+    cls = RandomForestRegressor if task == "regression" else RandomForestClassifier
+    return cls(n_estimators=trees, random_state=seed, n_jobs=n_jobs, warm_start=warm_start)

@@ -13,20 +13,15 @@ its own size (Boruta's confirmed set, SFS stopping when a feature adds < ``tol``
 
 from __future__ import annotations
 
-import datetime as dt
-import sys
-
-import jax
 import numpy as np
-from sklearn.ensemble import RandomForestClassifier, RandomForestRegressor
 from sklearn.feature_selection import RFE, SequentialFeatureSelector, f_classif, f_regression
 from sklearn.model_selection import GroupKFold, cross_val_score
 
-from jaxsel import __version__
 from jaxsel.errors import JaxselError
-from jaxsel.io.export import jsonable, mask_document, named_metrics, reward_parts
+from jaxsel.io.export import jsonable, mask_document, named_metrics, provenance, reward_parts
 from jaxsel.reward.host import Reward
-from jaxsel.search import select as S
+from jaxsel.reward.judge_spec import make_estimator
+from jaxsel.search.heldout import test_metrics
 
 METHODS = ("skb", "rfe", "rffi", "mrmr", "boruta", "sfs")
 MAX_ROWS = 6000  # training rows the slower selectors fit on (a random sample, fixed seed)
@@ -40,8 +35,7 @@ def _rows(train, seed: int, limit: int = MAX_ROWS):
 
 
 def _forest(seed: int, trees: int = 100, task: str = "classification"):
-    cls = RandomForestRegressor if task == "regression" else RandomForestClassifier
-    return cls(n_estimators=trees, random_state=seed, n_jobs=-1)
+    return make_estimator(task=task, trees=trees, seed=seed)
 
 
 def _relevance(X, y, task: str = "classification") -> np.ndarray:
@@ -92,8 +86,7 @@ def boruta_fit(X, y, seed: int, max_iter: int = 50, task: str = "classification"
     breaks ties within a Boruta rank)."""
     from boruta import BorutaPy
 
-    cls = RandomForestRegressor if task == "regression" else RandomForestClassifier
-    forest = cls(n_jobs=-1, max_depth=7, random_state=seed)
+    forest = make_estimator(task=task, seed=seed).set_params(max_depth=7)
     b = BorutaPy(forest, n_estimators="auto", max_iter=max_iter, random_state=seed).fit(X, y)
     imp = _forest(seed, task=task).fit(X, y).feature_importances_
     order = np.lexsort((-imp, b.ranking_))
@@ -210,7 +203,7 @@ def mask_doc(method: str, dataset, reward: Reward, mask, k, seed: int, seconds: 
         mask,
         mask.astype(float),  # a classic selector's score: chosen or not
         metrics={
-            "rf_test": S.heldout_metrics(dataset, mask, seed=seed),
+            "rf_test": test_metrics(dataset, mask, reward.config),
             "rf_validation": named_metrics(rf["metrics"], dataset.task),
             "proxy_validation": named_metrics(proxy["metrics"], dataset.task),
         },
@@ -230,12 +223,5 @@ def mask_doc(method: str, dataset, reward: Reward, mask, k, seed: int, seconds: 
             "dataset_meta": jsonable(dataset.meta),
         },
         dataset=dataset.fingerprint(),
-        provenance={
-            "jaxsel_version": __version__,
-            "jax_version": jax.__version__,
-            "seed": int(seed),
-            "created": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
-            "wall_clock_s": round(seconds, 3),
-            "python": sys.version.split()[0],
-        },
+        provenance=provenance([seed], seconds),
     )

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from jaxsel.groups import FeatureGroups
-from jaxsel.reward.host import Reward, _check_masks
+from jaxsel.reward.host import Reward, check_masks
 
 
 class GroupSpace:
@@ -29,7 +29,7 @@ class GroupSpace:
         self.task = reward.task
 
     def _cols(self, masks) -> np.ndarray:
-        return self.groups.expand(_check_masks(masks, self.n_features))
+        return self.groups.expand(check_masks(masks, self.n_features))
 
     def with_count_penalty(self, count_penalty: float) -> GroupSpace:
         return GroupSpace(self.features.with_count_penalty(count_penalty), self.groups)
@@ -40,7 +40,7 @@ class GroupSpace:
     def neighbour_rewards(self, masks) -> np.ndarray:
         """(B, G): the calibrated proxy's reward of every one-group flip; −inf for a forced
         group."""
-        masks = _check_masks(masks, self.n_features)
+        masks = check_masks(masks, self.n_features)
         n, G = masks.shape
         flips = (masks[:, None, :] ^ np.eye(G, dtype=bool)[None]).reshape(-1, G)
         out = self.proxy(flips)["reward"].reshape(n, G).astype(np.float32)

@@ -3,8 +3,8 @@
 For each agent the candidates (``jaxsel.search.candidates``) with its best-seen subset are
 ranked by the calibrated proxy; the best few are re-scored by the RandomForest judge on the
 reward's held-out rows; the best by RF reward wins and is polished (``jaxsel.search.polish``).
-The winner and the all-features baseline are then measured once on the dataset's test split
-(RF fitted on the train split), which selection never looked at.
+The winner is measured on the dataset's test split, which selection never looked at, by
+``jaxsel.search.heldout``.
 """
 
 from __future__ import annotations
@@ -15,14 +15,12 @@ import time
 import jax
 import jax.numpy as jnp
 import numpy as np
-from sklearn.ensemble import RandomForestClassifier, RandomForestRegressor
 
 from jaxsel import bitmask, distributed
 from jaxsel import env as E
 from jaxsel.groups import FeatureGroups
 from jaxsel.reward.host import Reward
-from jaxsel.reward.judge_spec import seeded_clone
-from jaxsel.reward.metrics import headline, metric_names, task_metrics_np
+from jaxsel.reward.metrics import headline, metric_names
 from jaxsel.search.candidates import candidates_fn, feature_scores, hill_climb
 from jaxsel.search.fixed_size import resize, swap_climb
 from jaxsel.search.group_space import GroupSpace
@@ -284,39 +282,3 @@ def select_from_random_starts(
     starts = (rng.random((n_starts, reward.n_features)) < init_p) | reward.forced
     start = verify(reward, starts, verify_top)["mask"]
     return polish(reward, start, PolishConfig(max_fits=polish_fits))[0]
-
-
-def heldout_metrics(
-    dataset, mask, seed: int = 0, trees: int = 100, n_jobs: int = -1, judge=None
-) -> dict:
-    """RF(trees) (a regressor for a regression target), or a clone of the ``judge`` (its ``random_state`` set to
-    ``seed``), fitted on the train split with the masked columns and scored on the test
-    split, both weighted by the dataset's row weights where it has them. The forest, and so
-    the result, does not depend on ``n_jobs``."""
-    mask = np.asarray(mask, dtype=bool)
-    tr, te = dataset.train(), dataset.test()
-    weight = {} if tr.weight is None else {"sample_weight": tr.weight}
-    regression = dataset.is_regression
-    if not mask.any():
-        empty = (
-            np.average(tr.y, weights=tr.weight)
-            if regression
-            else np.bincount(tr.y, weights=tr.weight).argmax()
-        )
-        pred = np.full(len(te.y), empty)
-    else:
-        if judge is None:
-            forest = RandomForestRegressor if regression else RandomForestClassifier
-            model = forest(n_estimators=trees, random_state=seed, n_jobs=n_jobs)
-        else:
-            model = seeded_clone(judge, seed)
-        model.fit(tr.X[:, mask], tr.y, **weight)
-        pred = model.predict(te.X[:, mask])
-    vals = task_metrics_np(dataset.task, te.y, pred, dataset.n_classes, te.weight)
-    out = {name: float(v) for name, v in zip(metric_names(dataset.task), vals, strict=True)}
-    if regression:  # and the errors themselves, in the target's units
-        w = np.ones(len(te.y)) if te.weight is None else te.weight
-        err = np.asarray(pred, np.float64) - te.y
-        out["mae"] = float(np.average(np.abs(err), weights=w))
-        out["rmse"] = float(np.sqrt(np.average(err**2, weights=w)))
-    return out

@@ -1,0 +1,56 @@
+"""What every command shares: the wrapper that prints a ``JaxselError`` or a
+``JaxselWarning`` as one line (exit code 2 for an error), naming the flag instead of the
+library's parameter, and the help formatter."""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import sys
+import warnings
+
+from jaxsel.errors import JaxselError, JaxselWarning
+
+
+def _one_line(message, category, filename, lineno, line=None):
+    if issubclass(category, JaxselWarning):
+        return f"warning: {message}\n"
+    return _default_format(message, category, filename, lineno, line)
+
+
+_default_format = warnings.formatwarning
+
+
+# Parameters every command takes by the same flag.
+COMMON_FLAGS = {"seed": "--seed"}
+
+
+def cli_main(main=None, *, flags: dict | None = None):
+    """Run a CLI ``main(argv)``: JaxselError -> one line on stderr and exit code 2, its
+    parameter renamed by ``flags`` (parameter → flag); a JaxselWarning -> one line on stderr.
+    Usable bare (``@cli_main``) or with flags (``@cli_main(flags={...})``)."""
+    if main is None:
+        return functools.partial(cli_main, flags=flags)
+
+    @functools.wraps(main)
+    def wrapper(argv=None):
+        warnings.formatwarning = _one_line
+        try:
+            return main(argv)
+        except JaxselError as exc:
+            msg = " ".join(str(exc.renamed(COMMON_FLAGS | (flags or {}))).split())
+            print(f"error: {msg}", file=sys.stderr)
+            raise SystemExit(2) from None
+
+    return wrapper
+
+
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Appends an option's default to its help unless the help already states one or there is
+    none to state (``None``, a flag's ``False``)."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if "default" in text or any(action.default is x for x in (None, False, argparse.SUPPRESS)):
+            return text
+        return super()._get_help_string(action)
