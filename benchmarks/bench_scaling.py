@@ -126,12 +126,12 @@ def main(argv=None):
 
     print("\n| axis | value | env-steps/s | compile s | note |\n|---|---|---|---|---|")
     axes = set(args.axes.split(","))
-    envs = (1, 64) if args.smoke else (1, 16, 64, 256, 1024, 4096)
+    envs = (64,) if args.smoke else (1, 16, 64, 256, 1024, 4096)
     envs = envs if "envs" in axes else ()
     for n in envs:
         r, first = rate(robot, n)
         record("envs", n, r, first)
-    dims = (23, 64) if args.smoke else (23, 64, 128, 256, 512, 1024)
+    dims = (23, 40) if args.smoke else (23, 64, 128, 256, 512, 1024)
     dims = dims if "features" in axes else ()
     prev = None
     for d in dims:
@@ -151,7 +151,7 @@ def main(argv=None):
         if d >= 256:  # a step budget of d/8 features: the factored cache (K·d, not d²)
             r, first = rate(reward, 64, chunks=1, init_mode="empty", max_steps=d // 8)
             record("features_factored", d, r, first, f"max_steps = {d // 8}, from the empty set")
-    agents = (1, 4) if args.smoke else (1, 4, 16, 64)
+    agents = (1, 2) if args.smoke else (1, 4, 16, 64)
     agents = agents if "agents" in axes else ()
     for a in agents:
         r, first = rate(robot, 64, agents=a)

@@ -180,10 +180,7 @@ def test_two_devices_match_one():
         import jax
         sys.path.insert(0, ".")
         from tests.test_ppo import spec, two_chunks, xor_dataset
-        from jaxsel.run import RunSpec, train_run
-from jaxsel.run.training import agent_sharding, compiled_rescore, compiled_train
-from jaxsel.search import select as S
-from jaxsel.search.config import SelectionConfig
+        from jaxsel.run import train_run
         assert len(jax.devices()) == 2
         out = {"state": two_chunks(2)}
         try:

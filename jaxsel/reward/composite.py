@@ -70,6 +70,10 @@ class RewardWeights(struct.PyTreeNode):
         return self.replace(metric_weights=jnp.asarray(w, jnp.float32))
 
 
+# The weights' scalar fields (all but ``metric_weights``), as the resolved config lists them.
+SCALAR_WEIGHTS = ("lambda_cls", "lambda_count", "count_penalty", "lambda_corr", "corr_penalty")
+
+
 def _non_negative_number(v) -> bool:
     return not isinstance(v, bool) and isinstance(v, numbers.Real) and 0 <= v < np.inf
 
@@ -90,13 +94,17 @@ class RewardParams(struct.PyTreeNode):
         return self.proxy.means.shape[-1]
 
 
-def correlation_term(abs_corr, m):
+def correlation_term(abs_corr, m, xp=jnp):
+    """The mean |corr| over the pairs of each (B, d) mask's features (0 below two), by ``xp``
+    (``jax.numpy`` here, ``numpy`` for the host's twin, ``Reward.compose_metrics``)."""
     n = m.sum(-1)
-    s = jnp.einsum("bi,ij,bj->b", m, abs_corr, m) - n
-    return jnp.where(n >= 2, s / jnp.maximum(n * (n - 1), 1.0), 0.0)
+    s = xp.einsum("bi,ij,bj->b", m, abs_corr, m) - n
+    return xp.where(n >= 2, s / xp.maximum(n * (n - 1), 1.0), 0.0)
 
 
 def compose(weights: RewardWeights, cls_score, n, corr):
+    """The paper's reward: λ1·score − λ2·λ·size − λ3·α·mean |corr|; for JAX and NumPy
+    arrays alike (the host's twin passes its weights as floats)."""
     return (
         weights.lambda_cls * cls_score
         - weights.lambda_count * weights.count_penalty * n

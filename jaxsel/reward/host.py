@@ -9,14 +9,21 @@ import dataclasses
 
 import jax.numpy as jnp
 import numpy as np
-from sklearn.utils.validation import has_fit_parameter
 
 from jaxsel import bitmask
 from jaxsel.data import Dataset
 from jaxsel.errors import JaxselError
 from jaxsel.reward import calibration_fit, compact
 from jaxsel.reward.calibration import Calibration
-from jaxsel.reward.composite import RewardParams, RewardWeights, evaluate_jit
+from jaxsel.reward.checks import check_task, check_weighted
+from jaxsel.reward.composite import (
+    SCALAR_WEIGHTS,
+    RewardParams,
+    RewardWeights,
+    compose,
+    correlation_term,
+    evaluate_jit,
+)
 from jaxsel.reward.config import RewardConfig
 from jaxsel.reward.judge import make_judge
 from jaxsel.reward.masked_net import MaskedNetConfig, fit_masked_net, score_masks
@@ -40,44 +47,6 @@ def check_masks(masks, d):
     if masks.ndim != 2 or masks.shape[1] != d:
         raise JaxselError(f"masks must have {d} entries (one per feature), got shape {masks.shape}")
     return masks.astype(bool)
-
-
-def check_task(task: str, cfg: RewardConfig) -> None:
-    """Refuse settings a regression target cannot use: the masked-network teacher, the soft
-    map (both read class probabilities), mixture components per class, a classifier judge."""
-    if task != "regression":
-        return
-    if cfg.teacher != "rf":
-        raise JaxselError("teacher 'masked_net' scores classes; a regression target uses 'rf'")
-    if cfg.soft_map:
-        raise JaxselError("soft_map reads class probabilities; a regression target has none")
-    if cfg.components != 1:
-        raise JaxselError("components are per class; a regression target takes components = 1")
-    dataclasses.replace(cfg, task=task).judge_estimator()  # a regressor, or refused
-
-
-def _check_weighted(reward, cfg: RewardConfig) -> None:
-    """Refuse row weights that leave a class without weight, or a judge or teacher that
-    cannot take them."""
-    sides = (
-        ("fit", reward.y_fit, reward.w_fit, 2),  # a class's covariance needs two rows
-        ("held-out", reward.y_rf_val, reward.w_rf_val, 1),
-    )
-    for side, y, w, least in sides if reward.task != "regression" else ():
-        rows = np.bincount(y, weights=(w > 0).astype(float), minlength=reward.n_classes)
-        if (rows < least).any():
-            name = reward.dataset.class_names[int(np.argmin(rows))]
-            what = "no weight" if rows.min() == 0 else "weight on one row only"
-            raise JaxselError(
-                f"sample_weight gives class {name} {what} on the reward's {side} rows"
-            )
-    if cfg.teacher != "rf":
-        raise JaxselError("sample_weight is not supported with teacher 'masked_net'")
-    judge = cfg.judge_estimator()
-    if judge is not None and not has_fit_parameter(judge, "sample_weight"):
-        raise JaxselError(
-            f"judge {type(judge).__name__}'s fit takes no sample_weight; choose another judge"
-        )
 
 
 def _cache_json(cache: dict) -> list:
@@ -114,27 +83,14 @@ class Reward:
             raise JaxselError("the feature table holds NaN or inf values")
         if len(np.unique(ds.y)) < 2:
             raise JaxselError("the labels have only one class; a reward needs at least 2")
-        train = ds.train()
-        rows = reward_rows(ds, cfg)
         self.dataset = ds
         self.n_features = ds.n_features
         self.forced = np.zeros(ds.n_features, bool) if forced is None else np.asarray(forced, bool)
         if self.forced.shape != (ds.n_features,):
             raise JaxselError(f"forced must be a ({ds.n_features},) mask, got {self.forced.shape}")
         self.n_classes = C = ds.n_classes
-        self.X_fit, self.y_fit = train.X[rows.fit], train.y[rows.fit]
-        self.X_val, self.y_val = train.X[rows.val], train.y[rows.val]
-        self.X_rf_val, self.y_rf_val = train.X[rows.rf_val], train.y[rows.rf_val]
-        self.rf_rows = rows.rf_fit
-        self.X_rf_fit, self.y_rf_fit = self.X_fit[self.rf_rows], self.y_fit[self.rf_rows]
+        self._take_rows(ds, cfg)
         self.weights = (weights or RewardWeights.default()).for_task(ds.task, cfg.regression_metric)
-        w = None if ds.weight is None else train.weight
-        self.w_fit = None if w is None else w[rows.fit]  # row weights (``sample_weight``)
-        self.w_val = None if w is None else w[rows.val]
-        self.w_rf_fit = None if w is None else self.w_fit[self.rf_rows]
-        self.w_rf_val = None if w is None else w[rows.rf_val]
-        if w is not None:
-            _check_weighted(self, cfg)
         if ds.is_regression:
             proxy = fit_regression_proxy(
                 self.X_fit, self.y_fit, self.X_val, self.y_val, cfg, self.w_fit, self.w_val
@@ -152,28 +108,55 @@ class Reward:
             if count_weights is None
             else jnp.asarray(count_weights, jnp.float32),
         )
-        self.judge = make_judge(
-            cfg.judge_estimator(),
-            self.X_rf_fit,
-            self.y_rf_fit,
-            self.X_rf_val,
-            self.y_rf_val,
-            C,
-            trees=cfg.rf_trees,
-            seed=cfg.seed,
-            majority=np.average(self.y_fit, weights=self.w_fit)
-            if ds.is_regression
-            else np.bincount(self.y_fit, weights=self.w_fit).argmax(),
-            w_fit=self.w_rf_fit,
-            w_val=self.w_rf_val,
-            task=ds.task,
-        )
+        self.judge = self._make_judge(cfg)
         self.teacher, self.teacher_cache = None, {}
         if cfg.teacher == "masked_net":
             self.teacher, _ = fit_masked_net(
                 self.X_fit, self.y_fit, self.X_rf_val, self.y_rf_val, C,
                 MaskedNetConfig(steps=cfg.teacher_steps, seed=cfg.seed),
             )  # fmt: skip
+
+    def _take_rows(self, ds, cfg: RewardConfig) -> None:
+        """The reward's rows of the training split (``rows.reward_rows``): the proxy's fit and
+        held-out rows, the judge's, and their row weights; weights refused where they leave a
+        class without weight or meet a judge that cannot take them."""
+        train = ds.train()
+        rows = reward_rows(ds, cfg)
+        self.X_fit, self.y_fit = train.X[rows.fit], train.y[rows.fit]
+        self.X_val, self.y_val = train.X[rows.val], train.y[rows.val]
+        self.X_rf_val, self.y_rf_val = train.X[rows.rf_val], train.y[rows.rf_val]
+        self.rf_rows = rows.rf_fit
+        self.X_rf_fit, self.y_rf_fit = self.X_fit[self.rf_rows], self.y_fit[self.rf_rows]
+        w = None if ds.weight is None else train.weight
+        self.w_fit = None if w is None else w[rows.fit]  # row weights (``sample_weight``)
+        self.w_val = None if w is None else w[rows.val]
+        self.w_rf_fit = None if w is None else self.w_fit[self.rf_rows]
+        self.w_rf_val = None if w is None else w[rows.rf_val]
+        if w is not None:
+            check_weighted(self, cfg)
+
+    def _make_judge(self, cfg: RewardConfig):
+        """The judge on the judge's rows; the empty subset predicts the fit rows' majority
+        class (their mean target, for regression)."""
+        majority = (
+            np.average(self.y_fit, weights=self.w_fit)
+            if self.task == "regression"
+            else np.bincount(self.y_fit, weights=self.w_fit).argmax()
+        )
+        return make_judge(
+            cfg.judge_estimator(),
+            self.X_rf_fit,
+            self.y_rf_fit,
+            self.X_rf_val,
+            self.y_rf_val,
+            self.n_classes,
+            trees=cfg.rf_trees,
+            seed=cfg.seed,
+            majority=majority,
+            w_fit=self.w_rf_fit,
+            w_val=self.w_rf_val,
+            task=self.task,
+        )
 
     def with_count_penalty(self, count_penalty: float) -> Reward:
         """This reward with another count penalty λ (a point of a front): the same rows,
@@ -351,20 +334,16 @@ class Reward:
         """The composite reward of (S, 4) classifier metrics for the (S, d) bool ``masks``:
         the judge's, or a forest's measured on other rows (the test split, in reports), with
         the same weights and the same correlation penalty (fit rows' correlations)."""
-        w = np.asarray(self.weights.metric_weights)
-        cls = metrics @ w
+        cls = metrics @ np.asarray(self.weights.metric_weights)
         m = masks.astype(np.float64)
         n = m.sum(-1)
         cw = self.params.count_weights
         counted = n if cw is None else m @ np.asarray(cw, np.float64)
         abs_corr = np.asarray(self.params.proxy.abs_corr, np.float64)
-        pair_sum = np.einsum("bi,ij,bj->b", m, abs_corr, m) - n
-        corr = np.where(n >= 2, pair_sum / np.maximum(n * (n - 1), 1.0), 0.0)
+        corr = correlation_term(abs_corr, m, np)
         w = self.weights
-        reward = (
-            float(w.lambda_cls) * cls
-            - float(w.lambda_count) * float(w.count_penalty) * counted
-            - float(w.lambda_corr) * float(w.corr_penalty) * corr
+        reward = compose(
+            w.replace(**{k: float(getattr(w, k)) for k in SCALAR_WEIGHTS}), cls, counted, corr
         )
         return {
             "reward": reward,

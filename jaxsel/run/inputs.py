@@ -12,7 +12,7 @@ import numpy as np
 from jaxsel import groups as G
 from jaxsel.errors import JaxselError
 from jaxsel.reward import compact
-from jaxsel.reward.host import check_task
+from jaxsel.reward.checks import check_task
 from jaxsel.reward.rows import screen_columns
 from jaxsel.run.spec import RunSpec
 

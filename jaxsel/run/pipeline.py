@@ -82,6 +82,16 @@ def train_run(
     if not primary:  # the files and the test split's metrics are process 0's
         distributed.finish()
         return None
+    doc = _documented(run, sel, out, progress, test_all_job, judge_all, rf_seconds, t_start)
+    distributed.finish()
+    return doc
+
+
+def _documented(run, sel, out, progress, test_all_job, judge_all, rf_seconds, t_start) -> dict:
+    """The selection measured on the test split, its plots and stability, its document
+    (written to ``out``)."""
+    inputs, spec = run.inputs, run.spec
+    dataset, rc = inputs.dataset, spec.reward_config
     test_job = _in_background(test_metrics, dataset, sel.mask, rc)
     front = front_points(sel.front, dataset, rc) if sel.front else None
     if out is not None:
@@ -98,9 +108,10 @@ def train_run(
         "proxy_validation": named_metrics(sel.proxy["metrics"], task),
     }
     stable = stability_section(inputs.whole, spec, progress) if spec.selection.stability else None
+    fingerprint = inputs.whole.fingerprint()
     wall_s = time.perf_counter() - t_start
     doc = run_document(
-        run, sel, metrics, identity, wall_s,
+        run, sel, metrics, spec.identity(fingerprint), wall_s,
         fingerprint=fingerprint, front=front, stability=stable, rf_seconds=rf_seconds,
     )  # fmt: skip
     doc = widen_document(doc, inputs.whole.feature_names, inputs.dropped)
@@ -108,7 +119,6 @@ def train_run(
         if stable:
             plots.stability(stable, doc["selected"], out)
         save_mask(out / "mask.json", doc)
-    distributed.finish()
     return doc
 
 

@@ -13,9 +13,8 @@ import numpy as np
 from jaxsel.agents.config import Hyperparams, TrainConfig
 from jaxsel.errors import JaxselError
 from jaxsel.reward import RewardConfig, RewardWeights
+from jaxsel.reward.composite import SCALAR_WEIGHTS
 from jaxsel.search.config import SelectionConfig
-
-WEIGHT_KEYS = ("lambda_cls", "lambda_count", "count_penalty", "lambda_corr", "corr_penalty")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -76,7 +75,7 @@ class RunSpec:
             "seeds": list(self.seeds),
             "reward": {
                 "metric_weights": [float(x) for x in np.asarray(w.metric_weights)],
-                **{k: float(getattr(w, k)) for k in WEIGHT_KEYS},
+                **{k: float(getattr(w, k)) for k in SCALAR_WEIGHTS},
             },
             "reward_rows": self.reward_config.as_dict(),
             "selection": self.selection.section(front=self.front),

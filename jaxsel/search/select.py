@@ -72,40 +72,20 @@ def select(
     searched by swaps (``fixed_size``), as is the polish. ``groups``: every search flips whole
     groups (``GroupSpace``; ``k`` then counts groups); the selection is still of columns."""
     bar = progress if progress is not None else _NoBar()
-    d = reward.n_features
     n_agents = int(np.asarray(runner.update).shape[0])
     own = float(reward.weights.count_penalty)
     lams = np.full(n_agents, own) if count_penalties is None else np.asarray(count_penalties)
     if n_agents > 1:  # a grid: RF-verify fewer candidates per agent (each costs one RF fit)
         verify_top = min(verify_top, 2)
-    keys = jnp.stack([jax.random.fold_in(jax.random.PRNGKey(int(s)), 7) for s in seeds])
-    cand = candidates_fn(tuple(hidden), n_random)(runner.params, keys, env_params)
-    cand = np.asarray(cand)  # (A, 1 + n_random, W)
-    best = np.asarray(runner.best_words)  # (A, W)
     views = {lam: reward.with_count_penalty(lam) for lam in np.unique(lams)}
     space = GroupSpace(reward, groups) if groups is not None else reward
     spaces = {lam: space.with_count_penalty(lam) for lam in views}
     to_columns = groups.expand if groups is not None else lambda m: m
-    width = d if groups is None else groups.n_groups
-
-    def agent_shortlist(a):
-        masks = bitmask.unpack_np(np.concatenate([cand[a], best[a][None]]), d)
-        if groups is not None:
-            masks = groups.project(masks)
-        return _packed(*shortlist(spaces[lams[a]], masks, verify_top, k), verify_top, width)
-
-    # Each process climbs its own agents' candidates; every process gets every shortlist, and
-    # the judge then fits all of them in one batch (shared out over the processes too).
     bar.set_postfix_str(f"proxy {'swaps' if k else 'hill-climb'} of every agent's candidates")
-    rows = distributed.spread_rows(
-        list(range(n_agents)),
-        [a % distributed.process_count() for a in range(n_agents)],
-        agent_shortlist,
-        verify_top * width + 2,
+    shortlists = _shortlists(
+        reward, runner, env_params, hidden, seeds, n_random, verify_top, k, groups, spaces, lams
     )
-    shortlists = [_unpacked(row, width) for row in rows]
-    every_top = np.concatenate([top for top, _ in shortlists])
-    reward.rf_metrics(to_columns(every_top))
+    reward.rf_metrics(to_columns(np.concatenate([top for top, _ in shortlists])))
     agents, winners = [], {}
     for a, (top, n_candidates) in enumerate(shortlists):
         bar.set_postfix_str(f"agent {a}: RF check")
@@ -119,39 +99,15 @@ def select(
         config = dataclasses.replace(config, judge_every_move=True)
     points = []
     for lam, budget in polish_plan(list(winners), own, config, front_polish_fits):
-        before, agent, start = winners[lam]
-        view = views[lam]
         bar.set_postfix_str("RF polish" if len(winners) == 1 else f"RF polish, λ = {lam:g}")
-        t0 = time.perf_counter()
-        mask, fits, starts = polish(spaces[lam], start, budget)
-        mask, start = to_columns(mask), to_columns(start)
-        polish_s = time.perf_counter() - t0
-        bar.update(1)
-        rf = view.rf_reward(mask[None])
-        proxy = view.proxy(mask[None])
-        scores = feature_scores(runner.feature_reward_sum[agent], runner.feature_count[agent])
         points.append(
-            Selection(
-                mask=mask,
-                agent=agent,
-                feature_scores=scores,
-                rf={k_: np.asarray(v)[0] for k_, v in rf.items()},
-                proxy={k_: np.asarray(v)[0] for k_, v in proxy.items()},
-                agents=agents,
-                candidates=sum(x["candidates"] for x in agents),
-                start=np.asarray(start, bool),
-                polish={
-                    "rf_fits": fits,
-                    "starts": starts,
-                    "seconds": round(polish_s, 3),
-                    "rf_reward_before": before,
-                    "rf_reward_after": float(rf["reward"][0]),
-                },
-                count_penalty=float(lam),
-            )
+            _polished(views[lam], spaces[lam], winners[lam], budget, runner, to_columns, lam)
         )
+        bar.update(1)
     for x in agents:
         x["mask"] = to_columns(x["mask"])
+    seen = sum(x["candidates"] for x in agents)
+    points = [dataclasses.replace(p, agents=agents, candidates=seen) for p in points]
     if len(points) == 1:
         return points[0]
     points = best_of_front(sorted(points, key=lambda p: p.count_penalty), views)
@@ -162,6 +118,67 @@ def select(
         by_own = reward.rf_reward(np.stack([p.mask for p in points]))["reward"]
         chosen = points[int(np.argmax(by_own))]
     return dataclasses.replace(chosen, front=points)
+
+
+def _shortlists(
+    reward, runner, env_params, hidden, seeds, n_random, verify_top, k, groups, spaces, lams
+) -> list:
+    """Each agent's (top candidates by the proxy, candidates seen): its policy's rollouts and
+    its best subset, climbed. Each process climbs its own agents' candidates; every process
+    gets every shortlist, and the judge then fits all of them in one batch (shared out over
+    the processes too)."""
+    d = reward.n_features
+    n_agents = len(lams)
+    keys = jnp.stack([jax.random.fold_in(jax.random.PRNGKey(int(s)), 7) for s in seeds])
+    cand = candidates_fn(tuple(hidden), n_random)(runner.params, keys, env_params)
+    cand = np.asarray(cand)  # (A, 1 + n_random, W)
+    best = np.asarray(runner.best_words)  # (A, W)
+    width = d if groups is None else groups.n_groups
+
+    def agent_shortlist(a):
+        masks = bitmask.unpack_np(np.concatenate([cand[a], best[a][None]]), d)
+        if groups is not None:
+            masks = groups.project(masks)
+        return _packed(*shortlist(spaces[lams[a]], masks, verify_top, k), verify_top, width)
+
+    rows = distributed.spread_rows(
+        list(range(n_agents)),
+        [a % distributed.process_count() for a in range(n_agents)],
+        agent_shortlist,
+        verify_top * width + 2,
+    )
+    return [_unpacked(row, width) for row in rows]
+
+
+def _polished(view, space, winner, budget, runner, to_columns, lam) -> Selection:
+    """The polish of one λ's winning agent's subset, judged under that λ (``view``)."""
+    before, agent, start = winner
+    t0 = time.perf_counter()
+    mask, fits, starts = polish(space, start, budget)
+    mask, start = to_columns(mask), to_columns(start)
+    polish_s = time.perf_counter() - t0
+    rf = view.rf_reward(mask[None])
+    proxy = view.proxy(mask[None])
+    return Selection(
+        mask=mask,
+        agent=agent,
+        feature_scores=feature_scores(
+            runner.feature_reward_sum[agent], runner.feature_count[agent]
+        ),
+        rf={k_: np.asarray(v)[0] for k_, v in rf.items()},
+        proxy={k_: np.asarray(v)[0] for k_, v in proxy.items()},
+        agents=[],
+        candidates=0,
+        start=np.asarray(start, bool),
+        polish={
+            "rf_fits": fits,
+            "starts": starts,
+            "seconds": round(polish_s, 3),
+            "rf_reward_before": before,
+            "rf_reward_after": float(rf["reward"][0]),
+        },
+        count_penalty=float(lam),
+    )
 
 
 def polish_plan(
