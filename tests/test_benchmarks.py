@@ -89,8 +89,13 @@ def test_bench_vs_sb3_quick(tmp_path):
     pytest.importorskip("stable_baselines3")
     out = tmp_path / "s.json"
     _run("bench_vs_sb3.py", "--json", out)
-    summary = json.loads(out.read_text())[-1]
-    assert {"sb3_steps_per_s", "jaxsel_steps_per_s", "ratio"} <= set(summary)
+    *records, summary = json.loads(out.read_text())
+    sb3 = {r["envs"]: r["steps_per_s"] for r in records if r["system"] == "sb3"}
+    jaxsel = [r for r in records if r["system"] == "jaxsel"]
+    assert summary["sb3_steps_per_s"] == sb3[8] > 0
+    assert summary["jaxsel_steps_per_s"] == max(r["steps_per_s"] for r in jaxsel)
+    assert summary["ratio"] == pytest.approx(summary["jaxsel_steps_per_s"] / sb3[8])
+    assert all({"env_step_us", "reward_us", "pool_us"} <= set(r) for r in jaxsel)
 
 
 def _run(script, *args, timeout=900):
@@ -108,8 +113,14 @@ def _run(script, *args, timeout=900):
 def test_bench_grid_smoke(tmp_path):
     out = tmp_path / "g.json"
     stdout = _run("bench_grid.py", "--json", out)
-    summary = json.loads(out.read_text())[-1]
-    assert summary["agents"] == 27 and summary["grid_steps_per_s"] > 0
+    *records, summary = json.loads(out.read_text())
+    assert summary["agents"] == 27
+    total = 27 * summary["steps_per_agent"]
+    seconds = {r["system"]: r["seconds"] for r in records}
+    grid_s = total / summary["grid_steps_per_s"]
+    seq_s = total / summary["sequential_steps_per_s"]
+    assert summary["ratio_sequential_over_grid"] == pytest.approx(seq_s / grid_s)
+    assert min(abs(s - grid_s) for s in seconds.values()) < 1e-6 * grid_s  # the grid's row
     assert "| jaxsel sequential (one process) |" in stdout
 
 
@@ -118,8 +129,12 @@ def test_bench_scaling_smoke(tmp_path):
     out, png = tmp_path / "s.json", tmp_path / "s.png"
     _run("bench_scaling.py", "--json", out, "--png", png)
     recs = json.loads(out.read_text())
-    assert {r["axis"] for r in recs} == {"envs", "features", "agents"}
-    assert all(r["steps_per_s"] > 0 for r in recs) and png.stat().st_size > 1000
+    by_axis = {
+        a: [r["value"] for r in recs if r["axis"] == a] for a in ("envs", "features", "agents")
+    }
+    assert by_axis == {"envs": [64], "features": [23, 40], "agents": [1, 2]}  # --smoke's points
+    assert all(r["steps_per_s"] > 0 and r["compile_s"] > 0 for r in recs)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 @pytest.mark.slow  # needs the bench extra (SB3, torch); ~50 s on 2 cores; run with -m slow
@@ -128,7 +143,11 @@ def test_bench_end_to_end_smoke(tmp_path):
     out = tmp_path / "e.json"
     _run("bench_end_to_end.py", "--json", out)
     rows = json.loads(out.read_text())
-    assert {r["target"] for r in rows[1:]} == {"macro-F1", "reward"}
+    assert [r["target"] for r in rows[1:]] == ["macro-F1", "reward"]
+    for r in rows[1:]:  # SB3 + RF's seconds to the target (or its cap) over jaxsel's
+        sb3_s = r["sb3_rf_s"] if r["sb3_rf_s"] is not None else r["sb3_rf_capped_at_s"]
+        assert r["ratio"] == pytest.approx(sb3_s / r["jaxsel_s"])
+        assert r["ratio_is_lower_bound"] == (r["sb3_rf_s"] is None)
 
 
 @pytest.mark.slow  # a fresh process: ~30 s of imports and compiles on 2 cores

@@ -173,7 +173,13 @@ def test_every_selector_finds_the_informative_features(method, informative, info
     mask = B.selector_mask(method, informative, informative_reward, k=2)
     assert mask.sum() == 2 and (mask[1] or mask[5])
     own = B.selector_mask(method, informative, informative_reward)
-    assert 1 <= own.sum() <= 6 and (own[1] or own[5])
+    assert own[1] or own[5]
+    if method in ("skb", "rfe", "rffi", "mrmr"):  # its own size: the judge's best prefix
+        order = B.ranking(method, informative.train())
+        prefixes = np.stack([B.top_k(order, k, 6) for k in range(1, 7)])
+        best = prefixes[np.argmax(informative_reward.rf_reward(prefixes)["reward"])]
+        np.testing.assert_array_equal(own, best)
+    assert own.sum() < 6  # three pure-noise columns: never all of them
 
 
 def test_selector_mask_json_is_valid_and_refuses_bad_k(informative, informative_reward, tmp_path):

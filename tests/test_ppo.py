@@ -157,7 +157,7 @@ def two_chunks(devices: int) -> list:
 
     reward = Reward(xor_dataset())
     hps, seeds, _ = expand_grid(Hyperparams(), parse_grid(["lr=1e-3,3e-3"]), [0])
-    env_params = E.EnvParams(reward=reward.params)
+    env_params = E.EnvParams(reward=reward.params, start_features=TINY.start_features)
     init_v, chunk_v = compiled_train(TINY)
     rs = init_v(jax.numpy.stack([jax.random.PRNGKey(s) for s in seeds]), hps, env_params)
     sharding = agent_sharding(devices, len(seeds))
@@ -287,7 +287,7 @@ def test_best_subset_is_rescored_when_the_map_changes(xor):
     reward = Reward(xor)
     for grid in (["lr=1e-3,3e-3"], ["count=0.001,0.2"]):  # the reward's λ, then each agent's
         hps, seeds, _ = expand_grid(Hyperparams(), parse_grid(grid), [0])
-        before = E.EnvParams(reward=reward.params)
+        before = E.EnvParams(reward=reward.params, start_features=TINY.start_features)
         init_v, chunk_v = compiled_train(TINY)  # the 2-agent program other tests compile too
         rs = init_v(jax.numpy.stack([jax.random.PRNGKey(s) for s in seeds]), hps, before)
         rs, _ = chunk_v(rs, hps, before)
@@ -326,7 +326,7 @@ def test_training_program_has_no_lapack_calls(xor):
 
     reward = Reward(xor)
     hps, seeds, _ = expand_grid(Hyperparams(), parse_grid(["lr=1e-3,3e-3"]), [0])
-    env_params = E.EnvParams(reward=reward.params)
+    env_params = E.EnvParams(reward=reward.params, start_features=TINY.start_features)
     init_v, chunk_v = compiled_train(TINY)
     keys = jax.numpy.stack([jax.random.PRNGKey(s) for s in seeds])
     assert "lapack" not in init_v.lower(keys, hps, env_params).as_text().lower()

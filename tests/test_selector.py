@@ -102,7 +102,10 @@ def test_selects_the_xor_pair_in_a_pipeline():
     assert support[:2].all() and support.sum() <= 3
     assert pipe[0].transform(X).shape == (len(X), support.sum())
     assert list(pipe[0].get_feature_names_out())[:2] == ["x0", "x1"]
-    assert pipe[0].feature_scores_.shape == (8,)
+    doc = pipe[0].mask_document_["feature_scores"]
+    want = [np.nan if doc[f"x{i}"] is None else doc[f"x{i}"] for i in range(8)]
+    np.testing.assert_array_equal(pipe[0].feature_scores_, want)  # the document's, in order
+    assert np.isfinite(pipe[0].feature_scores_[:2]).all()  # the agent added the pair
     assert pipe.score(X, y) > 0.9
 
 
