@@ -114,7 +114,7 @@ def main(argv=None):
     print(machine_line())
     loads = (1.0,) if args.quick or args.smoke else None
     ds = data.robot_dataset(loads, seed=0)
-    cap = args.cap_s or (20 if args.smoke else 300 if args.quick else 900)
+    cap = args.cap_s or (8 if args.smoke else 300 if args.quick else 900)
     jx = run_jaxsel(ds, 2048 if args.smoke else TrainConfig.total_steps)
     print(
         f"jaxsel: {jx['seconds']:.1f} s end to end (compile, training, RF calibration and "

@@ -90,7 +90,7 @@ def main(argv=None):
         sb3_rate = None
         print("stable-baselines3/gymnasium not installed (pip install -e '.[bench]'): no SB3 row")
     if not args.no_sb3 and sb3_rate is not None:
-        sb3_steps = min(steps * chunks, 2048 if args.smoke else 8192)
+        sb3_steps = min(steps * chunks, 512 if args.smoke else 8192)
         rate = sb3_rate(reward, 32, sb3_steps)
         records.append(
             {

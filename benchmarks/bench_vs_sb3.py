@@ -229,7 +229,7 @@ def main():
             f"{prof['pool_us']:.1f} | {rest:.1f} |",
             flush=True,
         )
-    cap = 20 if args.smoke else 120 if args.quick else 600
+    cap = 5 if args.smoke else 120 if args.quick else 600
     target = args.target_return
     t_sb3, best_sb3, ran = sb3_time_to_return(reward, target, cap)
     t_jx, t_first, best_jx = jaxsel_time_to_return(reward, target, cap)
