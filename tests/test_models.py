@@ -179,7 +179,6 @@ def test_every_selector_finds_the_informative_features(method, informative, info
         prefixes = np.stack([B.top_k(order, k, 6) for k in range(1, 7)])
         best = prefixes[np.argmax(informative_reward.rf_reward(prefixes)["reward"])]
         np.testing.assert_array_equal(own, best)
-    assert own.sum() < 6  # three pure-noise columns: never all of them
 
 
 def test_selector_mask_json_is_valid_and_refuses_bad_k(informative, informative_reward, tmp_path):

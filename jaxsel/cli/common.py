@@ -21,8 +21,8 @@ def _one_line(message, category, filename, lineno, line=None):
 _default_format = warnings.formatwarning
 
 
-# Parameters every command takes by the same flag.
-COMMON_FLAGS = {"seed": "--seed"}
+# Library parameters that every command taking them sets by the same flag.
+COMMON_FLAGS = {"seed": "--seed", "task": "--task", "sample_rate_hz": "--sample-rate"}
 
 
 def cli_main(main=None, *, flags: dict | None = None):

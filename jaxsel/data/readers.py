@@ -124,7 +124,7 @@ def infer_task(
     """``task`` as given, or for ``"auto"``: regression for a numeric target with more than
     ``MAX_AUTO_CLASSES`` distinct values (a one-line warning says so), else classification."""
     if task not in ("auto", *TASKS):
-        raise JaxselError(f"--task must be auto, classification or regression, got {task!r}")
+        raise JaxselError(f"task must be auto, classification or regression, got {task!r}", "task")
     vals = np.asarray(values)
     numeric = all(_is_float(v) for v in vals)
     if task == "regression" and not numeric:
@@ -217,7 +217,9 @@ def load_signals(
             sim["sample_rate_hz"] = sample_rate_hz
         return signal_log_from_simulation(sim)
     if sample_rate_hz is None:
-        raise JaxselError("a raw signal log needs its sampling rate (--sample-rate)")
+        raise JaxselError(
+            "sample_rate_hz: a raw signal log needs its sampling rate", "sample_rate_hz"
+        )
     lab_raw = _require(cols, label, path, "label")
     run_raw = _require(cols, run, path, "run")
     skip = {label, run, condition}
