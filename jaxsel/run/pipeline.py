@@ -82,14 +82,18 @@ def train_run(
     if not primary:  # the files and the test split's metrics are process 0's
         distributed.finish()
         return None
-    doc = _documented(run, sel, out, progress, test_all_job, judge_all, rf_seconds, t_start)
+    measured = (test_all_job, judge_all, rf_seconds)
+    doc = _documented(run, sel, out, progress, measured, (identity, fingerprint), t_start)
     distributed.finish()
     return doc
 
 
-def _documented(run, sel, out, progress, test_all_job, judge_all, rf_seconds, t_start) -> dict:
+def _documented(run, sel, out, progress, measured, ident, t_start) -> dict:
     """The selection measured on the test split, its plots and stability, its document
-    (written to ``out``)."""
+    (written to ``out``); ``measured``: the all-features test job, the judge's all-features
+    metrics and each process's judge seconds; ``ident``: the run's (identity, fingerprint)."""
+    test_all_job, judge_all, rf_seconds = measured
+    identity, fingerprint = ident
     inputs, spec = run.inputs, run.spec
     dataset, rc = inputs.dataset, spec.reward_config
     test_job = _in_background(test_metrics, dataset, sel.mask, rc)
@@ -108,10 +112,9 @@ def _documented(run, sel, out, progress, test_all_job, judge_all, rf_seconds, t_
         "proxy_validation": named_metrics(sel.proxy["metrics"], task),
     }
     stable = stability_section(inputs.whole, spec, progress) if spec.selection.stability else None
-    fingerprint = inputs.whole.fingerprint()
     wall_s = time.perf_counter() - t_start
     doc = run_document(
-        run, sel, metrics, spec.identity(fingerprint), wall_s,
+        run, sel, metrics, identity, wall_s,
         fingerprint=fingerprint, front=front, stability=stable, rf_seconds=rf_seconds,
     )  # fmt: skip
     doc = widen_document(doc, inputs.whole.feature_names, inputs.dropped)
