@@ -3,8 +3,8 @@
     python benchmarks/bench_grid.py [--quick] [--json OUT.json]
 
 All on the robot data (all loads) with the uncalibrated proxy reward, the same TrainConfig
-(32 envs × 16 steps per update) and the same env steps per agent. The grid: one vmapped
-program (``jaxsel.run.training.compiled_train``) for the 27 agents. Sequential: the same code, one
+(32 envs × 16 steps per update) and the same env steps per agent. The grid: one jitted
+program (``jaxsel.run.training.compiled_train``, the agents one after another) for the 27 agents. Sequential: the same code, one
 agent at a time, 27 times in one process (compiled once, reused: the fairest case for
 sequential) — plus what 27 separate CLI invocations would add, one compile each, from the
 measured single-agent compile time. SB3: one PPO run (32 DummyVecEnv envs, matched

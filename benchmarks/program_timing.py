@@ -28,11 +28,11 @@ def time_chunks(
     env_params = E.EnvParams(
         reward=reward.params, init_p=0.1, init_mode=init_mode, max_steps=config.max_steps
     )
-    init_v, chunk_v = compiled_train(config)
+    sharding = agent_sharding(devices, len(seeds))
+    init_v, chunk_v = compiled_train(config, sharding)
     keys = jnp.stack([jax.random.PRNGKey(int(s)) for s in seeds])
     t0 = time.perf_counter()
     rs = init_v(keys, hps, env_params)
-    sharding = agent_sharding(devices, len(seeds))
     if sharding is not None:
         rs, hps = jax.device_put((rs, hps), sharding)
     rs, out = chunk_v(rs, hps, env_params)

@@ -1,5 +1,6 @@
-"""One run over two processes on 127.0.0.1: the same selection as one process, a killed process
-stopping the other at once, ``--resume`` on both, and the refusals of a bad cluster."""
+"""Device layouts: one run on one device, on two devices and over two processes on 127.0.0.1
+selects the same; a killed process stops the other at once, ``--resume`` on both, and the
+refusals of a bad cluster."""
 
 from __future__ import annotations
 
@@ -68,13 +69,31 @@ def same_selection(a: dict, b: dict) -> None:
     assert a["metrics"] == b["metrics"]  # the verdicts travel bit for bit
 
 
-@pytest.mark.slow  # a 1-process and a 2-process CLI run, ~110 s on 2 cores; -m slow
-def test_two_processes_select_what_one_does(files, one_process):
-    res = run(["jaxsel.launch", "-n", "2", "--", *args_for(files, "two")])
+ROBOT = ["--grid", "lr=1e-3,3e-3", "--seeds", "0,1", "--total-steps", "20480", "--no-progress"]
+
+
+@pytest.mark.slow  # three robot runs (1 × 1, 1 × 2 devices, 2 processes), ~200 s on 2 cores
+def test_every_layout_selects_the_same_on_the_robot(tmp_path):
+    """Four agents on one device, two on each of two devices, and two processes of one device
+    each select bit for bit the same subsets with the same verdicts."""
+    run(["jaxsel.train", *ROBOT, "--out", str(tmp_path / "one")])
+    flags = os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2"
+    two_devices = {**env(), "XLA_FLAGS": flags.strip()}
+    res = subprocess.run(
+        [sys.executable, "-m", "jaxsel.train", *ROBOT, "--devices", "2", "--out", str(tmp_path / "devices")],
+        capture_output=True, text=True, timeout=600, env=two_devices,
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr[-3000:]
+    res = run(["jaxsel.launch", "-n", "2", "--", *ROBOT, "--out", str(tmp_path / "processes")])
     assert "wrote" in res.stdout and res.stdout.count("selected ") == 1  # process 0 reports
-    two = mask_doc(files, "two")
-    same_selection(one_process, two)
-    prov = two["provenance"]
+    one, devices, processes = (
+        json.loads((tmp_path / out / "mask.json").read_text())
+        for out in ("one", "devices", "processes")
+    )
+    same_selection(one, devices)
+    same_selection(one, processes)
+    assert len({tuple(a["selected"]) for a in one["agents"]}) > 1  # the agents differ
+    prov = processes["provenance"]
     assert prov["processes"] == 2
     assert all(s > 0 for s in prov["rf_seconds_per_process"])  # both judged subsets
 

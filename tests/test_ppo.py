@@ -149,18 +149,18 @@ def test_grid_parse_errors():
 
 
 def two_chunks(devices: int) -> list:
-    """The agents' state after two chunks of a 2-agent grid sharded over ``devices``, as
+    """The agents' state after two chunks of a 4-agent grid sharded over ``devices``, as
     lists of floats."""
     from jaxsel import env as E
     from jaxsel.agents.config import expand_grid
     from jaxsel.reward.host import Reward
 
     reward = Reward(xor_dataset())
-    hps, seeds, _ = expand_grid(Hyperparams(), parse_grid(["lr=1e-3,3e-3"]), [0])
+    hps, seeds, _ = expand_grid(Hyperparams(), parse_grid(["lr=1e-3,3e-3"]), [0, 1])
     env_params = E.EnvParams(reward=reward.params, start_features=TINY.start_features)
-    init_v, chunk_v = compiled_train(TINY)
-    rs = init_v(jax.numpy.stack([jax.random.PRNGKey(s) for s in seeds]), hps, env_params)
     sharding = agent_sharding(devices, len(seeds))
+    init_v, chunk_v = compiled_train(TINY, sharding)
+    rs = init_v(jax.numpy.stack([jax.random.PRNGKey(s) for s in seeds]), hps, env_params)
     if sharding is not None:
         rs, hps = jax.device_put((rs, hps), sharding)
     for _ in range(2):
@@ -172,8 +172,8 @@ def two_chunks(devices: int) -> list:
 
 @pytest.mark.slow  # a fresh process with 2 forced CPU devices, ~40 s on 2 cores; -m slow
 def test_two_devices_match_one():
-    """The training program sharded over 2 CPU devices computes what it computes on one, and
-    a grid that does not split evenly over them is refused."""
+    """The training program sharded over 2 CPU devices computes bit for bit what it computes
+    on one, and a grid that does not split evenly over them is refused."""
     code = textwrap.dedent(
         """
         import json, sys
@@ -191,7 +191,7 @@ def test_two_devices_match_one():
         """
     )
     env = {
-        "XLA_FLAGS": "--xla_force_host_platform_device_count=2",
+        "XLA_FLAGS": os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2",
         "JAX_PLATFORMS": "cpu",
         "PATH": "/usr/bin:/bin",
         **{k: os.environ[k] for k in ("JAX_COMPILATION_CACHE_DIR",) if k in os.environ},
@@ -202,8 +202,7 @@ def test_two_devices_match_one():
     assert res.returncode == 0, res.stderr[-2000:]
     out = json.loads(res.stdout.strip().splitlines()[-1])
     assert "3 agents do not split evenly over 2 devices" in out.get("uneven", "")
-    for one, two in zip(two_chunks(1), out["state"], strict=True):
-        np.testing.assert_allclose(one, two, rtol=1e-4, atol=1e-6)
+    assert two_chunks(1) == out["state"]  # bit for bit: 4 agents on one device, 2 on each
 
 
 def test_more_devices_than_visible_are_refused(xor):

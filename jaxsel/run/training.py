@@ -127,7 +127,7 @@ def train(
     if run.lines and run.lines[-1].get("stopped"):  # resumed after an early stop
         bar.close()
         return
-    _, chunk_fn = compiled_train(config)
+    _, chunk_fn = compiled_train(config, run.sharding)
     for chunk in range(run.start_chunk, config.num_chunks):
         t0 = time.perf_counter()
         run.runner, (metrics, visited) = chunk_fn(
@@ -162,7 +162,9 @@ def calibration_round(run: Training, visited: dict, chunk: int) -> dict:
     info = calibrate(
         run.reward, visited_masks(visited, d), best, run.spec.config.calibration_subsets, rng
     )
-    run.runner = compiled_rescore()(run.runner, run.hps, distributed.replicated(run.env_params()))
+    run.runner = compiled_rescore(run.sharding)(
+        run.runner, run.hps, distributed.replicated(run.env_params())
+    )
     info["seconds"] = time.perf_counter() - t1
     judged = best_judged(run.reward)
     info["best_rf_reward"] = None if judged is None else judged[0]
@@ -237,22 +239,59 @@ def _host(tree):
     return distributed.gather(tree)
 
 
-@functools.lru_cache(maxsize=1)
-def compiled_rescore():
-    """Jitted, agent-vmapped ``ppo.rescore``: run after each refit of the calibration map
-    (built once, so that each refit reuses the compiled program)."""
-    return jax.jit(jax.vmap(rescore, in_axes=(0, 0, None)))
+def over_agents(fn, sharding=None):
+    """``fn(state, hp, env_params)`` of one agent, jitted over the agents' axis: the agents
+    one after another (``lax.map``). Sharded, each device of this process runs that same
+    single-device program on its own agents, and the outputs are sharded as the inputs were.
+    The per-agent computation is thus the same on every device layout: a program vmapped
+    over a device's agents compiles differently for 4 agents than for 2, and a program
+    partitioned over devices differently from one device's, and float rounding grows
+    through training."""
+
+    one = jax.vmap(fn, in_axes=(0, 0, None))  # a block of one agent
+
+    def mapped(xs, hps, env_params):
+        blocks = jax.tree_util.tree_map(lambda x: x[:, None], (xs, hps))
+        out = jax.lax.map(lambda b: one(b[0], b[1], env_params), blocks)
+        return jax.tree_util.tree_map(lambda x: x[:, 0], out)
+
+    program = jax.jit(mapped)
+    if sharding is None:
+        return program
+
+    def on_each_device(xs, hps, env_params):
+        leaves, treedef = jax.tree_util.tree_flatten((xs, hps))
+        shards = [{s.device: s.data for s in leaf.addressable_shards} for leaf in leaves]
+        outs = []
+        mine = sharding.addressable_devices
+        for device in (d for d in sharding.mesh.devices.flat if d in mine):
+            own = jax.tree_util.tree_unflatten(treedef, [by[device] for by in shards])
+            outs.append(program(*own, jax.device_put(env_params, device)))
+        n_agents = leaves[0].shape[0]
+        return jax.tree_util.tree_map(
+            lambda *parts: jax.make_array_from_single_device_arrays(
+                (n_agents, *parts[0].shape[1:]), sharding, list(parts)
+            ),
+            *outs,
+        )
+
+    return on_each_device
+
+
+@functools.lru_cache(maxsize=4)
+def compiled_rescore(sharding=None):
+    """``ppo.rescore`` over the agents (``over_agents``): run after each refit of the
+    calibration map (built once, so that each refit reuses the compiled program)."""
+    return over_agents(rescore, sharding)
 
 
 @functools.lru_cache(maxsize=8)
-def compiled_train(config: TrainConfig):
-    """Jitted, agent-vmapped ``init`` and ``run_chunk`` for a static config, built once per
-    process so repeated runs (a selector in a grid search, a rerun) reuse compiled programs."""
+def compiled_train(config: TrainConfig, sharding=None):
+    """``init`` and ``run_chunk`` over the agents (``over_agents``; ``init`` unsharded) for a
+    static config, built once per process so repeated runs (a selector in a grid search, a
+    rerun) reuse compiled programs."""
     init, run_chunk = make_train(config)
-    return (
-        jax.jit(jax.vmap(init, in_axes=(0, 0, None))),
-        jax.jit(jax.vmap(run_chunk, in_axes=(0, 0, None))),
-    )
+    return over_agents(init), over_agents(run_chunk, sharding)
 
 
 def agent_sharding(devices: int, n_agents: int):
