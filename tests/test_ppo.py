@@ -90,10 +90,9 @@ def test_grid_expands_seeds_times_hyperparameters():
     np.testing.assert_allclose(np.asarray(hps.clip_eps), 0.1)
 
 
-def test_grid_trains_every_combination_in_one_program(xor, tmp_path, monkeypatch):
-    """A grid as one vmapped program: every agent reported, with its own curves (the 2-agent
-    program the other tests here compile; same-seed determinism of a whole run:
-    ``test_cli.py``). The run ends on a refit of the calibration map, and what selection
+def test_grid_trains_every_combination(xor, tmp_path, monkeypatch):
+    """A grid trained by the one-agent program: every agent reported, with its own curves
+    (same-seed determinism of a whole run: ``test_cli.py``). The run ends on a refit of the calibration map, and what selection
     receives is scored on that map: the best subsets and the episodes in progress."""
     from jaxsel import env as E
     from jaxsel.reward import reward_of_words
@@ -287,7 +286,7 @@ def test_best_subset_is_rescored_when_the_map_changes(xor):
     for grid in (["lr=1e-3,3e-3"], ["count=0.001,0.2"]):  # the reward's λ, then each agent's
         hps, seeds, _ = expand_grid(Hyperparams(), parse_grid(grid), [0])
         before = E.EnvParams(reward=reward.params, start_features=TINY.start_features)
-        init_v, chunk_v = compiled_train(TINY)  # the 2-agent program other tests compile too
+        init_v, chunk_v = compiled_train(TINY)
         rs = init_v(jax.numpy.stack([jax.random.PRNGKey(s) for s in seeds]), hps, before)
         rs, _ = chunk_v(rs, hps, before)
         harsher = reward.params.weights.replace(count_penalty=0.2, corr_penalty=0.3)
@@ -328,6 +327,6 @@ def test_training_program_has_no_lapack_calls(xor):
     env_params = E.EnvParams(reward=reward.params, start_features=TINY.start_features)
     init_v, chunk_v = compiled_train(TINY)
     keys = jax.numpy.stack([jax.random.PRNGKey(s) for s in seeds])
-    assert "lapack" not in init_v.lower(keys, hps, env_params).as_text().lower()
+    assert "lapack" not in init_v.program.lower(keys, hps, env_params).as_text().lower()
     rs = init_v(keys, hps, env_params)
-    assert "lapack" not in chunk_v.lower(rs, hps, env_params).as_text().lower()
+    assert "lapack" not in chunk_v.program.lower(rs, hps, env_params).as_text().lower()

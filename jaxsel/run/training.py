@@ -239,59 +239,75 @@ def _host(tree):
     return distributed.gather(tree)
 
 
-def over_agents(fn, sharding=None):
-    """``fn(state, hp, env_params)`` of one agent, jitted over the agents' axis: the agents
-    one after another (``lax.map``). Sharded, each device of this process runs that same
-    single-device program on its own agents, and the outputs are sharded as the inputs were.
-    The per-agent computation is thus the same on every device layout: a program vmapped
-    over a device's agents compiles differently for 4 agents than for 2, and a program
-    partitioned over devices differently from one device's, and float rounding grows
-    through training."""
+class OverAgents:
+    """``fn(state, hp, env_params)`` of one agent applied to every agent of a leading agents'
+    axis by one jitted program of one agent (``program``), called agent after agent. Sharded,
+    each device of this process runs it on its own agents (async dispatch runs the devices
+    side by side) and the outputs are sharded as the inputs were. The per-agent computation
+    is thus the same on every device layout and for any number of agents (a program vmapped
+    over a device's agents compiles differently for 4 agents than for 2, a program
+    partitioned over devices differently from one device's, and float rounding grows through
+    training), and a grid of any size compiles one program."""
 
-    one = jax.vmap(fn, in_axes=(0, 0, None))  # a block of one agent
+    def __init__(self, fn, sharding=None):
+        self.program = jax.jit(jax.vmap(fn, in_axes=(0, 0, None)))  # a block of one agent
+        self.sharding = sharding
 
-    def mapped(xs, hps, env_params):
-        blocks = jax.tree_util.tree_map(lambda x: x[:, None], (xs, hps))
-        out = jax.lax.map(lambda b: one(b[0], b[1], env_params), blocks)
-        return jax.tree_util.tree_map(lambda x: x[:, 0], out)
-
-    program = jax.jit(mapped)
-    if sharding is None:
-        return program
-
-    def on_each_device(xs, hps, env_params):
+    def __call__(self, xs, hps, env_params):
+        if self.sharding is None:
+            return self._each(xs, hps, env_params)
         leaves, treedef = jax.tree_util.tree_flatten((xs, hps))
         shards = [{s.device: s.data for s in leaf.addressable_shards} for leaf in leaves]
-        outs = []
-        mine = sharding.addressable_devices
-        for device in (d for d in sharding.mesh.devices.flat if d in mine):
-            own = jax.tree_util.tree_unflatten(treedef, [by[device] for by in shards])
-            outs.append(program(*own, jax.device_put(env_params, device)))
+        mine = self.sharding.addressable_devices
+        outs = [
+            self._each(
+                *jax.tree_util.tree_unflatten(treedef, [by[device] for by in shards]),
+                jax.device_put(env_params, device),
+            )
+            for device in self.sharding.mesh.devices.flat
+            if device in mine
+        ]
         n_agents = leaves[0].shape[0]
         return jax.tree_util.tree_map(
             lambda *parts: jax.make_array_from_single_device_arrays(
-                (n_agents, *parts[0].shape[1:]), sharding, list(parts)
+                (n_agents, *parts[0].shape[1:]), self.sharding, list(parts)
             ),
             *outs,
         )
 
-    return on_each_device
+    def _each(self, xs, hps, env_params):
+        n = jax.tree_util.tree_leaves(xs)[0].shape[0]
+        if n == 1:
+            return self.program(xs, hps, env_params)
+        outs = [self.program(x, hp, env_params) for x, hp in _split((xs, hps), n)]
+        return _join(outs)
+
+
+@functools.partial(jax.jit, static_argnums=1)
+def _split(tree, n: int):
+    """``n`` one-agent slices of a tree with a leading agents' axis, in one dispatch."""
+    return tuple(jax.tree_util.tree_map(lambda x, i=i: x[i : i + 1], tree) for i in range(n))
+
+
+@jax.jit
+def _join(parts):
+    return jax.tree_util.tree_map(lambda *p: jnp.concatenate(p), *parts)
 
 
 @functools.lru_cache(maxsize=4)
 def compiled_rescore(sharding=None):
-    """``ppo.rescore`` over the agents (``over_agents``): run after each refit of the
+    """``ppo.rescore`` over the agents (``OverAgents``): run after each refit of the
     calibration map (built once, so that each refit reuses the compiled program)."""
-    return over_agents(rescore, sharding)
+    return OverAgents(rescore, sharding)
 
 
 @functools.lru_cache(maxsize=8)
 def compiled_train(config: TrainConfig, sharding=None):
-    """``init`` and ``run_chunk`` over the agents (``over_agents``; ``init`` unsharded) for a
+    """``init`` and ``run_chunk`` over the agents (``OverAgents``; ``init`` unsharded) for a
     static config, built once per process so repeated runs (a selector in a grid search, a
     rerun) reuse compiled programs."""
     init, run_chunk = make_train(config)
-    return over_agents(init), over_agents(run_chunk, sharding)
+    return OverAgents(init), OverAgents(run_chunk, sharding)
 
 
 def agent_sharding(devices: int, n_agents: int):
