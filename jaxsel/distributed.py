@@ -61,33 +61,37 @@ def cluster_from(coordinator=None, num_processes=None, process_id=None, timeout=
     """The ``Cluster`` that flags (else ``JAX_COORDINATOR_ADDRESS``, ``JAX_NUM_PROCESSES``,
     ``JAX_PROCESS_ID``) describe, checked; None where none of them is set (one process)."""
     coordinator = coordinator or os.environ.get(COORDINATOR_ENV) or None
-    num_processes = _int_or_env(num_processes, NUM_PROCESSES_ENV, "--num-processes")
-    process_id = _int_or_env(process_id, PROCESS_ID_ENV, "--process-id")
+    num_processes = _int_or_env(num_processes, NUM_PROCESSES_ENV, "num_processes")
+    process_id = _int_or_env(process_id, PROCESS_ID_ENV, "process_id")
     if coordinator is None and num_processes is None and process_id is None:
         return None
     if coordinator is None or num_processes is None or process_id is None:
         raise JaxselError(
-            "a multi-process run needs all of --coordinator HOST:PORT, --num-processes N and "
-            "--process-id I (or JAX_COORDINATOR_ADDRESS, JAX_NUM_PROCESSES, JAX_PROCESS_ID)"
+            "a multi-process run needs all of coordinator HOST:PORT, num_processes N and "
+            "process_id I (or JAX_COORDINATOR_ADDRESS, JAX_NUM_PROCESSES, JAX_PROCESS_ID)",
+            mentions=("coordinator", "num_processes", "process_id"),
         )
     host, sep, port = coordinator.rpartition(":")
     if not sep or not host or not port.isdigit() or not 0 < int(port) < 65535:
         raise JaxselError(
-            f"--coordinator must be HOST:PORT with a port below 65535, got {coordinator!r}"
+            f"coordinator must be HOST:PORT with a port below 65535, got {coordinator!r}",
+            "coordinator",
         )
     if num_processes < 1:
-        raise JaxselError(f"--num-processes must be at least 1, got {num_processes}")
+        raise JaxselError(f"num_processes must be at least 1, got {num_processes}", "num_processes")
     if not 0 <= process_id < num_processes:
         raise JaxselError(
-            f"--process-id must lie in 0..{num_processes - 1} (--num-processes {num_processes}), "
-            f"got {process_id}"
+            f"process_id must lie in 0..{num_processes - 1} (num_processes {num_processes}), "
+            f"got {process_id}",
+            "process_id",
+            mentions=("num_processes",),
         )
     if not timeout > 0:
-        raise JaxselError(f"--distributed-timeout must be positive, got {timeout}")
+        raise JaxselError(f"timeout must be positive, got {timeout}", "timeout")
     return Cluster(coordinator, num_processes, process_id, float(timeout))
 
 
-def _int_or_env(value, env, flag):
+def _int_or_env(value, env, param):
     if value is not None:
         return value
     text = os.environ.get(env)
@@ -96,7 +100,7 @@ def _int_or_env(value, env, flag):
     try:
         return int(text)
     except ValueError:
-        raise JaxselError(f"{env} (for {flag}) must be an integer, got {text!r}") from None
+        raise JaxselError(f"{env} (for {param}) must be an integer, got {text!r}") from None
 
 
 # --------------------------------------------------------------------------- joining
@@ -328,14 +332,16 @@ def global_devices(count: int | None) -> list:
     count = len(available) if count is None else count
     if count > len(available):
         raise JaxselError(
-            f"--devices {count}: only {len(available)} device(s) in the global mesh of "
+            f"devices {count}: only {len(available)} device(s) in the global mesh of "
             f"{n_proc} process(es) (on CPU, more per process: "
-            "XLA_FLAGS=--xla_force_host_platform_device_count=N)"
+            "XLA_FLAGS=--xla_force_host_platform_device_count=N)",
+            "devices",
         )
     if count % n_proc:
         raise JaxselError(
-            f"--devices {count} does not split evenly over {n_proc} processes: give a multiple "
-            f"of {n_proc}"
+            f"devices {count} does not split evenly over {n_proc} processes: give a multiple "
+            f"of {n_proc}",
+            "devices",
         )
     per = count // n_proc
     by_process: dict[int, list] = {}

@@ -4,23 +4,32 @@ entry point renames it to the flag that set it (``JaxselError.renamed``)."""
 
 from __future__ import annotations
 
+import re
+
 
 class JaxselError(ValueError):
     """A problem with the user's input or files; its message is one line naming the problem.
     ``param``: the parameter the message opens with, where it is about one."""
 
-    def __init__(self, message: str, param: str | None = None):
+    def __init__(self, message: str, param: str | None = None, *, mentions: tuple = ()):
         super().__init__(message)
         self.param = param
+        self.mentions = tuple(mentions)  # other parameters the message names, as whole words
 
     def renamed(self, names: dict) -> JaxselError:
-        """This error with its parameter called as the caller knows it (``names``: parameter →
-        a flag, an estimator's parameter); itself where ``names`` does not hold it."""
-        new = names.get(self.param) if self.param else None
+        """This error with its parameters called as the caller knows them (``names``:
+        parameter → a flag, an estimator's parameter): the one it opens with and those it
+        ``mentions``; itself where ``names`` holds none of them."""
         message = str(self)
-        if new is None or not message.startswith(self.param):
+        new = names.get(self.param) if self.param else None
+        if new is not None and message.startswith(self.param):
+            message = new + message[len(self.param) :]
+        for name in self.mentions:
+            if name in names:
+                message = re.sub(rf"(?<![\w-]){re.escape(name)}(?![\w-])", names[name], message)
+        if message == str(self):
             return self
-        return JaxselError(new + message[len(self.param) :], new)
+        return JaxselError(message, new or self.param)
 
 
 class JaxselWarning(UserWarning):

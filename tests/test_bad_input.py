@@ -302,6 +302,12 @@ def test_apply_refuses_mismatched_table(mask_file, tmp_path, capsys):
     err = run_cli(apply_cli.main, ["--mask", path, "--data", data_csv, "--out", out], capsys)
     assert "does not know: extra" in err and not out.exists()
     err = run_cli(
+        apply_cli.main,
+        ["--mask", path, "--data", data_csv, "--out", out, "--keep", "nosuch"],
+        capsys,
+    )
+    assert "error: --keep names column(s) not in the table: nosuch" in err and not out.exists()
+    err = run_cli(
         apply_cli.main, ["--mask", tmp_path / "none.json", "--data", data_csv, "--out", out], capsys
     )
     assert "mask file not found" in err
@@ -309,7 +315,8 @@ def test_apply_refuses_mismatched_table(mask_file, tmp_path, capsys):
     err = run_cli(
         apply_cli.main, ["--mask", path, "--data", data_csv, "--out", out, "--k", "1"], capsys
     )
-    assert err.endswith("has no front (it was not trained with --front); drop --k")
+    assert "error: --k: mask file" in err  # the library's parameter k, named as the flag
+    assert err.endswith("has no front (it was not trained with a front)")
     assert not out.exists()
 
 

@@ -189,6 +189,22 @@ def test_bad_cluster_flags_are_refused(files, capsys, extra, message):
     assert message in err and err.startswith("error: ") and err.count("\n") == 1
 
 
+def test_the_library_names_its_parameters_and_the_cli_its_flags(monkeypatch):
+    from jaxsel import distributed
+    from jaxsel.errors import JaxselError
+
+    for env_name in ("JAX_COORDINATOR_ADDRESS", "JAX_NUM_PROCESSES", "JAX_PROCESS_ID"):
+        monkeypatch.delenv(env_name, raising=False)
+    with pytest.raises(JaxselError) as exc:
+        distributed.cluster_from("127.0.0.1:9", 2, 5)
+    assert str(exc.value) == "process_id must lie in 0..1 (num_processes 2), got 5"
+    assert str(exc.value.renamed(train_cli.FLAGS)) == (
+        "--process-id must lie in 0..1 (--num-processes 2), got 5"
+    )
+    with pytest.raises(JaxselError, match="needs all of coordinator HOST:PORT, num_processes N"):
+        distributed.cluster_from(process_id=0)
+
+
 def test_an_unreachable_coordinator_is_refused_after_the_timeout(files, capsys):
     port = launch.free_port_pair()  # nobody listens there
     argv = [

@@ -18,7 +18,7 @@ from jaxsel.io.export import at_front_point, load_mask
 from jaxsel.io.tables import select_columns, write_columns_csv
 
 
-@cli_main
+@cli_main(flags={"keep": "--keep", "k": "--k"})
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m jaxsel.apply", description=__doc__.splitlines()[0])
     ap.add_argument("--mask", required=True, help="mask.json written by jaxsel.train")

@@ -34,6 +34,10 @@ FLAGS = flag_names() | {
     "resume": "--resume",
     "devices": "--devices",
     "front_lambdas": "--front-lambdas",
+    "coordinator": "--coordinator",
+    "num_processes": "--num-processes",
+    "process_id": "--process-id",
+    "timeout": "--distributed-timeout",
 }
 
 __all__ = ["build_parser", "dataset_from_args", "main", "spec_from_args", "summary_text"]

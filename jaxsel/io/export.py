@@ -148,11 +148,11 @@ def at_front_point(doc: dict, k: int, where: str = "mask") -> dict:
     errors for a mask without a front, or a front without that size)."""
     front = doc.get("front")
     if not front:
-        raise JaxselError(f"{where} has no front (it was not trained with --front); drop --k")
+        raise JaxselError(f"k: {where} has no front (it was not trained with a front)", "k")
     points = [p for p in front if p["k"] == k]
     if not points:
         sizes = ", ".join(str(p["k"]) for p in front)
-        raise JaxselError(f"{where}'s front has no point with k = {k} (its sizes: {sizes})")
+        raise JaxselError(f"k: {where}'s front has no point with k = {k} (its sizes: {sizes})", "k")
     chosen = set(points[0]["selected"])
     mask = [n in chosen for n in doc["feature_names"]]
     return doc | {

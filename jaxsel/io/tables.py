@@ -30,13 +30,16 @@ def select_columns(doc: dict, columns: dict, keep=()) -> dict:
         raise JaxselError(f"the table lacks {len(missing)} of the mask's features: {shown}")
     unknown_keep = [k for k in keep if k not in columns]
     if unknown_keep:
-        raise JaxselError(f"--keep column(s) not in the table: {', '.join(unknown_keep)}")
+        raise JaxselError(
+            f"keep names column(s) not in the table: {', '.join(unknown_keep)}", "keep"
+        )
     known = set(known_columns(doc))
     carried = [c for c in columns if c in known and c not in keep and c not in names]
     extra = [c for c in columns if c not in names and c not in keep and c not in known]
     if extra:
         raise JaxselError(
-            f"the table has columns the mask does not know: {', '.join(extra[:5])} (list non-feature columns with --keep)"
+            f"the table has columns the mask does not know: {', '.join(extra[:5])} (name "
+            "the non-feature columns to keep)"
         )
     return {k: columns[k] for k in (*keep, *carried)} | {n: columns[n] for n in doc["selected"]}
 
