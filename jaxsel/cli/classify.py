@@ -101,7 +101,12 @@ def main(argv=None):
             f.save(Path(args.out) / f"classifier_seed{f.config.seed}")
     if args.json:
         write_json(args.json, result)
-    print(f"CNN-LSTM on {len(doc['selected'])} features: {', '.join(doc['selected'])}")
+    _print_report(result, args.json)
+
+
+def _print_report(result: dict, json_path) -> None:
+    reports, macro = result["runs"], np.array([r["macro_f"] for r in result["runs"]])
+    print(f"CNN-LSTM on {len(result['selected'])} features: {', '.join(result['selected'])}")
     for r in reports:
         labels = ", ".join(f"{k} {v:.3f}" for k, v in r["per_label_f"].items())
         print(
@@ -113,8 +118,8 @@ def main(argv=None):
         print("note: these data are not the ones the mask was selected on (fingerprint differs)")
     if len(reports) > 1:
         print(f"macro F {macro.mean():.4f} ± {macro.std():.4f} over {len(reports)} seeds")
-    if args.json:
-        print(f"wrote {args.json}")
+    if json_path:
+        print(f"wrote {json_path}")
 
 
 if __name__ == "__main__":

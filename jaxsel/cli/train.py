@@ -207,9 +207,31 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def spec_from_args(args) -> RunSpec:
+    """The run's spec from the flags over the ``--config`` TOML's sections, validated."""
     check_seed(args.seed)
     doc = load_toml(args.config) if args.config else {}
-    train_kw = dict(doc.get("train", {}))
+    selection = selection_from(args, doc.get("selection", {}))
+    weights = RewardWeights.default(**doc.get("reward", {}))
+    grid = _grid_from(args, weights)
+    if selection.front_polish_fits and "count_penalty" not in grid:
+        raise JaxselError("--front-polish-fits polishes a front's points: add --front")
+    if args.devices is not None and args.devices < 1:
+        raise JaxselError(f"--devices must be at least 1, got {args.devices}")
+    spec = RunSpec(
+        config=_train_config_from(args, doc.get("train", {})),
+        base=_hyperparams_from(args, doc.get("ppo", {})),
+        grid=grid,
+        seeds=parse_seeds(args.seeds) if args.seeds else [args.seed],
+        weights=weights,
+        reward_config=_reward_config_from(args, doc.get("reward_rows", {})),
+        selection=selection,
+        devices=1 if args.devices is None else args.devices,
+    )
+    return spec.validate()
+
+
+def _train_config_from(args, section: dict) -> TrainConfig:
+    train_kw = dict(section)
     if isinstance(train_kw.get("hidden"), list):
         train_kw["hidden"] = tuple(train_kw["hidden"])
     for flag in ("total_steps", "num_envs", "patience"):
@@ -220,8 +242,11 @@ def spec_from_args(args) -> RunSpec:
     except TypeError as exc:
         raise JaxselError(f"bad [train] config: {exc}") from None
     config.validate()
-    selection = selection_from(args, doc.get("selection", {}))
-    reward_rows = dict(doc.get("reward_rows", {}))
+    return config
+
+
+def _reward_config_from(args, section: dict) -> RewardConfig:
+    reward_rows = dict(section)
     if args.judge is not None:
         reward_rows["judge"] = args.judge
     if args.judge_params is not None:
@@ -233,18 +258,24 @@ def spec_from_args(args) -> RunSpec:
             f"reward_rows judge must be 'rf' or module:Class, got {reward_rows['judge']!r}"
         )
     try:
-        reward_config = RewardConfig(**reward_rows, seed=args.seed).validate()
+        return RewardConfig(**reward_rows, seed=args.seed).validate()
     except TypeError as exc:
         raise JaxselError(f"bad [reward_rows] config: {exc}") from None
-    ppo_kw = dict(doc.get("ppo", {}))
+
+
+def _hyperparams_from(args, section: dict) -> Hyperparams:
+    ppo_kw = dict(section)
     for flag, field in (("lr", "lr"), ("clip", "clip_eps"), ("ent_coef", "ent_coef")):
         if getattr(args, flag) is not None:
             ppo_kw[field] = getattr(args, flag)
     for k, v in ppo_kw.items():
         if isinstance(v, bool) or not isinstance(v, int | float):
             raise JaxselError(f"[ppo] {k} must be a number, got {v!r}")
-    base = Hyperparams(**{k: float(v) for k, v in ppo_kw.items()}).validate()
-    weights = RewardWeights.default(**doc.get("reward", {}))
+    return Hyperparams(**{k: float(v) for k, v in ppo_kw.items()}).validate()
+
+
+def _grid_from(args, weights: RewardWeights) -> dict:
+    """``--grid``, with ``--front``'s count penalties as one more axis."""
     grid = parse_grid(args.grid)
     if args.front or args.front_lambdas:
         if "count_penalty" in grid:
@@ -254,22 +285,7 @@ def spec_from_args(args) -> RunSpec:
             if args.front_lambdas
             else front_lambdas(weights.count_penalty)
         )
-    if selection.front_polish_fits and "count_penalty" not in grid:
-        raise JaxselError("--front-polish-fits polishes a front's points: add --front")
-    seeds = parse_seeds(args.seeds) if args.seeds else [args.seed]
-    if args.devices is not None and args.devices < 1:
-        raise JaxselError(f"--devices must be at least 1, got {args.devices}")
-    spec = RunSpec(
-        config=config,
-        base=base,
-        grid=grid,
-        seeds=seeds,
-        weights=weights,
-        reward_config=reward_config,
-        selection=selection,
-        devices=1 if args.devices is None else args.devices,
-    )
-    return spec.validate()
+    return grid
 
 
 def selection_from(args, section: dict) -> SelectionConfig:

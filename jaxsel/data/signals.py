@@ -97,13 +97,7 @@ def dataset_from_signals(
     if not 0 <= test_salt_pepper < 1:
         raise JaxselError(f"salt-and-pepper fraction must lie in [0, 1), got {test_salt_pepper}")
     fs = log.sample_rate_hz
-    if not fs > 0:
-        raise JaxselError(f"sample rate must be positive, got {fs}")
-    sos = None
-    if cutoff_hz is not None:
-        if not 0 < cutoff_hz < fs / 2:
-            raise JaxselError(f"low-pass cutoff {cutoff_hz} Hz must lie in (0, {fs / 2}) Hz")
-        sos = sps.butter(filter_order, cutoff_hz, btype="low", fs=fs, output="sos")
+    sos = _low_pass(fs, cutoff_hz, filter_order)
     groups = log.channel_groups(axes)
     runs = _sliced_runs(log, groups, slice_len, stride, seed, test_salt_pepper)
     run_col = np.concatenate([np.full(len(r.starts), r.run) for r in runs]).astype(np.int64)
@@ -142,6 +136,17 @@ def dataset_from_signals(
         },
     )
     return validate(ds)
+
+
+def _low_pass(fs: float, cutoff_hz: float | None, order: int):
+    """The Butterworth low-pass's second-order sections, or None without a cutoff."""
+    if not fs > 0:
+        raise JaxselError(f"sample rate must be positive, got {fs}")
+    if cutoff_hz is None:
+        return None
+    if not 0 < cutoff_hz < fs / 2:
+        raise JaxselError(f"low-pass cutoff {cutoff_hz} Hz must lie in (0, {fs / 2}) Hz")
+    return sps.butter(order, cutoff_hz, btype="low", fs=fs, output="sos")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -234,6 +234,20 @@ def fit_classifier(dataset: Dataset, feature_names, config: ClassifierConfig | N
     return fit_classifiers(dataset, feature_names, config, seeds=(config.seed,))[0]
 
 
+def _epoch(v_step, params, opt_state, data, rngs, batch_size: int):
+    """One epoch of every seed's minibatches (each seed its own shuffle); the mean losses."""
+    X, fit_idx, y_fit = data
+    n_batches = len(fit_idx) // batch_size
+    order = np.stack([r.permutation(len(fit_idx)) for r in rngs])
+    order = order[:, : n_batches * batch_size].reshape(len(rngs), n_batches, -1)
+    losses = []
+    for b in range(n_batches):
+        batch = jnp.asarray(order[:, b])
+        params, opt_state, loss = v_step(params, opt_state, X, fit_idx[batch], y_fit[batch])
+        losses.append(loss)
+    return params, opt_state, np.asarray(jnp.stack(losses).mean(0))
+
+
 def fit_classifiers(dataset: Dataset, feature_names, config: ClassifierConfig | None, seeds):
     """One CNN-LSTM per seed, trained side by side as one vmapped program.
 
@@ -261,7 +275,6 @@ def fit_classifiers(dataset: Dataset, feature_names, config: ClassifierConfig | 
     v_step = jax.vmap(step, in_axes=(0, 0, None, 0, 0))
     rngs = [np.random.default_rng([s, 5]) for s in seeds]
     S = len(seeds)
-    n_batches = len(fit_idx) // config.batch_size
     v_predict = jax.vmap(lambda p, i: predict(p, X, i), in_axes=(0, None))
     fit_idx_d = jnp.asarray(fit_idx)
     y_val = ds.y[val_idx[:, -1]]
@@ -272,14 +285,9 @@ def fit_classifiers(dataset: Dataset, feature_names, config: ClassifierConfig | 
     stopped = np.zeros(S, dtype=bool)
     history = [[] for _ in range(S)]
     for e in range(1, config.max_epochs + 1):
-        order = np.stack([r.permutation(len(fit_idx)) for r in rngs])
-        order = order[:, : n_batches * config.batch_size].reshape(S, n_batches, -1)
-        losses = []
-        for b in range(n_batches):
-            batch = jnp.asarray(order[:, b])
-            params, opt_state, loss = v_step(params, opt_state, X, fit_idx_d[batch], y_fit[batch])
-            losses.append(loss)
-        loss = np.asarray(jnp.stack(losses).mean(0))
+        params, opt_state, loss = _epoch(
+            v_step, params, opt_state, (X, fit_idx_d, y_fit), rngs, config.batch_size
+        )
         preds = _predict_many(v_predict, params, val_idx)
         for s in np.flatnonzero(~stopped):
             val_f = float(

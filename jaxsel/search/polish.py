@@ -1,7 +1,12 @@
 """The RF-verified polish of the selected subset: a local search of single-feature flips, then
 swaps, each move first screened by the judge's own first trees and judged in full only when
 promising, within a budget of RF fits; an add must beat the judge's noise and be backed by a
-second forest; at the end each feature the search added is judged once more for a drop."""
+second forest; at the end each feature the search added is judged once more for a drop.
+
+Why a screen and not the calibrated proxy orders the moves: on the robot data the proxy ranks
+noise columns first among adds (an uncorrelated column dilutes the correlation penalty more
+than it costs the proxy's score, not the forest's), so a proxy-ordered search spent a quarter
+of its fits judging them."""
 
 from __future__ import annotations
 
@@ -68,12 +73,8 @@ def rf_polish(
     only rise): a later add can make an earlier one redundant, and the screen, or the budget's
     end, may have left that drop unjudged. ``fixed_size``: only swaps, from the start, and no
     recheck, so the subset keeps its size. Returns (subset, fits spent, screens and
-    confirmations included).
-
-    Why a screen and not the calibrated proxy: on the robot data the proxy ranks noise
-    columns first among adds (an uncorrelated column dilutes the correlation penalty more than
-    it costs the proxy's score, not the forest's), so a proxy-ordered search spent a quarter of
-    its fits judging them."""
+    confirmations included). Why a screen and not the calibrated proxy orders the moves: the
+    module's docstring."""
     cfg = config
     mask = np.array(mask, dtype=bool)
     current = float(reward.rf_reward(mask[None])["reward"][0])

@@ -86,14 +86,7 @@ def select(
         reward, runner, env_params, hidden, seeds, n_random, verify_top, k, groups, spaces, lams
     )
     reward.rf_metrics(to_columns(np.concatenate([top for top, _ in shortlists])))
-    agents, winners = [], {}
-    for a, (top, n_candidates) in enumerate(shortlists):
-        bar.set_postfix_str(f"agent {a}: RF check")
-        agents.append({"agent": a, **pick(spaces[lams[a]], top, n_candidates)})
-        bar.update(1)
-        w = winners.get(lams[a])
-        if w is None or agents[-1]["rf_reward"] > w[0]:
-            winners[lams[a]] = (agents[-1]["rf_reward"], a, agents[-1]["mask"])
+    agents, winners = _verified(shortlists, spaces, lams, bar)
     config = PolishConfig(max_fits=polish_fits, fixed_size=k is not None)
     if groups is not None:  # a handful of group moves: each judged before one is taken
         config = dataclasses.replace(config, judge_every_move=True)
@@ -118,6 +111,20 @@ def select(
         by_own = reward.rf_reward(np.stack([p.mask for p in points]))["reward"]
         chosen = points[int(np.argmax(by_own))]
     return dataclasses.replace(chosen, front=points)
+
+
+def _verified(shortlists, spaces, lams, bar) -> tuple[list[dict], dict]:
+    """Each agent's shortlist RF-verified under its own λ (``pick``), and per λ the best
+    agent's (RF reward, agent, mask)."""
+    agents, winners = [], {}
+    for a, (top, n_candidates) in enumerate(shortlists):
+        bar.set_postfix_str(f"agent {a}: RF check")
+        agents.append({"agent": a, **pick(spaces[lams[a]], top, n_candidates)})
+        bar.update(1)
+        w = winners.get(lams[a])
+        if w is None or agents[-1]["rf_reward"] > w[0]:
+            winners[lams[a]] = (agents[-1]["rf_reward"], a, agents[-1]["mask"])
+    return agents, winners
 
 
 def _shortlists(
