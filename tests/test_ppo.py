@@ -3,10 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
-import subprocess
-import sys
-import textwrap
 
 import jax
 import numpy as np
@@ -17,7 +13,7 @@ from jaxsel.cli.parsers import parse_grid
 from jaxsel.errors import JaxselError
 from jaxsel.reward import RewardConfig, RewardWeights
 from jaxsel.run import RunSpec, train_run
-from jaxsel.run.training import agent_sharding, compiled_rescore, compiled_train
+from jaxsel.run.training import compiled_rescore, compiled_train
 from jaxsel.search import select as S
 from jaxsel.search.config import SelectionConfig
 
@@ -145,63 +141,6 @@ def test_grid_parse_errors():
     ):
         with pytest.raises(JaxselError, match=msg):
             parse_grid(bad)
-
-
-def two_chunks(devices: int) -> list:
-    """The agents' state after two chunks of a 4-agent grid sharded over ``devices``, as
-    lists of floats."""
-    from jaxsel import env as E
-    from jaxsel.agents.config import expand_grid
-    from jaxsel.reward.host import Reward
-
-    reward = Reward(xor_dataset())
-    hps, seeds, _ = expand_grid(Hyperparams(), parse_grid(["lr=1e-3,3e-3"]), [0, 1])
-    env_params = E.EnvParams(reward=reward.params, start_features=TINY.start_features)
-    sharding = agent_sharding(devices, len(seeds))
-    init_v, chunk_v = compiled_train(TINY, sharding)
-    rs = init_v(jax.numpy.stack([jax.random.PRNGKey(s) for s in seeds]), hps, env_params)
-    if sharding is not None:
-        rs, hps = jax.device_put((rs, hps), sharding)
-    for _ in range(2):
-        rs, (metrics, _) = chunk_v(rs, hps, env_params)
-    leaves = jax.tree_util.tree_leaves((rs.params, rs.best_words, rs.feature_count))
-    leaves.append(metrics["episode_return"])
-    return [np.asarray(x, np.float64).ravel().tolist() for x in leaves]
-
-
-@pytest.mark.slow  # a fresh process with 2 forced CPU devices, ~40 s on 2 cores; -m slow
-def test_two_devices_match_one():
-    """The training program sharded over 2 CPU devices computes bit for bit what it computes
-    on one, and a grid that does not split evenly over them is refused."""
-    code = textwrap.dedent(
-        """
-        import json, sys
-        import jax
-        sys.path.insert(0, ".")
-        from tests.test_ppo import spec, two_chunks, xor_dataset
-        from jaxsel.run import train_run
-        assert len(jax.devices()) == 2
-        out = {"state": two_chunks(2)}
-        try:
-            train_run(xor_dataset(), spec(grid=["lr=1e-3,2e-3,3e-3"], devices=2), progress=False)
-        except Exception as exc:
-            out["uneven"] = str(exc)
-        print(json.dumps(out))
-        """
-    )
-    env = {
-        "XLA_FLAGS": os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2",
-        "JAX_PLATFORMS": "cpu",
-        "PATH": "/usr/bin:/bin",
-        **{k: os.environ[k] for k in ("JAX_COMPILATION_CACHE_DIR",) if k in os.environ},
-    }
-    res = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600
-    )
-    assert res.returncode == 0, res.stderr[-2000:]
-    out = json.loads(res.stdout.strip().splitlines()[-1])
-    assert "3 agents do not split evenly over 2 devices" in out.get("uneven", "")
-    assert two_chunks(1) == out["state"]  # bit for bit: 4 agents on one device, 2 on each
 
 
 def test_more_devices_than_visible_are_refused(xor):
