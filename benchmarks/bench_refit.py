@@ -43,19 +43,22 @@ FITS: list[dict] = []
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--smoke", action="store_true", help="a tiny budget, for the smoke test")
+    ap.add_argument(
+        "--smoke", action="store_true", help="2 folds, one lr, a tiny budget: the smoke test"
+    )
     ap.add_argument("--json")
     args = ap.parse_args(argv)
     print(machine_line())
     X, y = load_breast_cancer(return_X_y=True)
-    steps = 2_048 if args.smoke else 8_192
+    steps = 512 if args.smoke else 8_192
     pipe = Pipeline(
         [
             ("select", TimedSelector(total_steps=steps, polish_fits=4, random_state=0)),
             ("clf", RandomForestClassifier(100, random_state=0)),
         ]
     )
-    search = GridSearchCV(pipe, {"select__lr": [1e-3, 3e-3]}, cv=3, n_jobs=1)
+    lrs = [1e-3] if args.smoke else [1e-3, 3e-3]
+    search = GridSearchCV(pipe, {"select__lr": lrs}, cv=2 if args.smoke else 3, n_jobs=1)
     search.fit(X, y)
     for i, f in enumerate(FITS):
         label = "refit on all rows" if i == len(FITS) - 1 else f"fold fit {i + 1}"

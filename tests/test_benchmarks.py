@@ -150,6 +150,20 @@ def test_bench_end_to_end_smoke(tmp_path):
         assert r["ratio_is_lower_bound"] == (r["sb3_rf_s"] is None)
 
 
+@pytest.mark.slow  # three fits of their own shapes, ~60 s on 2 cores; run with -m slow
+def test_bench_refit_times_every_fit(tmp_path):
+    out = tmp_path / "r.json"
+    stdout = _run("bench_refit.py", "--json", out)
+    doc = json.loads(out.read_text())
+    fits = doc["fits"]
+    assert [f["rows"] for f in fits[:2]] == [284, 285] and fits[-1]["rows"] == 569
+    summary = doc["summary"]
+    assert summary["first_fit_s"] == fits[0]["seconds"]
+    assert summary["later_fold_fit_s_mean"] == fits[1]["seconds"]
+    assert summary["refit_s"] == fits[-1]["seconds"] > 0
+    assert "fold fit 2: 285 rows" in stdout and "refit on all rows: 569 rows" in stdout
+
+
 @pytest.mark.slow  # a fresh process: ~30 s of imports and compiles on 2 cores
 def test_bench_cli_times_a_fresh_process(tmp_path):
     out = tmp_path / "c.json"
