@@ -4,7 +4,8 @@
 
 All on the robot data (all loads) with the uncalibrated proxy reward, the same TrainConfig
 (32 envs × 16 steps per update) and the same env steps per agent. The grid: one jitted
-program (``jaxsel.run.training.compiled_train``, the agents one after another) for the 27 agents. Sequential: the same code, one
+program (``jaxsel.run.training.compiled_train``, the agents one after another) for the 27
+agents. Sequential: the same code, one
 agent at a time, 27 times in one process (compiled once, reused: the fairest case for
 sequential) — plus what 27 separate CLI invocations would add, one compile each, from the
 measured single-agent compile time. SB3: one PPO run (32 DummyVecEnv envs, matched
@@ -32,6 +33,7 @@ from jaxsel.reward.host import Reward  # noqa: E402
 
 GRID = {"lr": [1e-4, 1e-3, 1e-2], "clip_eps": [0.2, 0.3, 0.4]}
 SEEDS = [0, 1, 2]
+SMOKE_GRID, SMOKE_SEEDS = {"lr": [1e-3, 1e-2]}, [0, 1]  # 4 agents
 
 
 def run_program(reward, config: TrainConfig, hps, seeds) -> tuple[float, float]:
@@ -59,7 +61,8 @@ def main(argv=None):
         checkpoint_every=0,
     )
     steps = config.num_envs * config.num_steps * config.updates_per_chunk  # per chunk, agent
-    hps, seeds, rows = expand_grid(Hyperparams(), GRID, SEEDS)
+    grid, seed_list = (SMOKE_GRID, SMOKE_SEEDS) if args.smoke else (GRID, SEEDS)
+    hps, seeds, rows = expand_grid(Hyperparams(), grid, seed_list)
     n = len(seeds)
     grid_first, grid_rest = run_program(reward, config, hps, seeds)
     grid_rate = n * steps * (chunks - 1) / grid_rest
@@ -79,7 +82,7 @@ def main(argv=None):
         {"system": "jaxsel grid (one program)", "seconds": grid_s, "compile_s": grid_first},
         {"system": "jaxsel sequential (one process)", "seconds": seq_s, "compile_s": seq_compile},
         {
-            "system": "jaxsel sequential (27 CLI calls: + 27 compiles)",
+            "system": f"jaxsel sequential ({n} CLI calls: + {n} compiles)",
             "seconds": seq_s + n * seq_compile,
             "compile_s": n * seq_compile,
         },
@@ -90,11 +93,11 @@ def main(argv=None):
         sb3_rate = None
         print("stable-baselines3/gymnasium not installed (pip install -e '.[bench]'): no SB3 row")
     if not args.no_sb3 and sb3_rate is not None:
-        sb3_steps = min(steps * chunks, 512 if args.smoke else 8192)
+        sb3_steps = min(steps * chunks, 256 if args.smoke else 8192)
         rate = sb3_rate(reward, 32, sb3_steps)
         records.append(
             {
-                "system": f"SB3 × 27 (one run of {sb3_steps} steps measured, scaled)",
+                "system": f"SB3 × {n} (one run of {sb3_steps} steps measured, scaled)",
                 "seconds": total_steps / rate,
                 "compile_s": None,
             }

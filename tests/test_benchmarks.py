@@ -109,13 +109,13 @@ def _run(script, *args, timeout=900):
     return res.stdout
 
 
-@pytest.mark.slow  # ~35 s of compiles on 2 cores; run with -m slow
+@pytest.mark.slow  # ~40 s of compiles and SB3 on 2 cores; run with -m slow
 def test_bench_grid_smoke(tmp_path):
     out = tmp_path / "g.json"
     stdout = _run("bench_grid.py", "--json", out)
     *records, summary = json.loads(out.read_text())
-    assert summary["agents"] == 27
-    total = 27 * summary["steps_per_agent"]
+    assert summary["agents"] == 4  # --smoke's grid: 2 lr × 2 seeds
+    total = 4 * summary["steps_per_agent"]
     seconds = {r["system"]: r["seconds"] for r in records}
     grid_s = total / summary["grid_steps_per_s"]
     seq_s = total / summary["sequential_steps_per_s"]
