@@ -6,9 +6,8 @@ All on the robot data (all loads) with the uncalibrated proxy reward, the same T
 (32 envs × 16 steps per update) and the same env steps per agent. The grid: one jitted
 program (``jaxsel.run.training.compiled_train``, the agents one after another) for the 27
 agents. Sequential: the same code, one
-agent at a time, 27 times in one process (compiled once, reused: the fairest case for
-sequential) — plus what 27 separate CLI invocations would add, one compile each, from the
-measured single-agent compile time. SB3: one PPO run (32 DummyVecEnv envs, matched
+agent at a time, 27 times in one process (the same one-agent program, reused) — plus what 27
+separate CLI invocations would add, one compile each, from the measured compile time. SB3: one PPO run (32 DummyVecEnv envs, matched
 hyperparameters) of the same length is measured and scaled × 27, which the table says.
 Compile is reported on its own and excluded from the rates.
 """
@@ -67,12 +66,14 @@ def main(argv=None):
     grid_first, grid_rest = run_program(reward, config, hps, seeds)
     grid_rate = n * steps * (chunks - 1) / grid_rest
     print(f"grid: {n} agents, compile + first chunk {grid_first:.1f} s, then {grid_rest:.1f} s")
-    seq_rest, seq_compile = 0.0, None
-    for i in range(n):  # the first call compiles; the others reuse the program
+    # The grid and a single agent run the same one-agent program: the compile one process
+    # pays is the grid's first call less one steady chunk.
+    seq_compile = grid_first - grid_rest / (chunks - 1)
+    seq_rest = 0.0
+    for i in range(n):  # the program compiled for the grid, reused
         one = jax.tree_util.tree_map(lambda x, i=i: x[i : i + 1], hps)
-        first, rest = run_program(reward, config, one, [seeds[i]])
+        _, rest = run_program(reward, config, one, [seeds[i]])
         seq_rest += rest
-        seq_compile = first if seq_compile is None else seq_compile
     seq_rate = n * steps * (chunks - 1) / seq_rest
     # steady-state seconds for the whole job (all chunks), at the measured rates
     total_steps = n * steps * chunks
