@@ -249,8 +249,8 @@ class OverAgents:
     partitioned over devices differently from one device's, and float rounding grows through
     training), and a grid of any size compiles one program."""
 
-    def __init__(self, fn, sharding=None):
-        self.program = jax.jit(jax.vmap(fn, in_axes=(0, 0, None)))  # a block of one agent
+    def __init__(self, program, sharding=None):
+        self.program = program  # ``one_agent(fn)``
         self.sharding = sharding
 
     def __call__(self, xs, hps, env_params):
@@ -294,20 +294,34 @@ def _join(parts):
     return jax.tree_util.tree_map(lambda *p: jnp.concatenate(p), *parts)
 
 
-@functools.lru_cache(maxsize=4)
+def one_agent(fn):
+    """The jitted program of ``fn(state, hp, env_params)`` on a block of one agent."""
+    return jax.jit(jax.vmap(fn, in_axes=(0, 0, None)))
+
+
 def compiled_rescore(sharding=None):
     """``ppo.rescore`` over the agents (``OverAgents``): run after each refit of the
-    calibration map (built once, so that each refit reuses the compiled program)."""
-    return OverAgents(rescore, sharding)
+    calibration map (its program built once, so that each refit reuses the compiled one)."""
+    return OverAgents(_rescore_program(), sharding)
+
+
+@functools.lru_cache(maxsize=1)
+def _rescore_program():
+    return one_agent(rescore)
+
+
+def compiled_train(config: TrainConfig, sharding=None):
+    """``init`` and ``run_chunk`` over the agents (``OverAgents``; ``init`` unsharded) for a
+    static config. Their one-agent programs are built once per config and process, so
+    repeated runs (a selector in a grid search, a rerun) and every layout reuse them."""
+    init, run_chunk = _train_programs(config)
+    return OverAgents(init), OverAgents(run_chunk, sharding)
 
 
 @functools.lru_cache(maxsize=8)
-def compiled_train(config: TrainConfig, sharding=None):
-    """``init`` and ``run_chunk`` over the agents (``OverAgents``; ``init`` unsharded) for a
-    static config, built once per process so repeated runs (a selector in a grid search, a
-    rerun) reuse compiled programs."""
+def _train_programs(config: TrainConfig):
     init, run_chunk = make_train(config)
-    return OverAgents(init), OverAgents(run_chunk, sharding)
+    return one_agent(init), one_agent(run_chunk)
 
 
 def agent_sharding(devices: int, n_agents: int):
