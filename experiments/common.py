@@ -41,6 +41,10 @@ COMBOS = {"1": (1.0,), "1+2": (1.0, 2.0), "1+2+3": (1.0, 2.0, 3.0), "1+2+3+5": (
 PAPER_METHODS = ("skb", "rfe", "rffi")
 
 
+# The smoke mode's agents: a small network and rollout, which compile in a few seconds.
+SMOKE_NETWORK = dict(num_envs=16, num_steps=8, update_epochs=2, num_minibatches=2, hidden=(32,))
+
+
 @dataclasses.dataclass(frozen=True)
 class Mode:
     """How big an experiment run is: ``full`` (the results), ``quick`` (≤ 5 min), ``smoke``."""
@@ -52,11 +56,16 @@ class Mode:
     combos: tuple
     methods: tuple
     updates_per_chunk: int = TrainConfig.updates_per_chunk
-    polish_fits: int = SelectionConfig.polish_fits
+    selection: SelectionConfig = SelectionConfig()
+    reward_config: RewardConfig = RewardConfig(seed=0)
+    network: dict = dataclasses.field(default_factory=dict)  # TrainConfig fields, if not default
 
     def train_config(self, **kw) -> TrainConfig:
         return TrainConfig(
-            total_steps=self.ppo_steps, updates_per_chunk=self.updates_per_chunk, **kw
+            total_steps=self.ppo_steps,
+            updates_per_chunk=self.updates_per_chunk,
+            **self.network,
+            **kw,
         )
 
     @classmethod
@@ -64,13 +73,15 @@ class Mode:
         if smoke:  # the test that keeps the scripts working: seconds of work, no meaning
             mode = cls(
                 "smoke",
-                ppo_steps=2048,
+                ppo_steps=512,
                 seeds=(0,),
                 classifier=ClassifierConfig(max_epochs=1, patience=1, train_stride=8),
                 combos=("1",),
                 methods=("skb",),
                 updates_per_chunk=1,
-                polish_fits=2,
+                selection=SelectionConfig(starts=2, verify_top=2, polish_fits=2),
+                reward_config=RewardConfig(seed=0, rf_trees=20, rf_max_fit_rows=1000),
+                network=SMOKE_NETWORK,
             )
         elif quick:
             mode = cls(
@@ -179,8 +190,8 @@ def ppo_mask(combo: str, mode: Mode, results: Path) -> dict:
         grid={},
         seeds=[0],
         weights=RewardWeights.default(),
-        reward_config=RewardConfig(seed=0),
-        selection=SelectionConfig(polish_fits=mode.polish_fits),
+        reward_config=mode.reward_config,
+        selection=mode.selection,
     )
     doc = train_run(ds, spec, out=None, progress=False)
     save_mask(path, doc)
@@ -191,7 +202,7 @@ def selector_masks(combo: str, k: int, mode: Mode, results: Path) -> dict:
     """label → mask.json of every classic selector, at the PPO size k and at its own best k."""
     ds = dataset(combo)
     fp = ds.fingerprint()
-    reward = Reward(ds, config=RewardConfig(seed=0))
+    reward = Reward(ds, config=mode.reward_config)
     out = {}
     for method in mode.methods:
         for size, tag in ((k, "PPO's k"), (None, "own k")):

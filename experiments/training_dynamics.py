@@ -33,7 +33,7 @@ import numpy as np  # noqa: E402
 from jaxsel import plots  # noqa: E402
 from jaxsel.agents.config import Hyperparams  # noqa: E402
 from jaxsel.io.atomic import atomic_path, write_text  # noqa: E402
-from jaxsel.reward import RewardConfig, RewardWeights  # noqa: E402
+from jaxsel.reward import RewardWeights  # noqa: E402
 from jaxsel.run import RunSpec, train_run  # noqa: E402
 
 LRS = (1e-4, 1e-3, 1e-2)
@@ -74,7 +74,8 @@ def main(argv=None):
         grid={"lr": list(LRS), "clip_eps": list(CLIPS)},
         seeds=[0],
         weights=RewardWeights.default(),
-        reward_config=RewardConfig(seed=0),
+        reward_config=mode.reward_config,
+        selection=mode.selection,
     )
     with tempfile.TemporaryDirectory() as tmp:
         run_dir = Path(tmp) / "run"

@@ -10,10 +10,14 @@ training program in about half the time.
 from __future__ import annotations
 
 import atexit
+import contextlib
 import dataclasses
+import io
 import os
 import shutil
+import subprocess
 import tempfile
+import warnings
 
 if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
     _cache = tempfile.mkdtemp(prefix="jaxsel-test-xla-")
@@ -51,6 +55,28 @@ def robot():
     return data.robot_dataset(loads=(1.0,), seed=0)
 
 
+# The suite's training config (``test_ppo.TINY`` as a TOML): runs that share it and a table's
+# shape share compiled programs.
+TINY_TOML = """
+[train]
+num_envs = 16
+num_steps = 8
+total_steps = {total}
+update_epochs = 2
+num_minibatches = 2
+hidden = [32]
+updates_per_chunk = 2
+calibrate_every = 2
+calibration_subsets = 3
+"""
+
+
+def tiny_config(path, chunks: int):
+    """``TINY_TOML`` of ``chunks`` chunks written to ``path``."""
+    path.write_text(TINY_TOML.format(total=16 * 8 * 2 * chunks))
+    return path
+
+
 def xor_table(n=1200, seed=0):
     """Two features that predict the class only jointly, plus two pure-noise columns."""
     rng = np.random.default_rng(seed)
@@ -67,3 +93,25 @@ def xor_table(n=1200, seed=0):
         axis=1,
     )
     return X.astype(np.float32), y
+
+
+def in_process(main, args) -> subprocess.CompletedProcess:
+    """A command's ``main(argv)`` run in this process, as its process would end: the exit
+    code, stdout and stderr (warnings as the command prints them). The test process keeps
+    the compiled programs between runs; ``python -m`` itself is run by the tests that need a
+    process of their own."""
+    out, err = io.StringIO(), io.StringIO()
+    code = 0
+    with (
+        contextlib.redirect_stdout(out),
+        contextlib.redirect_stderr(err),
+        warnings.catch_warnings(record=True) as caught,
+    ):
+        warnings.simplefilter("always")
+        try:
+            main(list(map(str, args)))
+        except SystemExit as exc:
+            code = exc.code
+    for w in caught:
+        err.write(warnings.formatwarning(w.message, w.category, w.filename, w.lineno))
+    return subprocess.CompletedProcess(args, code, out.getvalue(), err.getvalue())

@@ -13,25 +13,13 @@ import time
 import numpy as np
 import pytest
 
+from jaxsel.cli import apply as apply_cli
 from jaxsel.cli import train as train_cli
 from jaxsel.errors import JaxselError
 from jaxsel.io.export import load_mask
 from jaxsel.search.config import SelectionConfig
 
-from .conftest import xor_table
-
-CONFIG = """
-[train]
-num_envs = 16
-num_steps = 8
-total_steps = {total}
-update_epochs = 2
-num_minibatches = 2
-hidden = [32]
-updates_per_chunk = 2
-calibrate_every = 2
-calibration_subsets = 3
-"""
+from .conftest import in_process, tiny_config, xor_table
 
 
 def write_table(path, n=800, seed=0):
@@ -49,9 +37,7 @@ def write_table(path, n=800, seed=0):
 def table_and_config(d, chunks: int):
     """(d, the shared table, a tiny config of ``chunks`` chunks) in folder ``d``."""
     table = write_table(d / "table.csv")
-    cfg = d / "tiny.toml"
-    cfg.write_text(CONFIG.format(total=16 * 8 * 2 * chunks))
-    return d, table, cfg
+    return d, table, tiny_config(d / "tiny.toml", chunks)
 
 
 @pytest.fixture(scope="module")
@@ -67,9 +53,8 @@ def run_args(table, cfg):
     ]  # fmt: skip
 
 
-def train(*args, check=True, **kw):
-    cmd = [sys.executable, "-m", "jaxsel.train", "--no-progress", *map(str, args)]
-    res = subprocess.run(cmd, capture_output=True, text=True, timeout=600, **kw)
+def train(*args, check=True):
+    res = in_process(train_cli.main, ["--no-progress", *args])
     if check:
         assert res.returncode == 0, res.stderr[-3000:]
     return res
@@ -145,9 +130,7 @@ def test_apply_keeps_selected_columns(finished, files, tmp_path):
     bad = tmp_path / "bad.csv"
     bad.write_text("g0,g1,label\n1,2,a\n")
     out2 = tmp_path / "nope.csv"
-    res = subprocess.run(
-        list(map(str, [*cmd[:6], bad, "--out", out2])), capture_output=True, text=True
-    )
+    res = in_process(apply_cli.main, [*cmd[3:6], bad, "--out", out2])
     assert res.returncode == 2 and "lacks" in res.stderr and not out2.exists()
 
 
@@ -158,9 +141,8 @@ def test_apply_carries_the_target_and_group_the_mask_records(finished, files, tm
 
     _, table, _ = files
     out = tmp_path / "sel.csv"
-    cmd = [sys.executable, "-m", "jaxsel.apply", "--mask", finished / "mask.json"]
-    res = subprocess.run(
-        list(map(str, [*cmd, "--data", table, "--out", out])), capture_output=True, text=True
+    res = in_process(
+        apply_cli.main, ["--mask", finished / "mask.json", "--data", table, "--out", out]
     )
     assert res.returncode == 0, res.stderr
     doc = load_mask(finished / "mask.json")
@@ -192,7 +174,13 @@ def test_resume_after_sigkill_matches_uninterrupted(files, finished):
     proc.wait()
     assert proc.returncode == -signal.SIGKILL, "the run finished before it could be killed"
     assert not (out / "mask.json").exists()
-    train(*args, "--resume")
+    res = subprocess.run(
+        [sys.executable, "-m", "jaxsel.train", "--no-progress", *map(str, args), "--resume"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert res.returncode == 0, res.stderr[-3000:]
     a = json.loads((finished / "mask.json").read_text())
     b = json.loads((out / "mask.json").read_text())
     for key in ("selected", "mask", "feature_scores", "metrics", "reward", "agents"):
@@ -236,22 +224,23 @@ def test_same_seed_same_mask_json(files, finished, tmp_path):
     assert a_prov == b_prov
 
 
-@pytest.mark.parametrize(
-    ("extra", "message"),
-    [  # a subprocess each; the in-process cases are in test_bad_input.py
-        (["--bogus"], "unrecognized arguments"),
-        (["--devices", "64"], "device"),
-    ],
-)
-def test_cli_refusals(files, tmp_path, extra, message):
+def test_cli_refusals(files, tmp_path):
+    """Exit code 2 and one line that names the problem (argparse prints its usage above it);
+    ``python -m jaxsel.train`` in a process of its own, then ``main`` in this one."""
     d, table, cfg = files
     out = tmp_path / "o"
-    res = train("--data", table, "--config", cfg, "--out", out, *extra, check=False)
-    assert res.returncode == 2
-    lines = res.stderr.strip().splitlines()
-    assert message in lines[-1]  # one line names the problem (argparse prints its usage above)
-    assert len(lines) == 1 or lines[0].startswith("usage:")
-    assert not (out / "mask.json").exists()
+    args = ["--data", table, "--config", cfg, "--out", out]
+    cmd = [sys.executable, "-m", "jaxsel.train", *map(str, args), "--bogus"]
+    by_process = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    for res, message in (
+        (by_process, "unrecognized arguments: --bogus"),
+        (train(*args, "--devices", "64", check=False), "--devices 64: 1 device(s) visible"),
+    ):
+        assert res.returncode == 2
+        lines = res.stderr.strip().splitlines()
+        assert message in lines[-1]
+        assert len(lines) == 1 or lines[0].startswith("usage:")
+        assert not (out / "mask.json").exists()
 
 
 def test_out_folder_of_another_run_is_refused(files, finished):

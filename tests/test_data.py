@@ -11,10 +11,11 @@ import pytest
 from scipy import signal
 
 from jaxsel import data
+from jaxsel.cli import simulate as simulate_cli
 from jaxsel.data import features, sim
 from jaxsel.errors import JaxselError
 
-from .conftest import SMALL
+from .conftest import SMALL, in_process
 
 
 def test_simulation_shapes_and_determinism(small_sim):
@@ -183,10 +184,10 @@ def test_simulate_cli(tmp_path):
         assert z["signals"].shape == (8, 2000, 3)
         assert {"labels", "run", "condition", "load_kg", "wall_angle_deg"} <= set(z.files)
     csv = tmp_path / "robot.csv"
-    subprocess.run(cmd[:4] + [str(csv)] + cmd[5:], check=True, capture_output=True)
+    assert in_process(simulate_cli.main, [cmd[3], csv, *cmd[5:]]).returncode == 0
     assert csv.read_text().splitlines()[0] == "run,condition,load_kg,wall_angle_deg,label,ax,ay,az"
     log = data.load_signals(csv, sample_rate_hz=100.0)
     assert len(log.signals) == 8
-    bad = subprocess.run(cmd[:6] + ["10"], capture_output=True, text=True)
+    bad = in_process(simulate_cli.main, [*cmd[3:6], "10"])
     assert bad.returncode == 2
     assert bad.stderr.strip().count("\n") == 0 and "samples-per-run" in bad.stderr

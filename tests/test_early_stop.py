@@ -31,11 +31,11 @@ def test_the_rule_counts_calibrations_without_a_rise():
 def test_a_run_stops_early_and_a_resume_selects_without_training_on(tmp_path, capsys):
     from jaxsel.cli import train as train_cli
 
-    from .test_cli import CONFIG, write_table
+    from .conftest import tiny_config
+    from .test_cli import write_table
 
     data = write_table(tmp_path / "table.csv")
-    cfg = tmp_path / "tiny.toml"
-    cfg.write_text(CONFIG.format(total=16 * 8 * 2 * 12))  # 12 chunks, a calibration every 2
+    cfg = tiny_config(tmp_path / "tiny.toml", 12)  # 12 chunks, a calibration every 2
     argv = ["--data", data, "--target", "label", "--group", "run", "--config", cfg]
     argv += ["--polish-fits", "2", "--no-progress", "--patience", "1", "--out", tmp_path / "run"]
     train_cli.main(list(map(str, argv)))

@@ -126,12 +126,12 @@ def front_run(tmp_path_factory):
     training config of ``test_cli.py`` (whose compiled programs the test run's XLA cache holds)."""
     from jaxsel.cli import train as train_cli
 
-    from .test_cli import CONFIG, write_table
+    from .conftest import tiny_config
+    from .test_cli import write_table
 
     d = tmp_path_factory.mktemp("front")
     data = write_table(d / "table.csv")
-    cfg = d / "tiny.toml"
-    cfg.write_text(CONFIG.format(total=16 * 8 * 2 * 6))
+    cfg = tiny_config(d / "tiny.toml", 6)
     common = ["--data", data, "--target", "label", "--group", "run", "--config", cfg]
     common += ["--polish-fits", "4", "--no-progress"]
     train_cli.main([*map(str, common), "--out", str(d / "front"), "--front-lambdas",

@@ -24,6 +24,7 @@ from jaxsel.search.fixed_size import swap_climb
 from jaxsel.search.group_space import GroupSpace
 from jaxsel.search.polish import PolishConfig, rf_polish
 
+from .conftest import tiny_config
 from .test_reward import table
 
 NAMES = [f"f{i}" for i in range(16)]
@@ -255,8 +256,8 @@ def test_a_grouped_run_selects_whole_groups_and_says_which(tmp_path, capsys):
     out = tmp_path / "run"
     train_cli.main(
         ["--data", str(path), "--group", "run", "--groups", str(tmp_path / "g.json"), "--count-by", "features",
-         "--total-steps", "512", "--num-envs", "16", "--polish-fits", "3", "--out", str(out),
-         "--no-progress"]
+         "--config", str(tiny_config(tmp_path / "tiny.toml", 2)), "--polish-fits", "3",
+         "--out", str(out), "--no-progress"]
     )  # fmt: skip
     assert "groups selected:" in capsys.readouterr().out
     doc = json.loads((out / "mask.json").read_text())

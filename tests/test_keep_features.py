@@ -37,13 +37,14 @@ def test_every_start_holds_the_forced_features_and_never_offers_them(wine_noise)
     free, _ = wine_noise
     params = E.EnvParams(reward=free.params, forced=(0, 5))
     keys = jax.random.split(jax.random.PRNGKey(0), 16)
+    reset = jax.jit(E.reset)  # one program per params' static fields, not op-by-op dispatch
     for key in keys:
-        _, state = E.reset(key, params)
+        _, state = reset(key, params)
         mask = np.asarray(bitmask.unpack(state.words, free.n_features))
         assert mask[[0, 5]].all()
         assert not np.asarray(E.action_mask(state, params))[[0, 5]].any()
     empty = dataclasses.replace(params, init_mode="empty", max_steps=4)
-    _, state = E.reset(keys[0], empty)
+    _, state = reset(keys[0], empty)
     assert np.flatnonzero(np.asarray(bitmask.unpack(state.words, free.n_features))).tolist() == [
         0,
         5,
@@ -51,7 +52,7 @@ def test_every_start_holds_the_forced_features_and_never_offers_them(wine_noise)
     pool = E.with_initial_pool(keys[1], params, 8)
     assert np.asarray(bitmask.unpack(pool.pool_words, free.n_features))[:, [0, 5]].all()
     # Unforced, Bernoulli(0.1) starts hold both in about 1 of 100 resets.
-    unforced = [E.reset(k, params.replace(forced=()))[1].words for k in keys]
+    unforced = [reset(k, params.replace(forced=()))[1].words for k in keys]
     held = [np.asarray(bitmask.unpack(w, free.n_features))[[0, 5]].all() for w in unforced]
     assert not all(held)
 

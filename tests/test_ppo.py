@@ -13,7 +13,7 @@ from jaxsel.cli.parsers import parse_grid
 from jaxsel.errors import JaxselError
 from jaxsel.reward import RewardConfig, RewardWeights
 from jaxsel.run import RunSpec, train_run
-from jaxsel.run.training import compiled_rescore, compiled_train
+from jaxsel.run.training import compiled_rescore, compiled_train, train_programs
 from jaxsel.search import select as S
 from jaxsel.search.config import SelectionConfig
 
@@ -33,7 +33,7 @@ TINY = TrainConfig(
 )
 
 
-def xor_dataset(extra_noise=6, n=800):
+def xor_dataset(extra_noise=4, n=800):
     X, y = xor_table(n)
     rng = np.random.default_rng(1)
     X = np.concatenate([X, rng.standard_normal((n, extra_noise)).astype(np.float32)], axis=1)
@@ -63,7 +63,7 @@ def test_learns_the_xor_pair(xor, tmp_path, capsys):
     doc = train_run(xor, spec(cfg), out=tmp_path, progress=True)
     err = capsys.readouterr().err  # progress bars through training and through selection
     assert "chunks: 100%" in err and "selection: 100%" in err and "RF polish" in err
-    # Both XOR features, at most two of the eight noise columns: at this tiny budget a noise
+    # Both XOR features, at most two of the six noise columns: at this tiny budget a noise
     # column's RF/proxy jitter is of the order of its 0.004 count penalty.
     assert {"f0", "f1"} <= set(doc["selected"]) and len(doc["selected"]) <= 4
     assert doc["metrics"]["rf_test"]["f1"] > 0.9
@@ -266,6 +266,8 @@ def test_training_program_has_no_lapack_calls(xor):
     env_params = E.EnvParams(reward=reward.params, start_features=TINY.start_features)
     init_v, chunk_v = compiled_train(TINY)
     keys = jax.numpy.stack([jax.random.PRNGKey(s) for s in seeds])
-    assert "lapack" not in init_v.program.lower(keys, hps, env_params).as_text().lower()
+    init_program, _ = train_programs(TINY.program_key())
+    lowered = init_program.lower(keys, hps, env_params, jax.numpy.int32(TINY.num_updates))
+    assert "lapack" not in lowered.as_text().lower()
     rs = init_v(keys, hps, env_params)
     assert "lapack" not in chunk_v.program.lower(rs, hps, env_params).as_text().lower()

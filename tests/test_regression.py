@@ -22,6 +22,8 @@ from jaxsel.reward.host import Reward
 from jaxsel.reward.metrics import regression_metrics, regression_metrics_np
 from jaxsel.search import classic
 
+from .conftest import tiny_config
+
 
 @pytest.fixture(scope="module")
 def diabetes():
@@ -130,8 +132,8 @@ def test_a_float_target_is_selected_for_regression_and_said_so(diabetes, tmp_pat
     with pytest.warns(JaxselWarning, match="214 distinct values: selecting for regression"):
         train_cli.main(
             ["--data", str(path), "--target", "target", "--regression-metric", "mae",
-             "--total-steps", "512", "--num-envs", "16", "--polish-fits", "2", "--out",
-             str(out), "--no-progress"]
+             "--config", str(tiny_config(tmp_path / "tiny.toml", 2)), "--polish-fits", "2",
+             "--out", str(out), "--no-progress"]
         )  # fmt: skip
     assert "test R²" in capsys.readouterr().out
     doc = json.loads((out / "mask.json").read_text())

@@ -31,6 +31,10 @@ def table(X, y, block_rows=20, seed=0):
     return data.from_arrays(X, y, block_rows=block_rows, seed=seed)
 
 
+_PAD_TO = 60
+_metrics = jax.jit(classification_metrics, static_argnums=2)
+
+
 @settings(max_examples=60, deadline=None)
 @given(
     st.integers(2, 5).flatmap(
@@ -47,7 +51,12 @@ def test_metrics_equal_sklearn(case):
         rnd.randrange(c) for _ in range(len(y_pred) - c)
     ]  # every class present
     rnd.shuffle(y_true)
-    got = np.asarray(classification_metrics(jnp.asarray(y_true), jnp.asarray(y_pred), c))
+    # Padded to one length with rows of label −1, which count nowhere (the proxy's padding):
+    # one compiled program per class count.
+    pad = _PAD_TO - len(y_true)
+    t_pad = jnp.asarray(y_true + [-1] * pad)
+    p_pad = jnp.asarray(y_pred + [rnd.randrange(c) for _ in range(pad)])
+    got = np.asarray(_metrics(t_pad, p_pad, c))
     kw = {"average": "macro", "zero_division": 0, "labels": list(range(c))}
     want = [
         accuracy_score(y_true, y_pred),
@@ -59,9 +68,7 @@ def test_metrics_equal_sklearn(case):
     # Row weights (``sample_weight``), some zero, in the jitted and the NumPy twin alike.
     w = np.array([rnd.choice([0.0, 0.5, 1.0, 3.0]) for _ in y_true])
     w[:c] = 1.0  # every class keeps some weight
-    got_w = np.asarray(
-        classification_metrics(jnp.asarray(y_true), jnp.asarray(y_pred), c, jnp.asarray(w))
-    )
+    got_w = np.asarray(_metrics(t_pad, p_pad, c, jnp.asarray(np.concatenate([w, np.ones(pad)]))))
     want_w = [
         accuracy_score(y_true, y_pred, sample_weight=w),
         precision_score(y_true, y_pred, sample_weight=w, **kw),
@@ -77,13 +84,15 @@ def test_sweep_inverse_matches_numpy():
     for d in (1, 5, 23, 40):  # 23: the blocked sweep with a short last block; 40: one pivot a pass
         a = rng.standard_normal((6, d, d + 3))
         a = a @ a.transpose(0, 2, 1) / (d + 3) + 0.2 * np.eye(d)
-        inv, logdet = sweep_inverse(jnp.asarray(np.moveaxis(a, 0, -1), jnp.float32))
+        inv, logdet = jax.jit(sweep_inverse)(jnp.asarray(np.moveaxis(a, 0, -1), jnp.float32))
         np.testing.assert_allclose(np.moveaxis(np.asarray(inv), -1, 0), np.linalg.inv(a), atol=2e-4)
         np.testing.assert_allclose(np.asarray(logdet), np.linalg.slogdet(a)[1], atol=2e-4)
     a = rng.standard_normal((6, 11, 14))
     a = a @ a.transpose(0, 2, 1) / 14 + 0.2 * np.eye(11)
     for block in (2, 4, 5):  # other block sizes: closed form below 3, a small sweep above
-        neg, logdet = block_sweep(jnp.asarray(np.moveaxis(a, 0, -1), jnp.float32), block)
+        neg, logdet = jax.jit(block_sweep, static_argnums=1)(
+            jnp.asarray(np.moveaxis(a, 0, -1), jnp.float32), block
+        )
         np.testing.assert_allclose(
             np.moveaxis(-np.asarray(neg), -1, 0), np.linalg.inv(a), atol=2e-4
         )

@@ -14,6 +14,18 @@ from flax import struct
 from jaxsel.errors import JaxselError
 from jaxsel.reward.composite import RewardWeights
 
+# The fields of ``TrainConfig`` that shape the training program (``ppo.make_train``).
+PROGRAM_FIELDS = (
+    "num_envs",
+    "num_steps",
+    "update_epochs",
+    "num_minibatches",
+    "hidden",
+    "updates_per_chunk",
+    "anneal_lr",
+    "reset_pool",
+)
+
 
 @dataclasses.dataclass(frozen=True)
 class TrainConfig:
@@ -52,6 +64,12 @@ class TrainConfig:
     @property
     def num_updates(self) -> int:
         return self.num_chunks * self.updates_per_chunk
+
+    def program_key(self) -> TrainConfig:
+        """This config with every field the training program does not read at its default
+        (``total_steps``: one chunk): configs with the same key share compiled programs."""
+        shaping = {f: getattr(self, f) for f in PROGRAM_FIELDS}
+        return TrainConfig(**shaping, total_steps=self.num_envs * self.num_steps)
 
     def validate(self):
         for f in dataclasses.fields(self):

@@ -1,6 +1,6 @@
 """Hand-written PPO in the PureJaxRL shape, over the vmapped bitmask environment.
 
-``make_train(config)`` returns pure functions: ``init(key, hp, env_params)`` and
+``make_train(config)`` returns pure functions: ``init(key, hp, env_params, num_updates)`` and
 ``run_chunk(state, hp, env_params)`` (``updates_per_chunk`` updates as one ``lax.scan``). Both
 vmap over a leading agent axis (seeds × hyperparameters); the host loop calls ``run_chunk``
 between RF calibrations, which swap a new reward map into ``env_params``.
@@ -81,6 +81,7 @@ class RunnerState(struct.PyTreeNode):
     obs: jnp.ndarray
     key: jnp.ndarray
     update: jnp.ndarray  # () int32, updates done
+    num_updates: jnp.ndarray  # () int32, updates of the whole run (the schedules' horizon)
     feature_reward_sum: jnp.ndarray  # (d,) sum of step rewards when the feature was added
     feature_count: jnp.ndarray  # (d,)
     prev_final: jnp.ndarray  # (E, W) last finished subset per env (for Jaccard)
@@ -99,9 +100,9 @@ class Transition(NamedTuple):
     done: jnp.ndarray
 
 
-def _optimizer(config: TrainConfig, hp: Hyperparams):
+def _optimizer(config: TrainConfig, hp: Hyperparams, num_updates):
     minibatch_steps = config.update_epochs * config.num_minibatches
-    total = config.num_updates * minibatch_steps
+    total = num_updates * minibatch_steps
 
     def schedule(count):
         if not config.anneal_lr:
@@ -269,14 +270,16 @@ def agent_env(env_params: E.EnvParams, hp: Hyperparams) -> E.EnvParams:
 
 def make_train(config: TrainConfig):
     """``(init, run_chunk)`` for a static config: pure functions of (state or key,
-    hyperparameters, env params), to be vmapped over agents and jitted."""
+    hyperparameters, env params), to be vmapped over agents and jitted. The run's length is
+    a value (``init``'s ``num_updates``, carried by the state), not a constant of the program:
+    runs that differ only in ``total_steps`` share it."""
     config.validate()
 
     def setup(env_params, hp):
         p = agent_env(env_params, hp)
         return p, ActorCritic(p.n_actions, tuple(config.hidden))
 
-    def init(key, hp: Hyperparams, env_params: E.EnvParams) -> RunnerState:
+    def init(key, hp: Hyperparams, env_params: E.EnvParams, num_updates) -> RunnerState:
         env_params, net = setup(env_params, hp)
         d = env_params.n_features
         k_net, k_env, k_run = jax.random.split(key, 3)
@@ -287,11 +290,12 @@ def make_train(config: TrainConfig):
         w = bitmask.n_words(d)
         return RunnerState(
             params=params,
-            opt_state=_optimizer(config, hp).init(params),
+            opt_state=_optimizer(config, hp, num_updates).init(params),
             env_state=env_state,
             obs=obs,
             key=k_run,
             update=jnp.zeros((), jnp.int32),
+            num_updates=jnp.asarray(num_updates, jnp.int32),
             feature_reward_sum=jnp.zeros(d, jnp.float32),
             feature_count=jnp.zeros(d, jnp.float32),
             prev_final=jnp.zeros((config.num_envs, w), jnp.uint32),
@@ -310,10 +314,10 @@ def make_train(config: TrainConfig):
         rs, traj, ep = _collect(rs, net, env_params, config.num_steps)
         _, last_value = net.apply(rs.params, rs.obs)
         adv = gae(traj.reward, traj.value, traj.done, last_value, hp.gamma, hp.gae_lambda)
-        progress = rs.update.astype(jnp.float32) / config.num_updates
+        progress = rs.update.astype(jnp.float32) / rs.num_updates
         clip = hp.clip_eps * (1.0 - (1.0 - hp.clip_final_frac) * progress)
         key, k_epochs = jax.random.split(rs.key)
-        tx = _optimizer(config, hp)
+        tx = _optimizer(config, hp, rs.num_updates)
         batch = (traj, adv, adv + traj.value)
         params, opt_state, aux = _learn(
             config, net, tx, hp, rs.params, rs.opt_state, k_epochs, batch, clip

@@ -312,16 +312,23 @@ def _rescore_program():
 
 def compiled_train(config: TrainConfig, sharding=None):
     """``init`` and ``run_chunk`` over the agents (``OverAgents``; ``init`` unsharded) for a
-    static config. Their one-agent programs are built once per config and process, so
-    repeated runs (a selector in a grid search, a rerun) and every layout reuse them."""
-    init, run_chunk = _train_programs(config)
-    return OverAgents(init), OverAgents(run_chunk, sharding)
+    static config. Their one-agent programs are built once per ``config.program_key()`` and
+    process, so repeated runs (a selector in a grid search, a rerun, a longer run) and every
+    layout reuse them."""
+    init, run_chunk = train_programs(config.program_key())
+    num_updates = jnp.int32(config.num_updates)
+    return (
+        OverAgents(lambda keys, hps, env_params: init(keys, hps, env_params, num_updates)),
+        OverAgents(run_chunk, sharding),
+    )
 
 
 @functools.lru_cache(maxsize=8)
-def _train_programs(config: TrainConfig):
-    init, run_chunk = make_train(config)
-    return one_agent(init), one_agent(run_chunk)
+def train_programs(key: TrainConfig):
+    """The jitted one-agent programs ``init(keys, hps, env_params, num_updates)`` and
+    ``run_chunk(state, hps, env_params)`` of a ``TrainConfig.program_key()``."""
+    init, run_chunk = make_train(key)
+    return jax.jit(jax.vmap(init, in_axes=(0, 0, None, None))), one_agent(run_chunk)
 
 
 def agent_sharding(devices: int, n_agents: int):
