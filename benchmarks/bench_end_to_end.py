@@ -35,9 +35,10 @@ from jaxsel.io.atomic import write_json  # noqa: E402
 from jaxsel.reward import RewardConfig, RewardWeights  # noqa: E402
 from jaxsel.reward.host import Reward  # noqa: E402
 from jaxsel.run import RunSpec, train_run  # noqa: E402
+from jaxsel.search.config import SelectionConfig  # noqa: E402
 
 
-def run_jaxsel(ds, total_steps: int) -> dict:
+def run_jaxsel(ds, total_steps: int, selection: SelectionConfig = SelectionConfig()) -> dict:
     spec = RunSpec(
         config=TrainConfig(total_steps=total_steps, checkpoint_every=0),
         base=Hyperparams(),
@@ -45,6 +46,7 @@ def run_jaxsel(ds, total_steps: int) -> dict:
         seeds=[0],
         weights=RewardWeights.default(),
         reward_config=RewardConfig(seed=0),
+        selection=selection,
     )
     t0 = time.perf_counter()
     doc = train_run(ds, spec, out=None, progress=False)
@@ -115,7 +117,11 @@ def main(argv=None):
     loads = (1.0,) if args.quick or args.smoke else None
     ds = data.robot_dataset(loads, seed=0)
     cap = args.cap_s or (8 if args.smoke else 300 if args.quick else 900)
-    jx = run_jaxsel(ds, 2048 if args.smoke else TrainConfig.total_steps)
+    jx = (
+        run_jaxsel(ds, 2048, SelectionConfig(starts=2, verify_top=2, polish_fits=2))
+        if args.smoke
+        else run_jaxsel(ds, TrainConfig.total_steps)
+    )
     print(
         f"jaxsel: {jx['seconds']:.1f} s end to end (compile, training, RF calibration and "
         f"verification: {jx['rf_seconds']:.1f} s of RF), k = {jx['k']}, RF val macro-F1 "

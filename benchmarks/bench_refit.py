@@ -50,10 +50,15 @@ def main(argv=None):
     args = ap.parse_args(argv)
     print(machine_line())
     X, y = load_breast_cancer(return_X_y=True)
-    steps = 512 if args.smoke else 8_192
+    settings = (
+        dict(total_steps=256, num_envs=16, num_steps=8, hidden=(32,), polish_fits=2)
+        | dict(selection_starts=2, verify_top=2, rf_trees=20)
+        if args.smoke
+        else dict(total_steps=8_192, polish_fits=4)
+    )
     pipe = Pipeline(
         [
-            ("select", TimedSelector(total_steps=steps, polish_fits=4, random_state=0)),
+            ("select", TimedSelector(**settings, random_state=0)),
             ("clf", RandomForestClassifier(100, random_state=0)),
         ]
     )

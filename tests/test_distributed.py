@@ -69,7 +69,10 @@ def same_selection(a: dict, b: dict) -> None:
     assert a["metrics"] == b["metrics"]  # the verdicts travel bit for bit
 
 
-ROBOT = ["--grid", "lr=1e-3,3e-3", "--seeds", "0,1", "--total-steps", "20480", "--no-progress"]
+ROBOT = [
+    "--grid", "lr=1e-3,3e-3", "--seeds", "0,1", "--total-steps", "20480", "--polish-fits", "4",
+    "--no-progress",
+]  # fmt: skip
 
 
 @pytest.mark.slow  # three robot runs (1 × 1, 1 × 2 devices, 2 processes), ~200 s on 2 cores
