@@ -231,6 +231,7 @@ def test_run_refusals_and_a_constant_column_left_out_of_its_group():
         PPOSelector(feature_groups={"g": "x0"}).run_spec()
 
 
+@pytest.mark.slow  # a CLI run on programs of its own shape, ~25 s on 2 cores; -m slow
 def test_a_grouped_run_selects_whole_groups_and_says_which(tmp_path, capsys):
     """The CLI on a table with a groups file: mask.json's selection is a union of whole
     groups and its ``groups`` section names them; ``PPOSelector`` reads them back."""

@@ -120,6 +120,7 @@ def test_the_judge_is_a_forest_regressor(reward):
     assert ranked[0] == int(np.argmax(f))
 
 
+@pytest.mark.slow  # a CLI run on programs of its own shape, ~20 s on 2 cores; -m slow
 def test_a_float_target_is_selected_for_regression_and_said_so(diabetes, tmp_path, capsys):
     from jaxsel.cli import train as train_cli
 

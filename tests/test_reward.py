@@ -282,7 +282,8 @@ def test_soft_map_swaps_in_without_recompiling_and_the_env_step_agrees(cancer_re
     cache = inc.caches_of_masks(new_params, jnp.asarray(m[None]))
     cache = jax.tree_util.tree_map(lambda a: a[0], cache)
     m[j] = True
-    got = inc.score(new_params, inc.add_feature(new_params, cache, j), jnp.asarray(m))
+    grown = jax.jit(inc.add_feature)(new_params, cache, j)  # jitted: no op-by-op compiles
+    got = jax.jit(inc.score)(new_params, grown, jnp.asarray(m))
     np.testing.assert_allclose(float(got), rw.proxy(m[None], new_params)["reward"][0], atol=1e-5)
 
 

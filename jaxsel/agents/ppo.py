@@ -8,6 +8,7 @@ between RF calibrations, which swap a new reward map into ``env_params``.
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import flax.linen as nn
@@ -354,17 +355,28 @@ def rescore(rs: RunnerState, hp: Hyperparams, env_params: E.EnvParams) -> Runner
     )
 
 
-def greedy_rollout(params, net_hidden, env_params: E.EnvParams, start_words):
-    """Deterministic (argmax) episode from ``start_words``; returns final words and the
-    per-step (action, reward) trace. Pure; vmap over starts."""
+@functools.lru_cache(maxsize=8)
+def policy_logits(hidden: tuple):
+    """The trained network's action logits, ``apply(params, obs, n_actions)``: what the
+    searches over the policy's rollouts are handed. One function per network shape, so that
+    their compiled programs are reused."""
+
+    def apply(params, obs, n_actions: int):
+        return ActorCritic(n_actions, tuple(hidden)).apply(params, obs)[0]
+
+    return apply
+
+
+def greedy_rollout(policy, params, env_params: E.EnvParams, start_words):
+    """Deterministic (argmax) episode of ``policy`` (``policy_logits``) from ``start_words``;
+    returns final words and the per-step (action, reward) trace. Pure; vmap over starts."""
     d = env_params.n_features
-    net = ActorCritic(env_params.n_actions, tuple(net_hidden))
     state = E.state_of_mask(bitmask.unpack(start_words, d), env_params)
 
     def body(carry, _):
         state, done = carry
         obs = E.observation(state, env_params)
-        logits, _ = net.apply(params, obs)
+        logits = policy(params, obs, env_params.n_actions)
         action = jnp.argmax(masked_logits(logits, E.action_mask(state, env_params)))
         nxt, reward, d_now = E.step_env(jax.random.PRNGKey(0), state, action, env_params)
         nxt = jax.tree_util.tree_map(lambda a, b: jnp.where(done, b, a), nxt, state)

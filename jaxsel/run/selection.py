@@ -4,6 +4,7 @@ build, train, select) with no files and no test split, which stability repeats."
 
 from __future__ import annotations
 
+from jaxsel.agents.ppo import policy_logits
 from jaxsel.progress import progress_bar
 from jaxsel.reward import RewardWeights
 from jaxsel.run import training
@@ -22,7 +23,7 @@ def select_stage(run: training.Training, progress: bool = False) -> S.Selection:
             run.reward,
             training._host(run.runner),
             run.env_params(),
-            run.spec.config.hidden,
+            policy_logits(tuple(run.spec.config.hidden)),
             run.seeds,
             n_random=sel.starts,
             verify_top=sel.verify_top,

@@ -48,7 +48,7 @@ def select(
     reward: Reward,
     runner,
     env_params: E.EnvParams,
-    hidden,
+    policy,
     seeds,
     n_random: int = 16,
     verify_top: int = 6,
@@ -59,8 +59,8 @@ def select(
     front_polish_fits: float = 0,
     groups: FeatureGroups | None = None,
 ) -> Selection:
-    """Pick the subset from a (stacked, leading agent axis) runner state. ``progress``: a
-    tqdm-like bar, advanced once per agent verified and once per polish. Each agent's
+    """Pick the subset from a (stacked, leading agent axis) runner state whose networks
+    ``policy`` applies (``ppo.policy_logits``). ``progress``: a tqdm-like bar, advanced once per agent verified and once per polish. Each agent's
     ``verify_top`` best candidates are RF-verified, 2 in a grid.
 
     ``count_penalties``: each agent's λ (default: the reward's for all). Agents are judged by
@@ -83,7 +83,7 @@ def select(
     to_columns = groups.expand if groups is not None else lambda m: m
     bar.set_postfix_str(f"proxy {'swaps' if k else 'hill-climb'} of every agent's candidates")
     shortlists = _shortlists(
-        reward, runner, env_params, hidden, seeds, n_random, verify_top, k, groups, spaces, lams
+        reward, runner, env_params, policy, seeds, n_random, verify_top, k, groups, spaces, lams
     )
     reward.rf_metrics(to_columns(np.concatenate([top for top, _ in shortlists])))
     agents, winners = _verified(shortlists, spaces, lams, bar)
@@ -128,7 +128,7 @@ def _verified(shortlists, spaces, lams, bar) -> tuple[list[dict], dict]:
 
 
 def _shortlists(
-    reward, runner, env_params, hidden, seeds, n_random, verify_top, k, groups, spaces, lams
+    reward, runner, env_params, policy, seeds, n_random, verify_top, k, groups, spaces, lams
 ) -> list:
     """Each agent's (top candidates by the proxy, candidates seen): its policy's rollouts and
     its best subset, climbed. Each process climbs its own agents' candidates; every process
@@ -137,7 +137,7 @@ def _shortlists(
     d = reward.n_features
     n_agents = len(lams)
     keys = jnp.stack([jax.random.fold_in(jax.random.PRNGKey(int(s)), 7) for s in seeds])
-    cand = candidates_fn(tuple(hidden), n_random)(runner.params, keys, env_params)
+    cand = candidates_fn(policy, n_random)(runner.params, keys, env_params)
     cand = np.asarray(cand)  # (A, 1 + n_random, W)
     best = np.asarray(runner.best_words)  # (A, W)
     width = d if groups is None else groups.n_groups
