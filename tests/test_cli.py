@@ -21,6 +21,9 @@ from jaxsel.search.config import SelectionConfig
 
 from .conftest import in_process, tiny_config, xor_table
 
+# One worker: its runs and test_ppo's share the compiled programs of one config and table shape.
+pytestmark = pytest.mark.xdist_group("tiny_xor")
+
 
 def write_table(path, n=800, seed=0):
     """The XOR pair, six noise columns and a constant column, which a run leaves out."""

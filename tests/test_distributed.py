@@ -230,6 +230,7 @@ def test_an_unreachable_coordinator_is_refused_after_the_timeout(files, capsys):
     assert (
         err.startswith(f"error: coordinator 127.0.0.1:{port} unreachable") and err.count("\n") == 1
     )
+    assert err.rstrip().endswith("; --distributed-timeout)")  # the library's "timeout", renamed
 
 
 def test_launch_refuses_the_flags_it_sets(capsys):

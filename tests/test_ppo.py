@@ -20,6 +20,9 @@ from jaxsel.search.config import SelectionConfig
 from .conftest import xor_table
 from .test_reward import table
 
+# One worker: its runs and test_cli's share the compiled programs of one config and table shape.
+pytestmark = pytest.mark.xdist_group("tiny_xor")
+
 TINY = TrainConfig(
     num_envs=16,
     num_steps=8,

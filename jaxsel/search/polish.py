@@ -3,6 +3,25 @@ swaps, each move first screened by the judge's own first trees and judged in ful
 promising, within a budget of RF fits; an add must beat the judge's noise and be backed by a
 second forest; at the end each feature the search added is judged once more for a drop.
 
+The search. Moves the judge has already scored are free and taken first when they beat the
+current RF reward. Otherwise every unscored move is screened by the judge's first
+``screen_trees`` trees (``Reward.rf_screen``), and those whose screen, less the margin they must
+clear, is within ``screen_tolerance`` of the current subset's are grown to the full judge, best
+first, ``per_round`` at a time; the search moves to the best judged move that beats the current
+subset, until ``max_fits`` are spent or no unjudged move is within the tolerance. The cost is
+counted in full fits, by trees grown plus ``FOREST_COST`` per forest: a screen of 10 of 100
+trees costs 15/105 of a fit, and the round that crosses the budget finishes. When no flip is
+left to judge, the ``swaps`` most promising swaps (drop one chosen feature, add one other) are
+searched the same way: a single-flip optimum of the judge can be one swap from a better one.
+
+An add or a swap must win by more than ``add_margin`` and be confirmed by a second forest
+(seed + 1) on the same rows, or it is set aside: one forest's verdicts on two subsets differ by
+chance by up to ~0.007 on the robot data, enough to let a noise column in. ``recheck_adds``:
+when the search ends, each feature it brought in is judged for a drop, past the budget if need
+be, and a drop that raises the judge's reward is taken (a floating search's conditional
+exclusion, done once at the end, so the end can only rise): a later add can make an earlier one
+redundant, and the screen, or the budget's end, may have left that drop unjudged.
+
 Why a screen and not the calibrated proxy orders the moves: on the robot data the proxy ranks
 noise columns first among adds (an uncorrelated column dilutes the correlation penalty more
 than it costs the proxy's score, not the forest's), so a proxy-ordered search spent a quarter
@@ -52,29 +71,9 @@ def rf_polish(
     reward: Reward, mask, config: PolishConfig = PolishConfig()
 ) -> tuple[np.ndarray, float]:
     """RF-verified local search from ``mask`` over single-feature flips (add or drop), then
-    swaps once no flip gains.
-
-    Moves the judge has already scored are free and taken first when they beat the current RF
-    reward. Otherwise every unscored move is screened by the judge's first ``screen_trees``
-    trees (``Reward.rf_screen``), and those whose screen, less the margin they must clear, is
-    within ``screen_tolerance`` of the current subset's are grown to the full judge, best
-    first, ``per_round`` at a time; the search moves to the best judged move that beats the
-    current subset, until ``max_fits`` are spent or no unjudged move is within the tolerance.
-    The cost is counted in full fits, by trees grown plus ``FOREST_COST`` per forest: a screen
-    of 10 of 100 trees costs 15/105 of a fit, and the round that crosses the budget finishes.
-    When no flip is left to judge, the ``swaps`` most promising swaps (drop one chosen
-    feature, add one other) are searched the same way: a single-flip optimum of the judge can
-    be one swap from a better one. An add or a swap must win by more than ``add_margin`` and be
-    confirmed by a second forest (seed + 1) on the same rows, or it is set aside: one forest's
-    verdicts on two subsets differ by chance by up to ~0.007 on the robot data, enough to let
-    a noise column in. ``recheck_adds``: when the search ends, each feature it brought in is
-    judged for a drop, past the budget if need be, and a drop that raises the judge's reward
-    is taken (a floating search's conditional exclusion, done once at the end, so the end can
-    only rise): a later add can make an earlier one redundant, and the screen, or the budget's
-    end, may have left that drop unjudged. ``fixed_size``: only swaps, from the start, and no
-    recheck, so the subset keeps its size. Returns (subset, fits spent, screens and
-    confirmations included). Why a screen and not the calibrated proxy orders the moves: the
-    module's docstring."""
+    swaps once no flip gains, within ``config.max_fits`` RF fits (the search's rules: the
+    module's docstring). ``fixed_size``: only swaps, from the start, and no recheck, so the
+    subset keeps its size. Returns (subset, fits spent, screens and confirmations included)."""
     cfg = config
     mask = np.array(mask, dtype=bool)
     current = float(reward.rf_reward(mask[None])["reward"][0])

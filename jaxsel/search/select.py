@@ -60,8 +60,9 @@ def select(
     groups: FeatureGroups | None = None,
 ) -> Selection:
     """Pick the subset from a (stacked, leading agent axis) runner state whose networks
-    ``policy`` applies (``ppo.policy_logits``). ``progress``: a tqdm-like bar, advanced once per agent verified and once per polish. Each agent's
-    ``verify_top`` best candidates are RF-verified, 2 in a grid.
+    ``policy`` applies (``ppo.policy_logits``). ``progress``: a tqdm-like bar, advanced once
+    per agent verified and once per polish. Each agent's ``verify_top`` best candidates are
+    RF-verified, 2 in a grid.
 
     ``count_penalties``: each agent's λ (default: the reward's for all). Agents are judged by
     the reward under their own λ and the best of each λ is polished under it: the reward's own
