@@ -161,6 +161,7 @@ def pair(files, out, extra0=(), extra1=(), n1="2", timeout=60):
     return [(p.wait(timeout=timeout), p.communicate()[1]) for p in procs]
 
 
+@pytest.mark.slow  # two processes' imports, ~8 s on 2 cores; -m slow
 def test_mismatched_process_counts_are_refused(files):
     (rc0, err0), (rc1, err1) = pair(files, "mismatch", n1="3")
     for rc, err in ((rc0, err0), (rc1, err1)):
@@ -170,6 +171,7 @@ def test_mismatched_process_counts_are_refused(files):
         )
 
 
+@pytest.mark.slow  # two processes' imports, ~8 s on 2 cores; -m slow
 def test_more_devices_than_the_global_mesh_are_refused(files):
     (rc0, err0), (rc1, _) = pair(
         files, "devices", extra0=["--devices", "4"], extra1=["--devices", "4"]

@@ -32,6 +32,7 @@ def params():
 step_jit = jax.jit(E.step)
 step_env_jit = jax.jit(E.step_env)
 reset_jit = jax.jit(E.reset)
+reward_of_words_jit = jax.jit(reward_of_words)
 
 
 def rollout(params, seed, actions):
@@ -61,8 +62,8 @@ def test_step_never_removes_and_rewards_telescope(params, seed, actions):
         assert (a >= b).all()
         assert a.sum() - b.sum() <= 1
     final, first = states[-1], states[0]
-    r_final = float(reward_of_words(params.reward, final.words))
-    r_first = float(reward_of_words(params.reward, first.words))
+    r_final = float(reward_of_words_jit(params.reward, final.words))
+    r_first = float(reward_of_words_jit(params.reward, first.words))
     assert sum(rewards) == pytest.approx(r_final - r_first, abs=1e-5)
     assert float(final.episode_return) == pytest.approx(r_final - r_first, abs=1e-5)
 
