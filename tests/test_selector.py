@@ -15,9 +15,6 @@ from jaxsel.search.heldout import heldout_metrics
 
 from .conftest import xor_table
 
-# One worker: the estimator checks share the first fit's compiled programs.
-pytestmark = pytest.mark.xdist_group("selector")
-
 FAST = dict(
     total_steps=8 * 4 * 5 * 2,
     num_envs=8,
