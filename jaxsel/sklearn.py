@@ -33,8 +33,11 @@ from jaxsel.search.config import SelectionConfig, estimator_names
 class PPOSelector(SelectorMixin, BaseEstimator):
     """Select features with a PPO agent over the bitmask environment.
 
-    Rows are taken to be in time order: the held-out split uses consecutive blocks of
-    ``block_rows`` rows (or the ``groups`` passed to ``fit``), never shuffled rows.
+    ``split``: what the held-out splits (the test split and the reward's inner one) keep
+    whole: ``"stratified"`` single rows, stratified by class (a table of independent rows);
+    ``"group"`` the ``groups`` passed to ``fit`` (runs, recordings, subjects); ``"block"``
+    consecutive blocks of ``block_rows`` rows in the order given (a time series). ``"auto"``:
+    group where ``groups`` are given, block where ``block_rows`` is, else stratified.
     ``rf_trees`` sizes the random-forest judge (calibration, verification, held-out scores);
     ``judge``, an unfitted scikit-learn classifier (or ``"module:Class"``), replaces it with
     clones of that one.
@@ -74,6 +77,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         calibrate_every: int = 3,
         patience: int = 0,
         test_size: float = 0.3,
+        split: str = "auto",
         block_rows: int | None = None,
         selection_starts: int = SelectionConfig.starts,
         verify_top: int = SelectionConfig.verify_top,
@@ -107,6 +111,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         self.calibrate_every = calibrate_every
         self.patience = patience
         self.test_size = test_size
+        self.split = split
         self.block_rows = block_rows
         self.selection_starts = selection_starts
         self.verify_top = verify_top
@@ -280,9 +285,8 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         return self
 
     def make_dataset(self, X, y, groups=None, sample_weight=None):
-        """The ``Dataset`` that ``fit`` selects on: rows in time order, held-out blocks of
-        ``block_rows`` rows (or ``groups``), labels coded 0..C−1 (``classes_``), the rows
-        weighted by ``sample_weight``."""
+        """The ``Dataset`` that ``fit`` selects on: its held-out units as ``split`` says,
+        labels coded 0..C−1 (``classes_``), the rows weighted by ``sample_weight``."""
         X, y = validate_data(self, X, y, dtype=np.float64, ensure_min_samples=2, y_numeric=False)
         task = self._task_of(y)
         if task == "regression":
@@ -293,13 +297,12 @@ class PPOSelector(SelectorMixin, BaseEstimator):
             if len(self.classes_) < 2:
                 raise JaxselError(f"need at least 2 classes, got {len(self.classes_)}")
         n = len(y_enc)
-        if groups is not None:
-            block = np.unique(np.asarray(groups), return_inverse=True)[1].astype(np.int64)
-            if len(block) != n:
-                raise JaxselError(f"groups has {len(block)} entries for {n} rows")
-        else:
-            size = self.block_rows or max(1, min(50, n // 20))
-            block = np.arange(n, dtype=np.int64) // size
+        split = self.split
+        if split == "auto" and groups is None and self.block_rows is not None:
+            split = "block"
+        split = data.resolve_split(split, groups is not None)
+        size = self.block_rows or max(1, min(50, n // 20))
+        block = data.split_units(split, n, groups, size)
         names = tuple(
             str(c) for c in getattr(self, "feature_names_in_", [f"x{i}" for i in range(X.shape[1])])
         )
@@ -312,6 +315,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
             test_size=self.test_size,
             seed=int(self.random_state),
             task=task,
+            split=split,
         )
         if sample_weight is not None:
             ds = dataclasses.replace(ds, weight=_sample_weight(sample_weight, n))

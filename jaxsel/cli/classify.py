@@ -41,13 +41,16 @@ def check_mask_matches(doc: dict, dataset) -> None:
 
 
 def _defaults_from_mask(args, doc) -> None:
-    """Robot data: rebuild the loads and split the mask was trained on unless told otherwise."""
+    """Rebuild the split the mask was trained on (and the robot's loads) unless told
+    otherwise, where the mask came from the same kind of source."""
     meta = doc.get("config", {}).get("dataset_meta", {})
-    if args.data == "robot" and not args.signals and meta.get("source") == "robot":
+    robot = args.data == "robot" and not args.signals
+    if robot and meta.get("source") == "robot":
         if args.conditions is None and meta.get("loads_kg"):
             args.conditions = "+".join(f"{x:g}" for x in meta["loads_kg"])
-        if args.split_default and meta.get("split"):
-            args.split = meta["split"]
+    same_kind = robot == (meta.get("source") == "robot") and not args.signals
+    if args.split is None and same_kind and meta.get("split"):
+        args.split = meta["split"]
 
 
 @cli_main
@@ -71,8 +74,6 @@ def main(argv=None):
     add_data_arguments(ap)
     ap.set_defaults(split=None)
     args = ap.parse_args(argv)
-    args.split_default = args.split is None
-    args.split = args.split or "block"
     doc = load_mask(args.mask)
     _defaults_from_mask(args, doc)
     seeds = parse_seeds(args.seeds)

@@ -22,7 +22,14 @@ _default_format = warnings.formatwarning
 
 
 # Library parameters that every command taking them sets by the same flag.
-COMMON_FLAGS = {"seed": "--seed", "task": "--task", "sample_rate_hz": "--sample-rate"}
+COMMON_FLAGS = {
+    "seed": "--seed",
+    "task": "--task",
+    "sample_rate_hz": "--sample-rate",
+    "split": "--split",
+    "groups": "--group",
+    "test_size": "--test-size",
+}
 
 
 def cli_main(main=None, *, flags: dict | None = None):

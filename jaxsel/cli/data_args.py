@@ -45,7 +45,12 @@ def add_data_arguments(ap: argparse.ArgumentParser) -> None:
         "--conditions", help="robot loads in kg, e.g. 1+2+3 (default: all of 1, 2, 3, 5)"
     )
     src.add_argument(
-        "--split", choices=["block", "run"], default="block", help="robot/signals split unit"
+        "--split",
+        choices=["auto", "stratified", "block", "group", "run"],
+        help="what the train/test split keeps whole: single rows, stratified by class "
+        "(--data FILE's default, a table of independent rows); consecutive blocks of rows "
+        "(the robot's and --signals' default: a time series); whole groups (--group) or runs "
+        "(the same choice: 'group' and 'run' are one); default auto",
     )
     src.add_argument("--test-size", type=float, default=0.3, help="held-out fraction")
 
@@ -79,11 +84,26 @@ def _check_data_options(args) -> str:
     return source
 
 
+def _split_for(source: str, split: str | None) -> str:
+    """``--split`` resolved for the data source: robot and signal slices are a time series
+    (blocks or runs, never single rows); a table's split is the library's (``data.SPLITS``)."""
+    split = split or "auto"
+    if source == "table":
+        return "group" if split == "run" else split
+    if split == "stratified":
+        raise JaxselError(
+            f"--split stratified would put slices of one stretch of signal on both sides of "
+            f"{_SOURCE_NAMES[source]}'s split; use --split block or run"
+        )
+    return {"auto": "block", "group": "run"}.get(split, split)
+
+
 def dataset_from_args(args):
     if not 0 < args.test_size < 1:
         raise JaxselError(f"--test-size must lie in (0, 1), got {args.test_size}")
     check_seed(args.seed)
     source = _check_data_options(args)
+    split = _split_for(source, getattr(args, "split", None))
     target = args.target if args.target is not None else "label"
     axes = getattr(args, "axes", None) or "magnitude"
     if source == "signals":
@@ -96,13 +116,13 @@ def dataset_from_args(args):
             channels=channels,
         )
         return data.dataset_from_signals(
-            log, split=args.split, test_size=args.test_size, seed=args.seed, axes=axes
+            log, split=split, test_size=args.test_size, seed=args.seed, axes=axes
         )
     if source == "robot":
         return data.robot_dataset(
             data.parse_loads(args.conditions),
             seed=args.seed,
-            split=args.split,
+            split=split,
             test_size=args.test_size,
             axes=axes,
         )
@@ -113,4 +133,5 @@ def dataset_from_args(args):
         test_size=args.test_size,
         seed=args.seed,
         task=getattr(args, "task", None) or "auto",
+        split=split,
     )

@@ -1,7 +1,16 @@
 """Data in: the simulated robot, raw signal logs and feature tables, as a ``Dataset`` with a
 leak-free split."""
 
-from jaxsel.data.dataset import Dataset, block_split, contiguous_blocks, from_arrays, validate
+from jaxsel.data.dataset import (
+    SPLITS,
+    Dataset,
+    block_split,
+    contiguous_blocks,
+    from_arrays,
+    resolve_split,
+    split_units,
+    validate,
+)
 from jaxsel.data.readers import load_signals, load_table, read_columns
 from jaxsel.data.robot import parse_loads, robot_dataset
 from jaxsel.data.signals import (
@@ -15,7 +24,10 @@ from jaxsel.data.signals import (
 __all__ = [
     "Dataset",
     "SignalLog",
+    "SPLITS",
     "block_split",
+    "resolve_split",
+    "split_units",
     "contiguous_blocks",
     "dataset_from_signals",
     "from_arrays",

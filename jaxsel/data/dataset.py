@@ -1,7 +1,8 @@
 """The feature table with labels, groups and its leak-free train/test split.
 
-Splits are by runs or by contiguous blocks of rows, stratified on the block's label, so no
-stretch of signal lands on both sides.
+A split keeps whole units on one side, stratified on each unit's label: single rows for a
+table of independent rows, contiguous blocks of rows for a time series (no stretch of signal
+lands on both sides), or whole runs / groups.
 """
 
 from __future__ import annotations
@@ -14,6 +15,9 @@ import numpy as np
 from jaxsel.errors import JaxselError
 
 TASKS = ("classification", "regression")
+# What a split keeps whole: "stratified" single rows, "block" consecutive rows, "group" whole
+# groups (a time series' runs or recordings); "auto" groups where they are given, else rows.
+SPLITS = ("auto", "stratified", "block", "group")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -134,6 +138,7 @@ def validate(ds: Dataset) -> Dataset:
     classes = np.unique(ds.y)
     if len(classes) < 2:
         raise JaxselError(f"need at least 2 classes, found {len(classes)}")
+    check_split_sides(ds)
     for side, rows in (("train", ~ds.is_test), ("test", ds.is_test)):
         missing = sorted(set(range(ds.n_classes)) - set(np.unique(ds.y[rows]).tolist()))
         if missing:
@@ -142,6 +147,46 @@ def validate(ds: Dataset) -> Dataset:
                 f"the {side} split has no rows of class {names}; use more data or another split"
             )
     return ds
+
+
+def resolve_split(split: str, has_groups: bool) -> str:
+    """``split`` with "auto" resolved: "group" where groups are given, else "stratified"."""
+    if split not in SPLITS:
+        raise JaxselError(f"split must be one of {', '.join(SPLITS)}, got {split!r}", "split")
+    if split == "auto":
+        return "group" if has_groups else "stratified"
+    return split
+
+
+def split_units(split: str, n: int, groups=None, block_rows: int = 50) -> np.ndarray:
+    """(n,) ids of the units a split keeps whole: every row its own (``"stratified"``),
+    consecutive runs of ``block_rows`` rows within each group, in row order (``"block"``), or
+    each group (``"group"``). ``"auto"``: groups where given, else rows."""
+    split = resolve_split(split, groups is not None)
+    if groups is not None:
+        groups = np.unique(np.asarray(groups), return_inverse=True)[1].astype(np.int64)
+        if len(groups) != n:
+            raise JaxselError(f"groups has {len(groups)} entries for {n} rows", "groups")
+    if split == "stratified":
+        if groups is not None:
+            raise JaxselError(
+                "split 'stratified' would put rows of one group on both sides; use split "
+                "'group' (or 'block') with groups",
+                "split",
+                mentions=("groups",),
+            )
+        return np.arange(n, dtype=np.int64)
+    if split == "group":
+        if groups is None:
+            raise JaxselError(
+                "split 'group' needs groups (a group per row)", "split", mentions=("groups",)
+            )
+        return groups
+    if not isinstance(block_rows, int | np.integer) or block_rows < 1:
+        raise JaxselError(
+            f"block_rows must be a positive integer, got {block_rows!r}", "block_rows"
+        )
+    return contiguous_blocks(np.zeros(n, np.int64) if groups is None else groups, int(block_rows))
 
 
 def from_arrays(
@@ -154,19 +199,19 @@ def from_arrays(
     block_rows=20,
     seed=0,
     task="classification",
+    split=None,
 ) -> Dataset:
     """A Dataset from in-memory arrays (y already coded 0..C−1, or real-valued for
-    ``task="regression"``). Without ``block`` ids, rows are taken in time order and cut into
-    consecutive blocks of ``block_rows``."""
+    ``task="regression"``). ``block``: the ids of the units the split keeps whole; without
+    them, rows are taken in time order and cut into consecutive blocks of ``block_rows``.
+    ``split`` names what the units are (recorded in ``meta``)."""
     X = np.asarray(X, np.float32)
     regression = task == "regression"
     y = np.asarray(y, np.float64 if regression else np.int32)
     n = len(y)
-    block = (
-        np.arange(n, dtype=np.int64) // max(1, block_rows)
-        if block is None
-        else np.asarray(block, np.int64)
-    )
+    if block is None:
+        block, split = np.arange(n, dtype=np.int64) // max(1, block_rows), split or "block"
+    block = np.asarray(block, np.int64)
     return Dataset(
         X=X,
         y=y,
@@ -178,7 +223,49 @@ def from_arrays(
         block=block,
         condition=np.zeros(n, np.int64),
         is_test=block_split(target_strata(y, task), block, test_size, seed),
+        meta={"split": split, "test_size": test_size} if split else {},
         task=task,
+    )
+
+
+def fewest_units(test_size: float) -> int:
+    """The fewest units of one class for which ``block_split`` puts one on the test side and
+    two on the training side (so that the reward's inner split can hold one on each of its)."""
+    m = 3
+    while m - int(np.clip(np.ceil(test_size * m), 1, m - 1)) < 2:
+        m += 1
+    return m
+
+
+UNIT_WORDS = {"stratified": "rows", "block": "blocks", "group": "groups", "run": "runs"}
+
+
+def check_split_sides(ds: Dataset) -> None:
+    """One line when a class lacks a test row or two training units (the reward's inner split
+    needs one on each of its sides): how many units (rows, blocks, groups) each class has and
+    how many a split of ``meta["test_size"]`` needs. Datasets without it are left to
+    ``validate``'s per-side check."""
+    test_size = ds.meta.get("test_size")
+    if ds.is_regression or test_size is None:
+        return
+    y, block, is_test = ds.y, ds.block, ds.is_test
+    classes = np.unique(y)
+    short = [
+        c
+        for c in classes
+        if not is_test[y == c].any() or len(np.unique(block[(y == c) & ~is_test])) < 2
+    ]
+    if not short:
+        return
+    units = UNIT_WORDS.get(ds.meta.get("split"), "blocks")
+    counts = {int(c): len(np.unique(block[y == c])) for c in classes}
+    listing = ", ".join(f"{ds.class_names[c]}: {n}" for c, n in counts.items())
+    first = int(short[0])
+    raise JaxselError(
+        f"too few {units} for the split: class {ds.class_names[first]} has {counts[first]} "
+        f"({units} per class: {listing}); a split with test_size {test_size:g} needs at "
+        f"least {fewest_units(test_size)} {units} of every class",
+        mentions=("test_size",),
     )
 
 

@@ -15,7 +15,8 @@ from jaxsel.data.dataset import (
     TASKS,
     Dataset,
     block_split,
-    contiguous_blocks,
+    resolve_split,
+    split_units,
     target_strata,
     validate,
 )
@@ -152,12 +153,15 @@ def load_table(
     block_rows: int = 50,
     seed: int = 0,
     task: str = "auto",
+    split: str = "auto",
 ) -> Dataset:
     """A ready feature table (CSV/NPZ): every numeric column but target/group is a feature.
 
-    With ``group`` (a run or recording id) the split keeps each group on one side; without it,
-    consecutive blocks of ``block_rows`` rows (time order) are the units of the split. ``task``:
-    classification, regression, or auto (``infer_task``).
+    ``split``: the units the train/test split keeps whole (``dataset.SPLITS``): single rows,
+    stratified by class (the default without ``group``: a table of independent rows); each
+    ``group`` (a run or recording id; the default with it); or consecutive blocks of
+    ``block_rows`` rows in file order (``"block"``: a time series, within each group where
+    given). ``task``: classification, regression, or auto (``infer_task``).
     """
     path = Path(path)
     cols = read_columns(path)
@@ -167,12 +171,12 @@ def load_table(
         y, class_names = _numeric(target, y_raw, path), ()
     else:
         y, class_names = _encode_labels(y_raw)
+    split = resolve_split(split, group is not None)
     if group is not None:
-        run, _ = _encode_labels(_require(cols, group, path, "group"))
-        block = run.astype(np.int64)
+        run = _encode_labels(_require(cols, group, path, "group"))[0].astype(np.int64)
     else:
         run = np.zeros(len(y), dtype=np.int64)
-        block = contiguous_blocks(run, block_rows)
+    block = split_units(split, len(y), None if group is None else run, block_rows)
     names = [c for c in cols if c not in (target, group)]
     if not names:
         raise JaxselError(f"{path} has no feature columns besides '{target}'")
@@ -180,10 +184,6 @@ def load_table(
     if task == "classification":
         if len(np.unique(y)) < 2:
             raise JaxselError(f"target column '{target}' has only one class; need at least 2")
-        if len(y) < 2 * len(class_names):
-            raise JaxselError(
-                f"{len(y)} rows are too few for {len(class_names)} classes (need 2 per class)"
-            )
     ds = Dataset(
         X=X.astype(np.float32),
         y=y,
@@ -194,6 +194,7 @@ def load_table(
         condition=np.zeros(len(y), dtype=np.int64),
         is_test=block_split(target_strata(y, task), block, test_size, seed),
         meta={"source": str(path), "target": target, "group": group}
+        | {"split": split, "test_size": test_size}
         | ({"task": task} if task == "regression" else {}),
         task=task,
     )
