@@ -221,12 +221,12 @@ def test_run_refusals_and_a_constant_column_left_out_of_its_group():
     with pytest.raises(JaxselError, match="count_by must be one of groups, features"):
         dataclasses.replace(spec, count_by="columns").validate()
     sel = PPOSelector(feature_groups=[[0, 1], ["x3"]])
-    assert sel._group_names(["x0", "x1", "x2", "x3"]) == {
+    assert sel.run_spec(["x0", "x1", "x2", "x3"]).selection.groups == {
         "group_1": ["x0", "x1"],
         "group_2": ["x3"],
     }
     with pytest.raises(JaxselError, match="index 7 is out of range for 4 columns"):
-        PPOSelector(feature_groups=[[7]])._group_names(["x0", "x1", "x2", "x3"])
+        PPOSelector(feature_groups=[[7]]).run_spec(["x0", "x1", "x2", "x3"])
     with pytest.raises(JaxselError, match="must be a list of columns"):
         PPOSelector(feature_groups={"g": "x0"}).run_spec()
 

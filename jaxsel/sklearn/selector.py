@@ -1,11 +1,9 @@
-"""``PPOSelector``: the PPO feature selector as a scikit-learn selector (fit / transform /
-get_support), usable inside ``Pipeline`` and ``GridSearchCV``; ``to_json`` writes the same
-mask JSON as the CLI and ``from_json`` restores a fitted selector from it."""
+"""The scikit-learn estimator ``PPOSelector``: its parameters, the dataset it builds from
+(X, y, groups, sample_weight), its fitted attributes and its mask JSON."""
 
 from __future__ import annotations
 
 import dataclasses
-import numbers
 
 import numpy as np
 from sklearn.base import BaseEstimator
@@ -14,20 +12,13 @@ from sklearn.utils.multiclass import check_classification_targets, type_of_targe
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from jaxsel import data
-from jaxsel.agents.config import (
-    Hyperparams,
-    TrainConfig,
-    check_lambdas,
-    check_seed,
-    front_lambdas,
-)
 from jaxsel.data.readers import infer_task
 from jaxsel.errors import JaxselError
-from jaxsel.groups import COUNT_BY
 from jaxsel.io.export import load_mask, save_mask
-from jaxsel.reward import RewardConfig, RewardWeights
+from jaxsel.reward import RewardWeights
 from jaxsel.reward.judge_spec import judge_label
-from jaxsel.search.config import SelectionConfig, estimator_names
+from jaxsel.search.config import SelectionConfig
+from jaxsel.sklearn.params import ESTIMATOR_NAMES, params_from_config, run_spec_of
 
 
 class PPOSelector(SelectorMixin, BaseEstimator):
@@ -136,129 +127,10 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         """The ``RunSpec`` that ``fit`` trains with (``feature_names``: the columns of X, for
         ``fixed_features`` and ``feature_groups`` given by position). A refusal names this
         estimator's parameter."""
-        from jaxsel.run import RunSpec
-
         try:
-            return self._run_spec(RunSpec, feature_names).validate()
+            return run_spec_of(self, feature_names).validate()
         except JaxselError as exc:
-            raise exc.renamed(_ESTIMATOR_NAMES) from None
-
-    def _run_spec(self, RunSpec, feature_names):
-        config = TrainConfig(
-            num_envs=self.num_envs,
-            num_steps=self.num_steps,
-            total_steps=self.total_steps,
-            num_minibatches=2 if (self.num_envs * self.num_steps) % 2 == 0 else 1,
-            hidden=tuple(self.hidden),
-            updates_per_chunk=5,
-            calibrate_every=self.calibrate_every,
-            patience=self.patience,
-            checkpoint_every=0,
-        )
-        weights = RewardWeights.default(
-            count_penalty=self.count_penalty, corr_penalty=self.corr_penalty
-        )
-        grid = {}
-        if self.front or self.front_lambdas is not None:
-            grid["count_penalty"] = (
-                check_lambdas(list(self.front_lambdas), "front_lambdas")
-                if self.front_lambdas is not None
-                else front_lambdas(weights.count_penalty)
-            )
-        selection = SelectionConfig(
-            starts=self.selection_starts,
-            verify_top=self.verify_top,
-            polish_fits=self.polish_fits,
-            front_polish_fits=self.front_polish_fits,
-            constant_columns=self.constant_columns,
-            k=self.k,
-            keep_features=self._fixed_names(feature_names),
-            stability=self.stability,
-            groups=self._group_names(feature_names),
-            count_by=self.count_by,
-        )
-        return RunSpec(
-            config=config,
-            base=Hyperparams(
-                lr=self.lr, clip_eps=self.clip, ent_coef=self.ent_coef, gamma=self.gamma
-            ),
-            grid=grid,
-            seeds=[check_seed(int(self.random_state), "random_state")],
-            weights=weights,
-            reward_config=RewardConfig(
-                seed=int(self.random_state),
-                rf_trees=int(self.rf_trees),
-                teacher=self.teacher,
-                judge=self.judge,
-                regression_metric=self.regression_metric,
-            ),
-            selection=selection,
-        )
-
-    def _fixed_names(self, feature_names=None) -> tuple:
-        """``fixed_features`` as column names: names as given, integers as positions in
-        ``feature_names`` (in ``fit``; ``()`` until then)."""
-        fixed = () if self.fixed_features is None else self.fixed_features
-        if isinstance(fixed, str | numbers.Integral):
-            fixed = (fixed,)
-        names = []
-        for f in fixed:
-            if isinstance(f, str):
-                names.append(f)
-            elif isinstance(f, numbers.Integral) and not isinstance(f, bool):
-                if feature_names is None:
-                    continue
-                if not 0 <= f < len(feature_names):
-                    raise JaxselError(
-                        f"fixed_features index {f} is out of range for {len(feature_names)} columns"
-                    )
-                names.append(feature_names[int(f)])
-            else:
-                raise JaxselError(f"fixed_features must be column names or indices, got {f!r}")
-        return tuple(names)
-
-    def _group_names(self, feature_names=None) -> dict | None:
-        """``feature_groups`` as ``{name: [column names]}``: positions become the columns of
-        ``feature_names`` (in ``fit``; a placeholder until then, checked there)."""
-        groups = self.feature_groups
-        if groups is None or groups == "prefix":  # "prefix": a CLI run's, by its signals
-            return groups
-        if self.count_by not in COUNT_BY:
-            raise JaxselError(
-                f"count_by must be one of {', '.join(COUNT_BY)}, got {self.count_by!r}"
-            )
-        if isinstance(groups, dict):
-            items = list(groups.items())
-        elif isinstance(groups, list | tuple) and groups:
-            items = [(f"group_{i + 1}", cols) for i, cols in enumerate(groups)]
-        else:
-            raise JaxselError(
-                "feature_groups must be a list of column lists or a {name: [columns]} mapping"
-            )
-        out = {}
-        for name, cols in items:
-            if isinstance(cols, str | numbers.Integral) or not isinstance(cols, list | tuple):
-                raise JaxselError(f"feature group '{name}' must be a list of columns, got {cols!r}")
-            named = []
-            for c in cols:
-                if isinstance(c, numbers.Integral) and not isinstance(c, bool):
-                    if feature_names is None:
-                        named.append(f"#{int(c)}")
-                        continue
-                    if not 0 <= c < len(feature_names):
-                        raise JaxselError(
-                            f"feature group '{name}': index {c} is out of range for "
-                            f"{len(feature_names)} columns"
-                        )
-                    named.append(feature_names[int(c)])
-                elif isinstance(c, str):
-                    named.append(c)
-                else:
-                    raise JaxselError(
-                        f"feature group '{name}': columns must be names or indices, got {c!r}"
-                    )
-            out[str(name)] = named
-        return out
+            raise exc.renamed(ESTIMATOR_NAMES) from None
 
     def fit(self, X, y, groups=None, sample_weight=None):
         """Train the agent on (X, y) and keep the selected subset. Returns self.
@@ -273,7 +145,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         try:
             doc = train_run(ds, spec, out=None, progress=False)
         except JaxselError as exc:
-            raise exc.renamed(_ESTIMATOR_NAMES) from None
+            raise exc.renamed(ESTIMATOR_NAMES) from None
         params = {
             k: list(v) if isinstance(v, tuple) else v
             for k, v in self.get_params(deep=False).items()
@@ -362,7 +234,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         a ``PPOSelector`` wrote (``config.estimator``); from a CLI run's mask, those its
         resolved config records (training, PPO, reward, selection, judge, seed)."""
         doc = load_mask(path)
-        sel = cls(**_params_from_config(doc["config"]))
+        sel = cls(**params_from_config(doc["config"], cls._get_param_names()))
         sel.mask_document_ = doc
         sel._set_from_document(doc)
         names = doc["feature_names"]
@@ -392,50 +264,3 @@ def _sample_weight(sample_weight, n: int) -> np.ndarray | None:
     if not w.any():
         raise JaxselError("sample_weight is zero for every row")
     return None if (w == w[0]).all() else w
-
-
-# A library parameter → this estimator's, for its one-line errors.
-_ESTIMATOR_NAMES = {k: v for k, v in estimator_names().items() if k != v}
-
-# A CLI run's resolved config, by section and key, for the parameters it records.
-_CONFIG_KEYS = {
-    "total_steps": ("train", "total_steps"),
-    "num_envs": ("train", "num_envs"),
-    "num_steps": ("train", "num_steps"),
-    "hidden": ("train", "hidden"),
-    "calibrate_every": ("train", "calibrate_every"),
-    "patience": ("train", "patience"),
-    "lr": ("ppo", "lr"),
-    "clip": ("ppo", "clip_eps"),
-    "ent_coef": ("ppo", "ent_coef"),
-    "gamma": ("ppo", "gamma"),
-    "count_penalty": ("reward", "count_penalty"),
-    "corr_penalty": ("reward", "corr_penalty"),
-    "regression_metric": ("reward_rows", "regression_metric"),
-    "rf_trees": ("reward_rows", "rf_trees"),
-    "teacher": ("reward_rows", "teacher"),
-    "judge": ("reward_rows", "judge"),
-    "random_state": ("reward_rows", "seed"),
-} | {param: ("selection", field) for field, param in estimator_names().items()}
-
-
-def _params_from_config(config: dict) -> dict:
-    """``PPOSelector`` parameters from a mask document's ``config``."""
-    own = config.get("estimator", {}).get("params")
-    if own is not None:
-        params = dict(own)
-    else:
-        params = {
-            name: config[section][key]
-            for name, (section, key) in _CONFIG_KEYS.items()
-            if key in config.get(section, {})
-        }
-    if "hidden" in params:
-        params["hidden"] = tuple(params["hidden"])
-    if own is None and "count_penalty" in config.get("grid", {}):
-        params["front_lambdas"] = tuple(config["grid"]["count_penalty"])
-    for name in ("front_lambdas", "fixed_features"):
-        if isinstance(params.get(name), list):
-            params[name] = tuple(params[name])
-    known = PPOSelector._get_param_names()
-    return {k: v for k, v in params.items() if k in known}

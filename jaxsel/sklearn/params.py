@@ -1,0 +1,182 @@
+"""``PPOSelector``'s parameters as the library's: the ``RunSpec`` they make, column names for
+the columns given by position, the library's parameter names as the estimator's (for its
+one-line errors), and the parameters back from a mask document's config."""
+
+from __future__ import annotations
+
+import numbers
+
+from jaxsel.agents.config import (
+    Hyperparams,
+    TrainConfig,
+    check_lambdas,
+    check_seed,
+    front_lambdas,
+)
+from jaxsel.errors import JaxselError
+from jaxsel.groups import COUNT_BY
+from jaxsel.reward import RewardConfig, RewardWeights
+from jaxsel.search.config import SelectionConfig, estimator_names
+
+
+def run_spec_of(est, feature_names=None):
+    """The ``RunSpec`` (unvalidated) that ``PPOSelector`` ``est``'s parameters make."""
+    from jaxsel.run import RunSpec
+
+    config = TrainConfig(
+        num_envs=est.num_envs,
+        num_steps=est.num_steps,
+        total_steps=est.total_steps,
+        num_minibatches=2 if (est.num_envs * est.num_steps) % 2 == 0 else 1,
+        hidden=tuple(est.hidden),
+        updates_per_chunk=5,
+        calibrate_every=est.calibrate_every,
+        patience=est.patience,
+        checkpoint_every=0,
+    )
+    weights = RewardWeights.default(count_penalty=est.count_penalty, corr_penalty=est.corr_penalty)
+    grid = {}
+    if est.front or est.front_lambdas is not None:
+        grid["count_penalty"] = (
+            check_lambdas(list(est.front_lambdas), "front_lambdas")
+            if est.front_lambdas is not None
+            else front_lambdas(weights.count_penalty)
+        )
+    selection = SelectionConfig(
+        starts=est.selection_starts,
+        verify_top=est.verify_top,
+        polish_fits=est.polish_fits,
+        front_polish_fits=est.front_polish_fits,
+        constant_columns=est.constant_columns,
+        k=est.k,
+        keep_features=fixed_names(est.fixed_features, feature_names),
+        stability=est.stability,
+        groups=group_names(est.feature_groups, est.count_by, feature_names),
+        count_by=est.count_by,
+    )
+    return RunSpec(
+        config=config,
+        base=Hyperparams(lr=est.lr, clip_eps=est.clip, ent_coef=est.ent_coef, gamma=est.gamma),
+        grid=grid,
+        seeds=[check_seed(int(est.random_state), "random_state")],
+        weights=weights,
+        reward_config=RewardConfig(
+            seed=int(est.random_state),
+            rf_trees=int(est.rf_trees),
+            teacher=est.teacher,
+            judge=est.judge,
+            regression_metric=est.regression_metric,
+        ),
+        selection=selection,
+    )
+
+
+def fixed_names(fixed_features, feature_names=None) -> tuple:
+    """``fixed_features`` as column names: names as given, integers as positions in
+    ``feature_names`` (in ``fit``; ``()`` until then)."""
+    fixed = () if fixed_features is None else fixed_features
+    if isinstance(fixed, str | numbers.Integral):
+        fixed = (fixed,)
+    names = []
+    for f in fixed:
+        if isinstance(f, str):
+            names.append(f)
+        elif isinstance(f, numbers.Integral) and not isinstance(f, bool):
+            if feature_names is None:
+                continue
+            if not 0 <= f < len(feature_names):
+                raise JaxselError(
+                    f"fixed_features index {f} is out of range for {len(feature_names)} columns"
+                )
+            names.append(feature_names[int(f)])
+        else:
+            raise JaxselError(f"fixed_features must be column names or indices, got {f!r}")
+    return tuple(names)
+
+
+def group_names(feature_groups, count_by: str, feature_names=None) -> dict | None:
+    """``feature_groups`` as ``{name: [column names]}``: positions become the columns of
+    ``feature_names`` (in ``fit``; a placeholder until then, checked there)."""
+    groups = feature_groups
+    if groups is None or groups == "prefix":  # "prefix": a CLI run's, by its signals
+        return groups
+    if count_by not in COUNT_BY:
+        raise JaxselError(f"count_by must be one of {', '.join(COUNT_BY)}, got {count_by!r}")
+    if isinstance(groups, dict):
+        items = list(groups.items())
+    elif isinstance(groups, list | tuple) and groups:
+        items = [(f"group_{i + 1}", cols) for i, cols in enumerate(groups)]
+    else:
+        raise JaxselError(
+            "feature_groups must be a list of column lists or a {name: [columns]} mapping"
+        )
+    out = {}
+    for name, cols in items:
+        if isinstance(cols, str | numbers.Integral) or not isinstance(cols, list | tuple):
+            raise JaxselError(f"feature group '{name}' must be a list of columns, got {cols!r}")
+        named = []
+        for c in cols:
+            if isinstance(c, numbers.Integral) and not isinstance(c, bool):
+                if feature_names is None:
+                    named.append(f"#{int(c)}")
+                    continue
+                if not 0 <= c < len(feature_names):
+                    raise JaxselError(
+                        f"feature group '{name}': index {c} is out of range for "
+                        f"{len(feature_names)} columns"
+                    )
+                named.append(feature_names[int(c)])
+            elif isinstance(c, str):
+                named.append(c)
+            else:
+                raise JaxselError(
+                    f"feature group '{name}': columns must be names or indices, got {c!r}"
+                )
+        out[str(name)] = named
+    return out
+
+
+# A library parameter → this estimator's, for its one-line errors.
+ESTIMATOR_NAMES = {k: v for k, v in estimator_names().items() if k != v}
+
+# A CLI run's resolved config, by section and key, for the parameters it records.
+CONFIG_KEYS = {
+    "total_steps": ("train", "total_steps"),
+    "num_envs": ("train", "num_envs"),
+    "num_steps": ("train", "num_steps"),
+    "hidden": ("train", "hidden"),
+    "calibrate_every": ("train", "calibrate_every"),
+    "patience": ("train", "patience"),
+    "lr": ("ppo", "lr"),
+    "clip": ("ppo", "clip_eps"),
+    "ent_coef": ("ppo", "ent_coef"),
+    "gamma": ("ppo", "gamma"),
+    "count_penalty": ("reward", "count_penalty"),
+    "corr_penalty": ("reward", "corr_penalty"),
+    "regression_metric": ("reward_rows", "regression_metric"),
+    "rf_trees": ("reward_rows", "rf_trees"),
+    "teacher": ("reward_rows", "teacher"),
+    "judge": ("reward_rows", "judge"),
+    "random_state": ("reward_rows", "seed"),
+} | {param: ("selection", field) for field, param in estimator_names().items()}
+
+
+def params_from_config(config: dict, known) -> dict:
+    """``PPOSelector`` parameters (of the names ``known``) from a mask document's ``config``."""
+    own = config.get("estimator", {}).get("params")
+    if own is not None:
+        params = dict(own)
+    else:
+        params = {
+            name: config[section][key]
+            for name, (section, key) in CONFIG_KEYS.items()
+            if key in config.get(section, {})
+        }
+    if "hidden" in params:
+        params["hidden"] = tuple(params["hidden"])
+    if own is None and "count_penalty" in config.get("grid", {}):
+        params["front_lambdas"] = tuple(config["grid"]["count_penalty"])
+    for name in ("front_lambdas", "fixed_features"):
+        if isinstance(params.get(name), list):
+            params[name] = tuple(params[name])
+    return {k: v for k, v in params.items() if k in known}
