@@ -1,6 +1,6 @@
 """Wall-clock of the default command, ``python -m jaxsel.train``, as a user times it.
 
-    python benchmarks/bench_cli.py [--runs 3] [--against DIR | --versus="FLAGS"] [--json OUT.json] [-- ARGS...]
+    python benchmarks/bench_cli.py [--runs 3] [--against DIR | --versus="FLAGS"] [--cache pair] [--json OUT.json] [-- ARGS...]
 
 ARGS go to ``python -m jaxsel.train`` (none: the default run). ``--table NAME`` runs it on
 one of ``quality_datasets``' tables written as a CSV (``--data FILE --target label``), as a
@@ -15,7 +15,9 @@ its RF seconds, the subset and its RF reward. ``--against DIR`` runs a second ch
 ``git worktree`` of another commit) alternately with this one, so that the ratio is read side
 by side on the same machine state; this VM's speed drifts by 20 % between hours. ``--versus="FLAGS"``
 does the same for this checkout with FLAGS added (``--versus=--front``: the whole
-accuracy–size front against one default run).
+accuracy–size front against one default run). Every run starts on an empty persistent
+compilation cache (its own temporary ``JAXSEL_COMPILATION_CACHE``); ``--cache pair`` follows
+each with a second run on what the first cached, as a user's second run would.
 """
 
 from __future__ import annotations
@@ -39,11 +41,13 @@ from jaxsel.io.atomic import write_json  # noqa: E402
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def one_run(checkout: Path, args: list[str]) -> dict:
-    """One ``python -m jaxsel.train`` in a fresh process from ``checkout``; its figures."""
+def one_run(checkout: Path, args: list[str], cache: str) -> dict:
+    """One ``python -m jaxsel.train`` in a fresh process from ``checkout``, its persistent
+    compilation cache in the folder ``cache``; its figures."""
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "run"
-        env = dict(os.environ, PYTHONPATH=str(checkout))
+        env = {k: v for k, v in os.environ.items() if k != "JAX_COMPILATION_CACHE_DIR"}
+        env |= {"PYTHONPATH": str(checkout), "JAXSEL_COMPILATION_CACHE": cache}
         cmd = [sys.executable, "-m", "jaxsel.train", "--out", str(out), "--no-progress", *args]
         t0 = time.perf_counter()
         proc = subprocess.run(cmd, cwd=checkout, env=env, capture_output=True, text=True)
@@ -95,6 +99,13 @@ def main(argv=None):
     ap.add_argument("--json")
     ap.add_argument("--smoke", action="store_true", help="one tiny run, for the test suite")
     ap.add_argument("--table", help="a quality_datasets table (madelon, wide, …) as the data")
+    ap.add_argument(
+        "--cache",
+        choices=["cold", "pair"],
+        default="cold",
+        help="cold: every run on an empty compilation cache; pair: every run twice, the "
+        "second on what the first cached (a user's second run)",
+    )
     args = ap.parse_args(own)
     if args.table:
         extra = ["--data", write_table_csv(args.table), "--target", "label", *extra]
@@ -109,10 +120,14 @@ def main(argv=None):
         checkouts["against"] = (Path(args.against).resolve(), extra)
     if args.versus:
         checkouts["versus"] = (ROOT, [*extra, *shlex.split(args.versus)])
+    if args.cache == "pair":
+        checkouts = {f"{n} {order}": v for n, v in checkouts.items() for order in ("1st", "2nd")}
     rows = []
     for i in range(args.runs):
         for name, (path, flags) in checkouts.items():
-            r = one_run(path, flags) | {"checkout": name, "run": i}
+            if not name.endswith(" 2nd"):  # a first run: an empty cache
+                cache = tempfile.mkdtemp(prefix="jaxsel-bench-xla-")
+            r = one_run(path, flags, cache) | {"checkout": name, "run": i}
             rows.append(r)
             print(
                 f"{name:8s} run {i}: process {r['process_s']:.1f} s, train_run "
@@ -131,7 +146,14 @@ def main(argv=None):
             f"{sum(r['train_run_s'] for r in mine) / len(mine):.1f} | "
             f"{sum(r['rf_s'] for r in mine) / len(mine):.1f} |"
         )
-    if len(checkouts) > 1:
+    if args.cache == "pair":
+        for name in [n for n in checkouts if n.endswith(" 1st")]:
+            first, second = (
+                sum(r["process_s"] for r in rows if r["checkout"] == n) / args.runs
+                for n in (name, name.replace("1st", "2nd"))
+            )
+            print(f"\n{name[:-4]}: second run / first (process): {second / first:.3f}")
+    elif len(checkouts) > 1:
         other = next(n for n in checkouts if n != "this")
         mean = {
             n: sum(r["process_s"] for r in rows if r["checkout"] == n) / args.runs
@@ -142,7 +164,13 @@ def main(argv=None):
         else:
             print(f"\nthis / against (process): {mean['this'] / mean[other]:.3f}")
     if args.json:
-        doc = {"machine": machine_line(), "args": extra, "versus": args.versus, "runs": rows}
+        doc = {
+            "machine": machine_line(),
+            "args": extra,
+            "versus": args.versus,
+            "cache": args.cache,
+            "runs": rows,
+        }
         write_json(args.json, doc)
 
 

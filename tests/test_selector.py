@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 from sklearn.ensemble import RandomForestClassifier
@@ -94,10 +96,13 @@ def test_sklearn_estimator_checks(estimator, check):
     check(estimator)
 
 
-def test_selects_the_xor_pair_in_a_pipeline():
+def test_selects_the_xor_pair_in_a_pipeline(capsys):
     X, y = xor_data()
-    sel = PPOSelector(**{**FAST, "total_steps": 8 * 4 * 5 * 12, "rf_trees": 100})
+    sel = PPOSelector(**{**FAST, "total_steps": 8 * 4 * 5 * 12, "rf_trees": 100, "verbose": 1})
     pipe = make_pipeline(sel, RandomForestClassifier(n_estimators=30, random_state=0)).fit(X, y)
+    shown = capsys.readouterr().err  # verbose=1: the CLI's stage lines and bars
+    assert re.search(r"compiling the training program … \d+\.\d s", shown), shown
+    assert "chunks: 100%" in shown and "selection: 100%" in shown
     support = pipe[0].get_support()
     assert support[:2].all() and support.sum() <= 3
     assert pipe[0].transform(X).shape == (len(X), support.sum())
@@ -125,7 +130,7 @@ def test_grid_search_over_lr():
     assert np.isfinite(gs.cv_results_["mean_test_score"]).all()
 
 
-def test_json_round_trip(tmp_path):
+def test_json_round_trip(tmp_path, capsys):
     """Fitted on a DataFrame, the selector keeps its column names; ``from_json`` gives back
     the fitted selector: its support, scores, names and transform, and every parameter it was
     fitted with."""
@@ -149,6 +154,7 @@ def test_json_round_trip(tmp_path):
     }
     weight = np.where(np.arange(len(y)) % 3 == 0, 2.0, 1.0)
     sel = PPOSelector(**params).fit(df, y, sample_weight=weight)
+    assert "chunks" not in capsys.readouterr().err  # quiet by default
     assert list(sel.feature_names_in_) == list(df.columns)
     assert "n3" in sel.get_feature_names_out()  # a noise column, kept as asked
     assert set(sel.get_feature_names_out()) <= set(df.columns)

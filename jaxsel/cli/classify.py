@@ -55,7 +55,10 @@ def _defaults_from_mask(args, doc) -> None:
 
 @cli_main
 def main(argv=None):
+    from jaxsel import compile_cache
     from jaxsel.cli.data_args import add_data_arguments, dataset_from_args
+
+    compile_cache.enable()
 
     ap = argparse.ArgumentParser(
         prog="python -m jaxsel.classify",

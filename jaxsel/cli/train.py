@@ -16,7 +16,7 @@ from pathlib import Path
 
 import jax
 
-from jaxsel import distributed
+from jaxsel import compile_cache, distributed
 from jaxsel.agents.config import Hyperparams, TrainConfig, check_seed, front_lambdas
 from jaxsel.cli.common import HelpFormatter, cli_main
 from jaxsel.cli.data_args import add_data_arguments, dataset_from_args
@@ -360,6 +360,7 @@ def summary_text(doc: dict, out) -> str:
 @cli_main(flags=FLAGS)
 def main(argv=None):
     args = build_parser().parse_args(argv)
+    compile_cache.enable()
     cluster = distributed.cluster_from(
         args.coordinator, args.num_processes, args.process_id, args.distributed_timeout
     )

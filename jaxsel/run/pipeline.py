@@ -15,11 +15,12 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxsel import distributed, plots
+from jaxsel import compile_cache, distributed, plots
 from jaxsel.errors import JaxselError
 from jaxsel.io.checkpoint import Checkpoints
 from jaxsel.io.export import named_metrics, save_mask, widen_document
 from jaxsel.io.run_folder import open_out
+from jaxsel.progress import stage
 from jaxsel.run import training
 from jaxsel.run.document import run_document
 from jaxsel.run.inputs import resolve
@@ -35,6 +36,7 @@ def train_run(
     """Train, select, export. Returns the mask document (also written to ``out``); None on
     every process of a multi-process run but process 0."""
     t_start = time.perf_counter()
+    compile_cache.enable()
     # Forests fitted on two threads at once (the test-split baseline beside the judge) make
     # scikit-learn's config hand-off to joblib race and warn once per tree, hundreds of lines
     # of a harmless warning (scikit-learn issue #32631); the forests are unaffected.
@@ -54,7 +56,10 @@ def train_run(
     if out is not None:
         run_doc = {"identity": identity, "config": spec.resolved(), "dataset": fingerprint}
         open_out(out, identity, run_doc, resume)
-    run = training.build(inputs)
+    primary = distributed.is_primary()
+    progress = progress and primary
+    with stage("fitting the reward and compiling the agents' start", progress):
+        run = training.build(inputs)
     config = spec.config
     ckpt = (
         Checkpoints(out / "checkpoints", config.keep_checkpoints)
@@ -63,8 +68,6 @@ def train_run(
     )
     if resume:
         training.resume(run, ckpt, identity, out)
-    primary = distributed.is_primary()
-    progress = progress and primary
     rc = spec.reward_config
     # The all-features test baseline depends on the data alone: fit it on a spare thread, one
     # core, while the training loop (mostly on the other) compiles and runs.

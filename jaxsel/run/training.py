@@ -22,7 +22,7 @@ from jaxsel.agents.ppo import make_train, rescore
 from jaxsel.errors import JaxselError
 from jaxsel.io.checkpoint import Checkpoints
 from jaxsel.io.run_folder import append_metrics, read_metrics
-from jaxsel.progress import progress_bar
+from jaxsel.progress import progress_bar, stage
 from jaxsel.reward.calibrate import calibrate, visited_masks
 from jaxsel.reward.host import Reward
 from jaxsel.run.inputs import RunInputs
@@ -123,11 +123,13 @@ def train(
     """The jitted chunks of updates, with calibration, metrics and checkpoints between; with
     ``patience``, until the best RF-judged reward stops rising (``early_stop``)."""
     config = run.spec.config
-    bar = progress_bar(config.num_chunks, run.start_chunk, progress)
     if run.lines and run.lines[-1].get("stopped"):  # resumed after an early stop
-        bar.close()
         return
     _, chunk_fn = compiled_train(config, run.sharding)
+    if run.start_chunk < config.num_chunks:
+        with stage("compiling the training program", progress):
+            chunk_fn.compile(run.runner, run.hps, distributed.replicated(run.env_params()))
+    bar = progress_bar(config.num_chunks, run.start_chunk, progress)
     for chunk in range(run.start_chunk, config.num_chunks):
         t0 = time.perf_counter()
         run.runner, (metrics, visited) = chunk_fn(
@@ -274,6 +276,15 @@ class OverAgents:
             ),
             *outs,
         )
+
+    def compile(self, xs, hps, env_params) -> None:
+        """Compile the one-agent program for these arguments now (the calls that follow reuse
+        it); sharded, the first call compiles it on each device."""
+        if self.sharding is not None:
+            return
+        n = jax.tree_util.tree_leaves(xs)[0].shape[0]
+        x, hp = (xs, hps) if n == 1 else _split((xs, hps), n)[0]
+        self.program.lower(x, hp, env_params).compile()
 
     def _each(self, xs, hps, env_params):
         n = jax.tree_util.tree_leaves(xs)[0].shape[0]

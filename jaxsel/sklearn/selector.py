@@ -51,6 +51,8 @@ class PPOSelector(SelectorMixin, BaseEstimator):
     ``selected_groups_`` names the groups selected. ``task``: "auto" selects for regression
     where y is continuous (``type_of_target``), the reward's metric then R² or, with
     ``regression_metric="mae"``, the MAE skill, and the judge a RandomForestRegressor.
+    ``verbose=1`` shows on stderr what the CLI shows: each stage's compile seconds and the
+    training and selection bars (quiet by default, as scikit-learn's estimators are).
     """
 
     def __init__(
@@ -88,6 +90,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         task: str = "auto",
         regression_metric: str = "r2",
         random_state: int = 0,
+        verbose: int = 0,
     ):
         self.total_steps = total_steps
         self.num_envs = num_envs
@@ -122,6 +125,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         self.task = task
         self.regression_metric = regression_metric
         self.random_state = random_state
+        self.verbose = verbose
 
     def run_spec(self, feature_names=None):
         """The ``RunSpec`` that ``fit`` trains with (``feature_names``: the columns of X, for
@@ -143,7 +147,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         ds = self.make_dataset(X, y, groups, sample_weight)
         spec = self.run_spec(ds.feature_names)
         try:
-            doc = train_run(ds, spec, out=None, progress=False)
+            doc = train_run(ds, spec, out=None, progress=bool(self.verbose))
         except JaxselError as exc:
             raise exc.renamed(ESTIMATOR_NAMES) from None
         params = {
