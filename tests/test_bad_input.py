@@ -4,6 +4,7 @@ a CLI, and no output file left behind."""
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -39,11 +40,7 @@ def run_cli(main, argv, capsys):
 
 def one_line(err):
     lines = err.splitlines()
-    return (
-        lines[-1]
-        if lines[0].startswith("usage:")
-        else (lines[0] if len(lines) == 1 else pytest.fail(err))
-    )
+    return lines[0] if len(lines) == 1 else pytest.fail(err)
 
 
 TABLE_CASES = {
@@ -393,7 +390,9 @@ def test_unwritable_output_is_refused_before_any_work(tmp_path, capsys):
     argv = ["--method", "skb", "--out"]
     err = run_cli(baselines.main, [*argv, blocker / "m.json"], capsys)
     assert f"cannot write {blocker / 'm.json'}: {blocker} is not a folder" in one_line(err)
-    assert "it is a folder" in one_line(run_cli(baselines.main, [*argv, tmp_path], capsys))
+    (tmp_path / "dir.json").mkdir()
+    err = run_cli(baselines.main, [*argv, tmp_path / "dir.json"], capsys)
+    assert "it is a folder" in one_line(err)
     assert blocker.read_text() == "x"
 
 
@@ -438,3 +437,48 @@ def test_bad_feature_groups(groups, argv, message, tmp_path, capsys):
     err = run_cli(train_cli.main, ["--data", path, "--out", out, "--no-progress", *argv], capsys)
     assert message in one_line(err)
     assert not out.exists()
+
+
+@pytest.mark.parametrize("command", ["train", "baselines", "simulate"])
+def test_an_unwritable_out_is_one_line_and_leaves_nothing(command, tmp_path, monkeypatch, capsys):
+    """A read-only mount (or a folder that refuses new files, as root meets one): one line,
+    exit code 2, nothing written. The mount is played by making every file creation in the
+    folder fail as the OS would."""
+    import errno
+    import tempfile
+
+    from jaxsel.cli import baselines as baselines_cli
+    from jaxsel.cli import simulate as simulate_cli
+
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    real = tempfile.TemporaryFile
+
+    def refusing(*args, dir=None, **kw):
+        if dir is not None and Path(dir) == locked:
+            raise OSError(errno.EROFS, "Read-only file system")
+        return real(*args, dir=dir, **kw)
+
+    monkeypatch.setattr(tempfile, "TemporaryFile", refusing)
+    main, out, expected = {
+        "train": (train_cli.main, locked / "run", "--out"),
+        "baselines": (baselines_cli.main, locked / "rfe", "cannot write"),
+        "simulate": (simulate_cli.main, locked / "robot.npz", "cannot write"),
+    }[command]
+    extra = ["--method", "rfe", "--k", "2"] if command == "baselines" else []
+    err = one_line(run_cli(main, [*extra, "--out", out], capsys))
+    assert err.startswith("error: " + expected) and "read-only file system" in err, err
+    assert list(locked.iterdir()) == []
+
+
+def test_baselines_write_a_folder_as_train_does(tmp_path, monkeypatch, capsys):
+    from jaxsel.cli import baselines as baselines_cli
+
+    table = table_csv(tmp_path / "t.csv")
+    monkeypatch.chdir(tmp_path)
+    args = ["--method", "skb", "--k", "2", "--data", table, "--group", "run"]
+    baselines_cli.main(list(map(str, args)))
+    in_folder = load_mask(tmp_path / "runs" / "skb" / "mask.json")
+    assert len(in_folder["selected"]) == 2
+    baselines_cli.main(list(map(str, [*args, "--out", tmp_path / "m.json"])))
+    assert load_mask(tmp_path / "m.json")["selected"] == in_folder["selected"]

@@ -228,21 +228,20 @@ def test_same_seed_same_mask_json(files, finished, tmp_path):
 
 
 def test_cli_refusals(files, tmp_path):
-    """Exit code 2 and one line that names the problem (argparse prints its usage above it);
-    ``python -m jaxsel.train`` in a process of its own, then ``main`` in this one."""
+    """Exit code 2 and one line that names the problem (a usage error too, pointing at
+    --help); ``python -m jaxsel.train`` in a process of its own, then ``main`` in this one."""
     d, table, cfg = files
     out = tmp_path / "o"
     args = ["--data", table, "--config", cfg, "--out", out]
     cmd = [sys.executable, "-m", "jaxsel.train", *map(str, args), "--bogus"]
     by_process = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     for res, message in (
-        (by_process, "unrecognized arguments: --bogus"),
+        (by_process, "python -m jaxsel.train: error: unrecognized arguments: --bogus; see --help"),
         (train(*args, "--devices", "64", check=False), "--devices 64: 1 device(s) visible"),
     ):
         assert res.returncode == 2
         lines = res.stderr.strip().splitlines()
-        assert message in lines[-1]
-        assert len(lines) == 1 or lines[0].startswith("usage:")
+        assert len(lines) == 1 and message in lines[0], res.stderr
         assert not (out / "mask.json").exists()
 
 

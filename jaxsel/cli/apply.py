@@ -10,9 +10,7 @@ point of K features instead (a mask from ``python -m jaxsel.train --front``).
 
 from __future__ import annotations
 
-import argparse
-
-from jaxsel.cli.common import cli_main
+from jaxsel.cli.common import ArgumentParser, cli_main
 from jaxsel.data import read_columns
 from jaxsel.io.export import at_front_point, load_mask
 from jaxsel.io.tables import select_columns, write_columns_csv
@@ -20,7 +18,7 @@ from jaxsel.io.tables import select_columns, write_columns_csv
 
 @cli_main(flags={"keep": "--keep", "k": "--k"})
 def main(argv=None):
-    ap = argparse.ArgumentParser(prog="python -m jaxsel.apply", description=__doc__.splitlines()[0])
+    ap = ArgumentParser(prog="python -m jaxsel.apply", description=__doc__.splitlines()[0])
     ap.add_argument("--mask", required=True, help="mask.json written by jaxsel.train")
     ap.add_argument(
         "--data", required=True, help="feature table (CSV or NPZ) with the mask's feature columns"

@@ -9,13 +9,12 @@ the best weights.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 from pathlib import Path
 
 import numpy as np
 
-from jaxsel.cli.common import HelpFormatter, cli_main
+from jaxsel.cli.common import ArgumentParser, HelpFormatter, cli_main
 from jaxsel.cli.parsers import parse_seeds
 from jaxsel.errors import JaxselError
 from jaxsel.io.atomic import check_writable, write_json
@@ -60,7 +59,7 @@ def main(argv=None):
 
     compile_cache.enable()
 
-    ap = argparse.ArgumentParser(
+    ap = ArgumentParser(
         prog="python -m jaxsel.classify",
         description="Train and evaluate the CNN-LSTM hazard classifier on a mask's features.",
         formatter_class=HelpFormatter,

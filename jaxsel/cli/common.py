@@ -1,6 +1,6 @@
 """What every command shares: the wrapper that prints a ``JaxselError`` or a
 ``JaxselWarning`` as one line (exit code 2 for an error), naming the flag instead of the
-library's parameter, and the help formatter."""
+library's parameter, the help formatter and the parser whose usage errors are one line."""
 
 from __future__ import annotations
 
@@ -61,3 +61,16 @@ class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
         if "default" in text or any(action.default is x for x in (None, False, argparse.SUPPRESS)):
             return text
         return super()._get_help_string(action)
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """argparse's parser with a usage error as one line, ``prog: error: …; see --help``, and
+    exit code 2 (argparse prints the whole usage first, 13–27 lines before the one that
+    says what is wrong)."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", HelpFormatter)
+        super().__init__(*args, **kwargs)
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message}; see --help\n")

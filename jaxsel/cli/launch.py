@@ -23,14 +23,14 @@ import subprocess
 import sys
 import time
 
-from jaxsel.cli.common import HelpFormatter, cli_main
+from jaxsel.cli.common import ArgumentParser, HelpFormatter, cli_main
 from jaxsel.errors import JaxselError
 
 OWN_FLAGS = ("--coordinator", "--num-processes", "--process-id")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(
+    ap = ArgumentParser(
         prog="python -m jaxsel.launch",
         description=__doc__.split("\n\n")[0].split(": ", 1)[1],
         formatter_class=HelpFormatter,

@@ -7,11 +7,10 @@ NPZ holds ``signals`` (runs × samples × 3), ``labels``, ``run``, ``condition``
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 
 from jaxsel.agents.config import check_seed
-from jaxsel.cli.common import HelpFormatter, cli_main
+from jaxsel.cli.common import ArgumentParser, HelpFormatter, cli_main
 from jaxsel.data import sim
 from jaxsel.errors import JaxselError
 from jaxsel.io.atomic import check_writable
@@ -20,7 +19,7 @@ from jaxsel.io.tables import write_simulation_csv, write_simulation_npz
 
 @cli_main
 def main(argv=None):
-    ap = argparse.ArgumentParser(
+    ap = ArgumentParser(
         prog="python -m jaxsel.simulate",
         description=__doc__.splitlines()[0],
         formatter_class=HelpFormatter,

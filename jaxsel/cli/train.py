@@ -18,7 +18,7 @@ import jax
 
 from jaxsel import compile_cache, distributed
 from jaxsel.agents.config import Hyperparams, TrainConfig, check_seed, front_lambdas
-from jaxsel.cli.common import HelpFormatter, cli_main
+from jaxsel.cli.common import ArgumentParser, HelpFormatter, cli_main
 from jaxsel.cli.data_args import add_data_arguments, dataset_from_args
 from jaxsel.cli.parsers import load_toml, parse_grid, parse_lambdas, parse_seeds
 from jaxsel.errors import JaxselError, JaxselWarning
@@ -44,7 +44,7 @@ __all__ = ["build_parser", "dataset_from_args", "main", "spec_from_args", "summa
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(
+    ap = ArgumentParser(
         prog="python -m jaxsel.train",
         description=__doc__.split("\n\n")[0].split(": ", 1)[1],
         formatter_class=HelpFormatter,

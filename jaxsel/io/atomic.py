@@ -32,19 +32,26 @@ def atomic_path(path, suffix=""):
         raise
 
 
-def check_writable(path) -> None:
+def check_writable(path, param: str | None = None) -> None:
     """A one-line error, before any work, if ``path`` cannot be written as a file: it is a
-    folder, or its nearest existing ancestor is a file or not writable."""
+    folder, or its nearest existing ancestor is a file or lets nothing be created in it (not
+    writable, a read-only mount: a file is made there and removed to find out). ``param``:
+    the parameter that named ``path``, for the message."""
     path = Path(path)
+    lead = f"{param} {path}: cannot write it" if param else f"cannot write {path}"
     if path.is_dir():
-        raise JaxselError(f"cannot write {path}: it is a folder")
+        raise JaxselError(f"{lead}: it is a folder", param)
     parent = path.parent
     while not parent.exists() and parent != parent.parent:
         parent = parent.parent
     if not parent.is_dir():
-        raise JaxselError(f"cannot write {path}: {parent} is not a folder")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise JaxselError(f"cannot write {path}: {parent} is not writable")
+        raise JaxselError(f"{lead}: {parent} is not a folder", param)
+    try:
+        with tempfile.TemporaryFile(dir=parent):
+            pass
+    except OSError as exc:
+        reason = (exc.strerror or type(exc).__name__).lower()
+        raise JaxselError(f"{lead}: {parent}: {reason}", param) from None
 
 
 def _umask() -> int:

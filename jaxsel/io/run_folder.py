@@ -10,7 +10,7 @@ from pathlib import Path
 
 from jaxsel import distributed
 from jaxsel.errors import JaxselError
-from jaxsel.io.atomic import write_json, write_text
+from jaxsel.io.atomic import check_writable, write_json, write_text
 
 OWN_FILES = {"mask.json", "metrics.jsonl", "run.json", "checkpoints"}
 
@@ -20,6 +20,7 @@ def prepare_out(out: Path, identity: str, resume: bool, clear: bool = True) -> N
     this run's own files."""
     if out.exists() and not out.is_dir():
         raise JaxselError(f"out {out} exists and is not a folder", "out")
+    check_writable(out / "run.json", "out")
     entries = {p.name for p in out.iterdir()} if out.exists() else set()
     marker = out / "run.json"
     if entries and not marker.exists():
