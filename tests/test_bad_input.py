@@ -46,7 +46,14 @@ def one_line(err):
 TABLE_CASES = {
     "nan": (lambda r: r[5].__setitem__(1, "nan"), "NaN"),
     "inf": (lambda r: r[7].__setitem__(2, "inf"), "NaN or inf"),
-    "non-numeric": (lambda r: r[9].__setitem__(0, "abc"), "non-numeric value: 'abc'"),
+    "non-numeric": (
+        lambda r: r[9].__setitem__(0, "abc"),
+        "non-numeric value: 'abc' (data row 10)",
+    ),
+    "empty": (
+        lambda r: r[5].__setitem__(1, ""),
+        "holds an empty cell (data row 6)",
+    ),
     "one class": (lambda r: [x.__setitem__(4, "a") for x in r], "only one class"),
     "truncated": (lambda r: r[-1].__delitem__(slice(3, None)), "truncated or ragged"),
 }
@@ -482,3 +489,16 @@ def test_baselines_write_a_folder_as_train_does(tmp_path, monkeypatch, capsys):
     assert len(in_folder["selected"]) == 2
     baselines_cli.main(list(map(str, [*args, "--out", tmp_path / "m.json"])))
     assert load_mask(tmp_path / "m.json")["selected"] == in_folder["selected"]
+
+
+def test_a_missing_target_names_the_near_matches_and_every_column(tmp_path):
+    names = [f"feature_{i}" for i in range(14)] + ["target"]
+    path = tmp_path / "t.csv"
+    path.write_text(",".join(names) + "\n" + ",".join(["1"] * 15) + "\n")
+    with pytest.raises(JaxselError) as err:
+        data.load_table(path)  # target="label"
+    message = str(err.value)
+    assert "did you mean 'target'?" in message
+    assert "feature_11, … and 3 more)" in message
+    with pytest.raises(JaxselError, match="did you mean 'feature_1' or"):
+        data.load_table(path, target="featur_1")

@@ -5,6 +5,7 @@ files that are empty, ragged, non-numeric or missing a named column.
 from __future__ import annotations
 
 import csv
+import difflib
 import io
 import warnings
 from pathlib import Path
@@ -78,8 +79,9 @@ def _numeric(name, values, path) -> np.ndarray:
     try:
         out = np.asarray(values, dtype=np.float64)
     except (TypeError, ValueError):
-        bad = next(v for v in values if not _is_float(v))
-        raise JaxselError(f"column '{name}' in {path} holds a non-numeric value: {bad!r}") from None
+        row, bad = next((i, v) for i, v in enumerate(values) if not _is_float(v))
+        what = "an empty cell" if str(bad).strip() == "" else f"a non-numeric value: {bad!r}"
+        raise JaxselError(f"column '{name}' in {path} holds {what} (data row {row + 1})") from None
     if out.ndim != 1:
         raise JaxselError(f"column '{name}' in {path} must be 1-D, got shape {out.shape}")
     return out
@@ -106,12 +108,25 @@ def _encode_labels(values) -> tuple[np.ndarray, tuple]:
     return np.searchsorted(uniq, strs).astype(np.int32), tuple(uniq.tolist())
 
 
+MAX_LISTED = 12  # columns a missing-column message lists before it counts the rest
+TARGET_NAMES = {"label", "labels", "target", "class", "y", "outcome", "species"}
+
+
 def _require(cols, name, path, role):
-    if name not in cols:
-        raise JaxselError(
-            f"{role} column '{name}' not in {path} (columns: {', '.join(list(cols)[:12])})"
-        )
-    return cols[name]
+    """``cols[name]``, or one line naming the near matches (``difflib``) and the columns,
+    every one of them or the first ``MAX_LISTED`` and how many more."""
+    if name in cols:
+        return cols[name]
+    names = list(cols)
+    near = difflib.get_close_matches(name, names, n=3, cutoff=0.6)
+    near += [c for c in names if c.lower() == name.lower() and c not in near]
+    if role == "target":
+        near += [c for c in names if c.lower() in TARGET_NAMES and c not in near]
+    hint = f"; did you mean {' or '.join(repr(c) for c in near)}?" if near else ""
+    listed = ", ".join(names[:MAX_LISTED])
+    if len(names) > MAX_LISTED:
+        listed += f", … and {len(names) - MAX_LISTED} more"
+    raise JaxselError(f"{role} column '{name}' not in {path}{hint} (columns: {listed})")
 
 
 # A numeric target with more distinct values than this is taken for a regression target
