@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import matplotlib
 
 matplotlib.use("Agg")
@@ -14,7 +16,10 @@ from jaxsel.io.atomic import atomic_path  # noqa: E402
 
 
 def _save(fig, path):
-    with atomic_path(path, suffix=".png") as tmp:
+    # A column name in a script the default font lacks (CJK, say) is drawn as boxes; the
+    # plot is still right, so its per-glyph warnings are not the user's to read.
+    with atomic_path(path, suffix=".png") as tmp, warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=r"Glyph \d+ .*missing from font")
         fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png")
     plt.close(fig)
 
@@ -100,20 +105,40 @@ def front(points: list[dict], out_dir, selected_k: int | None = None) -> str:
 def stability(section: dict, selected, out_dir) -> str:
     """Each feature's selection frequency over the bootstrap resamples (``mask.json``'s
     ``stability``), most often first; the run's own selection in its own colour."""
+    path = f"{out_dir}/stability.png"
+    _save(stability_figure(section, selected), path)
+    return path
+
+
+def stability_figure(section: dict, selected):
+    """``stability``'s figure, unsaved."""
     freq = section["frequency"]
     names = sorted(freq, key=lambda n: (-freq[n], n))
     chosen = set(selected)
-    fig, ax = plt.subplots(figsize=(max(5.0, 0.28 * len(names)), 3.8))
+    fig, ax = plt.subplots(figsize=(max(6.0, 0.28 * len(names)), 3.8))
     colours = ["tab:blue" if n in chosen else "tab:gray" for n in names]
     ax.bar(range(len(names)), [freq[n] for n in names], color=colours)
     ax.set_xticks(range(len(names)), names, rotation=90, fontsize=7)
+    # The run's features are named in blue too: a feature no resample picked has no bar.
+    for label, name in zip(ax.get_xticklabels(), names, strict=True):
+        if name in chosen:
+            label.set(color="tab:blue", fontweight="bold")
+    handles = [
+        plt.Rectangle((0, 0), 1, 1, color=c)
+        for c, shown in (("tab:blue", chosen), ("tab:gray", set(names) - chosen))
+        if shown
+    ]
+    labels = [
+        x
+        for x, shown in (("the run's subset", chosen), ("other features", set(names) - chosen))
+        if shown
+    ]
+    ax.legend(handles, labels, loc="upper right", fontsize=7, frameon=False)
     lo, hi = section["index_ci95"]
     ax.set(
-        ylim=(0, 1.02),
+        ylim=(0, 1.15),
         ylabel="selected in resamples",
-        title=f"Stability over {section['resamples']} resamples: Nogueira index "
-        f"{section['index']:.2f} (95% CI {lo:.2f}–{hi:.2f}); blue: the run's subset",
+        title=f"Stability over {section['resamples']} resamples\nNogueira index "
+        f"{section['index']:.2f} (95% CI {lo:.2f}–{hi:.2f})",
     )
-    path = f"{out_dir}/stability.png"
-    _save(fig, path)
-    return path
+    return fig
