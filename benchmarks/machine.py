@@ -1,4 +1,10 @@
-"""The machine line every benchmark prints first: date, CPU model, cores, library versions."""
+"""The machine line every benchmark prints first: date, CPU model, cores, library versions,
+and whether compiled programs come from a persistent cache.
+
+A benchmark times cold compiles: importing this module turns jaxsel's persistent compilation
+cache off for the process and the processes it starts, unless ``JAXSEL_COMPILATION_CACHE``
+is set (``bench_cli.py --cache pair`` gives each run its own).
+"""
 
 from __future__ import annotations
 
@@ -7,7 +13,9 @@ import platform
 import time
 from pathlib import Path
 
-import jax
+os.environ.setdefault("JAXSEL_COMPILATION_CACHE", "0")
+
+import jax  # noqa: E402
 
 
 def cpu_model() -> str:
@@ -37,4 +45,6 @@ def machine_line() -> str:
         versions += f" · SB3 {stable_baselines3.__version__} · torch {torch.__version__}"
     except ImportError:
         pass
-    return f"# {time.strftime('%Y-%m-%d')} · {cpu} · {os.cpu_count()} CPUs · {versions}"
+    cache = os.environ.get("JAXSEL_COMPILATION_CACHE", "")
+    cache = "compilation cache off" if cache == "0" else f"compilation cache {cache or 'on'}"
+    return f"# {time.strftime('%Y-%m-%d')} · {cpu} · {os.cpu_count()} CPUs · {versions} · {cache}"
