@@ -34,6 +34,7 @@ interrupted run continues where it stopped. Writes ``--json`` (default
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import multiprocessing as mp
 import os
@@ -92,6 +93,7 @@ def run_method(
     from jaxsel import env as E
     from jaxsel.reward.host import Reward
     from jaxsel.reward.rows import screen_columns
+    from jaxsel.run.inputs import shadow_screened
     from jaxsel.search import classic
     from jaxsel.search.select import select_from_random_starts
 
@@ -134,6 +136,10 @@ def run_method(
             - sel.mask_document_["provenance"]["polish_seconds"],
         }
     elif method in ("jaxsel_no_ppo", "greedy_forward"):
+        # The columns jaxsel searches: its shadow screen runs here too (on wide tables).
+        rc = dataclasses.replace(spec.reward_config, task=screened.task)
+        screened = shadow_screened(screened, dropped, rc, spec.selection)[0]
+        kept = np.array([ds.feature_names.index(n) for n in screened.feature_names])
         reward = Reward(screened, spec.weights, spec.reward_config)
         if method == "greedy_forward":
             m, _ = classic.greedy_forward(reward)

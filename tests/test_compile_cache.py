@@ -41,12 +41,12 @@ def test_the_cache_is_on_by_default_in_the_user_cache_folder(tmp_path):
 
 
 def test_a_folder_given_to_jax_or_jaxsel_is_used(tmp_path):
+    """JAXSEL_COMPILATION_CACHE=DIR moves it; a folder JAX already has is left as it is."""
     show = "from jaxsel import compile_cache; print(compile_cache.enable())"
-    mine = tmp_path / "mine"
-    for env, expected in (
-        (_env(JAXSEL_COMPILATION_CACHE=str(mine)), str(mine)),
-        (_env(JAX_COMPILATION_CACHE_DIR=str(tmp_path / "jax")), str(tmp_path / "jax")),
-    ):
-        proc = subprocess.run([sys.executable, "-c", show], env=env, capture_output=True, text=True)
-        assert proc.returncode == 0, proc.stderr
-        assert proc.stdout.strip() == expected
+    env = _env(JAXSEL_COMPILATION_CACHE=str(tmp_path / "mine"))
+    proc = subprocess.run([sys.executable, "-c", show], env=env, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == str(tmp_path / "mine")
+    from jaxsel import compile_cache  # this process's folder is the suite's (tests/conftest.py)
+
+    assert str(compile_cache.enable()) == os.environ["JAX_COMPILATION_CACHE_DIR"]

@@ -23,10 +23,11 @@ from jaxsel.cli.data_args import add_data_arguments, dataset_from_args
 from jaxsel.cli.parsers import load_toml, parse_grid, parse_lambdas, parse_seeds
 from jaxsel.errors import JaxselError, JaxselWarning
 from jaxsel.groups import COUNT_BY, load_groups
+from jaxsel.io.atomic import check_writable
 from jaxsel.reward import RewardConfig, RewardWeights
 from jaxsel.reward.rows import CONSTANT_COLUMNS
 from jaxsel.run import RunSpec, train_run
-from jaxsel.search.config import SelectionConfig, flag_names
+from jaxsel.search.config import SCREENS, SelectionConfig, flag_names
 
 # A library parameter → the flag that sets it, for the one-line errors (``cli_main``).
 FLAGS = flag_names() | {
@@ -184,6 +185,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="a feature column with no variance on the rows it is fitted on (the training "
         "split or the reward's inner split): leave it out with a warning and list it under "
         "mask.json's 'dropped', or refuse the table (default drop)",
+    )
+    run.add_argument(
+        "--screen",
+        choices=SCREENS,
+        help="leave out, before the search, the columns whose forest importance does not beat "
+        "that of shadow columns (each column permuted across rows; 3 forests of 200 trees on "
+        "the reward's fit rows): 'auto' on tables of 200 columns or more, 'shadow' always, "
+        "'off' never (default auto)",
     )
     hp = ap.add_argument_group("training (defaults from TrainConfig / Hyperparams)")
     hp.add_argument(
@@ -380,8 +389,9 @@ def main(argv=None):
                 else "(on CPU set XLA_FLAGS=--xla_force_host_platform_device_count=N)"
             )
         )
-    dataset = dataset_from_args(args)
     out = Path(args.out)
+    check_writable(out / "run.json", "out")  # before the data are built
+    dataset = dataset_from_args(args)
     try:
         doc = train_run(dataset, spec, out=out, resume=args.resume, progress=not args.no_progress)
     except jax.errors.JaxRuntimeError as exc:

@@ -64,6 +64,7 @@ def run_document(run, sel, metrics: dict, identity: str, wall_s: float, **sectio
             rf_seconds=round(rf_seconds[0], 3),
             polish_seconds=round(polish_s, 3),
             **many,
+            **({"shadow_screen": run.inputs.screen} if run.inputs.screen else {}),
         ),
         agents=agents_section(run, sel),
         front=sections.get("front"),

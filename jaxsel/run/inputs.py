@@ -15,6 +15,7 @@ from jaxsel.reward import compact
 from jaxsel.reward.checks import check_task
 from jaxsel.reward.rows import screen_columns
 from jaxsel.run.spec import RunSpec
+from jaxsel.search import shadow
 
 
 @dataclasses.dataclass(frozen=True)
@@ -27,6 +28,7 @@ class RunInputs:
     dropped: list  # the screen's left-out columns (``mask.json``'s ``dropped``)
     forced: np.ndarray  # (d,) bool over the screened columns: the kept features
     groups: G.FeatureGroups | None
+    screen: dict | None = None  # the shadow screen's counts and seconds, where it ran
 
 
 def resolve(dataset, spec: RunSpec) -> RunInputs:
@@ -38,10 +40,35 @@ def resolve(dataset, spec: RunSpec) -> RunInputs:
     sel = spec.selection
     screened, dropped = screen_columns(dataset, rc, sel.constant_columns)
     check_kept(sel.keep_features, screened.feature_names, dropped)
+    screened, dropped, screen = shadow_screened(screened, dropped, rc, sel)
     forced = forced_mask(screened, sel.keep_features, sel.k)
     groups = feature_groups(dataset, screened, sel, forced)
     check_choices(screened, spec, groups)
-    return RunInputs(spec, dataset, screened, dropped, forced, groups)
+    return RunInputs(spec, dataset, screened, dropped, forced, groups, screen)
+
+
+def shadow_screened(dataset, dropped: list, config, sel):
+    """``dataset`` without the columns the shadow screen leaves out (``search.shadow``, where
+    ``sel.screen`` asks for it), ``dropped`` with them added, and the screen's summary."""
+    if not shadow.applies(sel.screen, dataset.n_features, sel.groups is not None):
+        return dataset, dropped, None
+    forced = np.isin(dataset.feature_names, list(sel.keep_features))
+    verdict = shadow.shadow_screen(dataset, config, forced, least=max(2, (sel.k or 0) + 1))
+    names = dataset.feature_names
+    out = [
+        {"name": n, "screened_out": "importance below the shadows'"}
+        for n, keep in zip(names, verdict.kept, strict=True)
+        if not keep
+    ]
+    summary = {
+        "kept": int(verdict.kept.sum()),
+        "left_out": len(out),
+        "forests": shadow.FORESTS,
+        "trees": shadow.TREES,
+        "seconds": round(verdict.seconds, 3),
+    }
+    kept = [n for n, keep in zip(names, verdict.kept, strict=True) if keep]
+    return dataset.columns(kept), [*dropped, *out], summary
 
 
 def check_kept(names, feature_names, dropped=None) -> None:

@@ -14,6 +14,8 @@ from jaxsel.groups import COUNT_BY
 from jaxsel.reward.rows import CONSTANT_COLUMNS
 from jaxsel.search.polish import POLISH_FITS
 
+SCREENS = ("auto", "shadow", "off")  # ``search.shadow.SCREENS``
+
 
 def _field(default, *, estimator: str | None, flag: str | None, least=None, **kw):
     """A field with its ``PPOSelector`` parameter and CLI flag (None: there is none) and, for
@@ -50,6 +52,9 @@ class SelectionConfig:
     groups: object = _field(None, estimator="feature_groups", flag="--groups")
     # What the count penalty counts where there are groups.
     count_by: str = _field("groups", estimator="count_by", flag="--count-by")
+    # Leave out the columns whose forest importance does not beat shadow columns'
+    # (``search.shadow``) before the search: "auto" on tables of 200 columns or more.
+    screen: str = _field("auto", estimator="screen", flag="--screen")
 
     def validate(self) -> SelectionConfig:
         """Itself, or a ``JaxselError`` naming the field (``param``) that is wrong."""
@@ -64,7 +69,11 @@ class SelectionConfig:
                     else (f"an integer ≥ {least}")
                 )
                 raise JaxselError(f"{f.name} must be {what}, got {v!r}", f.name)
-        for name, choices in (("constant_columns", CONSTANT_COLUMNS), ("count_by", COUNT_BY)):
+        for name, choices in (
+            ("constant_columns", CONSTANT_COLUMNS),
+            ("count_by", COUNT_BY),
+            ("screen", SCREENS),
+        ):
             if getattr(self, name) not in choices:
                 raise JaxselError(
                     f"{name} must be one of {', '.join(choices)}, got {getattr(self, name)!r}",
@@ -85,6 +94,7 @@ class SelectionConfig:
             "verify_top": self.verify_top,
             "polish_fits": self.polish_fits,
             "constant_columns": self.constant_columns,
+            "screen": self.screen,
         }
         if self.k is not None:
             out["k"] = self.k

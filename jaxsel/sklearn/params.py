@@ -48,6 +48,7 @@ def run_spec_of(est, feature_names=None):
         polish_fits=est.polish_fits,
         front_polish_fits=est.front_polish_fits,
         constant_columns=est.constant_columns,
+        screen=est.screen,
         k=est.k,
         keep_features=fixed_names(est.fixed_features, feature_names),
         stability=est.stability,

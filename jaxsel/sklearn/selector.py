@@ -36,7 +36,10 @@ class PPOSelector(SelectorMixin, BaseEstimator):
     many visited subsets instead of the judge's of a few (``RewardConfig.teacher``).
     A column with no variance on the rows it is fitted on is left out with a warning
     (``constant_columns="drop"``, listed in ``mask_document_["dropped"]``) or refused
-    (``"error"``). ``k``: select exactly k features. ``front=True``: agents for a grid of
+    (``"error"``). ``screen``: on a table of 200 columns or more (``"auto"``; ``"shadow"``
+    always, ``"off"`` never) the columns whose forest importance does not beat permuted
+    copies' are left out before the search (``mask_document_["dropped"]``).
+    ``k``: select exactly k features. ``front=True``: agents for a grid of
     count penalties (``front_lambdas``, default multiples 0…16 of ``count_penalty``) trained
     as one program; ``front_`` lists a subset per penalty (k, names, RF-verified and test
     macro-F1) and the support stays ``count_penalty``'s, the only point polished unless
@@ -79,6 +82,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         teacher: str = "rf",
         judge="rf",
         constant_columns: str = "drop",
+        screen: str = "auto",
         k: int | None = None,
         front: bool = False,
         front_lambdas: tuple | None = None,
@@ -114,6 +118,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         self.teacher = teacher
         self.judge = judge
         self.constant_columns = constant_columns
+        self.screen = screen
         self.k = k
         self.front = front
         self.front_lambdas = front_lambdas
