@@ -4,6 +4,7 @@ selectors over repeated outer splits of many datasets, at every subset size.
     python benchmarks/bench_quality.py --quick            # ≤ 10 min on 2 cores
     python benchmarks/bench_quality.py                    # every dataset, 5 splits
     python benchmarks/bench_quality.py --datasets wine,parity --methods jaxsel,skb --splits 5
+    python benchmarks/bench_quality.py --core             # jaxsel's variants, then the report
 
 Protocol. For each dataset, ``--splits`` outer splits (``quality_datasets``: by blocks/runs
 for the robot, stratified shuffles elsewhere). Every selector sees only the outer training
@@ -22,7 +23,9 @@ run's less the polish), ``greedy_forward`` (forward
 selection on the RF-judged reward); the classic selectors of ``jaxsel.search.classic`` — SKB,
 RFE, RFFI, mRMR, Boruta (its order; its confirmed set as its own size) and SFS (its forward
 path) — each judged at every k in 1..min(d, 30) and at jaxsel's k. Constant columns are
-screened out for every method alike (``jaxsel.reward.rows.screen_columns``).
+screened out for every method alike (``jaxsel.reward.rows.screen_columns``); jaxsel's shadow
+screen (``jaxsel.search.shadow``, on tables of 200 columns or more) is jaxsel's own, shared by
+its no-PPO ablation.
 
 Each (dataset, split, method) runs in a worker process under ``--time-limit`` seconds (``WIDE_LIMIT`` for jaxsel's variants where d ≥ ``WIDE_D``)
 (wall-clock, compile included; a method that runs out on a split is not run on that dataset's
@@ -72,6 +75,10 @@ FULL_DATASETS = (
 )  # fmt: skip
 FULL = {"datasets": FULL_DATASETS, "splits": 5, "time_limit": 300.0}
 QUICK = {"datasets": ("wine", "parity"), "splits": 3, "time_limit": 240.0}
+# ``--core``: jaxsel's variants where the search matters most, then the report over every
+# dataset's kept results (the classic selectors' do not change when jaxsel does).
+CORE_DATASETS = ("parity", "mixed", "robot_1", "digits", "madelon", "wide")
+CORE_METHODS = ("jaxsel", "jaxsel_no_ppo", "jaxsel_front")
 # jaxsel's variants on tables of WIDE_D columns or more get 15 minutes a run (the protocol's
 # per-run limit) instead of this script's 300 s: their default run takes 235 s on the whole
 # Madelon table (d = 500) and 471 s at d = 1,000, alone on 2 cores.
@@ -694,6 +701,12 @@ def main(argv=None) -> dict:
         action="store_true",
         help=f"{', '.join(QUICK['datasets'])}, {QUICK['splits']} splits",
     )
+    ap.add_argument(
+        "--core",
+        action="store_true",
+        help=f"run {', '.join(CORE_METHODS)} on {', '.join(CORE_DATASETS)} (their kept runs "
+        "deleted first), then report every dataset's kept results",
+    )
     ap.add_argument("--datasets", help=f"comma-separated, from {', '.join(Q.DATASETS)}")
     ap.add_argument("--methods", help=f"comma-separated, from {', '.join(METHODS)}")
     ap.add_argument("--splits", type=int, help="outer splits (default 5; --quick 3)")
@@ -720,6 +733,8 @@ def main(argv=None) -> dict:
         "--json", help="the results JSON (default benchmarks/results/quality[_quick].json)"
     )
     args = ap.parse_args(argv)
+    if args.core:
+        return core_tier(args)
     mode = QUICK if args.quick else FULL
     args.datasets = (
         _names(args.datasets, Q.DATASETS, "dataset") if args.datasets else mode["datasets"]
@@ -776,6 +791,24 @@ def main(argv=None) -> dict:
     )
     print(json_path.with_suffix(".md").read_text())
     return doc
+
+
+def core_tier(args) -> dict:
+    """``--core``: jaxsel's variants rerun on the core datasets, then the full report."""
+    if args.quick or args.datasets or args.methods or args.report_only:
+        raise SystemExit("error: --core chooses the datasets and methods itself")
+    work = Path(args.out or RESULTS / "quality_runs")
+    for name in CORE_DATASETS:
+        for path in (work / name).glob("*/*.json"):
+            if path.stem in CORE_METHODS:
+                path.unlink()
+    common = ["--workers", str(args.workers), "--out", str(work)]
+    if args.time_limit:
+        common += ["--time-limit", str(args.time_limit)]
+    t0 = time.perf_counter()
+    main(["--datasets", ",".join(CORE_DATASETS), "--methods", ",".join(CORE_METHODS), *common])
+    print(f"core tier: {(time.perf_counter() - t0) / 60:.1f} min", flush=True)
+    return main(["--report-only", *common, *(["--json", args.json] if args.json else [])])
 
 
 if __name__ == "__main__":

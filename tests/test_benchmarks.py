@@ -22,7 +22,10 @@ BENCH = Path(__file__).parent.parent / "benchmarks"
 sys.path.insert(0, str(BENCH))
 
 
-@pytest.mark.parametrize("soft_map", [False, True])
+@pytest.mark.parametrize(
+    "soft_map",
+    [False, pytest.param(True, marks=pytest.mark.slow)],  # True: ~8 s, -m slow
+)
 def test_numpy_reward_equals_jaxsel(soft_map):
     from numpy_reward import NumpyProxy
 
@@ -184,6 +187,7 @@ def _quality(tmp_path, methods: str, extra=()) -> dict:
     return json.loads((tmp_path / "q.json").read_text())["datasets"]["tiny"]
 
 
+@pytest.mark.slow  # ~12 s of forests on 2 cores; -m slow
 def test_bench_quality_judges_fronts_and_tells_informative_from_noise(tmp_path):
     """The quality protocol on a tiny design with two classic selectors: each judged on every
     split at every k, the report written, and a judge that tells the two known informative

@@ -167,7 +167,10 @@ def test_greedy_forward_climbs_the_judged_reward(informative_reward):
     assert (informative_reward.rf_reward(adds)["reward"] <= best).all()  # it stopped at a top
 
 
-@pytest.mark.parametrize("method", B.METHODS)
+# SFS fits a forest per candidate column and size (~10 s on 2 cores): with -m slow.
+@pytest.mark.parametrize(
+    "method", [pytest.param(m, marks=pytest.mark.slow) if m == "sfs" else m for m in B.METHODS]
+)
 def test_every_selector_finds_the_informative_features(method, informative, informative_reward):
     mask = B.selector_mask(method, informative, informative_reward, k=2)
     assert mask.sum() == 2 and (mask[1] or mask[5])
