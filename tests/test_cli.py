@@ -286,6 +286,7 @@ def test_config_file_sets_reward_rows_and_selection(tmp_path):
         "verify_top": 3,
         "polish_fits": 7,
         "constant_columns": "error",
+        "screen": "auto",
     }
     flags = ["--polish-fits", "2", "--constant-columns", "drop"]
     spec = train_cli.spec_from_args(parse(["--config", str(cfg), *flags]))
