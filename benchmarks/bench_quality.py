@@ -103,6 +103,7 @@ def run_method(
     from jaxsel.run.inputs import shadow_screened
     from jaxsel.search import classic
     from jaxsel.search.select import select_from_random_starts
+    from jaxsel.search.teacher_trial import teacher_trial
 
     sp = Q.split(name, r)
     d = sp.X_train.shape[1]
@@ -124,6 +125,8 @@ def run_method(
             warnings.simplefilter("ignore")
             sel.fit(sp.X_train, sp.y_train, groups=sp.groups_train)
         out["mask"] = sel.get_support().tolist()
+        if "teacher" in sel.mask_document_["provenance"]:
+            out["teacher"] = sel.mask_document_["provenance"]["teacher"]
         if method == "jaxsel_front":
             names = sel.mask_document_["feature_names"]
             out["front"] = {
@@ -148,6 +151,8 @@ def run_method(
         screened = shadow_screened(screened, dropped, rc, spec.selection)[0]
         kept = np.array([ds.feature_names.index(n) for n in screened.feature_names])
         reward = Reward(screened, spec.weights, spec.reward_config)
+        if spec.reward_config.teacher == "auto":  # the trial a run makes before training
+            teacher_trial(reward, spec.reward_config.seed)
         if method == "greedy_forward":
             m, _ = classic.greedy_forward(reward)
         else:

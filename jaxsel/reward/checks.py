@@ -18,7 +18,7 @@ def check_task(task: str, cfg: RewardConfig) -> None:
     if task != "regression":
         return
     if cfg.teacher != "rf":
-        raise JaxselError("teacher 'masked_net' scores classes; a regression target uses 'rf'")
+        raise JaxselError(f"teacher {cfg.teacher!r} scores classes; a regression target uses 'rf'")
     if cfg.soft_map:
         raise JaxselError("soft_map reads class probabilities; a regression target has none")
     if cfg.components != 1:
@@ -42,7 +42,7 @@ def check_weighted(reward, cfg: RewardConfig) -> None:
                 f"sample_weight gives class {name} {what} on the reward's {side} rows"
             )
     if cfg.teacher != "rf":
-        raise JaxselError("sample_weight is not supported with teacher 'masked_net'")
+        raise JaxselError(f"sample_weight is not supported with teacher {cfg.teacher!r}")
     judge = cfg.judge_estimator()
     if judge is not None and not has_fit_parameter(judge, "sample_weight"):
         raise JaxselError(

@@ -7,7 +7,7 @@ import dataclasses
 from jaxsel.errors import JaxselError
 from jaxsel.reward import calibration
 
-TEACHERS = ("rf", "masked_net")
+TEACHERS = ("rf", "masked_net", "auto")
 REGRESSION_METRICS = ("r2", "mae")
 
 
@@ -35,7 +35,8 @@ class RewardConfig:
     # What the calibration map is fitted to during training: "rf", the RF judge on a few
     # visited subsets; "masked_net", a masked-input network (``reward.masked_net``) trained
     # once on the fit rows and scoring many visited subsets on the judge's rows (it also ranks
-    # the candidates that selection RF-verifies).
+    # the candidates that selection RF-verifies); "auto", the network where it wins a trial
+    # against the proxy before training (``search.teacher_trial``), else "rf".
     teacher: str = "rf"
     teacher_subsets: int = 256  # new visited subsets the network scores per calibration
     teacher_steps: int = 3000  # the network's training steps (``MaskedNetConfig.steps``)

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import time
 
 import jax.numpy as jnp
 import numpy as np
@@ -109,12 +110,14 @@ class Reward:
             else jnp.asarray(count_weights, jnp.float32),
         )
         self.judge = self._make_judge(cfg)
-        self.teacher, self.teacher_cache = None, {}
-        if cfg.teacher == "masked_net":
+        self.teacher, self.teacher_cache, self.teacher_seconds = None, {}, 0.0
+        if cfg.teacher != "rf":
+            t0 = time.perf_counter()
             self.teacher, _ = fit_masked_net(
                 self.X_fit, self.y_fit, self.X_rf_val, self.y_rf_val, C,
                 MaskedNetConfig(steps=cfg.teacher_steps, seed=cfg.seed),
             )  # fmt: skip
+            self.teacher_seconds = time.perf_counter() - t0
 
     def _take_rows(self, ds, cfg: RewardConfig) -> None:
         """The reward's rows of the training split (``rows.reward_rows``): the proxy's fit and
@@ -242,6 +245,10 @@ class Reward:
             for i, row in zip(todo, got, strict=True):
                 self.teacher_cache[keys[i]] = row.astype(np.float64)
         return np.stack([self.teacher_cache[k] for k in keys])
+
+    def drop_teacher(self) -> None:
+        """Fit the map to the judge from now on (a teacher that lost ``teacher_trial``)."""
+        self.teacher, self.teacher_cache = None, {}
 
     def teacher_reward(self, masks) -> dict:
         """The masked network's composite reward, same weights and penalties as the judge's."""

@@ -65,6 +65,7 @@ def run_document(run, sel, metrics: dict, identity: str, wall_s: float, **sectio
             polish_seconds=round(polish_s, 3),
             **many,
             **({"shadow_screen": run.inputs.screen} if run.inputs.screen else {}),
+            **({"teacher": run.teacher} if run.teacher else {}),
         ),
         agents=agents_section(run, sel),
         front=sections.get("front"),

@@ -27,6 +27,7 @@ from jaxsel.reward.calibrate import calibrate, visited_masks
 from jaxsel.reward.host import Reward
 from jaxsel.run.inputs import RunInputs
 from jaxsel.search.polish import best_judged
+from jaxsel.search.teacher_trial import teacher_trial
 
 CURVE_KEYS = ("episodes", "episode_return", "value_loss", "n_features", "jaccard")
 
@@ -47,6 +48,7 @@ class Training:
     start_chunk: int = 0
     lines: list = dataclasses.field(default_factory=list)
     curves: list = dataclasses.field(default_factory=list)
+    teacher: dict | None = None  # the masked network's training seconds, and its trial's verdict
 
     @property
     def spec(self):
@@ -68,6 +70,11 @@ def build(inputs: RunInputs) -> Training:
     reward = Reward(
         dataset, spec.weights, spec.reward_config, forced=inputs.forced, count_weights=count_weights
     )
+    teacher = None
+    if spec.reward_config.teacher != "rf":
+        teacher = {"training_seconds": round(reward.teacher_seconds, 3)}
+        if spec.reward_config.teacher == "auto":
+            teacher["trial"] = teacher_trial(reward, spec.reward_config.seed)
     hps, seeds, grid_rows = expand_grid(spec.base, spec.grid, spec.seeds)
     env_base = E.EnvParams(
         reward=reward.params,
@@ -85,7 +92,9 @@ def build(inputs: RunInputs) -> Training:
     runner = init_v(keys, hps, env_base)
     if sharding is not None:
         runner, hps = distributed.to_global((runner, hps), sharding)
-    return Training(inputs, reward, env_base, hps, seeds, grid_rows, runner, sharding)
+    return Training(
+        inputs, reward, env_base, hps, seeds, grid_rows, runner, sharding, teacher=teacher
+    )
 
 
 def resume(run: Training, ckpt: Checkpoints | None, identity: str, out: Path) -> None:

@@ -33,7 +33,9 @@ class PPOSelector(SelectorMixin, BaseEstimator):
     ``judge``, an unfitted scikit-learn classifier (or ``"module:Class"``), replaces it with
     clones of that one.
     ``teacher="masked_net"`` fits the calibration map to a masked-input network's scores of
-    many visited subsets instead of the judge's of a few (``RewardConfig.teacher``).
+    many visited subsets instead of the judge's of a few (``RewardConfig.teacher``);
+    ``teacher="auto"`` keeps the network only where it wins a trial against the proxy
+    (``search.teacher_trial``: a parity of three columns), and otherwise goes on as "rf".
     A column with no variance on the rows it is fitted on is left out with a warning
     (``constant_columns="drop"``, listed in ``mask_document_["dropped"]``) or refused
     (``"error"``). ``screen``: on a table of 200 columns or more (``"auto"``; ``"shadow"``

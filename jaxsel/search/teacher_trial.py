@@ -1,0 +1,84 @@
+"""Whether the masked-network teacher earns its cost on this table (``RewardConfig.teacher =
+"auto"``): the same random starts are climbed once under the network's reward and once under
+the proxy's, and the judge scores the best few of each. The network stays the calibration's
+target only where its best beats the proxy's by more than ``MARGIN``; elsewhere it is
+dropped and the run goes on as with ``teacher="rf"``.
+
+Why a climb and not an agreement score: where the network matters (a parity of three columns,
+invisible to the Gaussian proxy and to every single column), the subsets the agents visit
+first hold no such triple, so the judge's verdicts on them agree with either model by chance.
+Starts of a quarter of the columns often hold two of the three, and one add under a model that
+sees the interaction finds the third.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from jaxsel.reward.host import Reward
+from jaxsel.search.candidates import hill_climb
+
+STARTS = 16
+START_FEATURES = 6  # a start holds a quarter of the columns, at most this many on average
+JUDGED = 2  # best subsets of each model the judge scores
+ROUNDS = 12  # flips a climb makes at most
+# The network's best must beat the proxy's by this much of the judge's reward: over 4 times the
+# 0.0027 standard deviation of two forests' verdicts on one subset (docs/decisions.md), since
+# keeping the network costs its scoring every calibration.
+MARGIN = 0.01
+
+
+def teacher_climb(reward: Reward, masks, max_rounds: int = ROUNDS) -> np.ndarray:
+    """``hill_climb`` with the masked network's composite reward as the score: each subset
+    moves to its best single flip (never of a forced feature) while that gains."""
+    masks = np.array(masks, dtype=bool)
+    n, d = masks.shape
+    current = reward.teacher_reward(masks)["reward"]
+    active = np.ones(n, bool)
+    for _ in range(max_rounds):
+        rows = np.flatnonzero(active)
+        flips = np.repeat(masks[rows], d, axis=0).reshape(len(rows), d, d)
+        flips[:, np.arange(d), np.arange(d)] ^= True
+        scores = reward.teacher_reward(flips.reshape(-1, d))["reward"].reshape(len(rows), d)
+        scores[:, reward.forced] = -np.inf
+        best = scores.argmax(axis=1)
+        top = scores[np.arange(len(rows)), best]
+        gain = top > current[rows] + 1e-7
+        active[:] = False
+        active[rows[gain]] = True
+        if not gain.any():
+            break
+        moved = rows[gain]
+        masks[moved, best[gain]] ^= True
+        current[moved] = top[gain]
+    return masks
+
+
+def _best(masks, score) -> np.ndarray:
+    masks = np.unique(masks, axis=0)
+    return masks[np.argsort(-score(masks)["reward"], kind="stable")[:JUDGED]]
+
+
+def teacher_trial(reward: Reward, seed: int) -> dict:
+    """Run the trial on a reward with a teacher, drop the teacher unless it wins, and return
+    what was measured (the judge's best reward of each side, the choice, the seconds)."""
+    t0 = time.perf_counter()
+    d = reward.n_features
+    p = min(0.25, START_FEATURES / d)
+    rng = np.random.default_rng([seed, 31])
+    starts = (rng.random((STARTS, d)) < p) | reward.forced
+    net_best = _best(teacher_climb(reward, starts), reward.teacher_reward)
+    proxy_best = _best(hill_climb(reward, starts, max_rounds=ROUNDS), reward.proxy)
+    rf_net = float(reward.rf_reward(net_best)["reward"].max())
+    rf_proxy = float(reward.rf_reward(proxy_best)["reward"].max())
+    keep = rf_net > rf_proxy + MARGIN
+    if not keep:
+        reward.drop_teacher()
+    return {
+        "chosen": "masked_net" if keep else "rf",
+        "rf_reward_teacher_best": round(rf_net, 6),
+        "rf_reward_proxy_best": round(rf_proxy, 6),
+        "seconds": round(time.perf_counter() - t0, 3),
+    }

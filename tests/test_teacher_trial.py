@@ -1,0 +1,93 @@
+"""``teacher="auto"``: the masked network is kept where its climb's best beats the proxy's by
+the judge (a three-column parity among noise), dropped where it does not, and the verdict is
+in ``mask.json``'s provenance."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from sklearn.datasets import make_classification
+
+from jaxsel import data
+from jaxsel.cli import train as train_cli
+from jaxsel.reward.config import RewardConfig
+from jaxsel.reward.host import Reward
+from jaxsel.search.teacher_trial import MARGIN, teacher_climb, teacher_trial
+
+from .conftest import in_process, tiny_config
+from .test_cli import write_table
+
+
+def parity_with_noise(n: int, noise_columns: int = 17, seed: int = 0):
+    """bench_quality's parity design: the class is the parity of the signs of columns 0–2."""
+    rng = np.random.default_rng(seed)
+    bits = rng.integers(0, 2, (n, 3))
+    X = np.concatenate(
+        [
+            (2 * bits - 1) + 0.35 * rng.standard_normal((n, 3)),
+            rng.standard_normal((n, noise_columns)),
+        ],
+        axis=1,
+    )
+    return X.astype(np.float32), bits.sum(1) % 2
+
+
+def test_a_teacher_that_loses_the_trial_is_dropped_and_the_map_follows_the_judge():
+    # One training step: the network has learnt nothing, and its climb ends where chance takes it.
+    X, y = make_classification(400, 6, n_informative=3, n_redundant=0, random_state=0)
+    rw = Reward(
+        data.from_arrays(X.astype(np.float32), y, seed=0),
+        config=RewardConfig(teacher="auto", teacher_steps=1, rf_trees=20),
+    )
+    assert rw.teacher is not None and rw.target == "teacher" and rw.teacher_seconds > 0
+    got = teacher_trial(rw, seed=0)
+    assert got["chosen"] == "rf"
+    assert got["rf_reward_teacher_best"] <= got["rf_reward_proxy_best"] + MARGIN
+    assert rw.teacher is None and rw.target == "rf" and not rw.teacher_cache
+    assert rw.judge.forest_fits >= 2  # both sides' best were judged
+
+
+def test_the_teacher_climb_moves_each_subset_to_a_local_best_of_the_network():
+    X, y = make_classification(400, 6, n_informative=3, n_redundant=0, random_state=0)
+    rw = Reward(
+        data.from_arrays(X.astype(np.float32), y, seed=0),
+        config=RewardConfig(teacher="masked_net", teacher_steps=200, rf_trees=20),
+    )
+    starts = np.eye(6, dtype=bool)[:3]
+    climbed = teacher_climb(rw, starts, max_rounds=20)
+    before = rw.teacher_reward(starts)["reward"]
+    after = rw.teacher_reward(climbed)["reward"]
+    assert (after >= before).all() and (after > before).any()
+    for m, r in zip(climbed, after, strict=True):  # no single flip gains any more
+        flips = np.repeat(m[None], 6, 0) ^ np.eye(6, dtype=bool)
+        assert rw.teacher_reward(flips)["reward"].max() <= r + 1e-7
+
+
+@pytest.mark.xdist_group("tiny_xor")  # the CLI tests' table and config: their programs
+def test_a_run_with_teacher_auto_records_the_trial_in_its_provenance(tmp_path):
+    table = write_table(tmp_path / "table.csv")
+    cfg = tiny_config(tmp_path / "tiny.toml", 2)
+    cfg.write_text(cfg.read_text() + '[reward_rows]\nteacher = "auto"\nteacher_steps = 1\n')
+    out = tmp_path / "run"
+    res = in_process(
+        train_cli.main,
+        ["--no-progress", "--data", str(table), "--target", "label", "--group", "run",
+         "--config", str(cfg), "--polish-fits", "8", "--out", str(out)],
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr[-3000:]
+    doc = json.loads((out / "mask.json").read_text())
+    teacher = doc["provenance"]["teacher"]
+    assert teacher["training_seconds"] > 0 and teacher["trial"]["chosen"] == "rf"
+    assert doc["config"]["reward_rows"]["teacher"] == "auto"
+
+
+@pytest.mark.slow
+def test_on_a_parity_the_trial_keeps_the_teacher():
+    X, y = parity_with_noise(1050, seed=1)  # bench_quality's outer training part's size
+    rw = Reward(data.from_arrays(X, y, seed=0), config=RewardConfig(teacher="auto"))
+    got = teacher_trial(rw, seed=0)
+    assert got["chosen"] == "masked_net", got
+    assert got["rf_reward_teacher_best"] > 0.85 > 0.6 > got["rf_reward_proxy_best"]
+    assert rw.teacher is not None and rw.target == "teacher"
