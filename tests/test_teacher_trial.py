@@ -46,7 +46,8 @@ def test_a_teacher_that_loses_the_trial_is_dropped_and_the_map_follows_the_judge
     assert got["chosen"] == "rf"
     assert got["rf_reward_teacher_best"] <= got["rf_reward_proxy_best"] + MARGIN
     assert rw.teacher is None and rw.target == "rf" and not rw.teacher_cache
-    assert rw.judge.forest_fits >= 2  # both sides' best were judged
+    assert rw.judge.forest_fits >= 2  # both sides' best were judged …
+    assert not rw.judge.cache  # … and no later search starts from those verdicts
 
 
 def test_the_teacher_climb_moves_each_subset_to_a_local_best_of_the_network():

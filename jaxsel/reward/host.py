@@ -323,6 +323,13 @@ class Reward:
         masks = check_masks(masks, self.n_features)
         return self.compose_metrics(self.rf_metrics(masks, second_forest), masks)
 
+    def rf_reward_uncached(self, masks) -> dict:
+        """The judge's composite reward of fresh verdicts that no later search sees (the
+        polish starts from the best cached verdict): a look that must not steer the run."""
+        masks = check_masks(masks, self.n_features)
+        metrics = np.stack([self.judge.verdict(m, self.config.seed) for m in masks])
+        return self.compose_metrics(metrics, masks)
+
     def rf_reward_other_forests(self, masks, forests: int) -> np.ndarray:
         """(forests, S) RF rewards by the judge with forest seeds + 1 … + ``forests`` on the
         same rows (uncached, beyond the second forest's): how much of a gap between two

@@ -52,15 +52,21 @@ def candidates_fn(policy, n_random: int):
 
 def hill_climb(reward: Reward, masks, max_rounds: int | None = None) -> np.ndarray:
     """Polish subsets by single-feature flips (add or drop) while the calibrated proxy reward
-    rises: each round scores every neighbour of the subsets that moved in the last one
-    (``Reward.neighbour_rewards``) and moves each to its best, if that gains."""
+    rises (``Reward.neighbour_rewards`` scores every flip of a subset in one call)."""
+    return climb(masks, lambda m: reward.proxy(m)["reward"], reward.neighbour_rewards, max_rounds)
+
+
+def climb(masks, score, neighbour_scores, max_rounds: int | None = None) -> np.ndarray:
+    """Move each subset to its best single flip while that gains: ``score`` (S, d) → (S,),
+    ``neighbour_scores`` (S, d) → (S, d), flip j's score in column j (−inf: not a move). Each
+    round scores the neighbours of the subsets that moved in the last one only."""
     masks = np.array(masks, dtype=bool)
     n, d = masks.shape
-    current = reward.proxy(masks)["reward"]
+    current = np.asarray(score(masks), np.float64)
     active = np.ones(n, bool)  # a subset that did not move would score the same again
     for _ in range(max_rounds or 2 * d):
         rows = np.flatnonzero(active)
-        scores = reward.neighbour_rewards(masks[rows])
+        scores = neighbour_scores(masks[rows])
         best = scores.argmax(axis=1)
         top = scores[np.arange(len(rows)), best]
         gain = top > current[rows] + 1e-7

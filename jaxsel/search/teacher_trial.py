@@ -2,7 +2,10 @@
 "auto"``): the same random starts are climbed once under the network's reward and once under
 the proxy's, and the judge scores the best few of each. The network stays the calibration's
 target only where its best beats the proxy's by more than ``MARGIN``; elsewhere it is
-dropped and the run goes on as with ``teacher="rf"``.
+dropped and the run goes on as with ``teacher="rf"``. The trial's verdicts are not cached: the
+polish starts from the best subset the judge has scored, and the trial's small climbed subsets,
+judged on the reward's rows, pulled the robot's selection from 6.6 to 4.8 columns and 0.011 ±
+0.004 below the default on the outer test.
 
 Why a climb and not an agreement score: where the network matters (a parity of three columns,
 invisible to the Gaussian proxy and to every single column), the subsets the agents visit
@@ -18,7 +21,7 @@ import time
 import numpy as np
 
 from jaxsel.reward.host import Reward
-from jaxsel.search.candidates import hill_climb
+from jaxsel.search.candidates import climb, hill_climb
 
 STARTS = 16
 START_FEATURES = 6  # a start holds a quarter of the columns, at most this many on average
@@ -31,29 +34,17 @@ MARGIN = 0.01
 
 
 def teacher_climb(reward: Reward, masks, max_rounds: int = ROUNDS) -> np.ndarray:
-    """``hill_climb`` with the masked network's composite reward as the score: each subset
-    moves to its best single flip (never of a forced feature) while that gains."""
-    masks = np.array(masks, dtype=bool)
-    n, d = masks.shape
-    current = reward.teacher_reward(masks)["reward"]
-    active = np.ones(n, bool)
-    for _ in range(max_rounds):
-        rows = np.flatnonzero(active)
-        flips = np.repeat(masks[rows], d, axis=0).reshape(len(rows), d, d)
-        flips[:, np.arange(d), np.arange(d)] ^= True
-        scores = reward.teacher_reward(flips.reshape(-1, d))["reward"].reshape(len(rows), d)
+    """``hill_climb`` with the masked network's composite reward as the score (a forced
+    feature is never flipped)."""
+
+    def flips(masks):
+        d = masks.shape[1]
+        every = (masks[:, None, :] ^ np.eye(d, dtype=bool)[None]).reshape(-1, d)
+        scores = reward.teacher_reward(every)["reward"].reshape(len(masks), d)
         scores[:, reward.forced] = -np.inf
-        best = scores.argmax(axis=1)
-        top = scores[np.arange(len(rows)), best]
-        gain = top > current[rows] + 1e-7
-        active[:] = False
-        active[rows[gain]] = True
-        if not gain.any():
-            break
-        moved = rows[gain]
-        masks[moved, best[gain]] ^= True
-        current[moved] = top[gain]
-    return masks
+        return scores
+
+    return climb(masks, lambda m: reward.teacher_reward(m)["reward"], flips, max_rounds)
 
 
 def _best(masks, score) -> np.ndarray:
@@ -71,8 +62,8 @@ def teacher_trial(reward: Reward, seed: int) -> dict:
     starts = (rng.random((STARTS, d)) < p) | reward.forced
     net_best = _best(teacher_climb(reward, starts), reward.teacher_reward)
     proxy_best = _best(hill_climb(reward, starts, max_rounds=ROUNDS), reward.proxy)
-    rf_net = float(reward.rf_reward(net_best)["reward"].max())
-    rf_proxy = float(reward.rf_reward(proxy_best)["reward"].max())
+    rf_net = float(reward.rf_reward_uncached(net_best)["reward"].max())
+    rf_proxy = float(reward.rf_reward_uncached(proxy_best)["reward"].max())
     keep = rf_net > rf_proxy + MARGIN
     if not keep:
         reward.drop_teacher()
