@@ -2,10 +2,8 @@
 "auto"``): the same random starts are climbed once under the network's reward and once under
 the proxy's, and the judge scores the best few of each. The network stays the calibration's
 target only where its best beats the proxy's by more than ``MARGIN``; elsewhere it is
-dropped and the run goes on as with ``teacher="rf"``. The trial's verdicts are not cached: the
-polish starts from the best subset the judge has scored, and the trial's small climbed subsets,
-judged on the reward's rows, pulled the robot's selection from 6.6 to 4.8 columns and 0.011 ±
-0.004 below the default on the outer test.
+dropped and the run goes on as with ``teacher="rf"``. The trial's verdicts are fresh fits, not
+cached, so that no later search starts from them (docs/decisions.md).
 
 Why a climb and not an agreement score: where the network matters (a parity of three columns,
 invisible to the Gaussian proxy and to every single column), the subsets the agents visit
