@@ -92,3 +92,5 @@ def test_on_a_parity_the_trial_keeps_the_teacher():
     assert got["chosen"] == "masked_net", got
     assert got["rf_reward_teacher_best"] > 0.85 > 0.6 > got["rf_reward_proxy_best"]
     assert rw.teacher is not None and rw.target == "teacher"
+    assert not rw.teacher_cache  # the map learns from the agents' subsets, not the trial's climb
+    assert not rw.teacher_cache  # the map learns from the agents' subsets, not the trial's climb

@@ -246,6 +246,10 @@ class Reward:
                 self.teacher_cache[keys[i]] = row.astype(np.float64)
         return np.stack([self.teacher_cache[k] for k in keys])
 
+    def forget_teacher_scores(self) -> None:
+        """Empty the network's cache: scores of a search that must not feed the map."""
+        self.teacher_cache = {}
+
     def drop_teacher(self) -> None:
         """Fit the map to the judge from now on (a teacher that lost ``teacher_trial``)."""
         self.teacher, self.teacher_cache = None, {}

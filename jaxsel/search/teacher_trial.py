@@ -63,7 +63,9 @@ def teacher_trial(reward: Reward, seed: int) -> dict:
     rf_net = float(reward.rf_reward_uncached(net_best)["reward"].max())
     rf_proxy = float(reward.rf_reward_uncached(proxy_best)["reward"].max())
     keep = rf_net > rf_proxy + MARGIN
-    if not keep:
+    if keep:
+        reward.forget_teacher_scores()  # the map learns from the agents' subsets, not the climb's
+    else:
         reward.drop_teacher()
     return {
         "chosen": "masked_net" if keep else "rf",
