@@ -71,6 +71,10 @@ NEW_SHAPE_CHECKS = {
     "check_sample_weights_shape",
     "check_sample_weights_not_overwritten",
     "check_sample_weight_equivalence_on_dense_data",
+    "check_estimators_pickle",
+    "check_methods_sample_order_invariance",
+    "check_dict_unchanged",
+    "check_transformer_preserve_dtypes",
 }
 
 

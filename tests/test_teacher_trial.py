@@ -46,8 +46,33 @@ def test_a_teacher_that_loses_the_trial_is_dropped_and_the_map_follows_the_judge
     assert got["chosen"] == "rf"
     assert got["rf_reward_teacher_best"] <= got["rf_reward_proxy_best"] + MARGIN
     assert rw.teacher is None and rw.target == "rf" and not rw.teacher_cache
-    assert rw.judge.forest_fits >= 2  # both sides' best were judged …
+    assert rw.rf_work()[1] >= 2  # both sides' best were judged …
     assert not rw.judge.cache  # … and no later search starts from those verdicts
+
+
+def test_the_crossed_verdict_is_a_forest_fitted_on_the_held_out_rows_and_scored_on_the_fit_rows():
+    from sklearn.ensemble import RandomForestClassifier
+    from sklearn.metrics import accuracy_score, f1_score, precision_score, recall_score
+
+    X, y = make_classification(300, 6, n_informative=3, n_redundant=0, random_state=1)
+    rw = Reward(data.from_arrays(X.astype(np.float32), y, seed=0), config=RewardConfig(rf_trees=20))
+    m = np.array([1, 1, 0, 1, 0, 0], bool)
+    got = rw.rf_reward_crossed(m[None])
+    rf = RandomForestClassifier(n_estimators=20, random_state=rw.config.seed)
+    pred = rf.fit(rw.X_rf_val[:, m], rw.y_rf_val).predict(rw.X_fit[:, m])
+    yt = rw.y_fit
+    metrics = np.array(
+        [
+            accuracy_score(yt, pred),
+            precision_score(yt, pred, average="macro", zero_division=0),
+            recall_score(yt, pred, average="macro", zero_division=0),
+            f1_score(yt, pred, average="macro", zero_division=0),
+        ]
+    )
+    np.testing.assert_allclose(got["reward"], rw.compose_metrics(metrics[None], m[None])["reward"])
+    assert not rw.judge.cache and rw.rf_work()[1] == 1  # counted as judge work, not cached
+    usual = rw.rf_reward(m[None])["reward"]
+    assert not np.isclose(got["reward"], usual).all()  # other rows than the judge's own
 
 
 def test_the_teacher_climb_moves_each_subset_to_a_local_best_of_the_network():

@@ -110,6 +110,7 @@ class Reward:
             else jnp.asarray(count_weights, jnp.float32),
         )
         self.judge = self._make_judge(cfg)
+        self._crossed_judge = None  # ``rf_reward_crossed``'s, built on first use
         self.teacher, self.teacher_cache, self.teacher_seconds = None, {}, 0.0
         if cfg.teacher != "rf":
             t0 = time.perf_counter()
@@ -319,20 +320,61 @@ class Reward:
         return self.compose_metrics(self.judge.screen(masks, trees), masks)["reward"]
 
     def rf_work(self) -> tuple[int, int]:
-        """(trees grown, forest fits) by the judge so far: what its verdicts have cost."""
-        return self.judge.trees_grown, self.judge.forest_fits
+        """(trees grown, forest fits) by the judge so far, crossed verdicts included: what
+        its verdicts have cost."""
+        crossed = self._crossed_judge
+        if crossed is None:
+            return self.judge.trees_grown, self.judge.forest_fits
+        return (
+            self.judge.trees_grown + crossed.trees_grown,
+            self.judge.forest_fits + crossed.forest_fits,
+        )
 
     def rf_reward(self, masks, second_forest: bool = False) -> dict:
         """The RF judge's composite reward, same weights and penalties as the proxy's."""
         masks = check_masks(masks, self.n_features)
         return self.compose_metrics(self.rf_metrics(masks, second_forest), masks)
 
-    def rf_reward_uncached(self, masks) -> dict:
-        """The judge's composite reward of fresh verdicts that no later search sees (the
-        polish starts from the best cached verdict): a look that must not steer the run."""
+    def rf_reward_crossed(self, masks) -> dict:
+        """The judge's composite reward with the rows' roles swapped: the forest fitted on the
+        judge's held-out rows and scored on a sample of the fit rows, uncached. No search
+        scores a subset on those rows, so a subset chosen for its luck on the held-out rows
+        gets no credit for it: the verdict to pick between two searches by."""
         masks = check_masks(masks, self.n_features)
-        metrics = np.stack([self.judge.verdict(m, self.config.seed) for m in masks])
+        if self._crossed_judge is None:
+            self._crossed_judge = self._make_crossed_judge(self.config)
+        metrics = np.stack([self._crossed_judge.verdict(m, self.config.seed) for m in masks])
         return self.compose_metrics(metrics, masks)
+
+    def _make_crossed_judge(self, cfg: RewardConfig):
+        rng = np.random.default_rng([cfg.seed, 13])
+        fit = np.arange(len(self.y_rf_val))
+        if len(fit) > cfg.rf_max_fit_rows:
+            fit = np.sort(rng.choice(fit, cfg.rf_max_fit_rows, replace=False))
+        val = np.arange(len(self.y_fit))
+        if len(val) > cfg.rf_max_val_rows:
+            val = np.sort(rng.choice(val, cfg.rf_max_val_rows, replace=False))
+        w_fit = None if self.w_rf_val is None else self.w_rf_val[fit]
+        y_fit = self.y_rf_val[fit]
+        majority = (
+            np.average(y_fit, weights=w_fit)
+            if self.task == "regression"
+            else np.bincount(y_fit, weights=w_fit, minlength=self.n_classes).argmax()
+        )
+        return make_judge(
+            cfg.judge_estimator(),
+            self.X_rf_val[fit],
+            y_fit,
+            self.X_fit[val],
+            self.y_fit[val],
+            self.n_classes,
+            trees=cfg.rf_trees,
+            seed=cfg.seed,
+            majority=majority,
+            w_fit=w_fit,
+            w_val=None if self.w_fit is None else self.w_fit[val],
+            task=self.task,
+        )
 
     def rf_reward_other_forests(self, masks, forests: int) -> np.ndarray:
         """(forests, S) RF rewards by the judge with forest seeds + 1 … + ``forests`` on the

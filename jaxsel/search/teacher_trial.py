@@ -1,9 +1,11 @@
 """Whether the masked-network teacher earns its cost on this table (``RewardConfig.teacher =
 "auto"``): the same random starts are climbed once under the network's reward and once under
-the proxy's, and the judge scores the best few of each. The network stays the calibration's
-target only where its best beats the proxy's by more than ``MARGIN``; elsewhere it is
-dropped and the run goes on as with ``teacher="rf"``. The trial's verdicts are fresh fits, not
-cached, so that no later search starts from them (docs/decisions.md).
+the proxy's, and the judge scores the best few of each with the rows' roles swapped
+(``Reward.rf_reward_crossed``: fitted on the held-out rows both climbs were scored on, scored
+on the fit rows), so that neither side is credited for its luck on the rows it was chosen on.
+The network stays the calibration's target only where its best beats the proxy's by more than
+``MARGIN``; elsewhere it is dropped and the run goes on as with ``teacher="rf"``. The trial's
+verdicts are not cached, so that no later search starts from them (docs/decisions.md).
 
 Why a climb and not an agreement score: where the network matters (a parity of three columns,
 invisible to the Gaussian proxy and to every single column), the subsets the agents visit
@@ -60,8 +62,8 @@ def teacher_trial(reward: Reward, seed: int) -> dict:
     starts = (rng.random((STARTS, d)) < p) | reward.forced
     net_best = _best(teacher_climb(reward, starts), reward.teacher_reward)
     proxy_best = _best(hill_climb(reward, starts, max_rounds=ROUNDS), reward.proxy)
-    rf_net = float(reward.rf_reward_uncached(net_best)["reward"].max())
-    rf_proxy = float(reward.rf_reward_uncached(proxy_best)["reward"].max())
+    rf_net = float(reward.rf_reward_crossed(net_best)["reward"].max())
+    rf_proxy = float(reward.rf_reward_crossed(proxy_best)["reward"].max())
     keep = rf_net > rf_proxy + MARGIN
     if keep:
         reward.forget_teacher_scores()  # the map learns from the agents' subsets, not the climb's
