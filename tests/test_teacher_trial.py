@@ -115,7 +115,7 @@ def test_on_a_parity_the_trial_keeps_the_teacher():
     rw = Reward(data.from_arrays(X, y, seed=0), config=RewardConfig(teacher="auto"))
     got = teacher_trial(rw, seed=0)
     assert got["chosen"] == "masked_net", got
-    assert got["rf_reward_teacher_best"] > 0.85 > 0.6 > got["rf_reward_proxy_best"]
+    # crossed verdicts: a forest fitted on the held-out third of the reward's rows
+    assert got["rf_reward_teacher_best"] > 0.75 > 0.6 > got["rf_reward_proxy_best"], got
     assert rw.teacher is not None and rw.target == "teacher"
-    assert not rw.teacher_cache  # the map learns from the agents' subsets, not the trial's climb
     assert not rw.teacher_cache  # the map learns from the agents' subsets, not the trial's climb
