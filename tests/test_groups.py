@@ -145,6 +145,7 @@ def test_the_host_searches_flip_whole_groups(wine_blocks):
     assert len(judged) and judged.shape[1] == groups.n_groups
 
 
+@pytest.mark.slow  # the group polish's forests and programs, ~9 s; -m slow
 def test_a_group_polish_judges_every_move_before_taking_one(wine_blocks):
     """With a handful of moves (groups) each round judges all of them and takes the best; the
     default takes a judged move that gains at once (the others may stay unjudged)."""

@@ -74,6 +74,7 @@ def test_too_long_sequences_are_refused(temporal):
         sequences.check_length(temporal, 41)
 
 
+@pytest.mark.slow  # two CNN-LSTM fits, ~12 s; -m slow
 def test_cnn_lstm_learns_a_temporal_pattern_and_is_deterministic(temporal):
     a = fit_classifier(temporal, ["f0", "f1"], TINY)
     ra = a.evaluate(temporal)

@@ -89,6 +89,7 @@ def test_grid_expands_seeds_times_hyperparameters():
     np.testing.assert_allclose(np.asarray(hps.clip_eps), 0.1)
 
 
+@pytest.mark.slow  # a two-agent grid's programs, ~15 s; -m slow
 def test_grid_trains_every_combination(xor, tmp_path, monkeypatch):
     """A grid trained by the one-agent program: every agent reported, with its own curves
     (same-seed determinism of a whole run: ``test_cli.py``). The run ends on a refit of the calibration map, and what selection

@@ -75,6 +75,8 @@ NEW_SHAPE_CHECKS = {
     "check_methods_sample_order_invariance",
     "check_dict_unchanged",
     "check_transformer_preserve_dtypes",
+    "check_methods_subset_invariance",
+    "check_fit2d_predict1d",
 }
 
 
@@ -134,6 +136,7 @@ def test_grid_search_over_lr():
     assert np.isfinite(gs.cv_results_["mean_test_score"]).all()
 
 
+@pytest.mark.slow  # a program of its own (forced feature, weights, tree judge), ~17 s; -m slow
 def test_json_round_trip(tmp_path, capsys):
     """Fitted on a DataFrame, the selector keeps its column names; ``from_json`` gives back
     the fitted selector: its support, scores, names and transform, and every parameter it was

@@ -91,6 +91,7 @@ def test_the_teacher_climb_moves_each_subset_to_a_local_best_of_the_network():
         assert rw.teacher_reward(flips)["reward"].max() <= r + 1e-7
 
 
+@pytest.mark.slow  # a CLI run with the network trained, ~9 s; -m slow
 @pytest.mark.xdist_group("tiny_xor")  # the CLI tests' table and config: their programs
 def test_a_run_with_teacher_auto_records_the_trial_in_its_provenance(tmp_path):
     table = write_table(tmp_path / "table.csv")
