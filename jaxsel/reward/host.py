@@ -142,11 +142,7 @@ class Reward:
     def _make_judge(self, cfg: RewardConfig):
         """The judge on the judge's rows; the empty subset predicts the fit rows' majority
         class (their mean target, for regression)."""
-        majority = (
-            np.average(self.y_fit, weights=self.w_fit)
-            if self.task == "regression"
-            else np.bincount(self.y_fit, weights=self.w_fit).argmax()
-        )
+        majority = self._majority(self.y_fit, self.w_fit)
         return make_judge(
             cfg.judge_estimator(),
             self.X_rf_fit,
@@ -161,6 +157,13 @@ class Reward:
             w_val=self.w_rf_val,
             task=self.task,
         )
+
+    def _majority(self, y, w):
+        """What a judge predicts for the empty subset: the majority class of (y, w), or the
+        mean target for regression."""
+        if self.task == "regression":
+            return np.average(y, weights=w)
+        return np.bincount(y, weights=w, minlength=self.n_classes).argmax()
 
     def with_count_penalty(self, count_penalty: float) -> Reward:
         """This reward with another count penalty λ (a point of a front): the same rows,
@@ -347,6 +350,8 @@ class Reward:
         return self.compose_metrics(metrics, masks)
 
     def _make_crossed_judge(self, cfg: RewardConfig):
+        """``rf_reward_crossed``'s judge: fitted on the judge's held-out rows, scored on the
+        fit rows (each sampled to the judge's own row limits)."""
         rng = np.random.default_rng([cfg.seed, 13])
         fit = np.arange(len(self.y_rf_val))
         if len(fit) > cfg.rf_max_fit_rows:
@@ -356,11 +361,6 @@ class Reward:
             val = np.sort(rng.choice(val, cfg.rf_max_val_rows, replace=False))
         w_fit = None if self.w_rf_val is None else self.w_rf_val[fit]
         y_fit = self.y_rf_val[fit]
-        majority = (
-            np.average(y_fit, weights=w_fit)
-            if self.task == "regression"
-            else np.bincount(y_fit, weights=w_fit, minlength=self.n_classes).argmax()
-        )
         return make_judge(
             cfg.judge_estimator(),
             self.X_rf_val[fit],
@@ -370,7 +370,7 @@ class Reward:
             self.n_classes,
             trees=cfg.rf_trees,
             seed=cfg.seed,
-            majority=majority,
+            majority=self._majority(y_fit, w_fit),
             w_fit=w_fit,
             w_val=None if self.w_fit is None else self.w_fit[val],
             task=self.task,
