@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import itertools
 
 import jax
 import jax.numpy as jnp
@@ -89,14 +90,29 @@ def test_sweep_inverse_matches_numpy():
         np.testing.assert_allclose(np.asarray(logdet), np.linalg.slogdet(a)[1], atol=2e-4)
     a = rng.standard_normal((6, 11, 14))
     a = a @ a.transpose(0, 2, 1) / 14 + 0.2 * np.eye(11)
-    for block in (2, 4, 5):  # other block sizes: closed form below 3, a small sweep above
-        neg, logdet = jax.jit(block_sweep, static_argnums=1)(
-            jnp.asarray(np.moveaxis(a, 0, -1), jnp.float32), block
+    # other block sizes (closed form below 3, a small sweep above), each pass unrolled and as
+    # one loop
+    for block, rolled in itertools.product((2, 3, 4, 5), (False, True)):
+        neg, logdet = jax.jit(block_sweep, static_argnums=(1, 2))(
+            jnp.asarray(np.moveaxis(a, 0, -1), jnp.float32), block, rolled
         )
         np.testing.assert_allclose(
             np.moveaxis(-np.asarray(neg), -1, 0), np.linalg.inv(a), atol=2e-4
         )
         np.testing.assert_allclose(np.asarray(logdet), np.linalg.slogdet(a)[1], atol=2e-4)
+
+
+def test_rolled_sweep_gives_the_unrolled_bits_on_a_batch():
+    """The rolled loop runs the unrolled passes' arithmetic: on a batch past a few matrices
+    (the pool's 192) the same floats (a tiny batch may round in another order)."""
+    rng = np.random.default_rng(1)
+    x = rng.standard_normal((192, 28, 23)).astype(np.float32)
+    a = jnp.asarray(
+        np.einsum("nki,nkj->ijn", x, x) / 28 + 0.1 * np.eye(23, dtype=np.float32)[..., None]
+    )
+    sweep = jax.jit(block_sweep, static_argnums=(1, 2))
+    for got, want in zip(sweep(a, 3, True), sweep(a, 3, False), strict=True):
+        np.testing.assert_array_equal(np.asarray(got), np.asarray(want))
 
 
 @pytest.fixture(scope="module")

@@ -8,6 +8,10 @@ import jax.numpy as jnp
 
 SWEEP_BLOCK = 3  # pivots per pass of the blocked sweep (d = 23: 3 and 4 best of 2-12; 3 has
 # a closed-form block inverse)
+# Batches (matrices × components) up to this size sweep in a rolled loop (``block_sweep``):
+# the resets (3 at a time, vmapped), the reset pool (192), a rescore (3); the batch proxy's
+# chunks (1,536 at d = 23) stay unrolled.
+ROLLED_MAX_BATCH = 512
 
 
 def _scalar_sweep(a):
@@ -55,23 +59,42 @@ def _small_neg_inverse(a):
     return -adj / det, jnp.log(det)
 
 
-def block_sweep(a, block: int):
-    """``block`` pivots S per pass over the whole matrix, so the (d, d, N) array streams
-    through memory d/block times instead of d: A_RR ← A_RR − A_RS A_SS⁻¹ A_SR,
-    A_SR ← A_SS⁻¹ A_SR (and its transpose), A_SS ← −A_SS⁻¹, with A_SS⁻¹ in closed form. Uses
-    symmetry: the block's columns are its rows. An unchosen feature's identity row and column
-    stay exact (its cofactors hold exact zeros)."""
-    d = a.shape[0]
-    logdet = jnp.zeros(a.shape[-1], a.dtype)
-    for k0 in range(0, d, block):
-        k1 = min(k0 + block, d)
-        neg_w, ld = _small_neg_inverse(a[k0:k1, k0:k1])  # −A_SS⁻¹, log det A_SS
-        rows = a[k0:k1]  # (s, d, N) = A_S·
-        w_rows = -sum(neg_w[:, t][:, None] * rows[t][None] for t in range(k1 - k0))
-        a = a - sum(rows[t][:, None] * w_rows[t][None] for t in range(k1 - k0))
-        w_rows = w_rows.at[:, k0:k1].set(neg_w)
-        a = a.at[k0:k1].set(w_rows).at[:, k0:k1].set(jnp.transpose(w_rows, (1, 0, 2)))
-        logdet = logdet + ld
+def _block_pass(a, logdet, k0, s: int):
+    """One pass of the blocked sweep: the ``s`` pivots from ``k0`` (static or traced) at once.
+    A_RR ← A_RR − A_RS A_SS⁻¹ A_SR, A_SR ← A_SS⁻¹ A_SR (and its transpose), A_SS ← −A_SS⁻¹,
+    with A_SS⁻¹ in closed form. Uses symmetry: the block's columns are its rows."""
+    rows = jax.lax.dynamic_slice_in_dim(a, k0, s, axis=0)  # (s, d, N) = A_S·
+    neg_w, ld = _small_neg_inverse(jax.lax.dynamic_slice_in_dim(rows, k0, s, axis=1))
+    w_rows = -sum(neg_w[:, t][:, None] * rows[t][None] for t in range(s))
+    a = a - sum(rows[t][:, None] * w_rows[t][None] for t in range(s))
+    w_rows = jax.lax.dynamic_update_slice_in_dim(w_rows, neg_w, k0, axis=1)
+    a = jax.lax.dynamic_update_slice_in_dim(a, w_rows, k0, axis=0)
+    a = jax.lax.dynamic_update_slice_in_dim(a, jnp.transpose(w_rows, (1, 0, 2)), k0, axis=1)
+    return a, logdet + ld
+
+
+def block_sweep(a, block: int, rolled: bool | None = None):
+    """``block`` pivots per pass over the whole matrix (``_block_pass``), so the (d, d, N)
+    array streams through memory d/block times instead of d. An unchosen feature's identity
+    row and column stay exact (its cofactors hold exact zeros).
+
+    ``rolled``: the whole passes as one loop rather than unrolled: a third of the compile
+    time and the same floats (on a batch of a few matrices, rounding may differ in the last
+    bit), but slower to run on big batches (2.5× at N = 1,536, 1.6× at 8,192). None: rolled
+    for batches of at most ``ROLLED_MAX_BATCH``, the resets' and the pool's."""
+    d, N = a.shape[0], a.shape[-1]
+    rolled = N <= ROLLED_MAX_BATCH if rolled is None else rolled
+    logdet = jnp.zeros(N, a.dtype)
+    full = d // block
+    if rolled and full > 1:
+        a, logdet = jax.lax.fori_loop(
+            0, full, lambda i, c: _block_pass(*c, i * block, block), (a, logdet)
+        )
+        starts = [full * block] if d % block else []
+    else:
+        starts = list(range(0, d, block))
+    for k0 in starts:
+        a, logdet = _block_pass(a, logdet, k0, min(block, d - k0))
     return a, logdet
 
 
