@@ -32,6 +32,21 @@ def test_identity_returns_the_raw_score():
     np.testing.assert_allclose(C.apply(cal, raw, m), raw, atol=1e-6)
 
 
+def test_knot_interp_gives_jnp_interps_floats():
+    """The map's own interpolation equals ``jnp.interp`` bit for bit (and numpy's to float32
+    rounding, but at a repeated knot): inside, outside and on the knots."""
+    rng = np.random.default_rng(0)
+    for n in (2, 16, 24):
+        xp = np.sort(rng.random(n)).astype(np.float32)
+        xp[n // 2] = xp[n // 2 - 1]
+        fp = rng.random(n).astype(np.float32)
+        x = np.concatenate([rng.uniform(-0.2, 1.2, 2000), xp]).astype(np.float32)
+        got = np.asarray(jax.jit(C.knot_interp)(x, jnp.asarray(xp), jnp.asarray(fp)))
+        np.testing.assert_array_equal(got, np.asarray(jnp.interp(x, xp, fp)))
+        off = x != xp[n // 2]  # at a repeated knot numpy takes the other side's value
+        np.testing.assert_allclose(got[off], np.interp(x, xp, fp)[off], atol=1e-6)
+
+
 def test_fit_matches_the_sklearn_gp_on_the_backfit_residual():
     raw, masks, target = synthetic()
     cal, info = CF.fit(raw, masks, target, capacity=128)

@@ -86,11 +86,25 @@ def apply(cal: Calibration, raw_cls, m, soft=None):
     hamming = jnp.round(n[..., None] + cal.gp_sq_norms - 2.0 * dot).astype(jnp.int32)
     gp = cal.gp_kernel[jnp.clip(hamming, 0, cal.gp_kernel.shape[0] - 1)] @ cal.gp_weights
     return (
-        jnp.interp(raw_cls, cal.knots_x, cal.knots_y)
-        + jnp.interp(n, cal.count_x, cal.count_y)
+        knot_interp(raw_cls, cal.knots_x, cal.knots_y)
+        + knot_interp(n, cal.count_x, cal.count_y)
         + gp
         + cal.bias
     )
+
+
+def knot_interp(x, xp, fp):
+    """``jnp.interp(x, xp, fp)`` (the same formula, so the same floats) with the knot found by
+    comparing against every knot, not by ``searchsorted``'s default binary search: a handful of
+    knots, and the search's unrolled steps were a tenth of the training program's kernels."""
+    i = jnp.clip(jnp.searchsorted(xp, x, side="right", method="compare_all"), 1, len(xp) - 1)
+    df = fp[i] - fp[i - 1]
+    dx = xp[i] - xp[i - 1]
+    delta = x - xp[i - 1]
+    dx0 = jnp.abs(dx) <= np.spacing(np.finfo(xp.dtype).eps)
+    f = jnp.where(dx0, fp[i - 1], fp[i - 1] + (delta / jnp.where(dx0, 1, dx)) * df)
+    f = jnp.where(x < xp[0], fp[0], f)
+    return jnp.where(x > xp[-1], fp[-1], f)
 
 
 def apply_np(cal: Calibration, raw_cls, masks, soft=None) -> np.ndarray:
