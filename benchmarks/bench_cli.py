@@ -16,8 +16,10 @@ its RF seconds, the subset and its RF reward. ``--against DIR`` runs a second ch
 by side on the same machine state; this VM's speed drifts by 20 % between hours. ``--versus="FLAGS"``
 does the same for this checkout with FLAGS added (``--versus=--front``: the whole
 accuracy–size front against one default run). Every run starts on an empty persistent
-compilation cache (its own temporary ``JAXSEL_COMPILATION_CACHE``); ``--cache pair`` follows
-each with a second run on what the first cached, as a user's second run would.
+compilation cache and an empty verdict store (its own temporary ``JAXSEL_COMPILATION_CACHE``
+and ``JAXSEL_VERDICT_CACHE``); ``--cache pair`` follows each with a second run on what the
+first left in both, as a user's second run would; ``--cache pair-compile`` with a second run
+on the compiled programs alone (an empty verdict store: the compile's share).
 """
 
 from __future__ import annotations
@@ -41,13 +43,18 @@ from jaxsel.io.atomic import write_json  # noqa: E402
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def one_run(checkout: Path, args: list[str], cache: str) -> dict:
+def one_run(checkout: Path, args: list[str], cache: str, verdicts: str) -> dict:
     """One ``python -m jaxsel.train`` in a fresh process from ``checkout``, its persistent
-    compilation cache in the folder ``cache``; its figures."""
+    compilation cache in the folder ``cache`` and its verdict store in ``verdicts``; its
+    figures."""
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "run"
         env = {k: v for k, v in os.environ.items() if k != "JAX_COMPILATION_CACHE_DIR"}
-        env |= {"PYTHONPATH": str(checkout), "JAXSEL_COMPILATION_CACHE": cache}
+        env |= {
+            "PYTHONPATH": str(checkout),
+            "JAXSEL_COMPILATION_CACHE": cache,
+            "JAXSEL_VERDICT_CACHE": verdicts,
+        }
         cmd = [sys.executable, "-m", "jaxsel.train", "--out", str(out), "--no-progress", *args]
         t0 = time.perf_counter()
         proc = subprocess.run(cmd, cwd=checkout, env=env, capture_output=True, text=True)
@@ -101,10 +108,11 @@ def main(argv=None):
     ap.add_argument("--table", help="a quality_datasets table (madelon, wide, …) as the data")
     ap.add_argument(
         "--cache",
-        choices=["cold", "pair"],
+        choices=["cold", "pair", "pair-compile"],
         default="cold",
-        help="cold: every run on an empty compilation cache; pair: every run twice, the "
-        "second on what the first cached (a user's second run)",
+        help="cold: every run on an empty compilation cache and verdict store; pair: every "
+        "run twice, the second on what the first left (a user's second run); pair-compile: "
+        "the second on the first's compiled programs alone",
     )
     args = ap.parse_args(own)
     if args.table:
@@ -120,14 +128,18 @@ def main(argv=None):
         checkouts["against"] = (Path(args.against).resolve(), extra)
     if args.versus:
         checkouts["versus"] = (ROOT, [*extra, *shlex.split(args.versus)])
-    if args.cache == "pair":
+    paired = args.cache != "cold"
+    if paired:
         checkouts = {f"{n} {order}": v for n, v in checkouts.items() for order in ("1st", "2nd")}
     rows = []
     for i in range(args.runs):
         for name, (path, flags) in checkouts.items():
-            if not name.endswith(" 2nd"):  # a first run: an empty cache
+            second = name.endswith(" 2nd")
+            if not second:  # a first run: an empty cache and store
                 cache = tempfile.mkdtemp(prefix="jaxsel-bench-xla-")
-            r = one_run(path, flags, cache) | {"checkout": name, "run": i}
+            if not second or args.cache == "pair-compile":
+                verdicts = tempfile.mkdtemp(prefix="jaxsel-bench-verdicts-")
+            r = one_run(path, flags, cache, verdicts) | {"checkout": name, "run": i}
             rows.append(r)
             print(
                 f"{name:8s} run {i}: process {r['process_s']:.1f} s, train_run "
@@ -146,7 +158,7 @@ def main(argv=None):
             f"{sum(r['train_run_s'] for r in mine) / len(mine):.1f} | "
             f"{sum(r['rf_s'] for r in mine) / len(mine):.1f} |"
         )
-    if args.cache == "pair":
+    if paired:
         for name in [n for n in checkouts if n.endswith(" 1st")]:
             first, second = (
                 sum(r["process_s"] for r in rows if r["checkout"] == n) / args.runs

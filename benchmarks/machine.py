@@ -1,9 +1,10 @@
 """The machine line every benchmark prints first: date, CPU model, cores, library versions,
 and whether compiled programs come from a persistent cache.
 
-A benchmark times cold compiles: importing this module turns jaxsel's persistent compilation
-cache off for the process and the processes it starts, unless ``JAXSEL_COMPILATION_CACHE``
-is set (``bench_cli.py --cache pair`` gives each run its own).
+A benchmark times cold work: importing this module turns jaxsel's persistent compilation
+cache and the judge's verdict store off for the process and the processes it starts, unless
+``JAXSEL_COMPILATION_CACHE`` or ``JAXSEL_VERDICT_CACHE`` is set (``bench_cli.py --cache pair``
+gives each run its own).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import time
 from pathlib import Path
 
 os.environ.setdefault("JAXSEL_COMPILATION_CACHE", "0")
+os.environ.setdefault("JAXSEL_VERDICT_CACHE", "0")
 
 import jax  # noqa: E402
 

@@ -4,7 +4,9 @@ The session shares one XLA compilation cache (a fresh temporary folder, removed 
 every CLI subprocess it starts: the many small runs of identical programs compile once. Its
 programs compile at XLA's backend optimization level 0 (unless ``XLA_FLAGS`` sets a level):
 the suite's runs are tiny, so compiling is most of their time, and level 0 compiles the
-training program in about half the time.
+training program in about half the time. The judge's verdict store
+(``reward.verdict_store``) is off, so that no test reads what another run left; its own tests
+turn it on in a temporary folder.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
     atexit.register(shutil.rmtree, _cache, ignore_errors=True)
     os.environ["JAX_COMPILATION_CACHE_DIR"] = _cache
     os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.2")
+os.environ["JAXSEL_VERDICT_CACHE"] = "0"
 if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = (
         os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0"

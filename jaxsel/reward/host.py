@@ -11,10 +11,10 @@ import time
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsel import bitmask
+from jaxsel import bitmask, distributed
 from jaxsel.data import Dataset
 from jaxsel.errors import JaxselError
-from jaxsel.reward import calibration_fit, compact
+from jaxsel.reward import calibration_fit, compact, verdict_store
 from jaxsel.reward.calibration import Calibration
 from jaxsel.reward.checks import check_task, check_weighted
 from jaxsel.reward.composite import (
@@ -26,7 +26,7 @@ from jaxsel.reward.composite import (
     evaluate_jit,
 )
 from jaxsel.reward.config import RewardConfig
-from jaxsel.reward.judge import make_judge
+from jaxsel.reward.judge import ForestJudge, make_judge
 from jaxsel.reward.masked_net import MaskedNetConfig, fit_masked_net, score_masks
 from jaxsel.reward.metrics import agreement
 from jaxsel.reward.proxy_fit import fit_proxy, fit_regression_proxy
@@ -143,7 +143,7 @@ class Reward:
         """The judge on the judge's rows; the empty subset predicts the fit rows' majority
         class (their mean target, for regression)."""
         majority = self._majority(self.y_fit, self.w_fit)
-        return make_judge(
+        judge = make_judge(
             cfg.judge_estimator(),
             self.X_rf_fit,
             self.y_rf_fit,
@@ -157,6 +157,12 @@ class Reward:
             w_val=self.w_rf_val,
             task=self.task,
         )
+        store = verdict_store.folder()
+        # The forest's verdicts only: another estimator need not be deterministic; and one
+        # process, since every process must ask the same verdicts of ``spread_rows``.
+        if store is not None and type(judge) is ForestJudge and not distributed.multi_process():
+            judge.use_store(store)
+        return judge
 
     def _majority(self, y, w):
         """What a judge predicts for the empty subset: the majority class of (y, w), or the

@@ -12,6 +12,7 @@ import time
 import numpy as np
 
 from jaxsel import bitmask, distributed
+from jaxsel.reward import verdict_store
 from jaxsel.reward.judge_spec import make_estimator, seeded_clone
 from jaxsel.reward.metrics import metric_names, task_metrics_np
 
@@ -68,8 +69,13 @@ class ForestJudge:
         self._partial: dict[bytes, tuple] = {}
         self._turn = 0  # the next process to fit a subset no process holds
         self.seconds = 0.0
-        self.trees_grown = 0  # every tree fitted, and in how many fit calls: the cost counters
+        # Every tree the verdicts cost, and in how many fit calls: the counters the polish's
+        # budget reads, the same whether a verdict was fitted or found in the store.
+        self.trees_grown = 0
         self.forest_fits = 0
+        self.fitted = 0  # forests fitted in this process (the store's verdicts are not)
+        self.store_path = None  # ``use_store``: verdicts kept between runs
+        self.stored: dict[tuple[int, int, bytes], np.ndarray] = {}
 
     def cached(self, mask) -> bool:
         return _key(mask) in self.cache
@@ -85,6 +91,7 @@ class ForestJudge:
         every process gets every verdict."""
         cache = self.second_cache if second_forest else self.cache
         seed = self.seed + int(second_forest)
+        forest = verdict_store.SECOND if second_forest else verdict_store.FIRST
         todo = _uncached(masks, cache.__contains__)
         if todo:
             owners = self._owners([k for k, _ in todo], seed)
@@ -95,8 +102,11 @@ class ForestJudge:
                 self.forest_fits += fits
                 partial = self._partial.pop(key, None) if seed == self.seed else None
                 jobs.append((m, None if partial is None else partial[1]))
-            rows = distributed.spread_rows(
-                jobs, owners, self._timed(lambda job: self._fit_verdict(*job, seed)), self.n_metrics
+            rows = self._stored_or_fitted(
+                [(forest, self.trees, key) for key, _ in todo],
+                jobs,
+                owners,
+                lambda job: self._fit_verdict(*job, seed),
             )
             for (key, _), row in zip(todo, rows, strict=True):
                 cache[key] = row
@@ -143,8 +153,11 @@ class ForestJudge:
                 grown[_key(m)] = rf
                 return self._grow(rf, m, trees)
 
-            rows = distributed.spread_rows(
-                [m for _, m in todo], owners, self._timed(partial_forest), self.n_metrics
+            rows = self._stored_or_fitted(
+                [(verdict_store.SCREEN, trees, key) for key, _ in todo],
+                [m for _, m in todo],
+                owners,
+                partial_forest,
             )
             for (key, m), row, owner in zip(todo, rows, owners, strict=True):
                 self.screen_cache[trees, key] = row
@@ -155,6 +168,47 @@ class ForestJudge:
         return np.array([self.screen_cache[trees, _key(m)] for m in masks]).reshape(
             len(masks), self.n_metrics
         )
+
+    def _stored_or_fitted(self, store_keys, jobs, owners, fit) -> np.ndarray:
+        """(len(jobs), k) verdicts: from the store where it has them, else ``fit(job)`` (shared
+        out over the processes, ``distributed.spread_rows``; the store is single-process)."""
+        rows = np.array([self.stored.get(k, np.full(self.n_metrics, np.nan)) for k in store_keys])
+        rows = rows.reshape(len(jobs), self.n_metrics)
+        need = [i for i, k in enumerate(store_keys) if k not in self.stored]
+        if need:
+            rows[need] = distributed.spread_rows(
+                [jobs[i] for i in need], [owners[i] for i in need], self._timed(fit), self.n_metrics
+            )
+        return rows
+
+    def use_store(self, folder) -> None:
+        """Keep verdicts between runs in ``folder`` (``verdict_store``): load what an earlier
+        run on these rows with this forest left there; ``save_store`` adds this run's."""
+        arrays = (self.X_fit, self.y_fit, self.X_val, self.y_val, self.w_fit, self.w_val)
+        settings = {
+            "judge": type(self).__name__,
+            "trees": self.trees,
+            "seed": self.seed,
+            "task": self.task,
+            "n_classes": self.n_classes,
+            "majority": float(self.majority),
+        }
+        self.store_path = folder / f"{verdict_store.judge_key(arrays, settings)}.npz"
+        self.stored = verdict_store.load(self.store_path)
+
+    def save_store(self) -> None:
+        """Write the store's verdicts with every verdict of this run (see ``use_store``)."""
+        if self.store_path is None:
+            return
+        every = dict(self.stored)
+        every.update({(verdict_store.FIRST, self.trees, k): v for k, v in self.cache.items()})
+        every.update(
+            {(verdict_store.SECOND, self.trees, k): v for k, v in self.second_cache.items()}
+        )
+        every.update({(verdict_store.SCREEN, t, k): v for (t, k), v in self.screen_cache.items()})
+        if len(every) > len(self.stored):
+            verdict_store.save(self.store_path, every)
+            self.stored = every
 
     def _owners(self, keys, forest_seed) -> list[int]:
         """The process that fits each of ``keys``: the one holding its partial forest (for a
@@ -192,6 +246,7 @@ class ForestJudge:
         """Grow ``rf`` to ``trees`` trees on the fit rows; its held-out metrics."""
         rf.set_params(n_estimators=trees)
         rf.fit(self.X_fit[:, m], self.y_fit, sample_weight=self.w_fit)
+        self.fitted += 1
         return self._score(rf.predict(self.X_val[:, m]))
 
     def _keep_partial(self, key: bytes, screen: float, rf, trees: int, holder: int) -> None:

@@ -80,6 +80,7 @@ def train_run(
         ckpt.close()
     sel = select_stage(run, progress)
     judge_all = run.reward.rf_metrics(everything[None])[0]
+    run.reward.judge.save_store()
     distributed.check_same(sel.mask, "the selected subset")
     rf_seconds = distributed.each_process(run.reward.judge.seconds)
     if not primary:  # the files and the test split's metrics are process 0's

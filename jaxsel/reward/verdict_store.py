@@ -1,0 +1,99 @@
+"""The forest judge's verdicts kept between runs, so that a second run on the same rows (another
+count penalty, more steps, a rerun, a grid search's next candidate on the same fold) does not
+fit again a forest the first already fitted.
+
+A verdict depends only on the judge's rows, its forest (trees, seed, task) and the subset, so a
+store file is named by a hash of exactly those inputs and the library versions that fit the
+forests; inside, each verdict is keyed by which forest gave it (the judge, its second opinion,
+or the screen of its first ``trees`` trees) and the packed subset. ``JAXSEL_VERDICT_CACHE=0``
+turns the store off; ``JAXSEL_VERDICT_CACHE=DIR`` puts it in DIR (default
+``$XDG_CACHE_HOME/jaxsel/verdicts``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import platform
+from pathlib import Path
+
+import numpy as np
+
+from jaxsel.io.atomic import atomic_path
+
+ENV = "JAXSEL_VERDICT_CACHE"
+FIRST, SECOND, SCREEN = 0, 1, 2  # the forest a verdict came from
+MAX_FILES = 256  # store files kept (a few kB each), the least recently written go first
+
+
+def folder() -> Path | None:
+    """The store's folder, or None where ``JAXSEL_VERDICT_CACHE`` turns it off."""
+    choice = os.environ.get(ENV, "").strip()
+    if choice.lower() in ("0", "off", "false", "no"):
+        return None
+    if choice:
+        return Path(choice).expanduser()
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "jaxsel" / "verdicts"
+
+
+def judge_key(arrays, settings: dict) -> str:
+    """A hash of the judge's rows (``arrays``, None for an absent weight), its ``settings`` and
+    the versions of the libraries that fit and score its forests."""
+    import sklearn
+
+    h = hashlib.sha256()
+    for a in arrays:
+        if a is None:
+            h.update(b"none")
+            continue
+        a = np.ascontiguousarray(a)
+        h.update(f"{a.dtype.str}{a.shape}".encode())
+        h.update(a.tobytes())
+    versions = {"sklearn": sklearn.__version__, "numpy": np.__version__}
+    h.update(repr(sorted({**settings, **versions, "machine": platform.machine()}.items())).encode())
+    return h.hexdigest()[:32]
+
+
+def load(path: Path) -> dict[tuple[int, int, bytes], np.ndarray]:
+    """The verdicts in the store file ``path``: {(forest, trees, packed subset): metrics}; an
+    absent or unreadable file holds none (the store only saves work, it never decides)."""
+    try:
+        with np.load(path) as f:
+            kinds, trees, words, metrics = f["kinds"], f["trees"], f["words"], f["metrics"]
+    except (OSError, KeyError, ValueError):
+        return {}
+    return {
+        (int(k), int(t), w.tobytes()): m
+        for k, t, w, m in zip(kinds, trees, words, metrics, strict=True)
+    }
+
+
+def save(path: Path, verdicts: dict[tuple[int, int, bytes], np.ndarray]) -> None:
+    """Write ``verdicts`` (every key's subset packed to the same number of words) to ``path``
+    through a temporary file; a store that cannot be written is skipped, not an error."""
+    if not verdicts:
+        return
+    keys = list(verdicts)
+    try:
+        with atomic_path(path, suffix=".npz") as tmp:
+            with open(tmp, "wb") as f:
+                np.savez(
+                    f,
+                    kinds=np.array([k for k, _, _ in keys], np.int8),
+                    trees=np.array([t for _, t, _ in keys], np.int32),
+                    words=np.stack([np.frombuffer(w, np.uint32) for _, _, w in keys]),
+                    metrics=np.stack([verdicts[k] for k in keys]).astype(np.float64),
+                )
+    except Exception:  # noqa: BLE001 — a full disk or a read-only home must not fail a run
+        return
+    _prune(path.parent)
+
+
+def _prune(folder: Path) -> None:
+    try:
+        files = sorted(folder.glob("*.npz"), key=lambda p: p.stat().st_mtime)
+        for old in files[:-MAX_FILES]:
+            old.unlink()
+    except OSError:
+        return
