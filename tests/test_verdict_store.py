@@ -106,6 +106,11 @@ def test_an_unreadable_store_is_empty_and_off_means_off(wine, store, monkeypatch
     assert off.judge.store_path is None
     off.judge.save_store()  # nothing to write to, nothing written
     assert list(store.glob("*.npz")) == [cold.judge.store_path]
+    blocked = store / "a file"
+    blocked.write_text("")
+    cold.judge.store_path = blocked / "store.npz"
+    cold.judge.save_store()  # an unwritable store is skipped, not an error
+    assert not cold.judge.store_path.exists()
 
 
 def test_a_second_fit_on_the_same_rows_fits_no_forest_and_selects_the_same(wine, store):

@@ -12,14 +12,14 @@ turns the store off; ``JAXSEL_VERDICT_CACHE=DIR`` puts it in DIR (default
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import platform
+import tempfile
 from pathlib import Path
 
 import numpy as np
-
-from jaxsel.io.atomic import atomic_path
 
 ENV = "JAXSEL_VERDICT_CACHE"
 FIRST, SECOND, SCREEN = 0, 1, 2  # the forest a verdict came from
@@ -75,17 +75,23 @@ def save(path: Path, verdicts: dict[tuple[int, int, bytes], np.ndarray]) -> None
     if not verdicts:
         return
     keys = list(verdicts)
+    tmp = None
     try:
-        with atomic_path(path, suffix=".npz") as tmp:
-            with open(tmp, "wb") as f:
-                np.savez(
-                    f,
-                    kinds=np.array([k for k, _, _ in keys], np.int8),
-                    trees=np.array([t for _, t, _ in keys], np.int32),
-                    words=np.stack([np.frombuffer(w, np.uint32) for _, _, w in keys]),
-                    metrics=np.stack([verdicts[k] for k in keys]).astype(np.float64),
-                )
-    except Exception:  # noqa: BLE001 — a full disk or a read-only home must not fail a run
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        with os.fdopen(fd, "wb") as f:
+            np.savez(
+                f,
+                kinds=np.array([k for k, _, _ in keys], np.int8),
+                trees=np.array([t for _, t, _ in keys], np.int32),
+                words=np.stack([np.frombuffer(w, np.uint32) for _, _, w in keys]),
+                metrics=np.stack([verdicts[k] for k in keys]).astype(np.float64),
+            )
+        os.replace(tmp, path)
+    except OSError:  # a full disk or a read-only home must not fail a run
+        if tmp is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
         return
     _prune(path.parent)
 
