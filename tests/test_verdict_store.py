@@ -13,6 +13,7 @@ from sklearn.datasets import load_wine
 from jaxsel.reward import RewardConfig
 from jaxsel.reward import verdict_store as VS
 from jaxsel.reward.host import Reward
+from jaxsel.search import heldout
 from jaxsel.search.polish import PolishConfig, rf_polish
 
 from .test_reward import table
@@ -113,13 +114,20 @@ def test_an_unreadable_store_is_empty_and_off_means_off(wine, store, monkeypatch
     assert not cold.judge.store_path.exists()
 
 
-def test_a_second_fit_on_the_same_rows_fits_no_forest_and_selects_the_same(wine, store):
+def test_a_second_fit_on_the_same_rows_fits_no_forest_and_selects_the_same(
+    wine, store, monkeypatch
+):
     from jaxsel import PPOSelector
 
     from .test_selector import FAST
 
     X, y = wine.X, wine.y
-    docs = [PPOSelector(**FAST).fit(X, y).mask_document_ for _ in range(2)]
+    docs = [PPOSelector(**FAST).fit(X, y).mask_document_]
+    test_fits = []
+    fitted = heldout._fitted_metrics
+    monkeypatch.setattr(heldout, "_fitted_metrics", lambda *a: test_fits.append(a) or fitted(*a))
+    docs.append(PPOSelector(**FAST).fit(X, y).mask_document_)
+    assert not test_fits  # nor the test split's forests
     assert docs[0]["provenance"]["rf_seconds"] > 0
     assert docs[1]["provenance"]["rf_seconds"] == 0  # every verdict from the first fit's store
     for key in ("mask", "reward", "metrics"):

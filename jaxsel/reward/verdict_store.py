@@ -17,12 +17,14 @@ import hashlib
 import os
 import platform
 import tempfile
+import threading
 from pathlib import Path
 
 import numpy as np
 
 ENV = "JAXSEL_VERDICT_CACHE"
-FIRST, SECOND, SCREEN = 0, 1, 2  # the forest a verdict came from
+FIRST, SECOND, SCREEN, TEST = 0, 1, 2, 3  # the forest a verdict came from (TEST: the test
+# split's, fitted on the whole training split)
 MAX_FILES = 256  # store files kept (a few kB each), the least recently written go first
 
 
@@ -94,6 +96,18 @@ def save(path: Path, verdicts: dict[tuple[int, int, bytes], np.ndarray]) -> None
                 os.unlink(tmp)
         return
     _prune(path.parent)
+
+
+_LOCK = threading.Lock()  # the test split's two forests are fitted on two threads at once
+
+
+def add(path: Path, key: tuple[int, int, bytes], row) -> None:
+    """Add one verdict to the store file ``path`` (read again first, so that two threads adding
+    to one file both keep theirs)."""
+    with _LOCK:
+        verdicts = load(path)
+        verdicts[key] = np.asarray(row, np.float64)
+        save(path, verdicts)
 
 
 def _prune(folder: Path) -> None:

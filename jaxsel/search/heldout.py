@@ -6,8 +6,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from jaxsel import bitmask
+from jaxsel import bitmask, distributed
 from jaxsel.io.export import named_metrics
+from jaxsel.reward import verdict_store
 from jaxsel.reward.config import RewardConfig
 from jaxsel.reward.judge_spec import make_estimator
 from jaxsel.reward.metrics import metric_names, task_metrics_np
@@ -19,11 +20,39 @@ def heldout_metrics(
     """RF(trees) (a regressor for a regression target), or a clone of the ``judge`` (its
     ``random_state`` set to ``seed``), fitted on the train split with the masked columns and
     scored on the test split, both weighted by the dataset's row weights where it has them.
-    The forest, and so the result, does not depend on ``n_jobs``."""
+    The forest, and so the result, does not depend on ``n_jobs``; the default forest's metrics
+    are kept in the verdict store (``reward.verdict_store``), where a later run finds them."""
     mask = np.asarray(mask, dtype=bool)
     tr, te = dataset.train(), dataset.test()
-    weight = {} if tr.weight is None else {"sample_weight": tr.weight}
     regression = dataset.is_regression
+    names = metric_names(dataset.task) + (("mae", "rmse") if regression else ())
+    store = _store_path(tr, te, dataset, seed, trees) if judge is None else None
+    key = (verdict_store.TEST, trees, bitmask.key_of(bitmask.pack_np(mask)))
+    if store is not None:
+        row = verdict_store.load(store).get(key)
+        if row is not None:
+            return {name: float(v) for name, v in zip(names, row, strict=True)}
+    out = _fitted_metrics(dataset, tr, te, mask, seed, trees, n_jobs, judge)
+    if store is not None:
+        verdict_store.add(store, key, [out[name] for name in names])
+    return out
+
+
+def _store_path(tr, te, dataset, seed: int, trees: int):
+    """The verdict store's file of the forest fitted on ``tr`` and scored on ``te`` (None where
+    the store is off or the run spans processes)."""
+    folder = verdict_store.folder()
+    if folder is None or distributed.multi_process():
+        return None
+    arrays = (tr.X, tr.y, tr.weight, te.X, te.y, te.weight)
+    settings = {"judge": "test split", "trees": trees, "seed": seed, "task": dataset.task}
+    return folder / f"{verdict_store.judge_key(arrays, settings)}.npz"
+
+
+def _fitted_metrics(dataset, tr, te, mask, seed, trees, n_jobs, judge) -> dict:
+    """``heldout_metrics`` by a model fitted now."""
+    regression = dataset.is_regression
+    weight = {} if tr.weight is None else {"sample_weight": tr.weight}
     if not mask.any():
         empty = (
             np.average(tr.y, weights=tr.weight)
