@@ -114,6 +114,7 @@ def test_an_unreadable_store_is_empty_and_off_means_off(wine, store, monkeypatch
     assert not cold.judge.store_path.exists()
 
 
+@pytest.mark.slow
 def test_a_second_fit_on_the_same_rows_fits_no_forest_and_selects_the_same(
     wine, store, monkeypatch
 ):
