@@ -8,12 +8,12 @@ import jax.numpy as jnp
 
 SWEEP_BLOCK = 3  # pivots per pass of the blocked sweep (d = 23: 3 and 4 best of 2-12; 3 has
 # a closed-form block inverse)
-# Batches (matrices × components) up to this size sweep in a rolled loop (``block_sweep``): a
-# subset's own inverse (3 at d = 23 with 3 classes), as each env's reset and a rescore take,
-# once per program call. The hot batches stay unrolled, where the loop runs slower: the reset
-# pool's and the host proxy's 64 subsets (192: 3.5 against 2.1 ms a pool), the batch proxy's
-# chunks (1,536).
-ROLLED_MAX_BATCH = 24
+# Batches (matrices × components) up to this size sweep in a rolled loop (``block_sweep``):
+# each env's reset (3 at d = 23 with 3 classes), the reset pool (192), a rescore, the host
+# proxy's 64-subset chunks. The loop runs slower (a pool 3.5 against 2.1 ms) but compiles in a
+# third of the time, which a run of fewer than ~1,000 updates gains; the batch proxy's
+# 1,536-matrix chunks stay unrolled.
+ROLLED_MAX_BATCH = 512
 
 
 def _scalar_sweep(a):
@@ -83,7 +83,7 @@ def block_sweep(a, block: int, rolled: bool | None = None):
     ``rolled``: the whole passes as one loop rather than unrolled: a third of the compile
     time and the same floats (on a batch of a few matrices, rounding may differ in the last
     bit), but slower to run (1.7× at N = 192, 2.5× at 1,536, 1.6× at 8,192). None: rolled
-    for batches of at most ``ROLLED_MAX_BATCH``, a few subsets' own."""
+    for batches of at most ``ROLLED_MAX_BATCH``, the resets', the pool's and a rescore's."""
     d, N = a.shape[0], a.shape[-1]
     rolled = N <= ROLLED_MAX_BATCH if rolled is None else rolled
     logdet = jnp.zeros(N, a.dtype)
