@@ -39,8 +39,8 @@ def _direct(reward: Reward, mask, seed: int) -> np.ndarray:
 
 
 def test_verdicts_are_the_classifiers_own_fits_seeded(wine):
-    reward = Reward(wine, config=RewardConfig(judge=TREE, seed=4))
-    forest = Reward(wine, config=RewardConfig(seed=4))
+    reward = Reward(wine, config=RewardConfig(judge=TREE, seed=4, verdict="holdout"))
+    forest = Reward(wine, config=RewardConfig(seed=4, verdict="holdout"))
     masks = np.random.default_rng(0).random((6, wine.n_features)) < 0.4
     masks[:, 0] = True
     got = reward.rf_metrics(masks)

@@ -106,12 +106,19 @@ def test_the_proxy_is_masked_ridge_regression(reward):
 
 
 def test_the_judge_is_a_forest_regressor(reward):
+    """Rows in blocks: the verdict is the out-of-fold R² of scikit-learn's
+    ``cross_val_predict`` over the judge's folds, a forest of a third of the trees a fold."""
+    from sklearn.model_selection import PredefinedSplit, cross_val_predict
+
+    from jaxsel.reward.host import verdict_rows
+
+    assert reward.judge.kind == "kfold"
     m = np.zeros(reward.n_features, bool)
     m[[2, 8]] = True
-    forest = RandomForestRegressor(100, random_state=0, n_jobs=-1)
-    forest.fit(reward.X_rf_fit[:, m], reward.y_rf_fit)
-    want = r2_score(reward.y_rf_val, forest.predict(reward.X_rf_val[:, m]))
-    assert reward.rf_metrics(m[None])[0, 0] == pytest.approx(want)
+    X, y, _, _ = verdict_rows(reward)
+    forest = RandomForestRegressor(34, random_state=0, n_jobs=-1)
+    pred = cross_val_predict(forest, X[:, m], y, cv=PredefinedSplit(reward.judge.folds))
+    assert reward.rf_metrics(m[None])[0, 0] == pytest.approx(r2_score(y, pred))
     empty = reward.rf_metrics(np.zeros((1, reward.n_features), bool))[0]
     assert empty[0] < 0.05  # the fit rows' mean: R² about 0
     assert np.asarray(reward.weights.metric_weights).tolist() == [1.0, 0.0]

@@ -173,7 +173,8 @@ def test_empty_set_is_majority_predictor(cancer_reward):
     label = np.bincount(rw.y_fit).argmax()
     want = classification_metrics_np(rw.y_val, np.full(len(rw.y_val), label), 2)
     np.testing.assert_allclose(proxy["metrics"][0], want, atol=1e-6)
-    want_rf = classification_metrics_np(rw.y_rf_val, np.full(len(rw.y_rf_val), label), 2)
+    y_judged = rw.judge.y_val  # the rows the judge's verdicts score
+    want_rf = classification_metrics_np(y_judged, np.full(len(y_judged), label), 2)
     np.testing.assert_allclose(rf["metrics"][0], want_rf, atol=1e-6)
     assert proxy["n_features"][0] == 0 and proxy["correlation"][0] == 0
 
@@ -189,7 +190,7 @@ def test_reward_composition_follows_the_papers_formula(cancer_reward):
         metric_weights=(0.1, 0.2, 0.3, 0.4), lambda_cls=0.8, lambda_count=1.5,
         count_penalty=0.01, lambda_corr=2.0, corr_penalty=0.05,
     )  # fmt: skip
-    rw = Reward(cancer_reward.dataset, weights)
+    rw = Reward(cancer_reward.dataset, weights, RewardConfig(verdict="holdout"))
     cols = [0, 3, 7]
     m = np.zeros((1, rw.n_features), bool)
     m[0, cols] = True
@@ -576,7 +577,7 @@ def test_rf_screen_is_the_judges_forest_cut_short():
 
     X, y = xor_table(600)
     masks = np.array([[True, True, False, False], [True, False, True, True], [True] * 4])
-    cfg = RewardConfig(rf_trees=30)
+    cfg = RewardConfig(rf_trees=30, verdict="holdout")
     screened, direct = Reward(table(X, y), config=cfg), Reward(table(X, y), config=cfg)
     s = screened.rf_screen(masks, 10)
     assert screened.judge.trees_grown == 3 * 10

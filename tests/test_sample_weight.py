@@ -73,7 +73,7 @@ def test_equal_weights_change_nothing(wine):
 def test_the_judge_and_the_test_split_are_weighted(wine):
     w = np.random.default_rng(3).choice([0.2, 1.0, 4.0], len(wine.y))
     ds = dataclasses.replace(wine, weight=w)
-    reward = Reward(ds, config=RewardConfig(rf_trees=20, seed=5))
+    reward = Reward(ds, config=RewardConfig(rf_trees=20, seed=5, verdict="holdout"))
     mask = np.zeros(wine.n_features, bool)
     mask[[0, 6, 9, 12]] = True
     rf = RandomForestClassifier(n_estimators=20, random_state=5, n_jobs=-1)

@@ -8,6 +8,7 @@ from jaxsel.errors import JaxselError
 from jaxsel.reward import calibration
 
 TEACHERS = ("rf", "masked_net", "auto")
+VERDICTS = ("auto", "oob", "kfold", "holdout")
 REGRESSION_METRICS = ("r2", "mae")
 
 
@@ -45,6 +46,13 @@ class RewardConfig:
     # unfitted scikit-learn classifier (``judge_spec``), cloned for every fit.
     judge: object = "rf"
     judge_params: dict = dataclasses.field(default_factory=dict)
+    # How a verdict uses the judge's rows (``judge.KINDS``): "oob", the forest's out-of-bag
+    # predictions on every judge row; "kfold", out-of-fold predictions over ``verdict_folds``
+    # folds by blocks / groups, the trees divided among them; "holdout", fitted on the fit
+    # rows, scored on the held-out ones; "auto": out-of-bag where rows are independent and the
+    # judge is the forest, else folds.
+    verdict: str = "auto"
+    verdict_folds: int = 3
     # A regression target's reward metric: "r2", or "mae" (the MAE skill, 1 − MAE / mean
     # |y − ȳ|, less swayed by a few large errors).
     regression_metric: str = "r2"
@@ -96,6 +104,13 @@ class RewardConfig:
             raise JaxselError(
                 f"reward_rows.teacher must be one of {', '.join(TEACHERS)}, got {self.teacher!r}"
             )
+        if self.verdict not in VERDICTS:
+            raise JaxselError(
+                f"reward_rows.verdict must be one of {', '.join(VERDICTS)}, got {self.verdict!r}"
+            )
+        v = self.verdict_folds
+        if isinstance(v, bool) or not isinstance(v, int) or v < 2:
+            raise JaxselError(f"reward_rows.verdict_folds must be an integer ≥ 2, got {v!r}")
         if self.regression_metric not in REGRESSION_METRICS:
             raise JaxselError(
                 f"reward_rows.regression_metric must be one of {', '.join(REGRESSION_METRICS)}, "

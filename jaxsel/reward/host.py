@@ -7,6 +7,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import time
+import warnings
 
 import jax.numpy as jnp
 import numpy as np
@@ -48,6 +49,38 @@ def check_masks(masks, d):
     if masks.ndim != 2 or masks.shape[1] != d:
         raise JaxselError(f"masks must have {d} entries (one per feature), got shape {masks.shape}")
     return masks.astype(bool)
+
+
+def verdict_rows(reward) -> tuple:
+    """(X, y, weight or None, blocks) of every judge row: its fit rows, then its held-out
+    rows, the rows an out-of-bag or out-of-fold verdict is fitted and scored on."""
+    X = np.concatenate([reward.X_rf_fit, reward.X_rf_val])
+    y = np.concatenate([reward.y_rf_fit, reward.y_rf_val])
+    w = None if reward.w_rf_fit is None else np.concatenate([reward.w_rf_fit, reward.w_rf_val])
+    return X, y, w, np.concatenate([reward.b_rf_fit, reward.b_rf_val])
+
+
+def verdict_folds(y, blocks, n_folds: int, seed: int, task: str) -> np.ndarray:
+    """(n,) each row's fold: whole blocks to a fold, each class spread over the folds
+    (scikit-learn's ``StratifiedGroupKFold``; ``GroupKFold`` for a regression target)."""
+    from sklearn.model_selection import GroupKFold, StratifiedGroupKFold
+
+    n_blocks = len(np.unique(blocks))
+    if n_blocks < n_folds:
+        raise JaxselError(
+            f"verdict_folds is {n_folds} but the judge's rows hold only {n_blocks} blocks; "
+            "lower it or give more blocks"
+        )
+    if task == "regression":
+        cv = GroupKFold(n_splits=n_folds, shuffle=True, random_state=seed)
+    else:
+        cv = StratifiedGroupKFold(n_splits=n_folds, shuffle=True, random_state=seed)
+    folds = np.zeros(len(y), np.int64)
+    with warnings.catch_warnings():  # a class with fewer blocks than folds: spread as it can
+        warnings.filterwarnings("ignore", "The least populated class", UserWarning)
+        for f, (_, held) in enumerate(cv.split(np.zeros(len(y)), y, groups=blocks)):
+            folds[held] = f
+    return folds
 
 
 def _cache_json(cache: dict) -> list:
@@ -129,6 +162,7 @@ class Reward:
         self.X_fit, self.y_fit = train.X[rows.fit], train.y[rows.fit]
         self.X_val, self.y_val = train.X[rows.val], train.y[rows.val]
         self.X_rf_val, self.y_rf_val = train.X[rows.rf_val], train.y[rows.rf_val]
+        self.b_rf_fit, self.b_rf_val = train.block[rows.fit][rows.rf_fit], train.block[rows.rf_val]
         self.rf_rows = rows.rf_fit
         self.X_rf_fit, self.y_rf_fit = self.X_fit[self.rf_rows], self.y_fit[self.rf_rows]
         w = None if ds.weight is None else train.weight
@@ -140,22 +174,33 @@ class Reward:
             check_weighted(self, cfg)
 
     def _make_judge(self, cfg: RewardConfig):
-        """The judge on the judge's rows; the empty subset predicts the fit rows' majority
-        class (their mean target, for regression)."""
+        """The judge on the judge's rows (``verdict_rows``); the empty subset predicts the fit
+        rows' majority class (their mean target, for regression)."""
         majority = self._majority(self.y_fit, self.w_fit)
+        estimator = cfg.judge_estimator()
+        kind = self.verdict_kind(cfg, estimator)
+        if kind == "holdout":
+            rows = (self.X_rf_fit, self.y_rf_fit, self.X_rf_val, self.y_rf_val)
+            w_fit, w_val, folds, clusters = self.w_rf_fit, self.w_rf_val, None, self.b_rf_val
+        else:
+            X, y, w, clusters = verdict_rows(self)
+            rows, w_fit, w_val = (X, y, X, y), w, w
+            folds = None
+            if kind == "kfold":
+                folds = verdict_folds(y, clusters, cfg.verdict_folds, cfg.seed, self.task)
         judge = make_judge(
-            cfg.judge_estimator(),
-            self.X_rf_fit,
-            self.y_rf_fit,
-            self.X_rf_val,
-            self.y_rf_val,
+            estimator,
+            *rows,
             self.n_classes,
             trees=cfg.rf_trees,
             seed=cfg.seed,
             majority=majority,
-            w_fit=self.w_rf_fit,
-            w_val=self.w_rf_val,
+            w_fit=w_fit,
+            w_val=w_val,
             task=self.task,
+            kind=kind,
+            folds=folds,
+            clusters=clusters,
         )
         store = verdict_store.folder()
         # The forest's verdicts only: another estimator need not be deterministic; and one
@@ -163,6 +208,20 @@ class Reward:
         if store is not None and type(judge) is ForestJudge and not distributed.multi_process():
             judge.use_store(store)
         return judge
+
+    def verdict_kind(self, cfg: RewardConfig, estimator) -> str:
+        """``cfg.verdict`` resolved: "auto" is out-of-bag for the forest on independent rows
+        (every judge row its own block), else folds by block."""
+        if cfg.verdict == "oob" and estimator is not None:
+            raise JaxselError(
+                "verdict 'oob' needs the forest judge; another estimator has no out-of-bag "
+                "estimate (use 'kfold')"
+            )
+        if cfg.verdict != "auto":
+            return cfg.verdict
+        blocks = np.concatenate([self.b_rf_fit, self.b_rf_val])
+        independent = len(np.unique(blocks)) == len(blocks)
+        return "oob" if estimator is None and independent else "kfold"
 
     def _majority(self, y, w):
         """What a judge predicts for the empty subset: the majority class of (y, w), or the
@@ -309,6 +368,16 @@ class Reward:
         """The verdicts of ``cache_state``, restored (a resumed run asks for none again)."""
         self.judge.cache = _cache_load(state["rf_cache"])
         self.teacher_cache = _cache_load(state.get("teacher_cache", []))
+
+    def rf_standard_errors(self, masks) -> np.ndarray:
+        """(S,) the standard error of each subset's verdict (``verdict_noise``)."""
+        return self.judge.standard_errors(check_masks(masks, self.n_features))
+
+    def rf_paired_standard_errors(self, base, masks) -> np.ndarray:
+        """(S,) the standard error of each subset's verdict less ``base``'s, on the same rows."""
+        return self.judge.paired_standard_errors(
+            np.asarray(base, bool), check_masks(masks, self.n_features)
+        )
 
     def rf_cached(self, mask) -> bool:
         """Whether the RF judge has already scored this (d,) bool subset."""

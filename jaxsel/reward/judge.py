@@ -1,8 +1,12 @@
-"""The random-forest judge: RandomForest(``trees``) fitted on the reward's fit rows with a
-subset's columns, scored on its held-out rows. Verdicts are cached by bitmask; a second forest
-(seed + 1) gives a second opinion; the first trees of the same forest, cut short, screen
-subsets cheaply, and the best partial forests are grown on to a full verdict instead of refit.
-``EstimatorJudge`` gives the same verdicts by any scikit-learn classifier.
+"""The random-forest judge: RandomForest(``trees``) on a subset's columns of the judge's rows,
+scored by one of three kinds of verdict (``KINDS``): ``"oob"``, the out-of-bag predictions of
+one forest fitted on every judge row; ``"kfold"``, out-of-fold predictions of a forest per fold
+(folds by blocks or groups, the trees divided among them, so a verdict still costs about one
+forest); ``"holdout"``, a forest fitted on the fit rows, scored on the held-out rows. Verdicts
+are cached by bitmask with their per-row predictions (``verdict_noise``: their standard
+errors); a second forest (seed + 1) gives a second opinion; the first trees of the same forest,
+cut short, screen subsets cheaply, and the best partial forests are grown on to a full verdict
+instead of refit. ``EstimatorJudge`` gives the same verdicts by any scikit-learn classifier.
 """
 
 from __future__ import annotations
@@ -15,9 +19,11 @@ from jaxsel import bitmask, distributed
 from jaxsel.reward import verdict_store
 from jaxsel.reward.judge_spec import make_estimator, seeded_clone
 from jaxsel.reward.metrics import metric_names, task_metrics_np
+from jaxsel.reward.verdict_noise import paired_standard_error, row_losses, standard_error
 
 # Partial forests kept for a later full verdict (~1.4 MB each at 10 trees on the robot data).
 KEEP_PARTIAL = 8
+KINDS = ("oob", "kfold", "holdout")
 
 
 def _key(mask) -> bytes:
@@ -38,7 +44,11 @@ def _uncached(masks, cached) -> list[tuple[bytes, np.ndarray]]:
 class ForestJudge:
     """Verdicts (the task's metrics, ``metric_names``) of the forest on (d,) bool subsets.
     Every cache holds metrics, not rewards, so that rewards of any weights (a front's count
-    penalties) share one judge. ``task="regression"``: a RandomForestRegressor."""
+    penalties) share one judge. ``task="regression"``: a RandomForestRegressor.
+
+    ``kind`` (``KINDS``): for ``"oob"`` and ``"kfold"`` the fit and held-out rows are the same
+    rows (every judge row), and ``folds`` gives each row's fold. ``clusters``: each held-out
+    row's block, for the verdicts' standard errors (None: every row its own)."""
 
     def __init__(
         self,
@@ -53,7 +63,17 @@ class ForestJudge:
         w_fit=None,
         w_val=None,
         task="classification",
+        kind="holdout",
+        folds=None,
+        clusters=None,
     ):
+        if kind not in KINDS:
+            raise ValueError(f"kind must be one of {', '.join(KINDS)}, got {kind!r}")
+        if kind == "kfold" and folds is None:
+            raise ValueError("a 'kfold' judge needs folds")
+        self.kind, self.folds = kind, None if folds is None else np.asarray(folds)
+        self.n_folds = 0 if folds is None else int(self.folds.max()) + 1
+        self.clusters = np.arange(len(y_val)) if clusters is None else np.asarray(clusters)
         self.X_fit, self.y_fit, self.X_val, self.y_val = X_fit, y_fit, X_val, y_val
         self.w_fit, self.w_val = w_fit, w_val  # row weights (``sample_weight``); None: ones
         self.n_classes, self.trees, self.seed = n_classes, trees, seed
@@ -61,6 +81,8 @@ class ForestJudge:
         # The empty subset's prediction: the fit rows' majority class, or their mean target.
         self.majority = majority
         self.cache: dict[bytes, np.ndarray] = {}  # packed subset → metrics (4,)
+        # packed subset → the first forest's (n_val,) predictions, for standard errors
+        self.predictions: dict[bytes, np.ndarray] = {}
         # The second opinion, asked only to confirm a selection step; recomputed, not
         # checkpointed (deterministic).
         self.second_cache: dict[bytes, np.ndarray] = {}
@@ -76,6 +98,7 @@ class ForestJudge:
         self.fitted = 0  # forests fitted in this process (the store's verdicts are not)
         self.store_path = None  # ``use_store``: verdicts kept between runs
         self.stored: dict[tuple[int, int, bytes], np.ndarray] = {}
+        self.stored_predictions: dict[bytes, np.ndarray] = {}
 
     def cached(self, mask) -> bool:
         return _key(mask) in self.cache
@@ -102,14 +125,16 @@ class ForestJudge:
                 self.forest_fits += fits
                 partial = self._partial.pop(key, None) if seed == self.seed else None
                 jobs.append((m, None if partial is None else partial[1]))
-            rows = self._stored_or_fitted(
+            rows, preds = self._stored_or_fitted(
                 [(forest, self.trees, key) for key, _ in todo],
                 jobs,
                 owners,
                 lambda job: self._fit_verdict(*job, seed),
             )
-            for (key, _), row in zip(todo, rows, strict=True):
+            for (key, _), row, pred in zip(todo, rows, preds, strict=True):
                 cache[key] = row
+                if not second_forest and np.isfinite(pred).all():
+                    self.predictions[key] = self._as_labels(pred)
         return np.array([cache[_key(m)] for m in masks]).reshape(len(masks), self.n_metrics)
 
     def verdict(self, m, forest_seed: int) -> np.ndarray:
@@ -118,7 +143,43 @@ class ForestJudge:
         self.trees_grown += trees
         self.forest_fits += fits
         partial = self._partial.pop(_key(m), None) if forest_seed == self.seed else None
-        return self._fit_verdict(m, None if partial is None else partial[1], forest_seed)
+        row = self._fit_verdict(m, None if partial is None else partial[1], forest_seed)
+        return row[: self.n_metrics]
+
+    # ------------------------------------------------------------------ noise
+
+    def prediction(self, m) -> np.ndarray:
+        """(n_val,) the first forest's predictions behind the verdict on ``m`` (judged first
+        where it is not; refitted, deterministically, where only its metrics were kept)."""
+        m = np.asarray(m, bool)
+        key = _key(m)
+        if key not in self.cache:
+            self.metrics(m[None])
+        if key not in self.predictions:
+            trees, fits = self._verdict_cost(m, self.seed)
+            self.trees_grown += trees
+            self.forest_fits += fits
+            self._partial.pop(key, None)
+            row = self._fit_verdict(m, None, self.seed)
+            self.predictions[key] = self._as_labels(row[self.n_metrics :])
+        return self.predictions[key]
+
+    def _as_labels(self, pred) -> np.ndarray:
+        return pred if self.task == "regression" else np.asarray(pred).astype(np.int64)
+
+    def _losses(self, m) -> np.ndarray:
+        return row_losses(self.task, self.y_val, self.prediction(m), self.w_val)
+
+    def standard_errors(self, masks) -> np.ndarray:
+        """(S,) each verdict's standard error (its first metric's, clustered by block)."""
+        return np.array([standard_error(self._losses(m), self.clusters, self.w_val) for m in masks])
+
+    def paired_standard_errors(self, base, masks) -> np.ndarray:
+        """(S,) the standard error of each of ``masks``' verdict less ``base``'s (same rows)."""
+        b = self._losses(base)
+        return np.array(
+            [paired_standard_error(self._losses(m), b, self.clusters, self.w_val) for m in masks]
+        )
 
     def _verdict_cost(self, m, forest_seed: int) -> tuple[int, int]:
         """(trees grown, fits) of the verdict on ``m``: a kept partial forest is grown on."""
@@ -128,6 +189,7 @@ class ForestJudge:
         return self.trees - (partial[2] if partial else 0), 1
 
     def _fit_verdict(self, m, partial_forest, forest_seed: int) -> np.ndarray:
+        """(k + n_val,) the verdict's metrics, then its per-row predictions."""
         if not m.any():
             return self._score(np.full(len(self.y_val), self.majority))
         rf = partial_forest if partial_forest is not None else self._forest(self.trees, forest_seed)
@@ -153,7 +215,7 @@ class ForestJudge:
                 grown[_key(m)] = rf
                 return self._grow(rf, m, trees)
 
-            rows = self._stored_or_fitted(
+            rows, _ = self._stored_or_fitted(
                 [(verdict_store.SCREEN, trees, key) for key, _ in todo],
                 [m for _, m in todo],
                 owners,
@@ -169,17 +231,23 @@ class ForestJudge:
             len(masks), self.n_metrics
         )
 
-    def _stored_or_fitted(self, store_keys, jobs, owners, fit) -> np.ndarray:
-        """(len(jobs), k) verdicts: from the store where it has them, else ``fit(job)`` (shared
-        out over the processes, ``distributed.spread_rows``; the store is single-process)."""
-        rows = np.array([self.stored.get(k, np.full(self.n_metrics, np.nan)) for k in store_keys])
-        rows = rows.reshape(len(jobs), self.n_metrics)
-        need = [i for i, k in enumerate(store_keys) if k not in self.stored]
+    def _stored_or_fitted(self, store_keys, jobs, owners, fit) -> tuple[np.ndarray, np.ndarray]:
+        """(len(jobs), k) verdicts and (len(jobs), n_val) their predictions (NaN where the
+        store kept none): from the store where it has them, else ``fit(job)`` (shared out over
+        the processes, ``distributed.spread_rows``; the store is single-process)."""
+        k, n = self.n_metrics, len(self.y_val)
+        out = np.full((len(jobs), k + n), np.nan)
+        for i, key in enumerate(store_keys):
+            if key in self.stored:
+                out[i, :k] = self.stored[key]
+                if key[0] == verdict_store.FIRST and key[2] in self.stored_predictions:
+                    out[i, k:] = self.stored_predictions[key[2]]
+        need = [i for i, key in enumerate(store_keys) if key not in self.stored]
         if need:
-            rows[need] = distributed.spread_rows(
-                [jobs[i] for i in need], [owners[i] for i in need], self._timed(fit), self.n_metrics
+            out[need] = distributed.spread_rows(
+                [jobs[i] for i in need], [owners[i] for i in need], self._timed(fit), k + n
             )
-        return rows
+        return out[:, :k], out[:, k:]
 
     def use_store(self, folder) -> None:
         """Keep verdicts between runs in ``folder`` (``verdict_store``): load what an earlier
@@ -187,6 +255,8 @@ class ForestJudge:
         arrays = (self.X_fit, self.y_fit, self.X_val, self.y_val, self.w_fit, self.w_val)
         settings = {
             "judge": type(self).__name__,
+            "verdict": self.kind,
+            "folds": None if self.folds is None else self.folds.tolist(),
             "trees": self.trees,
             "seed": self.seed,
             "task": self.task,
@@ -195,6 +265,7 @@ class ForestJudge:
         }
         self.store_path = folder / f"{verdict_store.judge_key(arrays, settings)}.npz"
         self.stored = verdict_store.load(self.store_path)
+        self.stored_predictions = verdict_store.load_predictions(self.store_path)
 
     def save_store(self) -> None:
         """Write the store's verdicts with every verdict of this run (see ``use_store``)."""
@@ -206,9 +277,10 @@ class ForestJudge:
             {(verdict_store.SECOND, self.trees, k): v for k, v in self.second_cache.items()}
         )
         every.update({(verdict_store.SCREEN, t, k): v for (t, k), v in self.screen_cache.items()})
-        if len(every) > len(self.stored):
-            verdict_store.save(self.store_path, every)
-            self.stored = every
+        predictions = self.stored_predictions | self.predictions
+        if len(every) > len(self.stored) or len(predictions) > len(self.stored_predictions):
+            verdict_store.save(self.store_path, every, predictions)
+            self.stored, self.stored_predictions = every, predictions
 
     def _owners(self, keys, forest_seed) -> list[int]:
         """The process that fits each of ``keys``: the one holding its partial forest (for a
@@ -236,18 +308,65 @@ class ForestJudge:
         return timed
 
     def _forest(self, trees: int, forest_seed: int):
-        # Warm-started, so that a screen's trees are reused by the full verdict.
+        """The unfitted forest of a verdict (a list of one per fold for ``"kfold"``), warm
+        started, so that a screen's trees are reused by the full verdict."""
+        if self.kind == "kfold":
+            return [
+                make_estimator(
+                    task=self.task, trees=self._fold_trees(trees), seed=forest_seed, warm_start=True
+                )
+                for _ in range(self.n_folds)
+            ]
         return make_estimator(task=self.task, trees=trees, seed=forest_seed, warm_start=True)
 
+    def _fold_trees(self, trees: int) -> int:
+        """A fold's share of ``trees``: the folds together grow about one forest."""
+        return max(1, -(-trees // self.n_folds))
+
     def _score(self, pred) -> np.ndarray:
-        return task_metrics_np(self.task, self.y_val, pred, self.n_classes, self.w_val)
+        """(k + n_val,) the metrics of (n_val,) predictions, then the predictions."""
+        pred = np.asarray(pred)
+        metrics = task_metrics_np(self.task, self.y_val, pred, self.n_classes, self.w_val)
+        return np.concatenate([metrics, pred.astype(np.float64)])
 
     def _grow(self, rf, m, trees: int) -> np.ndarray:
-        """Grow ``rf`` to ``trees`` trees on the fit rows; its held-out metrics."""
-        rf.set_params(n_estimators=trees)
-        rf.fit(self.X_fit[:, m], self.y_fit, sample_weight=self.w_fit)
+        """Grow ``rf`` to ``trees`` trees; the verdict (``_score``) of its predictions."""
         self.fitted += 1
-        return self._score(rf.predict(self.X_val[:, m]))
+        X, y, w = self.X_val[:, m], self.y_val, self.w_val
+        if self.kind == "holdout":
+            rf.set_params(n_estimators=trees)
+            rf.fit(self.X_fit[:, m], self.y_fit, sample_weight=self.w_fit)
+            return self._score(rf.predict(X))
+        if self.kind == "oob":
+            rf.set_params(n_estimators=trees)
+            rf.fit(X, y, sample_weight=w)
+            return self._score(self._out_of_bag(rf, X))
+        pred = np.zeros(len(y), np.float64 if self.task == "regression" else np.int64)
+        for f, forest in enumerate(rf):
+            held = self.folds == f
+            forest.set_params(n_estimators=self._fold_trees(trees))
+            forest.fit(X[~held], y[~held], sample_weight=None if w is None else w[~held])
+            pred[held] = forest.predict(X[held])
+        return self._score(pred)
+
+    def _out_of_bag(self, rf, X) -> np.ndarray:
+        """Each row's out-of-bag prediction: the mean over the trees whose bootstrap left it
+        out (``estimators_samples_``), as scikit-learn's ``oob_decision_function_`` and
+        ``oob_prediction_`` are summed; a row every tree drew (a screen's few trees) predicts
+        the majority, and no warning is raised for it."""
+        n = len(X)
+        regression = self.task == "regression"
+        total = np.zeros(n if regression else (n, len(rf.classes_)))
+        count = np.zeros(n, np.int64)
+        for tree, drawn in zip(rf.estimators_, rf.estimators_samples_, strict=True):
+            out = np.flatnonzero(np.bincount(drawn, minlength=n) == 0)
+            total[out] += tree.predict(X[out]) if regression else tree.predict_proba(X[out])
+            count[out] += 1
+        seen = count > 0
+        if regression:
+            return np.where(seen, total / np.maximum(count, 1), self.majority)
+        pred = rf.classes_[np.argmax(total, axis=1)]
+        return np.where(seen, pred, self.majority)
 
     def _keep_partial(self, key: bytes, screen: float, rf, trees: int, holder: int) -> None:
         """Every process keeps the same table (screen score, trees, holder); only the holder
@@ -275,10 +394,20 @@ class EstimatorJudge(ForestJudge):
     def _fit_verdict(self, m, partial_forest, forest_seed: int) -> np.ndarray:
         if not m.any():
             return super()._fit_verdict(m, None, forest_seed)
-        est = seeded_clone(self.estimator, forest_seed)
-        weight = {} if self.w_fit is None else {"sample_weight": self.w_fit}
-        est.fit(self.X_fit[:, m], self.y_fit, **weight)
-        return self._score(est.predict(self.X_val[:, m]))
+        if self.kind == "holdout":
+            est = seeded_clone(self.estimator, forest_seed)
+            weight = {} if self.w_fit is None else {"sample_weight": self.w_fit}
+            est.fit(self.X_fit[:, m], self.y_fit, **weight)
+            return self._score(est.predict(self.X_val[:, m]))
+        X, y, w = self.X_val[:, m], self.y_val, self.w_val
+        pred = np.zeros(len(y), np.float64 if self.task == "regression" else np.int64)
+        for f in range(self.n_folds):
+            held = self.folds == f
+            est = seeded_clone(self.estimator, forest_seed)
+            weight = {} if w is None else {"sample_weight": w[~held]}
+            est.fit(X[~held], y[~held], **weight)
+            pred[held] = est.predict(X[held])
+        return self._score(pred)
 
     def screen(self, masks, trees: int) -> np.ndarray:
         return self.metrics(masks)

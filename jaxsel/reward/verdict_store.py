@@ -5,7 +5,8 @@ fit again a forest the first already fitted.
 A verdict depends only on the judge's rows, its forest (trees, seed, task) and the subset, so a
 store file is named by a hash of exactly those inputs and the library versions that fit the
 forests; inside, each verdict is keyed by which forest gave it (the judge, its second opinion,
-or the screen of its first ``trees`` trees) and the packed subset. ``JAXSEL_VERDICT_CACHE=0``
+or the screen of its first ``trees`` trees) and the packed subset, and the judge's verdicts
+keep their per-row predictions (its standard errors are read off them). ``JAXSEL_VERDICT_CACHE=0``
 turns the store off; ``JAXSEL_VERDICT_CACHE=DIR`` puts it in DIR (default
 ``$XDG_CACHE_HOME/jaxsel/verdicts``).
 """
@@ -71,23 +72,46 @@ def load(path: Path) -> dict[tuple[int, int, bytes], np.ndarray]:
     }
 
 
-def save(path: Path, verdicts: dict[tuple[int, int, bytes], np.ndarray]) -> None:
-    """Write ``verdicts`` (every key's subset packed to the same number of words) to ``path``
-    through a temporary file; a store that cannot be written is skipped, not an error."""
+def load_predictions(path: Path) -> dict[bytes, np.ndarray]:
+    """The judge's per-row predictions in the store file ``path``: {packed subset: (n,)}."""
+    try:
+        with np.load(path) as f:
+            words, preds = f["pred_words"], f["predictions"]
+    except (OSError, KeyError, ValueError):
+        return {}
+    return {w.tobytes(): p for w, p in zip(words, preds, strict=True)}
+
+
+def save(
+    path: Path,
+    verdicts: dict[tuple[int, int, bytes], np.ndarray],
+    predictions: dict[bytes, np.ndarray] | None = None,
+) -> None:
+    """Write ``verdicts`` (every key's subset packed to the same number of words) and the
+    judge's ``predictions`` (by packed subset, all of one length) to ``path`` through a
+    temporary file; a store that cannot be written is skipped, not an error."""
     if not verdicts:
         return
     keys = list(verdicts)
+    extra = {}
+    if predictions:
+        subsets = list(predictions)
+        extra = {
+            "pred_words": np.stack([np.frombuffer(w, np.uint32) for w in subsets]),
+            "predictions": np.stack([predictions[w] for w in subsets]),
+        }
     tmp = None
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
         with os.fdopen(fd, "wb") as f:
-            np.savez(
+            np.savez_compressed(
                 f,
                 kinds=np.array([k for k, _, _ in keys], np.int8),
                 trees=np.array([t for _, t, _ in keys], np.int32),
                 words=np.stack([np.frombuffer(w, np.uint32) for _, _, w in keys]),
                 metrics=np.stack([verdicts[k] for k in keys]).astype(np.float64),
+                **extra,
             )
         os.replace(tmp, path)
     except OSError:  # a full disk or a read-only home must not fail a run
@@ -107,7 +131,7 @@ def add(path: Path, key: tuple[int, int, bytes], row) -> None:
     with _LOCK:
         verdicts = load(path)
         verdicts[key] = np.asarray(row, np.float64)
-        save(path, verdicts)
+        save(path, verdicts, load_predictions(path))
 
 
 def _prune(folder: Path) -> None:
