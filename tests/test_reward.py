@@ -18,7 +18,7 @@ from sklearn.metrics import accuracy_score, f1_score, precision_score, recall_sc
 
 from jaxsel import data
 from jaxsel.errors import JaxselError, JaxselWarning
-from jaxsel.reward import RewardConfig, evaluate
+from jaxsel.reward import RewardConfig, RewardWeights, evaluate
 from jaxsel.reward.host import PROXY_CHUNK, Reward
 from jaxsel.reward.metrics import classification_metrics, classification_metrics_np
 from jaxsel.reward.proxy import predict_masks
@@ -183,7 +183,6 @@ def test_reward_composition_follows_the_papers_formula(cancer_reward):
     """reward = λ1·Σ wᵢ·metricᵢ − λ2·λ·k − λ3·α·mean |corr|, with every weight away from its
     default, for the proxy and for the judge; the judge's metrics are refitted with
     scikit-learn and the correlations recomputed with NumPy."""
-    from jaxsel.reward import RewardWeights
     from jaxsel.reward.judge_spec import make_estimator
 
     weights = RewardWeights.default(
@@ -406,6 +405,7 @@ class _TableJudge:
     scored and cached on request; a verdict costs 100 trees, a screen its own tree count."""
 
     config = RewardConfig(rf_trees=100)
+    weights = RewardWeights.default()
 
     def __init__(
         self,
@@ -441,6 +441,9 @@ class _TableJudge:
 
     def rf_cached(self, mask):
         return tuple(np.asarray(mask, bool).tolist()) in self.rf_cache
+
+    def rf_paired_standard_errors(self, base, masks):
+        return np.zeros(len(np.atleast_2d(masks)))  # a table's verdicts carry no noise
 
     def rf_work(self):
         return self.rf_trees_grown, self.rf_forest_fits

@@ -4,6 +4,8 @@ per-row predictions."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from sklearn.datasets import load_breast_cancer
@@ -135,3 +137,63 @@ def test_bad_verdict_settings_are_one_line_errors(cancer):
     few = data.from_arrays(X[:240][order], y[:240][order], block_rows=20)
     with pytest.raises(JaxselError, match="verdict_folds is 12 but the judge's rows hold only"):
         Reward(few, config=RewardConfig(verdict_folds=12))
+
+
+def test_an_add_that_a_null_would_match_is_refused():
+    """A gain of 0.005 clears the fixed margin; with verdicts of standard error 0.004 it is
+    less than the best of 9 null adds would gain by chance (1.49 SE), so it is refused."""
+    from jaxsel.search.polish import PolishConfig, rf_polish
+
+    from .test_reward import _TableJudge
+
+    d = 10
+    start = tuple([True] + [False] * (d - 1))
+    better = tuple([True, True] + [False] * (d - 2))
+    table = {start: 0.80, better: 0.805}
+    quiet, noisy = _TableJudge(table), _TableJudge(table)
+    noisy.rf_paired_standard_errors = lambda base, masks: np.full(len(masks), 0.004)
+    cfg = PolishConfig(max_fits=20, recheck_adds=False)
+    assert rf_polish(quiet, np.array(start), cfg)[0].tolist() == list(better)
+    log: dict = {}
+    assert rf_polish(noisy, np.array(start), cfg, log)[0].tolist() == list(start)
+    assert log["null_refused"] >= 1 and log["null_margin"] >= 0.004 * expected_best_null(9)
+    no_null = dataclasses.replace(cfg, null=False)
+    assert rf_polish(noisy, np.array(start), no_null)[0].tolist() == list(better)
+
+
+def test_a_pure_noise_table_selects_one_column_and_says_nothing_beats_chance():
+    """Ten normal columns, a random label: after a calibration's worth of judged subsets and
+    the polish, the best seen rarely clears the null (a false alarm on at most 1 of 6
+    tables), and where it does not the selection is one column."""
+    from jaxsel.search.evidence import smallest_within_noise
+    from jaxsel.search.polish import PolishConfig, polish
+
+    quiet = 0
+    for seed in range(7, 13):
+        rng = np.random.default_rng(seed)
+        X, y = rng.normal(size=(400, 10)), rng.integers(0, 2, 400)
+        reward = Reward(_independent(X, y), config=RewardConfig(rf_trees=50))
+        reward.rf_metrics(rng.random((24, 10)) < 0.5)  # as calibration judges visited subsets
+        start = reward.rf_scored_masks()[0]
+        mask, report = smallest_within_noise(reward, polish(reward, start, PolishConfig())[0])
+        if not report["beats_chance"]:
+            quiet += 1
+            assert mask.sum() == 1
+    assert quiet >= 5
+
+
+def test_the_size_rule_takes_the_smallest_subset_within_one_standard_error(cancer):
+    from jaxsel.search.evidence import smallest_within_noise
+
+    reward = Reward(_independent(*cancer), config=RewardConfig(rf_trees=50))
+    big, small = _mask(30, [0, 7, 20, 21, 22, 23, 27]), _mask(30, [22, 27])
+    reward.rf_metrics(np.stack([big, small, _mask(30, [9])]))
+    r = reward.rf_reward(np.stack([big, small]))["reward"]
+    se = reward.rf_paired_standard_errors(big, small[None])[0]
+    mask, report = smallest_within_noise(reward, big)
+    assert report["beats_chance"]
+    best = reward.rf_scored_masks()[np.argmax(reward.rf_reward(reward.rf_scored_masks())["reward"])]
+    if r.argmax() == 0 and r[0] - r[1] <= se:  # the two-column subset is within noise of the best
+        assert mask.tolist() == small.tolist()
+    assert report["chosen_size"] <= best.sum()
+    assert report["chosen_reward"] >= report["best_reward"] - report["standard_error"] - 1e-12

@@ -373,11 +373,16 @@ class Reward:
         """(S,) the standard error of each subset's verdict (``verdict_noise``)."""
         return self.judge.standard_errors(check_masks(masks, self.n_features))
 
-    def rf_paired_standard_errors(self, base, masks) -> np.ndarray:
-        """(S,) the standard error of each subset's verdict less ``base``'s, on the same rows."""
+    def rf_paired_standard_errors(self, base, masks, balanced: bool = False) -> np.ndarray:
+        """(S,) the standard error of each subset's verdict less ``base``'s, on the same rows
+        (``balanced``: of the balanced accuracy)."""
         return self.judge.paired_standard_errors(
-            np.asarray(base, bool), check_masks(masks, self.n_features)
+            np.asarray(base, bool), check_masks(masks, self.n_features), balanced
         )
+
+    def rf_subsets_tried(self) -> int:
+        """Distinct subsets the judge has judged or screened: what the best was chosen among."""
+        return len(set(self.judge.cache) | {key for _, key in self.judge.screen_cache})
 
     def rf_cached(self, mask) -> bool:
         """Whether the RF judge has already scored this (d,) bool subset."""

@@ -174,12 +174,21 @@ class ForestJudge:
         """(S,) each verdict's standard error (its first metric's, clustered by block)."""
         return np.array([standard_error(self._losses(m), self.clusters, self.w_val) for m in masks])
 
-    def paired_standard_errors(self, base, masks) -> np.ndarray:
-        """(S,) the standard error of each of ``masks``' verdict less ``base``'s (same rows)."""
+    def paired_standard_errors(self, base, masks, balanced: bool = False) -> np.ndarray:
+        """(S,) the standard error of each of ``masks``' verdict less ``base``'s (same rows);
+        ``balanced``: of the balanced accuracy (every class's rows weigh alike)."""
         b = self._losses(base)
+        w = self._balanced_weight() if balanced else self.w_val
         return np.array(
-            [paired_standard_error(self._losses(m), b, self.clusters, self.w_val) for m in masks]
+            [paired_standard_error(self._losses(m), b, self.clusters, w) for m in masks]
         )
+
+    def _balanced_weight(self) -> np.ndarray:
+        w = np.ones(len(self.y_val)) if self.w_val is None else np.asarray(self.w_val, float)
+        if self.task == "regression":
+            return w
+        per_class = np.bincount(self.y_val, weights=w, minlength=self.n_classes)
+        return w / np.maximum(per_class[self.y_val], 1e-300)
 
     def _verdict_cost(self, m, forest_seed: int) -> tuple[int, int]:
         """(trees grown, fits) of the verdict on ``m``: a kept partial forest is grown on."""

@@ -67,6 +67,13 @@ class GroupSpace:
     def rf_work(self) -> tuple[int, int]:
         return self.features.rf_work()
 
+    def rf_subsets_tried(self) -> int:
+        return self.features.rf_subsets_tried()
+
+    def rf_paired_standard_errors(self, base, masks, balanced: bool = False) -> np.ndarray:
+        base = self._cols(np.asarray(base, bool)[None])[0]
+        return self.features.rf_paired_standard_errors(base, self._cols(masks), balanced)
+
     def rf_reward(self, masks, second_forest: bool = False) -> dict:
         return self.features.rf_reward(self._cols(masks), second_forest)
 

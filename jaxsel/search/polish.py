@@ -14,8 +14,11 @@ trees costs 15/105 of a fit, and the round that crosses the budget finishes. Whe
 left to judge, the ``swaps`` most promising swaps (drop one chosen feature, add one other) are
 searched the same way: a single-flip optimum of the judge can be one swap from a better one.
 
-An add or a swap must win by more than ``add_margin`` and be confirmed by a second forest
-(seed + 1) on the same rows, or it is set aside: one forest's verdicts on two subsets differ by
+An add or a swap must win by more than ``add_margin`` and by more than the best of the round's
+compared adds and swaps would gain by chance (the null: ``verdict_noise.expected_best_null`` of
+their number, times the paired standard error of the move's verdict less the current one's,
+``null=True``), and be confirmed by a second forest (seed + 1) on the same rows, or it is set
+aside: one forest's verdicts on two subsets differ by
 chance by up to ~0.007 on the robot data, enough to let a noise column in. ``recheck_adds``:
 when the search ends, each feature it brought in is judged for a drop, past the budget if need
 be, and a drop that raises the judge's reward is taken (a floating search's conditional
@@ -35,6 +38,7 @@ import numpy as np
 
 from jaxsel import bitmask
 from jaxsel.reward.host import Reward
+from jaxsel.reward.verdict_noise import expected_best_null
 
 # A forest's fixed cost (fit set-up, prediction), in trees: robot data, fit + predict of 10,
 # 20 and 100 trees took 0.059, 0.096 and 0.406 s, 0.15× and 0.24× of the full forest.
@@ -57,6 +61,8 @@ class PolishConfig:
     swaps: int = 16  # swaps searched once no flip gains
     recheck_adds: bool = True  # at the end, judge a drop of each feature the search added
     fixed_size: bool = False  # swaps only, so the subset keeps its size (``--k``)
+    # Hold every add and swap to the best chance gain of as many moves (module docstring).
+    null: bool = True
     # Judge every move of a round before taking the best, instead of taking an already
     # judged one that gains: for a handful of moves (feature groups), where a greedy walk
     # through whichever moves calibration happened to judge can end a move from better.
@@ -68,13 +74,18 @@ _DROP, _ADD, _SWAP = 0, 1, 2
 
 
 def rf_polish(
-    reward: Reward, mask, config: PolishConfig = PolishConfig()
+    reward: Reward, mask, config: PolishConfig = PolishConfig(), log: dict | None = None
 ) -> tuple[np.ndarray, float]:
     """RF-verified local search from ``mask`` over single-feature flips (add or drop), then
     swaps once no flip gains, within ``config.max_fits`` RF fits (the search's rules: the
     module's docstring). ``fixed_size``: only swaps, from the start, and no recheck, so the
-    subset keeps its size. Returns (subset, fits spent, screens and confirmations included)."""
+    subset keeps its size. Returns (subset, fits spent, screens and confirmations included).
+    ``log``: counts ``null_refused`` (moves that beat the current subset but not the null)
+    and keeps the largest ``null_margin`` a move had to clear."""
     cfg = config
+    log = {} if log is None else log
+    log.setdefault("null_refused", 0)
+    log.setdefault("null_margin", 0.0)
     mask = np.array(mask, dtype=bool)
     current = float(reward.rf_reward(mask[None])["reward"][0])
     rejected: set[bytes] = set()
@@ -101,6 +112,8 @@ def rf_polish(
             judged[known] = reward.rf_reward(neigh[known])["reward"]
             judged[[k in rejected for k in keys]] = -np.inf
             passed = judged > current + margin
+            if cfg.null and passed.any():
+                passed &= _beats_null(reward, mask, neigh, kind, judged - current, passed, log)
             if passed.any():
                 b = int(np.argmax(np.where(passed, judged, -np.inf)))
                 if kind[b] == _DROP or (
@@ -124,6 +137,23 @@ def rf_polish(
     if cfg.recheck_adds and not cfg.fixed_size:
         mask = _drop_redundant_adds(reward, mask, current, brought)
     return mask, spent()
+
+
+def _beats_null(reward: Reward, mask, neigh, kind, gain, passed, log: dict) -> np.ndarray:
+    """Which of the ``passed`` moves gain more than chance would: a drop always (it only
+    simplifies); an add or a swap by more than the expected best of as many null moves as the
+    round compares, in paired standard errors of its verdict less ``mask``'s."""
+    grow = passed & (kind != _DROP)
+    if not grow.any():
+        return passed
+    z = expected_best_null(int((kind != _DROP).sum()))
+    se = np.zeros(len(neigh))
+    se[grow] = reward.rf_paired_standard_errors(mask, neigh[grow])
+    margin = z * float(reward.weights.lambda_cls) * se  # the reward's scale of the metric
+    ok = ~grow | (gain > margin)
+    log["null_refused"] += int((grow & ~ok).sum())
+    log["null_margin"] = max(log["null_margin"], float(margin[grow].max()))
+    return passed & ok
 
 
 def _promising(reward: Reward, mask, moves, margin, cfg: PolishConfig) -> np.ndarray:
@@ -180,7 +210,9 @@ def _moves(reward: Reward, mask, swaps: int, screen_trees: int):
     return np.concatenate([neigh, swapped]), np.concatenate([kind, np.full(len(swapped), _SWAP)])
 
 
-def polish(reward: Reward, start, config: PolishConfig) -> tuple[np.ndarray, float, int]:
+def polish(
+    reward: Reward, start, config: PolishConfig, log: dict | None = None
+) -> tuple[np.ndarray, float, int]:
     """``rf_polish`` from ``start`` and, when the judge has already scored a better subset
     (calibration during training), from that one too, each with the full budget; the better
     end wins (where the search ends depends on where it starts). Returns (subset, fits spent,
@@ -193,7 +225,7 @@ def polish(reward: Reward, start, config: PolishConfig) -> tuple[np.ndarray, flo
     starts = [start] if known is None or known[0] <= first else [start, known[1]]
     ends, fits = [], 0.0
     for s in starts:
-        end, spent = rf_polish(reward, s, config)
+        end, spent = rf_polish(reward, s, config, log)
         ends.append(end)
         fits += spent
     return ends[int(np.argmax(reward.rf_reward(np.stack(ends))["reward"]))], fits, len(starts)

@@ -22,6 +22,7 @@ from jaxsel.groups import FeatureGroups
 from jaxsel.reward.host import Reward
 from jaxsel.reward.metrics import headline, metric_names
 from jaxsel.search.candidates import candidates_fn, feature_scores, hill_climb
+from jaxsel.search.evidence import smallest_within_noise
 from jaxsel.search.fixed_size import resize, swap_climb
 from jaxsel.search.group_space import GroupSpace
 from jaxsel.search.polish import POLISH_FITS, PolishConfig, polish
@@ -162,7 +163,10 @@ def _polished(view, space, winner, budget, runner, to_columns, lam) -> Selection
     """The polish of one λ's winning agent's subset, judged under that λ (``view``)."""
     before, agent, start = winner
     t0 = time.perf_counter()
-    mask, fits, starts = polish(space, start, budget)
+    log: dict = {}
+    mask, fits, starts = polish(space, start, budget, log)
+    if not budget.fixed_size:  # ``k`` fixes the size; else the evidence picks it
+        mask, log["size_rule"] = smallest_within_noise(space, mask)
     mask, start = to_columns(mask), to_columns(start)
     polish_s = time.perf_counter() - t0
     rf = view.rf_reward(mask[None])
@@ -184,6 +188,7 @@ def _polished(view, space, winner, budget, runner, to_columns, lam) -> Selection
             "seconds": round(polish_s, 3),
             "rf_reward_before": before,
             "rf_reward_after": float(rf["reward"][0]),
+            **log,
         },
         count_penalty=float(lam),
     )
@@ -301,9 +306,10 @@ def select_from_random_starts(
 ) -> np.ndarray:
     """Selection without a policy: ``n_starts`` Bernoulli(``init_p``) subsets (as many as one
     agent's candidates: the empty-set and 16 random-start rollouts and its best subset) down
-    the same hill-climb → RF verification → polish path. The ablation that measures what
-    the trained policy adds."""
+    the same hill-climb → RF verification → polish → size path. The ablation that measures
+    what the trained policy adds."""
     rng = np.random.default_rng([seed, 29])
     starts = (rng.random((n_starts, reward.n_features)) < init_p) | reward.forced
     start = verify(reward, starts, verify_top)["mask"]
-    return polish(reward, start, PolishConfig(max_fits=polish_fits))[0]
+    polished = polish(reward, start, PolishConfig(max_fits=polish_fits))[0]
+    return smallest_within_noise(reward, polished)[0]
