@@ -331,6 +331,13 @@ def _json_object(text: str, flag: str) -> dict:
     return value
 
 
+VERDICT_ROWS = {
+    "oob": "out-of-bag, every judge row",
+    "kfold": "out-of-fold by blocks, every judge row",
+    "holdout": "held-out reward rows",
+}
+
+
 def summary_text(doc: dict, out) -> str:
     m = doc["metrics"]
     judge = doc["config"].get("reward_rows", {}).get("judge", "rf")
@@ -339,10 +346,12 @@ def summary_text(doc: dict, out) -> str:
     head, label = ("r2", "R²") if regression else ("f1", "macro-F1")
     all_val = m.get("rf_validation_all_features", {}).get(head, float("nan"))
     test = m["rf_test"]
+    rows = VERDICT_ROWS.get(doc["reward"].get("verdict"), "held-out reward rows")
     lines = [
         f"selected {len(doc['selected'])}/{len(doc['feature_names'])}: {', '.join(doc['selected'])}",
-        f"{judge}-verified (held-out reward rows) {label} {m['rf_validation'][head]:.3f} "
-        f"(all features {all_val:.3f}), reward {doc['reward']['rf']['total']:.4f}",
+        f"{judge}-verified ({rows}; optimistic, the search chose on them) {label} "
+        f"{m['rf_validation'][head]:.3f} (all features {all_val:.3f}), "
+        f"reward {doc['reward']['rf']['total']:.4f}",
         f"test {label} {test[head]:.3f} (all features {m['rf_test_all_features'][head]:.3f}), "
         + (
             f"MAE {test['mae']:.4g}, RMSE {test['rmse']:.4g}"
@@ -351,6 +360,12 @@ def summary_text(doc: dict, out) -> str:
         ),
         f"wall-clock {doc['provenance']['wall_clock_s']:.1f} s",
     ]
+    size = doc["reward"].get("polish", {}).get("size_rule")
+    if size and not size["beats_chance"]:
+        lines.append(
+            "no column beats chance: no subset tried predicted better than the majority by "
+            "more than the best of as many random subsets would; kept the single best column"
+        )
     if "stability" in doc:
         st = doc["stability"]
         lo, hi = st["index_ci95"]

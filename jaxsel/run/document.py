@@ -53,6 +53,7 @@ def run_document(run, sel, metrics: dict, identity: str, wall_s: float, **sectio
             "rf": reward_parts(sel.rf),
             "proxy": reward_parts(sel.proxy),
             "weights": weights,
+            "verdict": run.reward.judge.kind,
             "polish": {k: v for k, v in sel.polish.items() if k != "seconds"}
             | {"selected_before": names_of(dataset, sel.start)},
         },
