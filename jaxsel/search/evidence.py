@@ -29,28 +29,9 @@ def beats_chance(reward, mask, compared: int) -> bool:
     return bool(score[0] - score[1] > expected_best_null(compared) * se)
 
 
-def _drop_within_noise(reward, mask, best_reward: float, best, scale: float) -> np.ndarray:
-    """Backward elimination from ``mask``: while some single drop (of a feature not forced)
-    stays within one paired standard error of the best verdict (``best``'s), take the best
-    such drop. Each round judges every drop of the current subset once (cached)."""
-    while mask.sum() > 1:
-        free = np.flatnonzero(mask & ~reward.forced)
-        if not len(free):
-            break
-        drops = mask[None] ^ np.eye(len(mask), dtype=bool)[free]
-        r = reward.rf_reward(drops)["reward"]
-        se = reward.rf_paired_standard_errors(best, drops) * scale
-        ok = r >= best_reward - se
-        if not ok.any():
-            break
-        mask = drops[int(np.argmax(np.where(ok, r, -np.inf)))]
-    return mask
-
-
-def smallest_within_noise(reward, mask, prune: bool = True) -> tuple[np.ndarray, dict]:
+def smallest_within_noise(reward, mask) -> tuple[np.ndarray, dict]:
     """(subset, report): the rule applied to every judged subset holding the forced features,
-    ``mask`` among them, then (``prune``) its drops searched for a smaller one within the same
-    standard error (``_drop_within_noise``). Where the best does not beat the empty subset by the expected best
+    ``mask`` among them. Where the best does not beat the empty subset by the expected best
     of as many null subsets (``expected_best_null``), nothing beats chance: the subset is the
     best single column of the best subset (no column where features are forced,
     ``beats_chance``)."""
@@ -67,10 +48,8 @@ def smallest_within_noise(reward, mask, prune: bool = True) -> tuple[np.ndarray,
     sizes = pool.sum(1)
     least = sizes[within].min()
     pick = int(np.argmax(np.where(within & (sizes == least), r, -np.inf)))
-    chosen = pool[pick]
-    if prune:
-        chosen = _drop_within_noise(reward, chosen, r[b], pool[b], scale)
     chance = not beats_chance(reward, pool[b], reward.rf_subsets_tried())
+    chosen = pool[pick]
     if chance and not forced.any():
         singles = np.eye(len(mask), dtype=bool)[np.flatnonzero(pool[b])]
         chosen = singles[int(np.argmax(reward.rf_reward(singles)["reward"]))]
