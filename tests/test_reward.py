@@ -467,13 +467,17 @@ def test_rf_polish_takes_an_add_only_beyond_the_judges_noise():
     mask, fits = rf_polish(judge, np.array(start), PolishConfig(max_fits=6, add_margin=0.002))
     assert mask.tolist() == list(add)
     # The 3 flips and the subset screened (10 trees: 15/105 of a fit each with a forest's
-    # fixed cost); only the add is within the screen's tolerance: judged, then confirmed by the
-    # second forest (2 fits). From the add, its 2 new drops are screened and set aside, and
-    # with every feature chosen there is no swap: it stops within budget.
-    assert fits == pytest.approx(3 + 6 * 15 / 105)
-    # A second forest that does not see the add's gain vetoes it.
+    # fixed cost); only the add is within the screen's tolerance: judged (1 fit). From the add,
+    # its 2 new drops are screened and set aside, and with every feature chosen there is no
+    # swap: it stops within budget.
+    assert fits == pytest.approx(1 + 6 * 15 / 105)
+    # Asked for (``confirm``), a second forest that does not see the add's gain vetoes it;
+    # backing it costs 2 more fits (the subset and the add).
+    confirm = PolishConfig(max_fits=6, add_margin=0.002, confirm=True)
+    judge = _TableJudge({start: 0.5, add: 0.503})
+    assert rf_polish(judge, np.array(start), confirm)[1] == pytest.approx(3 + 6 * 15 / 105)
     judge = _TableJudge({start: 0.5, add: 0.503}, second={start: 0.5, add: 0.499})
-    mask, _ = rf_polish(judge, np.array(start), PolishConfig(max_fits=6, add_margin=0.002))
+    mask, _ = rf_polish(judge, np.array(start), confirm)
     assert mask.tolist() == list(start)
 
 
@@ -487,9 +491,10 @@ def test_rf_polish_swaps_once_no_flip_gains():
     mask, fits = rf_polish(judge, np.array(start), PolishConfig(max_fits=20, add_margin=0.002))
     assert mask.tolist() == list(swap)
     assert fits <= 20
-    # a swap, like an add, brings a feature in: the second forest must back it
+    # a swap, like an add, brings a feature in: a second forest asked to must back it
     judge = _TableJudge({start: 0.5, swap: 0.6}, second={start: 0.5, swap: 0.4})
-    mask, _ = rf_polish(judge, np.array(start), PolishConfig(max_fits=20, add_margin=0.002))
+    cfg = PolishConfig(max_fits=20, add_margin=0.002, confirm=True)
+    mask, _ = rf_polish(judge, np.array(start), cfg)
     assert mask.tolist() == list(start)
 
 

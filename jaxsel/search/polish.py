@@ -1,7 +1,8 @@
 """The RF-verified polish of the selected subset: a local search of single-feature flips, then
 swaps, each move first screened by the judge's own first trees and judged in full only when
-promising, within a budget of RF fits; an add must beat the judge's noise and be backed by a
-second forest; at the end each feature the search added is judged once more for a drop.
+promising, within a budget of RF fits; an add must beat the judge's noise and what the best
+of as many null moves would gain; at the end each feature the search added is judged once
+more for a drop.
 
 The search. Moves the judge has already scored are free and taken first when they beat the
 current RF reward. Otherwise every unscored move is screened by the judge's first
@@ -17,9 +18,9 @@ searched the same way: a single-flip optimum of the judge can be one swap from a
 An add or a swap must win by more than ``add_margin`` and by more than the best of the round's
 compared adds and swaps would gain by chance (the null: ``verdict_noise.expected_best_null`` of
 their number, times the paired standard error of the move's verdict less the current one's,
-``null=True``), and be confirmed by a second forest (seed + 1) on the same rows, or it is set
-aside: one forest's verdicts on two subsets differ by
-chance by up to ~0.007 on the robot data, enough to let a noise column in. ``recheck_adds``:
+``null=True``), or it is set aside: the best of many chance gains clears a fixed margin, and
+lets a noise column in. ``confirm=True`` also asks the forest with seed + 1 to back it (off:
+beside the null it changed nothing). ``recheck_adds``:
 when the search ends, each feature it brought in is judged for a drop, past the budget if need
 be, and a drop that raises the judge's reward is taken (a floating search's conditional
 exclusion, done once at the end, so the end can only rise): a later add can make an earlier one
@@ -52,8 +53,8 @@ class PolishConfig:
 
     max_fits: float = 20  # budget in full RF fits (~0.4 s each on the robot data); 0: off
     per_round: int = 2  # moves judged in full per round, best screen first
-    # An add must beat the current RF reward by this much (and a second forest must back it):
-    # below one standard deviation of the difference between two forests' verdicts on one
+    # An add must beat the current RF reward by this much (and the null): below one standard
+    # deviation of the difference between two forests' verdicts on one
     # subset (0.0027–0.0038 on robot subsets).
     add_margin: float = 0.0025
     screen_trees: int = 10  # trees of the judge's forest that screen a move
@@ -63,6 +64,9 @@ class PolishConfig:
     fixed_size: bool = False  # swaps only, so the subset keeps its size (``--k``)
     # Hold every add and swap to the best chance gain of as many moves (module docstring).
     null: bool = True
+    # Ask the second forest to back every add and swap: with the null it changed no default
+    # subset on 25 outer splits (``docs/decisions.md``), so it is off.
+    confirm: bool = False
     # Judge every move of a round before taking the best, instead of taking an already
     # judged one that gains: for a handful of moves (feature groups), where a greedy walk
     # through whichever moves calibration happened to judge can end a move from better.
@@ -117,7 +121,8 @@ def rf_polish(
             if passed.any():
                 b = int(np.argmax(np.where(passed, judged, -np.inf)))
                 if kind[b] == _DROP or (
-                    spent() < cfg.max_fits and _second_forest_agrees(reward, mask, neigh[b])
+                    spent() < cfg.max_fits
+                    and (not cfg.confirm or _second_forest_agrees(reward, mask, neigh[b]))
                 ):
                     kept = [f for f in brought if neigh[b][f]]
                     brought = kept + np.flatnonzero(neigh[b] & ~mask).tolist()
