@@ -71,6 +71,9 @@ hidden = [32]
 updates_per_chunk = 2
 calibrate_every = 2
 calibration_subsets = 3
+
+[reward_rows]
+teacher = "rf"
 """
 
 

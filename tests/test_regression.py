@@ -110,7 +110,7 @@ def test_the_judge_is_a_forest_regressor(reward):
     ``cross_val_predict`` over the judge's folds, a forest of a third of the trees a fold."""
     from sklearn.model_selection import PredefinedSplit, cross_val_predict
 
-    from jaxsel.reward.host import verdict_rows
+    from jaxsel.reward.judge_rows import verdict_rows
 
     assert reward.judge.kind == "kfold"
     m = np.zeros(reward.n_features, bool)

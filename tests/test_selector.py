@@ -18,6 +18,7 @@ from jaxsel.search.heldout import heldout_metrics
 from .conftest import xor_table
 
 FAST = dict(
+    teacher="rf",  # the masked network's trial has tests of its own
     total_steps=8 * 4 * 5 * 2,
     num_envs=8,
     num_steps=4,

@@ -41,7 +41,9 @@ def test_a_teacher_that_loses_the_trial_is_dropped_and_the_map_follows_the_judge
         data.from_arrays(X.astype(np.float32), y, seed=0),
         config=RewardConfig(teacher="auto", teacher_steps=1, rf_trees=20),
     )
-    assert rw.teacher is not None and rw.target == "teacher" and rw.teacher_seconds > 0
+    # Before its trial the network is on trial only: the map follows the judge.
+    assert rw.teacher is None and rw.target == "rf" and rw.teacher_mode == "auto"
+    assert rw.masked_network() is not None and rw.teacher_seconds > 0
     got = teacher_trial(rw, seed=0)
     assert got["chosen"] == "rf"
     assert got["rf_reward_teacher_best"] <= got["rf_reward_proxy_best"] + MARGIN
@@ -96,7 +98,8 @@ def test_the_teacher_climb_moves_each_subset_to_a_local_best_of_the_network():
 def test_a_run_with_teacher_auto_records_the_trial_in_its_provenance(tmp_path):
     table = write_table(tmp_path / "table.csv")
     cfg = tiny_config(tmp_path / "tiny.toml", 2)
-    cfg.write_text(cfg.read_text() + '[reward_rows]\nteacher = "auto"\nteacher_steps = 1\n')
+    text = cfg.read_text().replace('teacher = "rf"', 'teacher = "auto"\nteacher_steps = 1')
+    cfg.write_text(text)
     out = tmp_path / "run"
     res = in_process(
         train_cli.main,

@@ -16,7 +16,8 @@ from sklearn.tree import DecisionTreeClassifier
 from jaxsel import data
 from jaxsel.errors import JaxselError
 from jaxsel.reward import RewardConfig
-from jaxsel.reward.host import Reward, verdict_rows
+from jaxsel.reward.host import Reward
+from jaxsel.reward.judge_rows import verdict_rows
 from jaxsel.reward.metrics import classification_metrics_np
 from jaxsel.reward.verdict_noise import expected_best_null, standard_error
 

@@ -12,12 +12,20 @@ from jaxsel.errors import JaxselError
 from jaxsel.reward.config import RewardConfig
 
 
+def teacher_mode(cfg: RewardConfig, task: str, weighted: bool) -> str:
+    """``cfg.teacher`` resolved: "auto" is "rf" where the network cannot serve (a regression
+    target, weighted rows)."""
+    if cfg.teacher == "auto" and (task == "regression" or weighted):
+        return "rf"
+    return cfg.teacher
+
+
 def check_task(task: str, cfg: RewardConfig) -> None:
     """Refuse settings a regression target cannot use: the masked-network teacher, the soft
     map (both read class probabilities), mixture components per class, a classifier judge."""
     if task != "regression":
         return
-    if cfg.teacher != "rf":
+    if cfg.teacher == "masked_net":
         raise JaxselError(f"teacher {cfg.teacher!r} scores classes; a regression target uses 'rf'")
     if cfg.soft_map:
         raise JaxselError("soft_map reads class probabilities; a regression target has none")
@@ -41,7 +49,7 @@ def check_weighted(reward, cfg: RewardConfig) -> None:
             raise JaxselError(
                 f"sample_weight gives class {name} {what} on the reward's {side} rows"
             )
-    if cfg.teacher != "rf":
+    if cfg.teacher == "masked_net":
         raise JaxselError(f"sample_weight is not supported with teacher {cfg.teacher!r}")
     judge = cfg.judge_estimator()
     if judge is not None and not has_fit_parameter(judge, "sample_weight"):

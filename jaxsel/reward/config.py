@@ -38,7 +38,7 @@ class RewardConfig:
     # once on the fit rows and scoring many visited subsets on the judge's rows (it also ranks
     # the candidates that selection RF-verifies); "auto", the network where it wins a trial
     # against the proxy before training (``search.teacher_trial``), else "rf".
-    teacher: str = "rf"
+    teacher: str = "auto"
     teacher_subsets: int = 256  # new visited subsets the network scores per calibration
     teacher_steps: int = 3000  # the network's training steps (``MaskedNetConfig.steps``)
     # The classifier that judges subsets (calibration, verification, the polish, the test

@@ -7,7 +7,6 @@ from __future__ import annotations
 import copy
 import dataclasses
 import time
-import warnings
 
 import jax.numpy as jnp
 import numpy as np
@@ -17,7 +16,7 @@ from jaxsel.data import Dataset
 from jaxsel.errors import JaxselError
 from jaxsel.reward import calibration_fit, compact, verdict_store
 from jaxsel.reward.calibration import Calibration
-from jaxsel.reward.checks import check_task, check_weighted
+from jaxsel.reward.checks import check_task, check_weighted, teacher_mode
 from jaxsel.reward.composite import (
     SCALAR_WEIGHTS,
     RewardParams,
@@ -28,6 +27,7 @@ from jaxsel.reward.composite import (
 )
 from jaxsel.reward.config import RewardConfig
 from jaxsel.reward.judge import ForestJudge, make_judge
+from jaxsel.reward.judge_rows import verdict_folds, verdict_kind, verdict_rows
 from jaxsel.reward.masked_net import MaskedNetConfig, fit_masked_net, score_masks
 from jaxsel.reward.metrics import agreement
 from jaxsel.reward.proxy_fit import fit_proxy, fit_regression_proxy
@@ -49,38 +49,6 @@ def check_masks(masks, d):
     if masks.ndim != 2 or masks.shape[1] != d:
         raise JaxselError(f"masks must have {d} entries (one per feature), got shape {masks.shape}")
     return masks.astype(bool)
-
-
-def verdict_rows(reward) -> tuple:
-    """(X, y, weight or None, blocks) of every judge row: its fit rows, then its held-out
-    rows, the rows an out-of-bag or out-of-fold verdict is fitted and scored on."""
-    X = np.concatenate([reward.X_rf_fit, reward.X_rf_val])
-    y = np.concatenate([reward.y_rf_fit, reward.y_rf_val])
-    w = None if reward.w_rf_fit is None else np.concatenate([reward.w_rf_fit, reward.w_rf_val])
-    return X, y, w, np.concatenate([reward.b_rf_fit, reward.b_rf_val])
-
-
-def verdict_folds(y, blocks, n_folds: int, seed: int, task: str) -> np.ndarray:
-    """(n,) each row's fold: whole blocks to a fold, each class spread over the folds
-    (scikit-learn's ``StratifiedGroupKFold``; ``GroupKFold`` for a regression target)."""
-    from sklearn.model_selection import GroupKFold, StratifiedGroupKFold
-
-    n_blocks = len(np.unique(blocks))
-    if n_blocks < n_folds:
-        raise JaxselError(
-            f"verdict_folds is {n_folds} but the judge's rows hold only {n_blocks} blocks; "
-            "lower it or give more blocks"
-        )
-    if task == "regression":
-        cv = GroupKFold(n_splits=n_folds, shuffle=True, random_state=seed)
-    else:
-        cv = StratifiedGroupKFold(n_splits=n_folds, shuffle=True, random_state=seed)
-    folds = np.zeros(len(y), np.int64)
-    with warnings.catch_warnings():  # a class with fewer blocks than folds: spread as it can
-        warnings.filterwarnings("ignore", "The least populated class", UserWarning)
-        for f, (_, held) in enumerate(cv.split(np.zeros(len(y)), y, groups=blocks)):
-            folds[held] = f
-    return folds
 
 
 def _cache_json(cache: dict) -> list:
@@ -144,14 +112,44 @@ class Reward:
         )
         self.judge = self._make_judge(cfg)
         self._crossed_judge = None  # ``rf_reward_crossed``'s, built on first use
-        self.teacher, self.teacher_cache, self.teacher_seconds = None, {}, 0.0
-        if cfg.teacher != "rf":
+        # The masked network (``masked_network``), trained where first asked for, the map's
+        # target once adopted: at once for "masked_net", for "auto" where its trial wins
+        # (``adopt_teacher``). Shared with every view of this reward (``with_count_penalty``).
+        self.teacher_mode = teacher_mode(cfg, ds.task, ds.weight is not None)
+        self._teacher = {
+            "available": self.teacher_mode != "rf",
+            "adopted": self.teacher_mode == "masked_net",
+            "net": None,
+            "seconds": 0.0,
+        }
+        self.teacher_cache = {}
+
+    def masked_network(self):
+        """The masked-input network (``reward.masked_net``), trained on first use; None where
+        the config has none (``teacher="rf"``) or it was dropped (``drop_teacher``)."""
+        state = self._teacher
+        if state["available"] and state["net"] is None:
             t0 = time.perf_counter()
-            self.teacher, _ = fit_masked_net(
-                self.X_fit, self.y_fit, self.X_rf_val, self.y_rf_val, C,
-                MaskedNetConfig(steps=cfg.teacher_steps, seed=cfg.seed),
+            state["net"], _ = fit_masked_net(
+                self.X_fit, self.y_fit, self.X_rf_val, self.y_rf_val, self.n_classes,
+                MaskedNetConfig(steps=self.config.teacher_steps, seed=self.config.seed),
             )  # fmt: skip
-            self.teacher_seconds = time.perf_counter() - t0
+            state["seconds"] = time.perf_counter() - t0
+        return state["net"]
+
+    @property
+    def teacher(self):
+        """The masked network where it is the map's target (adopted), else None."""
+        return self.masked_network() if self._teacher["adopted"] else None
+
+    def adopt_teacher(self) -> None:
+        """Fit the map to the masked network from now on (a teacher that won its trial)."""
+        self._teacher["adopted"] = self._teacher["available"]
+
+    @property
+    def teacher_seconds(self) -> float:
+        """Seconds the masked network took to train (0 where it never trained)."""
+        return self._teacher["seconds"]
 
     def _take_rows(self, ds, cfg: RewardConfig) -> None:
         """The reward's rows of the training split (``rows.reward_rows``): the proxy's fit and
@@ -178,7 +176,7 @@ class Reward:
         rows' majority class (their mean target, for regression)."""
         majority = self._majority(self.y_fit, self.w_fit)
         estimator = cfg.judge_estimator()
-        kind = self.verdict_kind(cfg, estimator)
+        kind = verdict_kind(cfg, estimator, np.concatenate([self.b_rf_fit, self.b_rf_val]))
         if kind == "holdout":
             rows = (self.X_rf_fit, self.y_rf_fit, self.X_rf_val, self.y_rf_val)
             w_fit, w_val, folds, clusters = self.w_rf_fit, self.w_rf_val, None, self.b_rf_val
@@ -208,20 +206,6 @@ class Reward:
         if store is not None and type(judge) is ForestJudge and not distributed.multi_process():
             judge.use_store(store)
         return judge
-
-    def verdict_kind(self, cfg: RewardConfig, estimator) -> str:
-        """``cfg.verdict`` resolved: "auto" is out-of-bag for the forest on independent rows
-        (every judge row its own block), else folds by block."""
-        if cfg.verdict == "oob" and estimator is not None:
-            raise JaxselError(
-                "verdict 'oob' needs the forest judge; another estimator has no out-of-bag "
-                "estimate (use 'kfold')"
-            )
-        if cfg.verdict != "auto":
-            return cfg.verdict
-        blocks = np.concatenate([self.b_rf_fit, self.b_rf_val])
-        independent = len(np.unique(blocks)) == len(blocks)
-        return "oob" if estimator is None and independent else "kfold"
 
     def _majority(self, y, w):
         """What a judge predicts for the empty subset: the majority class of (y, w), or the
@@ -304,13 +288,14 @@ class Reward:
 
     def teacher_metrics(self, masks) -> np.ndarray:
         """(S, 4) the masked network's metrics on the judge's rows, cached by bitmask."""
-        if self.teacher is None:
+        net = self.masked_network()
+        if net is None:
             raise JaxselError("this reward has no teacher (RewardConfig.teacher is 'rf')")
         masks = check_masks(masks, self.n_features)
         keys = [bitmask.key_of(bitmask.pack_np(m)) for m in masks]
         todo = [i for i, k in enumerate(keys) if k not in self.teacher_cache]
         if todo:
-            got = score_masks(self.teacher, masks[todo])
+            got = score_masks(net, masks[todo])
             for i, row in zip(todo, got, strict=True):
                 self.teacher_cache[keys[i]] = row.astype(np.float64)
         return np.stack([self.teacher_cache[k] for k in keys])
@@ -321,7 +306,8 @@ class Reward:
 
     def drop_teacher(self) -> None:
         """Fit the map to the judge from now on (a teacher that lost ``teacher_trial``)."""
-        self.teacher, self.teacher_cache = None, {}
+        self._teacher.update(available=False, adopted=False, net=None)
+        self.teacher_cache = {}
 
     def teacher_reward(self, masks) -> dict:
         """The masked network's composite reward, same weights and penalties as the judge's."""

@@ -58,10 +58,12 @@ class RunSpec:
             raise JaxselError(
                 "k selects one subset of k features, a front one per count penalty: use one", "k"
             )
-        if self.config.patience and self.reward_config.teacher != "rf":
+        if self.config.patience and self.reward_config.teacher == "masked_net":
+            # With "auto" it watches the judge where the trial drops the network; where the
+            # network is kept no calibration is judged, and training runs its full length.
             raise JaxselError(
-                "patience watches the best RF-judged reward, which a teacher's calibration "
-                "does not judge: use it with teacher 'rf'",
+                "patience watches the best RF-judged reward, which the masked network's "
+                "calibration does not judge: use it with teacher 'rf' or 'auto'",
                 "patience",
             )
         return self

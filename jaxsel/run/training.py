@@ -71,9 +71,10 @@ def build(inputs: RunInputs) -> Training:
         dataset, spec.weights, spec.reward_config, forced=inputs.forced, count_weights=count_weights
     )
     teacher = None
-    if spec.reward_config.teacher != "rf":
+    if reward.teacher_mode != "rf":
+        reward.masked_network()  # trained before the trial, so its seconds are its own
         teacher = {"training_seconds": round(reward.teacher_seconds, 3)}
-        if spec.reward_config.teacher == "auto":
+        if reward.teacher_mode == "auto":
             teacher["trial"] = teacher_trial(reward, spec.reward_config.seed)
     hps, seeds, grid_rows = expand_grid(spec.base, spec.grid, spec.seeds)
     env_base = E.EnvParams(

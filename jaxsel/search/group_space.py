@@ -24,7 +24,6 @@ class GroupSpace:
         self.forced = groups.project(reward.forced)  # groups wholly kept
         self.config = reward.config
         self.weights = reward.weights
-        self.teacher = reward.teacher
         self.dataset = reward.dataset
         self.task = reward.task
 
@@ -46,6 +45,10 @@ class GroupSpace:
         out = self.proxy(flips)["reward"].reshape(n, G).astype(np.float32)
         out[:, self.forced] = -np.inf
         return out
+
+    @property
+    def teacher(self):
+        return self.features.teacher
 
     def teacher_reward(self, masks) -> dict:
         return self.features.teacher_reward(self._cols(masks))

@@ -67,6 +67,7 @@ def teacher_trial(reward: Reward, seed: int) -> dict:
     keep = rf_net > rf_proxy + MARGIN
     if keep:
         reward.forget_teacher_scores()  # the map learns from the agents' subsets, not the climb's
+        reward.adopt_teacher()
     else:
         reward.drop_teacher()
     return {

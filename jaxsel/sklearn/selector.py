@@ -81,7 +81,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         verify_top: int = SelectionConfig.verify_top,
         polish_fits: int = SelectionConfig.polish_fits,
         rf_trees: int = 100,
-        teacher: str = "rf",
+        teacher: str = "auto",
         judge="rf",
         constant_columns: str = "drop",
         screen: str = "auto",
