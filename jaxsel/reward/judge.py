@@ -150,17 +150,16 @@ class ForestJudge:
 
     def prediction(self, m) -> np.ndarray:
         """(n_val,) the first forest's predictions behind the verdict on ``m`` (judged first
-        where it is not; refitted, deterministically, where only its metrics were kept)."""
+        where it is not; refitted, deterministically, where only its metrics were kept: a
+        checkpoint's verdicts). A refit is not charged to ``trees_grown``, so that a resumed
+        run's polish spends its budget as the uninterrupted run's did."""
         m = np.asarray(m, bool)
         key = _key(m)
         if key not in self.cache:
             self.metrics(m[None])
         if key not in self.predictions:
-            trees, fits = self._verdict_cost(m, self.seed)
-            self.trees_grown += trees
-            self.forest_fits += fits
-            self._partial.pop(key, None)
-            row = self._fit_verdict(m, None, self.seed)
+            partial = self._partial.pop(key, None)
+            row = self._fit_verdict(m, None if partial is None else partial[1], self.seed)
             self.predictions[key] = self._as_labels(row[self.n_metrics :])
         return self.predictions[key]
 
