@@ -136,8 +136,8 @@ def test_bad_verdict_settings_are_one_line_errors(cancer):
     X, y = cancer
     order = np.argsort(y[:240], kind="stable")  # 12 blocks, 6 of each class
     few = data.from_arrays(X[:240][order], y[:240][order], block_rows=20)
-    with pytest.raises(JaxselError, match="verdict_folds is 12 but the judge's rows hold only"):
-        Reward(few, config=RewardConfig(verdict_folds=12))
+    blocks = len(np.unique(verdict_rows(Reward(few, config=RewardConfig(verdict="holdout")))[3]))
+    assert Reward(few, config=RewardConfig(verdict_folds=12)).judge.n_folds == blocks < 12
 
 
 def test_an_add_that_a_null_would_match_is_refused():

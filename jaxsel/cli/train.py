@@ -361,7 +361,7 @@ def summary_text(doc: dict, out) -> str:
         f"wall-clock {doc['provenance']['wall_clock_s']:.1f} s",
     ]
     size = doc["reward"].get("polish", {}).get("size_rule")
-    if size and not size["beats_chance"]:
+    if size and size["beats_chance"] is False:
         lines.append(
             "no column beats chance: no subset tried predicted better than the majority by "
             "more than the best of as many random subsets would; kept the single best column"

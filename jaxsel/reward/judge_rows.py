@@ -20,9 +20,14 @@ def verdict_kind(cfg: RewardConfig, estimator, blocks) -> str:
             "verdict 'oob' needs the forest judge; another estimator has no out-of-bag "
             "estimate (use 'kfold')"
         )
+    n_blocks = len(np.unique(blocks))
+    if cfg.verdict == "kfold" and n_blocks < 2:
+        raise JaxselError("verdict 'kfold' needs at least 2 blocks among the judge's rows")
     if cfg.verdict != "auto":
         return cfg.verdict
-    independent = len(np.unique(blocks)) == len(blocks)
+    if n_blocks < 2:  # one run: nothing to fold by, the held-out rows judge
+        return "holdout"
+    independent = n_blocks == len(blocks)
     return "oob" if estimator is None and independent else "kfold"
 
 
@@ -37,15 +42,11 @@ def verdict_rows(reward) -> tuple:
 
 def verdict_folds(y, blocks, n_folds: int, seed: int, task: str) -> np.ndarray:
     """(n,) each row's fold: whole blocks to a fold, each class spread over the folds
-    (scikit-learn's ``StratifiedGroupKFold``; ``GroupKFold`` for a regression target)."""
+    (scikit-learn's ``StratifiedGroupKFold``; ``GroupKFold`` for a regression target); as
+    many folds as blocks where there are fewer (``verdict_kind`` gives one block a holdout)."""
     from sklearn.model_selection import GroupKFold, StratifiedGroupKFold
 
-    n_blocks = len(np.unique(blocks))
-    if n_blocks < n_folds:
-        raise JaxselError(
-            f"verdict_folds is {n_folds} but the judge's rows hold only {n_blocks} blocks; "
-            "lower it or give more blocks"
-        )
+    n_folds = min(n_folds, len(np.unique(blocks)))
     if task == "regression":
         cv = GroupKFold(n_splits=n_folds, shuffle=True, random_state=seed)
     else:

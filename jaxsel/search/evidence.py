@@ -38,8 +38,8 @@ def smallest_within_noise(reward, mask) -> tuple[np.ndarray, dict]:
     mask = np.asarray(mask, bool)
     forced = reward.forced
     pool = reward.rf_scored_masks()
-    pool = pool[(pool | ~forced).all(1) & pool.any(1)]
-    pool = np.unique(np.concatenate([pool, mask[None]]), axis=0)
+    pool = pool[(pool | ~forced).all(1) & pool.any(1)]  # the empty one only where the search
+    pool = np.unique(np.concatenate([pool, mask[None]]), axis=0)  # ended there (a large λ)
     r = reward.rf_reward(pool)["reward"]
     b = int(np.argmax(r))
     scale = float(reward.weights.lambda_cls)
@@ -48,10 +48,12 @@ def smallest_within_noise(reward, mask) -> tuple[np.ndarray, dict]:
     sizes = pool.sum(1)
     least = sizes[within].min()
     pick = int(np.argmax(np.where(within & (sizes == least), r, -np.inf)))
-    chance = not beats_chance(reward, pool[b], reward.rf_subsets_tried())
     chosen = pool[pick]
-    if chance and not forced.any():
-        singles = np.eye(len(mask), dtype=bool)[np.flatnonzero(pool[b])]
+    some = np.flatnonzero(sizes > 0)
+    best = pool[some[np.argmax(r[some])]] if len(some) else pool[b]
+    chance = not len(some) or not beats_chance(reward, best, reward.rf_subsets_tried())
+    if chance and not forced.any() and chosen.any():
+        singles = np.eye(len(mask), dtype=bool)[np.flatnonzero(best)]
         chosen = singles[int(np.argmax(reward.rf_reward(singles)["reward"]))]
     report = {
         "subsets_compared": int(len(pool)),
