@@ -73,7 +73,7 @@ def run_split(r: int, methods, done: dict) -> dict:
     out = dict(done)
 
     def fit(**kw):
-        sel = PPOSelector(random_state=0, **kw)
+        sel = PPOSelector(random_state=0, n_jobs=-1, **kw)
         t0 = time.perf_counter()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -90,7 +90,7 @@ def run_split(r: int, methods, done: dict) -> dict:
             out[method] = {"mask": sel.get_support().tolist(), "seconds": secs}
     if "exhaustive" in methods:
         t0 = time.perf_counter()
-        sel = PPOSelector(random_state=0)
+        sel = PPOSelector(random_state=0, n_jobs=-1)
         ds = sel.make_dataset(sp.X_train, sp.y_train, sp.groups_train)
         spec = sel.run_spec()
         reward = Reward(

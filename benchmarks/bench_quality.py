@@ -14,7 +14,7 @@ outer test part; nothing else ever looks at the outer test part. Results are mea
 error over splits; jaxsel against a selector is the paired per-split difference, a tie when
 it lies within one standard error.
 
-Methods: ``jaxsel`` (``PPOSelector()`` defaults); its ablations on the same reward and
+Methods: ``jaxsel`` (``PPOSelector(n_jobs=-1)``, defaults otherwise); its ablations on the same reward and
 budget: ``jaxsel_no_ppo`` (no training: random starts, as many as one agent's candidates,
 down the same hill-climb → RF verification → polish path; without training there is no RF
 calibration either), ``jaxsel_no_polish`` (``polish_fits=0``: read off the jaxsel run of the
@@ -60,7 +60,7 @@ from jaxsel.io.atomic import write_json, write_text  # noqa: E402
 
 JAXSEL = ("jaxsel", "jaxsel_no_ppo", "jaxsel_no_polish", "greedy_forward")
 CLASSIC = ("skb", "rfe", "rffi", "mrmr", "boruta", "sfs")
-# jaxsel at the default run's k of the same split (``PPOSelector(k=)``), and its front over
+# jaxsel at the default run's k of the same split (``PPOSelector(n_features_to_select=)``), and its front over
 # count penalties (``PPOSelector(front=True)``), each point judged beside the classic fronts.
 SIZED = ("jaxsel_k", "jaxsel_front")
 METHODS = (*JAXSEL, *CLASSIC, *SIZED)
@@ -107,8 +107,9 @@ def run_method(
 
     sp = Q.split(name, r)
     d = sp.X_train.shape[1]
+    params = {"n_jobs": -1, **params}  # every core, as the classic selectors' forests
     if method == "jaxsel_k":
-        params = {**params, "k": k_jaxsel}
+        params = {**params, "n_features_to_select": k_jaxsel}
     elif method == "jaxsel_front":
         params = {**params, "front": True}
     sel = PPOSelector(**params)

@@ -52,7 +52,7 @@ def main(argv=None):
     X, y = load_breast_cancer(return_X_y=True)
     settings = (
         dict(total_steps=256, num_envs=16, num_steps=8, hidden=(32,), polish_fits=2)
-        | dict(selection_starts=2, verify_top=2, rf_trees=20)
+        | dict(selection_starts=2, verify_top=2, rf_trees=20, teacher="rf")
         if args.smoke
         else dict(total_steps=8_192, polish_fits=4)
     )

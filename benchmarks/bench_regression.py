@@ -80,7 +80,7 @@ def run_split(r: int) -> dict:
     t0 = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        sel = PPOSelector(random_state=0).fit(X, y)
+        sel = PPOSelector(random_state=0, n_jobs=-1).fit(X, y)
     out = {"jaxsel": {"mask": sel.get_support().tolist(), "seconds": time.perf_counter() - t0}}
     k = int(sel.get_support().sum())
     t0 = time.perf_counter()

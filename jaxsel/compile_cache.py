@@ -2,24 +2,21 @@
 run (another process, another fit of the same shapes) loads the programs the first compiled
 instead of compiling them again.
 
-``JAXSEL_COMPILATION_CACHE=0`` turns it off; ``JAXSEL_COMPILATION_CACHE=DIR`` puts it in DIR.
-A cache folder the user gave JAX itself (``JAX_COMPILATION_CACHE_DIR`` or
-``jax.config.update("jax_compilation_cache_dir", ...)``) is left as it is.
+``JAXSEL_COMPILATION_CACHE=0`` turns it off; ``JAXSEL_COMPILATION_CACHE=DIR`` puts it in DIR;
+``caches.using`` decides for a library call (``PPOSelector(cache_dir=...)``). A cache folder
+the user gave JAX itself (``JAX_COMPILATION_CACHE_DIR`` or
+``jax.config.update("jax_compilation_cache_dir", ...)``) is left as it is. JAX's cache is the
+process's: once a folder is set, later compiles in the process use it.
 """
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
+
+from jaxsel import caches
 
 ENV = "JAXSEL_COMPILATION_CACHE"
 MAX_BYTES = 2 * 1024**3  # JAX evicts the least recently used entries past this size
-
-
-def default_folder() -> Path:
-    """``$XDG_CACHE_HOME/jaxsel/xla`` (``~/.cache/jaxsel/xla`` without it)."""
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "jaxsel" / "xla"
 
 
 def enable() -> Path | None:
@@ -30,10 +27,9 @@ def enable() -> Path | None:
     current = jax.config.jax_compilation_cache_dir
     if current:
         return Path(current)
-    choice = os.environ.get(ENV, "").strip()
-    if choice.lower() in ("0", "off", "false", "no"):
+    folder = caches.folder("xla", ENV)
+    if folder is None:
         return None
-    folder = Path(choice).expanduser() if choice else default_folder()
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError:

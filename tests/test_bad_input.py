@@ -348,11 +348,14 @@ def test_selector_rejects_bad_arrays():
         sel.fit(X, np.arange(40) % 2)
     with pytest.raises(ValueError, match="class"):
         sel.fit(np.random.default_rng(0).standard_normal((40, 3)), np.zeros(40))
-    with pytest.raises(ValueError, match="random_state must be a non-negative integer"):
+    with pytest.raises(ValueError, match="'random_state' parameter of PPOSelector"):
         PPOSelector(total_steps=64, num_envs=8, num_steps=4, random_state=-1).fit(
             np.random.default_rng(0).standard_normal((40, 3)), np.arange(40) % 2
         )
-    with pytest.raises(ValueError, match=r"clip_eps .* must lie in \(0, 1\), got 1.5"):
+    with pytest.raises(
+        ValueError,
+        match=r"'clip' parameter of PPOSelector must be a float in the range \(0.0, 1.0\)",
+    ):
         PPOSelector(total_steps=64, num_envs=8, num_steps=4, clip=1.5).fit(
             np.random.default_rng(0).standard_normal((40, 3)), np.arange(40) % 2
         )

@@ -217,7 +217,7 @@ def test_bench_quality_judges_fronts_and_tells_informative_from_noise(tmp_path):
 def test_bench_quality_jaxsel_and_its_ablations(tmp_path):
     """jaxsel and its ablations through the same protocol: each judged on every split, the
     classic selector at jaxsel's k paired with it, the no-polish subset read off the run."""
-    small = {"total_steps": 320, "num_envs": 8, "num_steps": 4, "hidden": [16]}
+    small = {"total_steps": 320, "num_envs": 8, "num_steps": 4, "hidden": [16], "teacher": "rf"}
     small |= {"calibrate_every": 0, "selection_starts": 3, "verify_top": 2, "polish_fits": 2}
     methods = "jaxsel,jaxsel_no_ppo,jaxsel_no_polish,skb,jaxsel_k,jaxsel_front"
     res = _quality(tmp_path, methods, ["--jaxsel-params", json.dumps(small | {"rf_trees": 10})])

@@ -287,6 +287,7 @@ def test_config_file_sets_reward_rows_and_selection(tmp_path):
         "polish_fits": 7,
         "constant_columns": "error",
         "screen": "auto",
+        "size_tolerance": 1.0,
     }
     flags = ["--polish-fits", "2", "--constant-columns", "drop"]
     spec = train_cli.spec_from_args(parse(["--config", str(cfg), *flags]))

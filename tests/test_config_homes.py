@@ -8,6 +8,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from sklearn.utils._param_validation import InvalidParameterError
 
 from jaxsel.agents.config import TrainConfig
 from jaxsel.cli import train as train_cli
@@ -40,7 +41,9 @@ def test_every_field_is_an_estimator_parameter_with_the_same_default():
     for field, param in names.items():
         assert param in params, f"SelectionConfig.{field}: PPOSelector has no {param}"
         default = SelectionConfig.__dataclass_fields__[field].default
-        if default in ((), None):  # PPOSelector's None is the field's empty default
+        if field == "k":  # None: the size the evidence supports
+            assert params[param] == "auto", field
+        elif default in ((), None):  # PPOSelector's None is the field's empty default
             assert params[param] in ((), None), field
         else:
             assert params[param] == default, f"{param} defaults to {params[param]!r}"
@@ -61,16 +64,16 @@ def test_the_reward_weights_defaults_are_written_once():
 
 
 def test_a_refusal_names_the_parameter_as_each_caller_knows_it(capsys, tmp_path):
-    """The library's ``keep_features`` is ``PPOSelector``'s ``fixed_features`` and the
+    """The library's ``keep_features`` is ``PPOSelector``'s ``keep_features`` and the
     command's ``--keep-features``; a file's key is named with its section."""
     from jaxsel.run.inputs import check_kept
 
     with pytest.raises(JaxselError, match=r"^keep_features repeats 'a'"):
         check_kept(["a", "a"], ["a", "b"])
     X = np.random.default_rng(0).standard_normal((60, 3))
-    with pytest.raises(JaxselError, match=r"^fixed_features repeats 'x0'"):
-        PPOSelector(fixed_features=["x0", "x0"]).fit(X, np.arange(60) % 2)
-    with pytest.raises(JaxselError, match=r"^selection_starts must be an integer ≥ 0"):
+    with pytest.raises(JaxselError, match=r"^keep_features repeats 'x0'"):
+        PPOSelector(keep_features=["x0", "x0"]).fit(X, np.arange(60) % 2)
+    with pytest.raises(InvalidParameterError, match=r"^The 'selection_starts' parameter"):
         PPOSelector(selection_starts=-1).run_spec()
     out = str(tmp_path / "run")
     with pytest.raises(SystemExit):

@@ -73,6 +73,7 @@ ROBOT = [
     "--grid", "lr=1e-3,3e-3", "--seeds", "0,1", "--total-steps", "20480", "--polish-fits", "4",
     "--no-progress",
 ]  # fmt: skip
+RF_TEACHER = '[reward_rows]\nteacher = "rf"\n'  # the teacher trial has tests of its own
 
 
 @pytest.mark.slow  # three robot runs (1 × 1, 1 × 2 devices, 2 processes), ~200 s on 2 cores
@@ -80,7 +81,10 @@ def test_every_layout_selects_the_same_on_the_robot(tmp_path):
     """Four agents on one device, two on each of two devices, and two processes of one device
     each select bit for bit the same subsets with the same verdicts; a grid that does not
     split evenly over the devices is refused."""
-    run(["jaxsel.train", *ROBOT, "--out", str(tmp_path / "one")])
+    config = tmp_path / "rf.toml"
+    config.write_text(RF_TEACHER)
+    robot = [*ROBOT, "--config", str(config)]
+    run(["jaxsel.train", *robot, "--out", str(tmp_path / "one")])
     flags = os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2"
     two_devices = {**env(), "XLA_FLAGS": flags.strip()}
     uneven = ["--grid", "lr=1e-3,2e-3,3e-3", "--devices", "2", "--out", str(tmp_path / "u")]
@@ -90,11 +94,11 @@ def test_every_layout_selects_the_same_on_the_robot(tmp_path):
     )  # fmt: skip
     assert res.returncode == 2 and "3 agents do not split evenly over 2 devices" in res.stderr
     res = subprocess.run(
-        [sys.executable, "-m", "jaxsel.train", *ROBOT, "--devices", "2", "--out", str(tmp_path / "devices")],
+        [sys.executable, "-m", "jaxsel.train", *robot, "--devices", "2", "--out", str(tmp_path / "devices")],
         capture_output=True, text=True, timeout=600, env=two_devices,
     )  # fmt: skip
     assert res.returncode == 0, res.stderr[-3000:]
-    res = run(["jaxsel.launch", "-n", "2", "--", *ROBOT, "--out", str(tmp_path / "processes")])
+    res = run(["jaxsel.launch", "-n", "2", "--", *robot, "--out", str(tmp_path / "processes")])
     assert "wrote" in res.stdout and res.stdout.count("selected ") == 1  # process 0 reports
     one, devices, processes = (
         json.loads((tmp_path / out / "mask.json").read_text())

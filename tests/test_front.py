@@ -209,23 +209,28 @@ def test_a_front_polishes_the_own_penalty_first_in_full_and_the_others_on_their_
 
 
 def test_the_selector_takes_k_and_a_front_and_refuses_bad_ones():
+    from sklearn.utils._param_validation import InvalidParameterError
+
     from jaxsel import PPOSelector
     from jaxsel.errors import JaxselError
 
     grid = PPOSelector(front=True).run_spec().grid
     assert grid == {"count_penalty": front_lambdas(0.004)} and len(grid["count_penalty"]) == 8
     assert PPOSelector(front_lambdas=(0.01, 0)).run_spec().grid["count_penalty"] == [0.0, 0.01]
-    assert PPOSelector(k=3).run_spec().selection.k == 3
+    assert PPOSelector(n_features_to_select=3).run_spec().selection.k == 3
     assert PPOSelector(front=True, front_polish_fits=5).run_spec().selection.front_polish_fits == 5
     for params, message in (
-        ({"k": 0}, "k must be an integer ≥ 1, got 0"),
-        ({"k": 2.5}, "k must be an integer ≥ 1, got 2.5"),
-        ({"k": 2, "front": True}, "k selects one subset of k features"),
+        ({"n_features_to_select": 2, "front": True}, "n_features_to_select selects one subset"),
         ({"front_lambdas": (0.01,)}, "front_lambdas needs at least two distinct values"),
-        ({"front": True, "front_polish_fits": -1}, "front_polish_fits must be an integer ≥ 0"),
     ):
         with pytest.raises(JaxselError, match=message):
             PPOSelector(**params).run_spec()
+    for name, bad in (
+        *(("n_features_to_select", v) for v in (0, 2.5, -1, "all")),
+        ("front_polish_fits", -1),
+    ):
+        with pytest.raises(InvalidParameterError, match=f"'{name}' parameter of PPOSelector"):
+            PPOSelector(**{name: bad}).run_spec()
 
 
 def test_each_front_point_is_the_best_of_all_points_under_its_own_penalty(wine_reward):

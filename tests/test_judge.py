@@ -1,4 +1,4 @@
-"""Any classifier as the judge (``--judge``, ``PPOSelector(judge=)``): its verdicts are its own
+"""Any classifier as the judge (``--judge``, ``PPOSelector(estimator=)``): its verdicts are its own
 fits, seeded, and a run's verification and test metrics come from it, not the forest."""
 
 from __future__ import annotations
@@ -12,7 +12,6 @@ from sklearn.linear_model import Ridge
 from sklearn.tree import DecisionTreeClassifier
 
 from jaxsel import PPOSelector
-from jaxsel.errors import JaxselError
 from jaxsel.reward import RewardConfig
 from jaxsel.reward.host import Reward
 from jaxsel.reward.metrics import classification_metrics_np
@@ -67,7 +66,7 @@ def test_a_screen_is_a_full_verdict_and_costs_one_fit(wine):
 @pytest.mark.slow  # a fit of its own; test_selector's JSON round trip runs a judge by default
 def test_a_run_is_verified_and_tested_by_the_judge(tmp_path):
     X, y = xor_data(400)
-    sel = PPOSelector(**FAST, judge=TREE, random_state=2).fit(X, y)
+    sel = PPOSelector(**FAST, estimator=TREE, random_state=2).fit(X, y)
     doc = sel.mask_document_
     assert doc["config"]["reward_rows"]["judge"].startswith("sklearn.tree.")
     assert (
@@ -81,18 +80,20 @@ def test_a_run_is_verified_and_tested_by_the_judge(tmp_path):
     assert forest != pytest.approx(want)
     sel.to_json(tmp_path / "mask.json")  # the estimator is written by its name
     back = json.loads((tmp_path / "mask.json").read_text())
-    assert back["config"]["estimator"]["params"]["judge"] == doc["config"]["reward_rows"]["judge"]
+    assert (
+        back["config"]["estimator"]["params"]["estimator"] == doc["config"]["reward_rows"]["judge"]
+    )
 
 
 @pytest.mark.parametrize(
     ("params", "message"),
     [
-        ({"judge": Ridge()}, "judge Ridge is not a classifier"),
-        ({"judge": object()}, "judge object has no fit()"),
-        ({"judge": "sklearn.tree:DecisionTreeRegressor"}, "is not a classifier"),
-        ({"judge": "sklearn.tree"}, "judge must be 'rf' or module:Class"),
+        ({"estimator": Ridge()}, "^estimator Ridge is not a classifier"),
+        ({"estimator": object()}, "^The 'estimator' parameter of PPOSelector must be"),
+        ({"estimator": "sklearn.tree:DecisionTreeRegressor"}, "is not a classifier"),
+        ({"estimator": "sklearn.tree"}, "^estimator must be 'rf' or module:Class"),
     ],
 )
 def test_what_cannot_judge_is_refused_before_a_fit(params, message):
-    with pytest.raises(JaxselError, match=message):
+    with pytest.raises(ValueError, match=message):
         PPOSelector(**params).run_spec()

@@ -1,4 +1,4 @@
-"""Forced features (``--keep-features``, ``PPOSelector(fixed_features=)``): in every start of
+"""Forced features (``--keep-features``, ``PPOSelector(keep_features=)``): in every start of
 the env, never an action, and never dropped by the host's searches."""
 
 from __future__ import annotations
@@ -93,9 +93,9 @@ def test_bad_forced_features_are_refused_before_a_run():
         with pytest.raises(JaxselError, match=message):
             forced_mask(ds, kept, k)
     assert forced_mask(ds, ("f2",), 1).tolist() == [False, False, True]
-    sel = PPOSelector(fixed_features=[2, "x0"])
+    sel = PPOSelector(keep_features=[2, "x0"])
     assert sel.run_spec(["x0", "x1", "x2"]).selection.keep_features == ("x2", "x0")
-    with pytest.raises(JaxselError, match="fixed_features index 5 is out of range for 3"):
-        PPOSelector(fixed_features=[5]).run_spec(["x0", "x1", "x2"])
+    with pytest.raises(JaxselError, match="keep_features index 5 is out of range for 3"):
+        PPOSelector(keep_features=[5]).run_spec(["x0", "x1", "x2"])
     with pytest.raises(JaxselError, match="column names or indices, got 1.5"):
-        PPOSelector(fixed_features=[1.5]).run_spec()
+        PPOSelector(keep_features=[1.5]).run_spec()

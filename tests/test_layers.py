@@ -13,8 +13,8 @@ ROOT = Path(__file__).resolve().parent.parent / "jaxsel"
 
 # Bottom up; a name is the part of a module's path after ``jaxsel.`` up to the next dot.
 LAYERS = (
-    ("errors", "bitmask", "progress", "compile_cache", "__version__"),
-    ("data", "distributed", "groups", "stability"),
+    ("errors", "bitmask", "progress", "caches", "__version__"),
+    ("data", "distributed", "groups", "stability", "compile_cache"),
     ("reward",),
     ("env",),
     ("agents",),

@@ -63,7 +63,7 @@ def xor():
 
 def test_learns_the_xor_pair(xor, tmp_path, capsys):
     cfg = TrainConfig(**{**TINY.__dict__, "total_steps": 16 * 8 * 2 * 15, "calibrate_every": 0})
-    doc = train_run(xor, spec(cfg), out=tmp_path, progress=True)
+    doc = train_run(xor, spec(cfg), out=tmp_path, progress=2)
     err = capsys.readouterr().err  # progress bars through training and through selection
     assert "chunks: 100%" in err and "selection: 100%" in err and "RF polish" in err
     # Both XOR features, at most two of the six noise columns: at this tiny budget a noise

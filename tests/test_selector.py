@@ -105,9 +105,9 @@ def test_sklearn_estimator_checks(estimator, check):
 
 def test_selects_the_xor_pair_in_a_pipeline(capsys):
     X, y = xor_data()
-    sel = PPOSelector(**{**FAST, "total_steps": 8 * 4 * 5 * 12, "rf_trees": 100, "verbose": 1})
+    sel = PPOSelector(**{**FAST, "total_steps": 8 * 4 * 5 * 12, "rf_trees": 100, "verbose": 2})
     pipe = make_pipeline(sel, RandomForestClassifier(n_estimators=30, random_state=0)).fit(X, y)
-    shown = capsys.readouterr().err  # verbose=1: the CLI's stage lines and bars
+    shown = capsys.readouterr().err  # verbose=2: the CLI's stage lines and bars
     assert re.search(r"compiling the training program … \d+\.\d s", shown), shown
     assert "chunks: 100%" in shown and "selection: 100%" in shown
     support = pipe[0].get_support()
@@ -157,8 +157,8 @@ def test_json_round_trip(tmp_path, capsys):
         "test_size": 0.25,
         "block_rows": 20,
         "random_state": 3,
-        "fixed_features": ("n3",),
-        "judge": "sklearn.tree:DecisionTreeClassifier",
+        "keep_features": ("n3",),
+        "estimator": "sklearn.tree:DecisionTreeClassifier",
     }
     weight = np.where(np.arange(len(y)) % 3 == 0, 2.0, 1.0)
     sel = PPOSelector(**params).fit(df, y, sample_weight=weight)
@@ -189,3 +189,47 @@ def test_json_round_trip(tmp_path, capsys):
     ds = sel.make_dataset(df, y, sample_weight=weight)
     tree = heldout_metrics(ds, sel.get_support(), seed=3, judge=DecisionTreeClassifier())
     assert sel.mask_document_["metrics"]["rf_test"] == pytest.approx(tree)
+
+
+def test_a_fit_writes_nothing_and_leaves_the_process_settings(tmp_path, monkeypatch):
+    """With no ``cache_dir``, a fit writes no file (HOME stays empty: no verdict store, no
+    compile cache, no matplotlib cache) and leaves the warning filters and JAX's cache folder
+    as they were."""
+    import warnings
+
+    import jax
+
+    monkeypatch.setenv("HOME", str(tmp_path))
+    for name in ("XDG_CACHE_HOME", "XDG_CONFIG_HOME", "MPLCONFIGDIR"):
+        monkeypatch.delenv(name, raising=False)
+    filters, cache = list(warnings.filters), jax.config.jax_compilation_cache_dir
+    X, y = xor_data(200)
+    PPOSelector(**FAST).fit(X, y)
+    assert list(tmp_path.rglob("*")) == []
+    assert warnings.filters == filters
+    assert jax.config.jax_compilation_cache_dir == cache
+
+
+def test_random_state_as_scikit_learn_takes_it():
+    """None and a ``RandomState`` fit (an int drawn from them, recorded); the same int seed
+    gives the same subset."""
+    X, y = xor_data(200)
+    params = {**FAST, "total_steps": 8 * 4 * 5}
+    drawn = PPOSelector(**params, random_state=np.random.RandomState(0)).fit(X, y)
+    seed = drawn.mask_document_["config"]["estimator"]["params"]["random_state"]
+    assert seed == np.random.RandomState(0).randint(np.iinfo(np.int32).max)
+    again = PPOSelector(**params, random_state=seed).fit(X, y)
+    assert again.get_support().tolist() == drawn.get_support().tolist()
+    fresh = PPOSelector(**params, random_state=None).fit(X, y)
+    assert isinstance(fresh.mask_document_["config"]["estimator"]["params"]["random_state"], int)
+
+
+def test_n_features_to_select_takes_a_count_a_fraction_and_the_old_name():
+    X, y = xor_data(200)  # 8 columns
+    sel = PPOSelector(**FAST, n_features_to_select=0.25).fit(X, y)
+    assert sel.n_features_to_select_ == 2 == sel.get_support().sum()
+    with pytest.warns(FutureWarning, match="k is deprecated"):
+        old = PPOSelector(**FAST, k=2).fit(X, y)
+    assert old.n_features_to_select_ == 2
+    with pytest.raises(ValueError, match="'rf_trees' parameter of PPOSelector"):
+        PPOSelector(rf_trees=0).fit(X, y)

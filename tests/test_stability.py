@@ -84,7 +84,7 @@ def test_the_section_repeats_the_run_on_each_resample(monkeypatch):
 
 def test_stability_settings_are_refused_below_two():
     for bad in (1, -2, 2.5, True):
-        with pytest.raises(JaxselError, match="stability must be 0"):
+        with pytest.raises(ValueError, match="'stability' parameter of PPOSelector must be"):
             PPOSelector(stability=bad).run_spec()
 
 

@@ -123,13 +123,33 @@ def test_a_second_fit_on_the_same_rows_fits_no_forest_and_selects_the_same(
     from .test_selector import FAST
 
     X, y = wine.X, wine.y
-    docs = [PPOSelector(**FAST).fit(X, y).mask_document_]
+    docs = [PPOSelector(**FAST, cache_dir=store).fit(X, y).mask_document_]
     test_fits = []
     fitted = heldout._fitted_metrics
     monkeypatch.setattr(heldout, "_fitted_metrics", lambda *a: test_fits.append(a) or fitted(*a))
-    docs.append(PPOSelector(**FAST).fit(X, y).mask_document_)
+    docs.append(PPOSelector(**FAST, cache_dir=store).fit(X, y).mask_document_)
     assert not test_fits  # nor the test split's forests
     assert docs[0]["provenance"]["rf_seconds"] > 0
     assert docs[1]["provenance"]["rf_seconds"] == 0  # every verdict from the first fit's store
     for key in ("mask", "reward", "metrics"):
         assert docs[0][key] == docs[1][key]
+
+
+def test_damaged_store_files_are_skipped_once_and_rewritten(wine, tmp_path):
+    """Every store file cut to 100 bytes (a full disk, a copy cut short): the next fit warns
+    once, selects what it selected, and leaves readable files behind."""
+    from jaxsel import PPOSelector
+    from jaxsel.errors import JaxselWarning
+
+    from .test_selector import FAST
+
+    first = PPOSelector(**FAST, cache_dir=tmp_path).fit(wine.X, wine.y)
+    files = sorted((tmp_path / "verdicts").glob("*.npz"))
+    assert files
+    for f in files:
+        f.write_bytes(f.read_bytes()[:100])
+    with pytest.warns(JaxselWarning, match="skipped damaged verdict store files") as caught:
+        again = PPOSelector(**FAST, cache_dir=tmp_path).fit(wine.X, wine.y)
+    assert sum(issubclass(w.category, JaxselWarning) for w in caught) == 1
+    assert again.get_support().tolist() == first.get_support().tolist()
+    assert all(VS.load(f) for f in files)  # rewritten whole

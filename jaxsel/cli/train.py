@@ -24,6 +24,7 @@ from jaxsel.cli.parsers import load_toml, parse_grid, parse_lambdas, parse_seeds
 from jaxsel.errors import JaxselError, JaxselWarning
 from jaxsel.groups import COUNT_BY, load_groups
 from jaxsel.io.atomic import check_writable
+from jaxsel.progress import BARS
 from jaxsel.reward import RewardConfig, RewardWeights
 from jaxsel.reward.rows import CONSTANT_COLUMNS
 from jaxsel.run import RunSpec, train_run
@@ -193,6 +194,13 @@ def build_parser() -> argparse.ArgumentParser:
         "that of shadow columns (each column permuted across rows; 3 forests of 200 trees on "
         "the reward's fit rows): 'auto' on tables of 200 columns or more, 'shadow' always, "
         "'off' never (default auto)",
+    )
+    run.add_argument(
+        "--size-tolerance",
+        type=float,
+        help="the size rule without --k: the smallest subset the judge scored within this many "
+        "paired standard errors of the best one (1: the one-standard-error rule, 0: the best "
+        "judged subset; default 1)",
     )
     hp = ap.add_argument_group("training (defaults from TrainConfig / Hyperparams)")
     hp.add_argument(
@@ -408,7 +416,9 @@ def main(argv=None):
     check_writable(out / "run.json", "out")  # before the data are built
     dataset = dataset_from_args(args)
     try:
-        doc = train_run(dataset, spec, out=out, resume=args.resume, progress=not args.no_progress)
+        doc = train_run(
+            dataset, spec, out=out, resume=args.resume, progress=0 if args.no_progress else BARS
+        )
     except jax.errors.JaxRuntimeError as exc:
         if cluster is None:
             raise

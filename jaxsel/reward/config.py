@@ -57,6 +57,9 @@ class RewardConfig:
     # |y − ȳ|, less swayed by a few large errors).
     regression_metric: str = "r2"
     seed: int = 0
+    # Parallel jobs of every forest the run fits, in scikit-learn's meaning (None: one, unless
+    # a joblib ``parallel_config`` says otherwise; -1: every core). Verdicts do not depend on it.
+    n_jobs: int | None = -1
     # The target's task (set from the dataset by ``Reward``, not a setting): the judge is a
     # classifier or a regressor.
     task: str = "classification"
@@ -116,6 +119,9 @@ class RewardConfig:
                 f"reward_rows.regression_metric must be one of {', '.join(REGRESSION_METRICS)}, "
                 f"got {self.regression_metric!r}"
             )
+        v = self.n_jobs
+        if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v == 0):
+            raise JaxselError(f"reward_rows.n_jobs must be None or a non-zero integer, got {v!r}")
         if not isinstance(self.judge_params, dict):
             raise JaxselError(
                 f"reward_rows.judge_params must be a table of parameters, got {self.judge_params!r}"

@@ -198,6 +198,7 @@ class Reward:
             task=self.task,
             kind=kind,
             folds=folds,
+            n_jobs=cfg.n_jobs,
             clusters=clusters,
         )
         store = verdict_store.folder()
@@ -440,6 +441,7 @@ class Reward:
             w_fit=w_fit,
             w_val=None if self.w_fit is None else self.w_fit[val],
             task=self.task,
+            n_jobs=cfg.n_jobs,
         )
 
     def rf_reward_other_forests(self, masks, forests: int) -> np.ndarray:

@@ -66,6 +66,7 @@ class ForestJudge:
         kind="holdout",
         folds=None,
         clusters=None,
+        n_jobs=-1,
     ):
         if kind not in KINDS:
             raise ValueError(f"kind must be one of {', '.join(KINDS)}, got {kind!r}")
@@ -77,6 +78,7 @@ class ForestJudge:
         self.X_fit, self.y_fit, self.X_val, self.y_val = X_fit, y_fit, X_val, y_val
         self.w_fit, self.w_val = w_fit, w_val  # row weights (``sample_weight``); None: ones
         self.n_classes, self.trees, self.seed = n_classes, trees, seed
+        self.n_jobs = n_jobs  # the forests' (scikit-learn's meaning); not in the verdict
         self.task, self.n_metrics = task, len(metric_names(task))
         # The empty subset's prediction: the fit rows' majority class, or their mean target.
         self.majority = majority
@@ -321,11 +323,17 @@ class ForestJudge:
         if self.kind == "kfold":
             return [
                 make_estimator(
-                    task=self.task, trees=self._fold_trees(trees), seed=forest_seed, warm_start=True
+                    task=self.task,
+                    trees=self._fold_trees(trees),
+                    seed=forest_seed,
+                    n_jobs=self.n_jobs,
+                    warm_start=True,
                 )
                 for _ in range(self.n_folds)
             ]
-        return make_estimator(task=self.task, trees=trees, seed=forest_seed, warm_start=True)
+        return make_estimator(
+            task=self.task, trees=trees, seed=forest_seed, n_jobs=self.n_jobs, warm_start=True
+        )
 
     def _fold_trees(self, trees: int) -> int:
         """A fold's share of ``trees``: the folds together grow about one forest."""

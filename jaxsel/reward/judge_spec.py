@@ -22,7 +22,7 @@ def build_judge(judge, params: dict | None = None, task: str = "classification")
         if judge == FOREST:
             if params:
                 raise JaxselError(
-                    "judge_params set the parameters of a --judge module:Class; "
+                    "judge_params set the parameters of a module:Class judge; "
                     "the default forest is sized by rf_trees"
                 )
             return None
@@ -43,19 +43,20 @@ def _instantiate(spec: str, params: dict):
     if not sep or not module_name or not class_name:
         raise JaxselError(
             f"judge must be 'rf' or module:Class (e.g. sklearn.ensemble:ExtraTreesClassifier), "
-            f"got {spec!r}"
+            f"got {spec!r}",
+            "judge",
         )
     try:
         module = importlib.import_module(module_name)
     except ImportError as exc:
-        raise JaxselError(f"judge {spec}: cannot import {module_name} ({exc})") from None
+        raise JaxselError(f"judge {spec}: cannot import {module_name} ({exc})", "judge") from None
     cls = getattr(module, class_name, None)
     if not isinstance(cls, type):
-        raise JaxselError(f"judge {spec}: {module_name} has no class {class_name}")
+        raise JaxselError(f"judge {spec}: {module_name} has no class {class_name}", "judge")
     try:
         return cls(**params)
     except TypeError as exc:
-        raise JaxselError(f"judge {spec}: bad judge_params ({exc})") from None
+        raise JaxselError(f"judge {spec}: bad judge_params ({exc})", "judge") from None
 
 
 def check_judge(estimator, label: str, task: str = "classification") -> None:
@@ -64,14 +65,19 @@ def check_judge(estimator, label: str, task: str = "classification") -> None:
     kind = "regressor" if task == "regression" else "classifier"
     for method in ("fit", "predict", "get_params"):
         if not callable(getattr(estimator, method, None)):
-            raise JaxselError(f"judge {label} has no {method}(); it must be a scikit-learn {kind}")
+            raise JaxselError(
+                f"judge {label} has no {method}(); it must be a scikit-learn {kind}", "judge"
+            )
     if task == "regression" and not is_regressor(estimator):
         raise JaxselError(
             f"judge {label} is not a regressor (scikit-learn's is_regressor), and the target "
-            "is real-valued"
+            "is real-valued",
+            "judge",
         )
     if task != "regression" and not is_classifier(estimator):
-        raise JaxselError(f"judge {label} is not a classifier (scikit-learn's is_classifier)")
+        raise JaxselError(
+            f"judge {label} is not a classifier (scikit-learn's is_classifier)", "judge"
+        )
 
 
 def judge_label(judge) -> str:

@@ -19,9 +19,14 @@ import os
 import platform
 import tempfile
 import threading
+import warnings
+import zipfile
 from pathlib import Path
 
 import numpy as np
+
+from jaxsel import caches
+from jaxsel.errors import JaxselWarning
 
 ENV = "JAXSEL_VERDICT_CACHE"
 FIRST, SECOND, SCREEN, TEST = 0, 1, 2, 3  # the forest a verdict came from (TEST: the test
@@ -30,14 +35,8 @@ MAX_FILES = 256  # store files kept (a few kB each), the least recently written 
 
 
 def folder() -> Path | None:
-    """The store's folder, or None where ``JAXSEL_VERDICT_CACHE`` turns it off."""
-    choice = os.environ.get(ENV, "").strip()
-    if choice.lower() in ("0", "off", "false", "no"):
-        return None
-    if choice:
-        return Path(choice).expanduser()
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "jaxsel" / "verdicts"
+    """The store's folder, or None where it is off (``caches.folder``)."""
+    return caches.folder("verdicts", ENV)
 
 
 def judge_key(arrays, settings: dict) -> str:
@@ -58,13 +57,31 @@ def judge_key(arrays, settings: dict) -> str:
     return h.hexdigest()[:32]
 
 
+# What a damaged store file (truncated by a full disk or a copy cut short) raises on reading.
+_DAMAGED = (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile)
+_WARNED: set = set()
+
+
+def _skipped(path: Path) -> None:
+    """One warning per store folder: a damaged file is read as empty and rewritten by the
+    next save."""
+    if path.parent not in _WARNED and path.exists():
+        _WARNED.add(path.parent)
+        warnings.warn(
+            f"skipped damaged verdict store files in {path.parent} (they are rewritten)",
+            JaxselWarning,
+            stacklevel=3,
+        )
+
+
 def load(path: Path) -> dict[tuple[int, int, bytes], np.ndarray]:
     """The verdicts in the store file ``path``: {(forest, trees, packed subset): metrics}; an
     absent or unreadable file holds none (the store only saves work, it never decides)."""
     try:
-        with np.load(path) as f:
+        with open(path, "rb") as fh, np.load(fh) as f:  # closed whatever np.load raises
             kinds, trees, words, metrics = f["kinds"], f["trees"], f["words"], f["metrics"]
-    except (OSError, KeyError, ValueError):
+    except _DAMAGED:
+        _skipped(path)
         return {}
     return {
         (int(k), int(t), w.tobytes()): m
@@ -75,9 +92,12 @@ def load(path: Path) -> dict[tuple[int, int, bytes], np.ndarray]:
 def load_predictions(path: Path) -> dict[bytes, np.ndarray]:
     """The judge's per-row predictions in the store file ``path``: {packed subset: (n,)}."""
     try:
-        with np.load(path) as f:
+        with open(path, "rb") as fh, np.load(fh) as f:
+            if "pred_words" not in f.files:
+                return {}
             words, preds = f["pred_words"], f["predictions"]
-    except (OSError, KeyError, ValueError):
+    except _DAMAGED:
+        _skipped(path)
         return {}
     return {w.tobytes(): p for w, p in zip(words, preds, strict=True)}
 

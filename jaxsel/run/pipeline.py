@@ -7,6 +7,7 @@ same mask as an uninterrupted run."""
 
 from __future__ import annotations
 
+import contextvars
 import threading
 import time
 import warnings
@@ -15,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxsel import compile_cache, distributed, plots
+from jaxsel import caches, compile_cache, distributed
 from jaxsel.errors import JaxselError
 from jaxsel.io.checkpoint import Checkpoints
 from jaxsel.io.export import named_metrics, save_mask, widen_document
@@ -31,20 +32,33 @@ from jaxsel.search.heldout import front_points, names_of, test_metrics
 
 
 def train_run(
-    dataset, spec: RunSpec, out: Path | None = None, resume: bool = False, progress: bool = True
+    dataset,
+    spec: RunSpec,
+    out: Path | None = None,
+    resume: bool = False,
+    progress: int = 2,
+    cache_dir=caches.DEFAULT,
 ) -> dict | None:
     """Train, select, export. Returns the mask document (also written to ``out``); None on
-    every process of a multi-process run but process 0."""
+    every process of a multi-process run but process 0. ``progress``: 0 silent, 1 each stage's
+    line, 2 the bars too. ``cache_dir``: where compiled programs and verdicts are kept
+    (``caches.using``: the user's cache folder, None for none, or a folder). The warning
+    filters are the caller's again on return."""
+    with caches.using(cache_dir), warnings.catch_warnings():
+        # Forests fitted on two threads at once (the test-split baseline beside the judge)
+        # make scikit-learn's config hand-off to joblib race and warn once per tree, hundreds
+        # of lines of a harmless warning (scikit-learn issue #32631); the forests are fine.
+        warnings.filterwarnings(
+            "ignore",
+            message=r"`sklearn\.utils\.parallel\.delayed` should be used",
+            category=UserWarning,
+        )
+        return _train_run(dataset, spec, out, resume, progress)
+
+
+def _train_run(dataset, spec, out, resume, progress) -> dict | None:
     t_start = time.perf_counter()
     compile_cache.enable()
-    # Forests fitted on two threads at once (the test-split baseline beside the judge) make
-    # scikit-learn's config hand-off to joblib race and warn once per tree, hundreds of lines
-    # of a harmless warning (scikit-learn issue #32631); the forests are unaffected.
-    warnings.filterwarnings(
-        "ignore",
-        message=r"`sklearn\.utils\.parallel\.delayed` should be used",
-        category=UserWarning,
-    )
     inputs = resolve(dataset, spec)  # every refusal before anything is written
     spec, dataset = inputs.spec, inputs.dataset
     if spec.selection.stability and distributed.multi_process():
@@ -57,7 +71,7 @@ def train_run(
         run_doc = {"identity": identity, "config": spec.resolved(), "dataset": fingerprint}
         open_out(out, identity, run_doc, resume)
     primary = distributed.is_primary()
-    progress = progress and primary
+    progress = int(progress) if primary else 0
     with stage("fitting the reward and compiling the agents' start", progress):
         run = training.build(inputs)
     config = spec.config
@@ -103,6 +117,8 @@ def _documented(run, sel, out, progress, measured, ident, t_start) -> dict:
     test_job = _in_background(test_metrics, dataset, sel.mask, rc)
     front = front_points(sel.front, dataset, rc) if sel.front else None
     if out is not None:
+        from jaxsel import plots  # matplotlib: only where there is a folder to draw into
+
         plots.training_curves(run.curves, out)
         plots.correlation_heatmap(dataset.train().X[:, sel.mask], names_of(dataset, sel.mask), out)
         if front:
@@ -124,6 +140,8 @@ def _documented(run, sel, out, progress, measured, ident, t_start) -> dict:
     doc = widen_document(doc, inputs.whole.feature_names, inputs.dropped)
     if out is not None:
         if stable:
+            from jaxsel import plots
+
             plots.stability(stable, doc["selected"], out)
         save_mask(out / "mask.json", doc)
     return doc
@@ -134,10 +152,11 @@ def _in_background(fn, *args, **kwargs) -> Future:
     For RF fits, whose tree building releases the GIL. A daemon, not a ThreadPoolExecutor's
     worker, so that a run that fails elsewhere exits at once instead of waiting for the fit."""
     job = Future()
+    context = contextvars.copy_context()  # the run's cache folders (``caches.using``)
 
     def work():
         try:
-            job.set_result(fn(*args, **kwargs))
+            job.set_result(context.run(fn, *args, **kwargs))
         except BaseException as e:  # handed to whoever waits on the result
             job.set_exception(e)
 

@@ -33,6 +33,7 @@ def select_stage(run: training.Training, progress: bool = False) -> S.Selection:
             k=sel.k,
             front_polish_fits=sel.front_polish_fits,
             groups=run.inputs.groups,
+            size_tolerance=sel.size_tolerance,
         )
 
 

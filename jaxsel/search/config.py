@@ -42,9 +42,9 @@ class SelectionConfig:
     # A column flat on the rows it is fitted on: drop it (with a warning) or refuse the table.
     constant_columns: str = _field("drop", estimator="constant_columns", flag="--constant-columns")
     # Select exactly k features (k groups with groups); None: as many as pay.
-    k: int | None = _field(None, estimator="k", flag="--k", least=1)
+    k: int | None = _field(None, estimator="n_features_to_select", flag="--k", least=1)
     # Column names every subset holds, counted in its size.
-    keep_features: tuple = _field((), estimator="fixed_features", flag="--keep-features")
+    keep_features: tuple = _field((), estimator="keep_features", flag="--keep-features")
     # The selection repeated on this many block bootstrap resamples; 0: off.
     stability: int = _field(0, estimator="stability", flag="--stability", least=2)
     # Feature groups selected whole: "prefix" (one per signal of a signal log) or
@@ -55,6 +55,9 @@ class SelectionConfig:
     # Leave out the columns whose forest importance does not beat shadow columns'
     # (``search.shadow``) before the search: "auto" on tables of 200 columns or more.
     screen: str = _field("auto", estimator="screen", flag="--screen")
+    # The size rule's tolerance in paired standard errors: the smallest judged subset within
+    # this many of the best judged one (1: the one-standard-error rule; 0: the best itself).
+    size_tolerance: float = _field(1.0, estimator="size_tolerance", flag="--size-tolerance")
 
     def validate(self) -> SelectionConfig:
         """Itself, or a ``JaxselError`` naming the field (``param``) that is wrong."""
@@ -79,6 +82,11 @@ class SelectionConfig:
                     f"{name} must be one of {', '.join(choices)}, got {getattr(self, name)!r}",
                     name,
                 )
+        tol = self.size_tolerance
+        if isinstance(tol, bool) or not isinstance(tol, numbers.Real) or not 0 <= tol < 100:
+            raise JaxselError(
+                f"size_tolerance must be a number in [0, 100), got {tol!r}", "size_tolerance"
+            )
         keep = self.keep_features
         if not isinstance(keep, tuple | list) or not all(isinstance(n, str) for n in keep):
             raise JaxselError(
@@ -95,6 +103,7 @@ class SelectionConfig:
             "polish_fits": self.polish_fits,
             "constant_columns": self.constant_columns,
             "screen": self.screen,
+            "size_tolerance": self.size_tolerance,
         }
         if self.k is not None:
             out["k"] = self.k

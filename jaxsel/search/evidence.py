@@ -29,9 +29,9 @@ def beats_chance(reward, mask, compared: int) -> bool:
     return bool(score[0] - score[1] > expected_best_null(compared) * se)
 
 
-def smallest_within_noise(reward, mask) -> tuple[np.ndarray, dict]:
-    """(subset, report): the rule applied to every judged subset holding the forced features,
-    ``mask`` among them. Where the best does not beat the empty subset by the expected best
+def smallest_within_noise(reward, mask, tolerance: float = 1.0) -> tuple[np.ndarray, dict]:
+    """(subset, report): the rule, within ``tolerance`` paired standard errors, applied to
+    every judged subset holding the forced features, ``mask`` among them. Where the best does not beat the empty subset by the expected best
     of as many null subsets (``expected_best_null``), nothing beats chance: the subset is the
     best single column of the best subset (no column where features are forced,
     ``beats_chance``)."""
@@ -44,7 +44,7 @@ def smallest_within_noise(reward, mask) -> tuple[np.ndarray, dict]:
     b = int(np.argmax(r))
     scale = float(reward.weights.lambda_cls)
     se = reward.rf_paired_standard_errors(pool[b], pool) * scale
-    within = r >= r[b] - se
+    within = r >= r[b] - tolerance * se
     sizes = pool.sum(1)
     least = sizes[within].min()
     pick = int(np.argmax(np.where(within & (sizes == least), r, -np.inf)))
@@ -60,6 +60,7 @@ def smallest_within_noise(reward, mask) -> tuple[np.ndarray, dict]:
         "best_size": int(sizes[b]),
         "best_reward": float(r[b]),
         "standard_error": float(se[pick]),
+        "tolerance": float(tolerance),
         "chosen_size": int(chosen.sum()),
         "chosen_reward": float(reward.rf_reward(chosen[None])["reward"][0]),
         "beats_chance": not chance,

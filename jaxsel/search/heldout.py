@@ -74,10 +74,16 @@ def _fitted_metrics(dataset, tr, te, mask, seed, trees, n_jobs, judge) -> dict:
     return out
 
 
-def test_metrics(dataset, mask, rc: RewardConfig, n_jobs: int = -1) -> dict:
-    """The test split's metrics of ``mask`` by the judge that ``rc`` configures."""
+def test_metrics(dataset, mask, rc: RewardConfig, n_jobs: int | None = None) -> dict:
+    """The test split's metrics of ``mask`` by the judge that ``rc`` configures, its forest on
+    ``n_jobs`` (default ``rc.n_jobs``)."""
     return heldout_metrics(
-        dataset, mask, seed=rc.seed, trees=rc.rf_trees, n_jobs=n_jobs, judge=rc.judge_estimator()
+        dataset,
+        mask,
+        seed=rc.seed,
+        trees=rc.rf_trees,
+        n_jobs=rc.n_jobs if n_jobs is None else n_jobs,
+        judge=rc.judge_estimator(),
     )
 
 

@@ -62,6 +62,8 @@ class PolishConfig:
     swaps: int = 16  # swaps searched once no flip gains
     recheck_adds: bool = True  # at the end, judge a drop of each feature the search added
     fixed_size: bool = False  # swaps only, so the subset keeps its size (``--k``)
+    # The size rule after the polish (``search.evidence``), in paired standard errors.
+    size_tolerance: float = 1.0
     # Hold every add and swap to the best chance gain of as many moves (module docstring).
     null: bool = True
     # Ask the second forest to back every add and swap: with the null it changed no default

@@ -59,6 +59,7 @@ def select(
     k: int | None = None,
     front_polish_fits: float = 0,
     groups: FeatureGroups | None = None,
+    size_tolerance: float = 1.0,
 ) -> Selection:
     """Pick the subset from a (stacked, leading agent axis) runner state whose networks
     ``policy`` applies (``ppo.policy_logits``). ``progress``: a tqdm-like bar, advanced once
@@ -89,7 +90,9 @@ def select(
     )
     reward.rf_metrics(to_columns(np.concatenate([top for top, _ in shortlists])))
     agents, winners = _verified(shortlists, spaces, lams, bar)
-    config = PolishConfig(max_fits=polish_fits, fixed_size=k is not None)
+    config = PolishConfig(
+        max_fits=polish_fits, fixed_size=k is not None, size_tolerance=size_tolerance
+    )
     if groups is not None:  # a handful of group moves: each judged before one is taken
         config = dataclasses.replace(config, judge_every_move=True)
     points = []
@@ -166,7 +169,7 @@ def _polished(view, space, winner, budget, runner, to_columns, lam) -> Selection
     log: dict = {}
     mask, fits, starts = polish(space, start, budget, log)
     if not budget.fixed_size:  # ``k`` fixes the size; else the evidence picks it
-        mask, log["size_rule"] = smallest_within_noise(space, mask)
+        mask, log["size_rule"] = smallest_within_noise(space, mask, budget.size_tolerance)
     mask, start = to_columns(mask), to_columns(start)
     polish_s = time.perf_counter() - t0
     rf = view.rf_reward(mask[None])
@@ -303,6 +306,7 @@ def select_from_random_starts(
     init_p: float = 0.1,
     verify_top: int = 6,
     polish_fits: int = POLISH_FITS,
+    size_tolerance: float = 1.0,
 ) -> np.ndarray:
     """Selection without a policy: ``n_starts`` Bernoulli(``init_p``) subsets (as many as one
     agent's candidates: the empty-set and 16 random-start rollouts and its best subset) down
@@ -312,4 +316,4 @@ def select_from_random_starts(
     starts = (rng.random((n_starts, reward.n_features)) < init_p) | reward.forced
     start = verify(reward, starts, verify_top)["mask"]
     polished = polish(reward, start, PolishConfig(max_fits=polish_fits))[0]
-    return smallest_within_noise(reward, polished)[0]
+    return smallest_within_noise(reward, polished, size_tolerance)[0]

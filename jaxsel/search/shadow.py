@@ -70,7 +70,9 @@ def shadow_screen(dataset, config: RewardConfig, forced=None, least: int = 2) ->
     margin = np.zeros(d)
     for i in range(FORESTS):
         shadows = rng.permuted(X, axis=0)
-        forest = make_estimator(task=dataset.task, trees=TREES, seed=config.seed + i)
+        forest = make_estimator(
+            task=dataset.task, trees=TREES, seed=config.seed + i, n_jobs=config.n_jobs
+        )
         forest.fit(np.hstack([X, shadows]), y, sample_weight=weight)
         importance = forest.feature_importances_
         best_shadow = importance[d:].max()

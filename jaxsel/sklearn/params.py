@@ -5,6 +5,10 @@ one-line errors), and the parameters back from a mask document's config."""
 from __future__ import annotations
 
 import numbers
+import warnings
+
+import numpy as np
+from sklearn.utils import check_random_state
 
 from jaxsel.agents.config import (
     Hyperparams,
@@ -18,9 +22,49 @@ from jaxsel.groups import COUNT_BY
 from jaxsel.reward import RewardConfig, RewardWeights
 from jaxsel.search.config import SelectionConfig, estimator_names
 
+# A former parameter name → the present one (kept one release with a ``FutureWarning``).
+DEPRECATED = {"k": "n_features_to_select", "judge": "estimator", "fixed_features": "keep_features"}
 
-def run_spec_of(est, feature_names=None):
-    """The ``RunSpec`` (unvalidated) that ``PPOSelector`` ``est``'s parameters make."""
+
+def resolved_options(est, n_features=None) -> dict:
+    """``est``'s size, judge and kept columns from the present names, or from a former name
+    where only that is set (with a ``FutureWarning``): {"k": None for "auto" or an int,
+    "estimator", "keep_features"}. A fraction of ``n_features`` columns needs ``n_features``
+    (in ``fit``; None until then)."""
+    given = {}
+    for old, new in DEPRECATED.items():
+        value = getattr(est, old)
+        if value is None:
+            continue
+        warnings.warn(
+            f"{old} is deprecated and will be removed in a later release: use {new}",
+            FutureWarning,
+            stacklevel=4,
+        )
+        given[new] = value
+    size = est.n_features_to_select
+    if "n_features_to_select" in given and size == "auto":
+        size = given["n_features_to_select"]
+    if isinstance(size, numbers.Real) and not isinstance(size, numbers.Integral):
+        size = None if n_features is None else max(1, int(round(size * n_features)))
+    estimator = est.estimator if est.estimator is not None else given.get("estimator", "rf")
+    keep = est.keep_features if est.keep_features is not None else given.get("keep_features")
+    return {"k": None if size == "auto" else size, "estimator": estimator, "keep_features": keep}
+
+
+def seed_of(random_state, draw: bool = True) -> int:
+    """The run's seed from ``random_state`` as scikit-learn reads it: an int as it is; None or
+    a ``RandomState``, an int drawn from it (``draw=False``: 0, for checks before ``fit``)."""
+    if isinstance(random_state, numbers.Integral) and not isinstance(random_state, bool):
+        return check_seed(int(random_state), "random_state")
+    if not draw:
+        return 0
+    return int(check_random_state(random_state).randint(np.iinfo(np.int32).max))
+
+
+def run_spec_of(est, options: dict, seed: int, feature_names=None):
+    """The ``RunSpec`` (unvalidated) that ``PPOSelector`` ``est``'s parameters make, its size,
+    judge and kept columns from ``resolved_options`` and its seed from ``seed_of``."""
     from jaxsel.run import RunSpec
 
     config = TrainConfig(
@@ -49,8 +93,9 @@ def run_spec_of(est, feature_names=None):
         front_polish_fits=est.front_polish_fits,
         constant_columns=est.constant_columns,
         screen=est.screen,
-        k=est.k,
-        keep_features=fixed_names(est.fixed_features, feature_names),
+        size_tolerance=est.size_tolerance,
+        k=options["k"],
+        keep_features=fixed_names(options["keep_features"], feature_names),
         stability=est.stability,
         groups=group_names(est.feature_groups, est.count_by, feature_names),
         count_by=est.count_by,
@@ -59,23 +104,24 @@ def run_spec_of(est, feature_names=None):
         config=config,
         base=Hyperparams(lr=est.lr, clip_eps=est.clip, ent_coef=est.ent_coef, gamma=est.gamma),
         grid=grid,
-        seeds=[check_seed(int(est.random_state), "random_state")],
+        seeds=[seed],
         weights=weights,
         reward_config=RewardConfig(
-            seed=int(est.random_state),
+            seed=seed,
             rf_trees=int(est.rf_trees),
             teacher=est.teacher,
-            judge=est.judge,
+            judge=options["estimator"],
+            n_jobs=est.n_jobs,
             regression_metric=est.regression_metric,
         ),
         selection=selection,
     )
 
 
-def fixed_names(fixed_features, feature_names=None) -> tuple:
-    """``fixed_features`` as column names: names as given, integers as positions in
+def fixed_names(keep_features, feature_names=None) -> tuple:
+    """``keep_features`` as column names: names as given, integers as positions in
     ``feature_names`` (in ``fit``; ``()`` until then)."""
-    fixed = () if fixed_features is None else fixed_features
+    fixed = () if keep_features is None else keep_features
     if isinstance(fixed, str | numbers.Integral):
         fixed = (fixed,)
     names = []
@@ -87,11 +133,11 @@ def fixed_names(fixed_features, feature_names=None) -> tuple:
                 continue
             if not 0 <= f < len(feature_names):
                 raise JaxselError(
-                    f"fixed_features index {f} is out of range for {len(feature_names)} columns"
+                    f"keep_features index {f} is out of range for {len(feature_names)} columns"
                 )
             names.append(feature_names[int(f)])
         else:
-            raise JaxselError(f"fixed_features must be column names or indices, got {f!r}")
+            raise JaxselError(f"keep_features must be column names or indices, got {f!r}")
     return tuple(names)
 
 
@@ -138,7 +184,7 @@ def group_names(feature_groups, count_by: str, feature_names=None) -> dict | Non
 
 
 # A library parameter → this estimator's, for its one-line errors.
-ESTIMATOR_NAMES = {k: v for k, v in estimator_names().items() if k != v}
+ESTIMATOR_NAMES = {k: v for k, v in estimator_names().items() if k != v} | {"judge": "estimator"}
 
 # A CLI run's resolved config, by section and key, for the parameters it records.
 CONFIG_KEYS = {
@@ -157,7 +203,8 @@ CONFIG_KEYS = {
     "regression_metric": ("reward_rows", "regression_metric"),
     "rf_trees": ("reward_rows", "rf_trees"),
     "teacher": ("reward_rows", "teacher"),
-    "judge": ("reward_rows", "judge"),
+    "estimator": ("reward_rows", "judge"),
+    "n_jobs": ("reward_rows", "n_jobs"),
     "random_state": ("reward_rows", "seed"),
 } | {param: ("selection", field) for field, param in estimator_names().items()}
 
@@ -177,7 +224,12 @@ def params_from_config(config: dict, known) -> dict:
         params["hidden"] = tuple(params["hidden"])
     if own is None and "count_penalty" in config.get("grid", {}):
         params["front_lambdas"] = tuple(config["grid"]["count_penalty"])
-    for name in ("front_lambdas", "fixed_features"):
+    for old, new in DEPRECATED.items():  # a mask written before the names changed
+        if old in params:
+            value = params.pop(old)
+            if new not in params and value is not None and value != "rf":
+                params[new] = value
+    for name in ("front_lambdas", "keep_features"):
         if isinstance(params.get(name), list):
             params[name] = tuple(params[name])
     return {k: v for k, v in params.items() if k in known}

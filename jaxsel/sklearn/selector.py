@@ -15,10 +15,18 @@ from jaxsel import data
 from jaxsel.data.readers import infer_task
 from jaxsel.errors import JaxselError
 from jaxsel.io.export import load_mask, save_mask
-from jaxsel.reward import RewardWeights
+from jaxsel.reward import RewardConfig, RewardWeights
 from jaxsel.reward.judge_spec import judge_label
 from jaxsel.search.config import SelectionConfig
-from jaxsel.sklearn.params import ESTIMATOR_NAMES, params_from_config, run_spec_of
+from jaxsel.sklearn.constraints import PARAMETER_CONSTRAINTS
+from jaxsel.sklearn.params import (
+    DEPRECATED,
+    ESTIMATOR_NAMES,
+    params_from_config,
+    resolved_options,
+    run_spec_of,
+    seed_of,
+)
 
 
 class PPOSelector(SelectorMixin, BaseEstimator):
@@ -30,8 +38,9 @@ class PPOSelector(SelectorMixin, BaseEstimator):
     consecutive blocks of ``block_rows`` rows in the order given (a time series). ``"auto"``:
     group where ``groups`` are given, block where ``block_rows`` is, else stratified.
     ``rf_trees`` sizes the random-forest judge (calibration, verification, held-out scores);
-    ``judge``, an unfitted scikit-learn classifier (or ``"module:Class"``), replaces it with
-    clones of that one.
+    ``estimator``, an unfitted scikit-learn classifier (or ``"module:Class"``), replaces it
+    with clones of that one. ``n_jobs``: the forests' parallel jobs, in scikit-learn's
+    meaning (None: one, unless a joblib context says otherwise; -1: every core).
     ``teacher="masked_net"`` fits the calibration map to a masked-input network's scores of
     many visited subsets instead of the judge's of a few (``RewardConfig.teacher``);
     ``teacher="auto"`` keeps the network only where it wins a trial against the proxy
@@ -41,11 +50,15 @@ class PPOSelector(SelectorMixin, BaseEstimator):
     (``"error"``). ``screen``: on a table of 200 columns or more (``"auto"``; ``"shadow"``
     always, ``"off"`` never) the columns whose forest importance does not beat permuted
     copies' are left out before the search (``mask_document_["dropped"]``).
-    ``k``: select exactly k features. ``front=True``: agents for a grid of
+    ``n_features_to_select``: ``"auto"``, the size the evidence supports: the smallest subset
+    the judge scored within ``size_tolerance`` paired standard errors of the best one (1: the
+    one-standard-error rule; 0: the best judged subset); an integer, exactly that many; a
+    fraction in (0, 1), that share of X's columns (at least one). The size selected is
+    ``n_features_to_select_``. ``front=True``: agents for a grid of
     count penalties (``front_lambdas``, default multiples 0…16 of ``count_penalty``) trained
     as one program; ``front_`` lists a subset per penalty (k, names, RF-verified and test
     macro-F1) and the support stays ``count_penalty``'s, the only point polished unless
-    ``front_polish_fits`` gives the others a budget too. ``fixed_features`` (column names, or
+    ``front_polish_fits`` gives the others a budget too. ``keep_features`` (column names, or
     positions in X): always selected, counted in the size, never offered to the agent.
     ``patience``: training stops once the best RF-judged reward has not risen for that many
     calibrations. ``stability=B``: the selection repeated on B block bootstrap resamples of
@@ -56,8 +69,13 @@ class PPOSelector(SelectorMixin, BaseEstimator):
     ``selected_groups_`` names the groups selected. ``task``: "auto" selects for regression
     where y is continuous (``type_of_target``), the reward's metric then R² or, with
     ``regression_metric="mae"``, the MAE skill, and the judge a RandomForestRegressor.
-    ``verbose=1`` shows on stderr what the CLI shows: each stage's compile seconds and the
-    training and selection bars (quiet by default, as scikit-learn's estimators are).
+    ``random_state``: an int, None or a ``RandomState`` (an int is drawn from it at ``fit``,
+    recorded in ``mask_document_["config"]["estimator"]["params"]``). ``cache_dir``: a folder
+    where compiled programs and the judge's verdicts are kept for later fits (``caches``);
+    None, the default, writes nothing. ``verbose``: 0 quiet, as scikit-learn's estimators
+    are; 1 each stage's line on stderr (compile seconds); 2 the training and selection bars
+    too, as the CLI shows them. ``k``, ``judge`` and ``fixed_features`` are the former names of
+    ``n_features_to_select``, ``estimator`` and ``keep_features`` (a ``FutureWarning``).
     """
 
     def __init__(
@@ -80,23 +98,29 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         selection_starts: int = SelectionConfig.starts,
         verify_top: int = SelectionConfig.verify_top,
         polish_fits: int = SelectionConfig.polish_fits,
-        rf_trees: int = 100,
-        teacher: str = "auto",
-        judge="rf",
+        rf_trees: int = RewardConfig.rf_trees,
+        teacher: str = RewardConfig.teacher,
+        estimator=None,
         constant_columns: str = "drop",
         screen: str = "auto",
-        k: int | None = None,
+        n_features_to_select="auto",
+        size_tolerance: float = SelectionConfig.size_tolerance,
         front: bool = False,
         front_lambdas: tuple | None = None,
         front_polish_fits: int = 0,
-        fixed_features: tuple | None = None,
+        keep_features: tuple | None = None,
         stability: int = 0,
         feature_groups=None,
         count_by: str = "groups",
         task: str = "auto",
         regression_metric: str = "r2",
-        random_state: int = 0,
+        n_jobs: int | None = None,
+        random_state=0,
+        cache_dir=None,
         verbose: int = 0,
+        k: int | None = None,
+        judge=None,
+        fixed_features: tuple | None = None,
     ):
         self.total_steps = total_steps
         self.num_envs = num_envs
@@ -118,28 +142,41 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         self.polish_fits = polish_fits
         self.rf_trees = rf_trees
         self.teacher = teacher
-        self.judge = judge
+        self.estimator = estimator
         self.constant_columns = constant_columns
         self.screen = screen
-        self.k = k
+        self.n_features_to_select = n_features_to_select
+        self.size_tolerance = size_tolerance
         self.front = front
         self.front_lambdas = front_lambdas
         self.front_polish_fits = front_polish_fits
-        self.fixed_features = fixed_features
+        self.keep_features = keep_features
         self.stability = stability
         self.feature_groups = feature_groups
         self.count_by = count_by
         self.task = task
         self.regression_metric = regression_metric
+        self.n_jobs = n_jobs
         self.random_state = random_state
+        self.cache_dir = cache_dir
         self.verbose = verbose
+        self.k = k
+        self.judge = judge
+        self.fixed_features = fixed_features
 
-    def run_spec(self, feature_names=None):
+    _parameter_constraints: dict = PARAMETER_CONSTRAINTS
+
+    def run_spec(self, feature_names=None, n_features=None, seed=None):
         """The ``RunSpec`` that ``fit`` trains with (``feature_names``: the columns of X, for
-        ``fixed_features`` and ``feature_groups`` given by position). A refusal names this
-        estimator's parameter."""
+        ``keep_features`` and ``feature_groups`` given by position; ``n_features``: X's
+        columns, for a fractional ``n_features_to_select``; ``seed``: the one ``fit`` drew
+        from ``random_state``). A refusal names this estimator's parameter."""
+        self._validate_params()
+        options = resolved_options(self, n_features)
+        if seed is None:
+            seed = seed_of(self.random_state, draw=False)
         try:
-            return run_spec_of(self, feature_names).validate()
+            return run_spec_of(self, options, seed, feature_names).validate()
         except JaxselError as exc:
             raise exc.renamed(ESTIMATOR_NAMES) from None
 
@@ -151,25 +188,40 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         from jaxsel.run import train_run
 
         self.run_spec()  # the parameters are checked before the data
-        ds = self.make_dataset(X, y, groups, sample_weight)
-        spec = self.run_spec(ds.feature_names)
+        seed = seed_of(self.random_state)
+        ds = self.make_dataset(X, y, groups, sample_weight, seed=seed)
+        spec = self.run_spec(ds.feature_names, ds.n_features, seed)
         try:
-            doc = train_run(ds, spec, out=None, progress=bool(self.verbose))
+            doc = train_run(
+                ds, spec, out=None, progress=int(self.verbose), cache_dir=self.cache_dir
+            )
         except JaxselError as exc:
             raise exc.renamed(ESTIMATOR_NAMES) from None
         params = {
             k: list(v) if isinstance(v, tuple) else v
             for k, v in self.get_params(deep=False).items()
         }
-        params["judge"] = judge_label(self.judge)
+        options = resolved_options(self, ds.n_features)
+        params |= {
+            "estimator": judge_label(options["estimator"]),
+            "random_state": seed,
+            "cache_dir": None if self.cache_dir is None else str(self.cache_dir),
+            "keep_features": list(options["keep_features"] or ()) or None,
+            "n_features_to_select": self.n_features_to_select
+            if options["k"] is None
+            else options["k"],
+        }
+        for old in DEPRECATED:
+            params.pop(old, None)
         doc["config"]["estimator"] = {"class": type(self).__name__, "params": params}
         self.mask_document_ = doc
         self._set_from_document(self.mask_document_)
         return self
 
-    def make_dataset(self, X, y, groups=None, sample_weight=None):
+    def make_dataset(self, X, y, groups=None, sample_weight=None, seed=None):
         """The ``Dataset`` that ``fit`` selects on: its held-out units as ``split`` says,
-        labels coded 0..C−1 (``classes_``), the rows weighted by ``sample_weight``."""
+        labels coded 0..C−1 (``classes_``), the rows weighted by ``sample_weight``, the test
+        split drawn with ``seed`` (default: ``random_state``'s)."""
         X, y = validate_data(self, X, y, dtype=np.float64, ensure_min_samples=2, y_numeric=False)
         task = self._task_of(y)
         if task == "regression":
@@ -196,7 +248,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
             feature_names=names,
             class_names=None if task == "regression" else [str(c) for c in self.classes_],
             test_size=self.test_size,
-            seed=int(self.random_state),
+            seed=seed_of(self.random_state, draw=False) if seed is None else seed,
             task=task,
             split=split,
         )
@@ -216,6 +268,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
 
     def _set_from_document(self, doc):
         self.support_ = np.asarray(doc["mask"], dtype=bool)
+        self.n_features_to_select_ = int(self.support_.sum())
         if "front" in doc:
             self.front_ = doc["front"]
         if "stability" in doc:
