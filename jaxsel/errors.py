@@ -6,6 +6,15 @@ from __future__ import annotations
 
 import re
 
+MAX_LISTED = 8  # items a message lists before "… and N more", so that it stays one short line
+
+
+def listed(items, most: int = MAX_LISTED) -> str:
+    """``items`` joined by commas, the first ``most`` of them and then how many more."""
+    items = [str(x) for x in items]
+    text = ", ".join(items[:most])
+    return text + (f", … and {len(items) - most} more" if len(items) > most else "")
+
 
 class JaxselError(ValueError):
     """A problem with the user's input or files; its message is one line naming the problem.

@@ -30,6 +30,28 @@ def table_csv(path, n=300, mutate=None):
     return path
 
 
+MAX_LINE = 300  # characters: a message longer than this is not read
+
+
+@pytest.fixture(autouse=True)
+def _short_lines(request):
+    """Every output line a test here reads (``capsys.readouterr``) is at most ``MAX_LINE``."""
+    if "capsys" not in request.fixturenames:
+        yield
+        return
+    capsys = request.getfixturevalue("capsys")
+    read = capsys.readouterr
+
+    def checked():
+        got = read()
+        long = [x for x in (got.out + got.err).splitlines() if len(x) > MAX_LINE]
+        assert not long, f"a {len(long[0])}-character line: {long[0][:200]}…"
+        return got
+
+    capsys.readouterr = checked
+    yield
+
+
 def run_cli(main, argv, capsys):
     with pytest.raises(SystemExit) as exc:
         main(list(map(str, argv)))
@@ -196,6 +218,15 @@ def test_fewer_rows_than_classes(tmp_path, capsys):
     path = tmp_path / "t.csv"
     path.write_text("f0,label\n1,a\n2,b\n3,c\n")
     assert "too few" in run_cli(train_cli.main, ["--data", path, "--out", tmp_path / "o"], capsys)
+
+
+def test_many_classes_are_counted_not_listed(tmp_path, capsys):
+    """200 classes among 300 rows: the count and the classes with the fewest rows."""
+    path = tmp_path / "t.csv"
+    rows = "".join(f"{i * 0.1:.1f},{i * 0.7 % 3:.1f},c{i % 200}\n" for i in range(300))
+    path.write_text("f0,f1,label\n" + rows)
+    err = one_line(run_cli(train_cli.main, ["--data", path, "--out", tmp_path / "o"], capsys))
+    assert "200 classes, the fewest rows: c100: 1" in err and "… and 192 more" in err
 
 
 def test_bad_config_file(tmp_path, capsys):

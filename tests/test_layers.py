@@ -13,7 +13,7 @@ ROOT = Path(__file__).resolve().parent.parent / "jaxsel"
 
 # Bottom up; a name is the part of a module's path after ``jaxsel.`` up to the next dot.
 LAYERS = (
-    ("errors", "bitmask", "progress", "caches", "__version__"),
+    ("errors", "bitmask", "progress", "caches", "initializers", "__version__"),
     ("data", "distributed", "groups", "stability", "compile_cache"),
     ("reward",),
     ("env",),
@@ -71,6 +71,19 @@ def test_no_module_imports_a_higher_layer_or_the_cli():
             if RANK[other] >= RANK[own]:
                 wrong.append(f"{path.relative_to(ROOT.parent)}:{line} ({own}) imports {other}")
     assert not wrong, "\n".join(wrong)
+
+
+def test_the_models_take_nothing_from_the_agents():
+    """The CNN-LSTM classifier stands apart from the RL agents (their shared initializer
+    lives below both)."""
+    borrowed = [
+        f"{path.relative_to(ROOT.parent)}:{line} imports {module}"
+        for path, own in _modules()
+        if path.parent.name == "models"
+        for line, module, name in _imports(path)
+        if _part(module, name) == "agents"
+    ]
+    assert not borrowed, "\n".join(borrowed)
 
 
 def test_no_module_imports_another_modules_private_name():

@@ -242,7 +242,7 @@ def test_best_subset_is_rescored_when_the_map_changes(xor):
 
 
 def test_orthogonal_init_without_lapack():
-    from jaxsel.agents.ppo import orthogonal
+    from jaxsel.initializers import orthogonal
 
     for shape in ((24, 64), (64, 64), (64, 1)):
         w = np.asarray(orthogonal(2.0)(jax.random.PRNGKey(0), shape))

@@ -87,7 +87,8 @@ def test_a_class_too_small_for_the_split_is_named_with_the_counts(tmp_path):
     with pytest.raises(JaxselError) as err:
         data.load_table(path)
     assert str(err.value) == (
-        "too few rows for the split: class 1 has 2 (rows per class: 0: 3, 1: 2); a split "
+        "too few rows for the split: class 1 has 2 (2 classes, the fewest rows: 1: 2, 0: 3); "
+        "a split "
         "with test_size 0.3 needs at least 3 rows of every class"
     )
     assert data.dataset.fewest_units(0.5) == 4  # 2 test rows, 2 training rows

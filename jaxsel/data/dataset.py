@@ -12,7 +12,7 @@ import hashlib
 
 import numpy as np
 
-from jaxsel.errors import JaxselError
+from jaxsel.errors import JaxselError, listed
 
 TASKS = ("classification", "regression")
 # What a split keeps whole: "stratified" single rows, "block" consecutive rows, "group" whole
@@ -76,7 +76,7 @@ class Dataset:
         index = {n: i for i, n in enumerate(self.feature_names)}
         missing = [n for n in names if n not in index]
         if missing:
-            raise JaxselError(f"features not in the dataset: {', '.join(missing)}")
+            raise JaxselError(f"features not in the dataset: {listed(missing)}")
         cols = [index[n] for n in names]
         return dataclasses.replace(self, X=self.X[:, cols], feature_names=tuple(names))
 
@@ -142,7 +142,7 @@ def validate(ds: Dataset) -> Dataset:
     for side, rows in (("train", ~ds.is_test), ("test", ds.is_test)):
         missing = sorted(set(range(ds.n_classes)) - set(np.unique(ds.y[rows]).tolist()))
         if missing:
-            names = ", ".join(ds.class_names[m] for m in missing)
+            names = listed(ds.class_names[m] for m in missing)
             raise JaxselError(
                 f"the {side} split has no rows of class {names}; use more data or another split"
             )
@@ -259,11 +259,12 @@ def check_split_sides(ds: Dataset) -> None:
         return
     units = UNIT_WORDS.get(ds.meta.get("split"), "blocks")
     counts = {int(c): len(np.unique(block[y == c])) for c in classes}
-    listing = ", ".join(f"{ds.class_names[c]}: {n}" for c, n in counts.items())
+    fewest = sorted(counts, key=lambda c: (counts[c], c))
+    listing = listed(f"{ds.class_names[c]}: {counts[c]}" for c in fewest)
     first = int(short[0])
     raise JaxselError(
         f"too few {units} for the split: class {ds.class_names[first]} has {counts[first]} "
-        f"({units} per class: {listing}); a split with test_size {test_size:g} needs at "
+        f"({len(counts)} classes, the fewest {units}: {listing}); a split with test_size {test_size:g} needs at "
         f"least {fewest_units(test_size)} {units} of every class",
         mentions=("test_size",),
     )

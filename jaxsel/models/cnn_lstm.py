@@ -21,9 +21,9 @@ import numpy as np
 import optax
 from sklearn.metrics import accuracy_score, confusion_matrix, f1_score
 
-from jaxsel.agents.ppo import orthogonal
 from jaxsel.data import Dataset, block_split
 from jaxsel.errors import JaxselError
+from jaxsel.initializers import orthogonal
 from jaxsel.io.atomic import write_json
 from jaxsel.models import sequences
 
@@ -75,7 +75,7 @@ class CNNLSTM(nn.Module):
         h = nn.relu(nn.Conv(self.conv_features, (self.kernel_size,), padding="SAME")(h))
         if h.shape[1] >= 2:
             h = nn.max_pool(h, (2,), strides=(2,))
-        # Gram–Schmidt instead of flax's QR-based orthogonal init (LAPACK; see ppo.orthogonal).
+        # Gram–Schmidt instead of flax's QR-based orthogonal init (LAPACK; see initializers.orthogonal).
         cell = nn.OptimizedLSTMCell(self.lstm_hidden, recurrent_kernel_init=orthogonal())
         h = nn.RNN(cell, unroll=h.shape[1])(h)[:, -1]  # short: unrolled loops run faster on CPU
         h = nn.relu(nn.Dense(self.dense)(h))
