@@ -4,6 +4,7 @@ entry point renames it to the flag that set it (``JaxselError.renamed``)."""
 
 from __future__ import annotations
 
+import errno
 import re
 
 MAX_LISTED = 8  # items a message lists before "… and N more", so that it stays one short line
@@ -39,6 +40,24 @@ class JaxselError(ValueError):
         if message == str(self):
             return self
         return JaxselError(message, new or self.param)
+
+
+class StorageError(JaxselError):
+    """A file the run must write could not be (a full disk): not the input's fault, so a
+    command exits with 1, not 2."""
+
+    exit_code = 1
+
+
+def no_space(exc: BaseException) -> bool:
+    """Whether ``exc``, or an exception it was raised from, is a full disk (ENOSPC)."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        seen.add(id(exc))
+        if isinstance(exc, OSError) and exc.errno == errno.ENOSPC:
+            return True
+        exc = exc.__cause__ or exc.__context__
+    return False
 
 
 class JaxselWarning(UserWarning):

@@ -367,6 +367,42 @@ def test_all_checkpoints_corrupt(tmp_path):
         Checkpoints(tmp_path / "ck").restore_latest({"a": np.zeros(3)})
 
 
+def test_a_full_disk_keeps_the_last_checkpoint_and_says_so_in_one_line(tmp_path, capsys):
+    """A checkpoint that cannot be written for lack of space: its unfinished folder removed,
+    the last finished one kept (and restorable), one line naming the folder, exit code 1."""
+    import errno
+
+    from jaxsel.cli.common import cli_main
+    from jaxsel.errors import StorageError
+    from jaxsel.io.checkpoint import Checkpoints
+
+    ck = Checkpoints(tmp_path / "ck", keep=2)
+    ck.save(1, {"a": np.zeros(3)}, {"chunk": 1})
+
+    def full(step, *args, **kwargs):
+        (tmp_path / "ck" / f"{step}.orbax-checkpoint-tmp-7").mkdir()
+        raise RuntimeError("writer failed") from OSError(errno.ENOSPC, "No space left")
+
+    ck.manager.save = full
+    with pytest.raises(StorageError, match=r"no space left on the device for checkpoint 2 in"):
+        ck.save(2, {"a": np.ones(3)}, {"chunk": 2})
+    assert sorted(p.name for p in (tmp_path / "ck").iterdir()) == ["1"]
+    step, state, _ = Checkpoints(tmp_path / "ck").restore_latest({"a": np.zeros(3)})
+    assert step == 1 and not state["a"].any()
+
+    @cli_main
+    def writes(argv):
+        raise OSError(errno.ENOSPC, "No space left on device", str(tmp_path / "mask.json"))
+
+    with pytest.raises(SystemExit) as exc:
+        writes([])
+    assert exc.value.code == 1
+    assert (
+        capsys.readouterr().err
+        == f"error: no space left on the device writing {tmp_path / 'mask.json'}\n"
+    )
+
+
 def test_selector_rejects_bad_arrays():
     from jaxsel import PPOSelector
 

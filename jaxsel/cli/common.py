@@ -9,7 +9,7 @@ import functools
 import sys
 import warnings
 
-from jaxsel.errors import JaxselError, JaxselWarning
+from jaxsel.errors import JaxselError, JaxselWarning, no_space
 
 
 def _one_line(message, category, filename, lineno, line=None):
@@ -47,7 +47,13 @@ def cli_main(main=None, *, flags: dict | None = None):
         except JaxselError as exc:
             msg = " ".join(str(exc.renamed(COMMON_FLAGS | (flags or {}))).split())
             print(f"error: {msg}", file=sys.stderr)
-            raise SystemExit(2) from None
+            raise SystemExit(getattr(exc, "exit_code", 2)) from None
+        except OSError as exc:
+            if not no_space(exc):
+                raise
+            where = f" writing {exc.filename}" if exc.filename else ""
+            print(f"error: no space left on the device{where}", file=sys.stderr)
+            raise SystemExit(1) from None
 
     return wrapper
 

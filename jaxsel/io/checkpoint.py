@@ -21,7 +21,7 @@ import numpy as np
 import orbax.checkpoint as ocp
 
 from jaxsel import distributed
-from jaxsel.errors import JaxselError
+from jaxsel.errors import JaxselError, StorageError, no_space
 
 logging.getLogger("absl").setLevel(logging.ERROR)
 
@@ -35,15 +35,37 @@ class Checkpoints:
         )
 
     def save(self, step: int, state, host: dict) -> None:
+        """Write checkpoint ``step``; on a full disk, the unfinished one is removed (the last
+        finished ones stay, for ``--resume`` once there is space) and a ``StorageError``
+        names the folder."""
         state = jax.tree_util.tree_map(_storable, state)
-        self.manager.save(
-            step,
-            args=ocp.args.Composite(
-                state=ocp.args.StandardSave(state), host=ocp.args.JsonSave(host)
-            ),
-            force=True,
-        )
-        self.manager.wait_until_finished()
+        absl_logger = logging.getLogger("absl")
+        level = absl_logger.level
+        absl_logger.setLevel(logging.CRITICAL)  # orbax's writer threads log each failure
+        try:
+            self.manager.save(
+                step,
+                args=ocp.args.Composite(
+                    state=ocp.args.StandardSave(state), host=ocp.args.JsonSave(host)
+                ),
+                force=True,
+            )
+            self.manager.wait_until_finished()
+        except Exception as exc:
+            if not no_space(exc):
+                raise
+            self._remove_unfinished()
+            raise StorageError(
+                f"no space left on the device for checkpoint {step} in {self.directory}; "
+                "the last finished checkpoint is kept: free space and resume the run"
+            ) from None
+        finally:
+            absl_logger.setLevel(level)
+
+    def _remove_unfinished(self) -> None:
+        if distributed.is_primary():
+            for tmp in self.directory.glob("*.orbax-checkpoint-tmp*"):
+                shutil.rmtree(tmp, ignore_errors=True)
 
     def steps(self) -> list[int]:
         self.manager.reload()
