@@ -160,7 +160,7 @@ class Hyperparams(struct.PyTreeNode):
             if not np.isfinite(v) or below or above:
                 span = f"{'(' if lo_open else '['}{lo:g}, {'∞' if hi == np.inf else f'{hi:g}'}"
                 span += ")" if hi_open else "]"
-                raise JaxselError(f"{_hp_label(name)} must lie in {span}, got {v:g}")
+                raise JaxselError(f"{name} must lie in {span}, got {v:g}", name)
         return self
 
 
@@ -179,19 +179,6 @@ HYPERPARAM_RANGES = {
 }
 # Hyperparams fields that override the reward's weights for one agent (NaN: they do not).
 REWARD_FIELDS = ("count_penalty",)
-# Where a user sets a Hyperparams field besides [ppo], for the error message.
-_FLAGS = {
-    "lr": "--lr, grid lr",
-    "clip_eps": "--clip, grid clip",
-    "ent_coef": "--ent-coef, grid ent",
-    "gamma": "grid gamma",
-    "count_penalty": "grid count, --front-lambdas",
-}
-
-
-def _hp_label(name: str) -> str:
-    section = "reward" if name in REWARD_FIELDS else "ppo"
-    return f"{section} {name} ({_FLAGS[name]})" if name in _FLAGS else f"{section} {name}"
 
 
 def check_seed(seed: int, param: str = "seed") -> int:

@@ -17,7 +17,13 @@ from pathlib import Path
 import jax
 
 from jaxsel import compile_cache, distributed
-from jaxsel.agents.config import Hyperparams, TrainConfig, check_seed, front_lambdas
+from jaxsel.agents.config import (
+    HYPERPARAM_RANGES,
+    Hyperparams,
+    TrainConfig,
+    check_seed,
+    front_lambdas,
+)
 from jaxsel.cli.common import ArgumentParser, HelpFormatter, cli_main
 from jaxsel.cli.data_args import add_data_arguments, dataset_from_args
 from jaxsel.cli.parsers import load_toml, parse_grid, parse_lambdas, parse_seeds
@@ -30,8 +36,14 @@ from jaxsel.reward.rows import CONSTANT_COLUMNS
 from jaxsel.run import RunSpec, train_run
 from jaxsel.search.config import SCREENS, SelectionConfig, flag_names
 
-# A library parameter → the flag that sets it, for the one-line errors (``cli_main``).
+# A library parameter → the flag that sets it, for the one-line errors (``cli_main``); a PPO
+# hyperparameter by every place that sets it.
 FLAGS = flag_names() | {
+    "lr": "ppo lr (--lr, grid lr)",
+    "clip_eps": "ppo clip_eps (--clip, grid clip)",
+    "ent_coef": "ppo ent_coef (--ent-coef, grid ent)",
+    "gamma": "ppo gamma (grid gamma)",
+    "count_penalty": "reward count_penalty (grid count, --front-lambdas)",
     "out": "--out",
     "resume": "--resume",
     "devices": "--devices",
@@ -41,6 +53,7 @@ FLAGS = flag_names() | {
     "process_id": "--process-id",
     "timeout": "--distributed-timeout",
 }
+FLAGS |= {name: f"ppo {name}" for name in HYPERPARAM_RANGES if name not in FLAGS}
 
 __all__ = ["build_parser", "dataset_from_args", "main", "spec_from_args", "summary_text"]
 

@@ -26,7 +26,7 @@ def check_length(dataset, seq_len: int) -> None:
     if seq_len > longest_block:
         raise JaxselError(
             f"sequence length {seq_len} is longer than any split block "
-            f"(the longest has {longest_block} slices); use a shorter length or --split run"
+            f"(the longest has {longest_block} slices); use a shorter length or the split by runs"
         )
 
 

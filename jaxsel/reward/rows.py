@@ -94,7 +94,8 @@ def screen_columns(dataset: Dataset, config: RewardConfig, constant_columns: str
             f"{every} constant on {where}; nothing to select"
             if every
             else f"feature column '{names[j]}' is constant on {where}; drop it "
-            "(or leave it to the run: --constant-columns drop)"
+            "(or leave it to the run: constant_columns drop)",
+            mentions=("constant_columns",),
         )
     dropped = [{"name": names[i], "constant_on": w} for i, w in flat.items()]
     listed = ", ".join(f"'{d['name']}'" for d in dropped[:6]) + (" …" if len(flat) > 6 else "")
