@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from sklearn.datasets import load_wine
 
+from jaxsel.errors import JaxselWarning
 from jaxsel.reward import RewardConfig
 from jaxsel.reward import verdict_store as VS
 from jaxsel.reward.host import Reward
@@ -99,7 +100,8 @@ def test_other_rows_or_another_forest_share_nothing(wine, store):
 def test_an_unreadable_store_is_empty_and_off_means_off(wine, store, monkeypatch):
     cold = Reward(wine, config=RC)
     cold.judge.store_path.write_bytes(b"not a store")
-    assert VS.load(cold.judge.store_path) == {}
+    with pytest.warns(JaxselWarning, match="skipped damaged verdict store files"):
+        assert VS.load(cold.judge.store_path) == {}
     cold.rf_metrics(_masks(wine.n_features))
     assert cold.judge.fitted > 0
     monkeypatch.setenv(VS.ENV, "0")

@@ -34,6 +34,7 @@ from jaxsel.progress import BARS
 from jaxsel.reward import RewardConfig, RewardWeights
 from jaxsel.reward.rows import CONSTANT_COLUMNS
 from jaxsel.run import RunSpec, train_run
+from jaxsel.run.summary import summary_lines, summary_of
 from jaxsel.search.config import SCREENS, SelectionConfig, flag_names
 
 # A library parameter → the flag that sets it, for the one-line errors (``cli_main``); a PPO
@@ -352,41 +353,9 @@ def _json_object(text: str, flag: str) -> dict:
     return value
 
 
-VERDICT_ROWS = {
-    "oob": "out-of-bag, every judge row",
-    "kfold": "out-of-fold by blocks, every judge row",
-    "holdout": "held-out reward rows",
-}
-
-
 def summary_text(doc: dict, out) -> str:
-    m = doc["metrics"]
-    judge = doc["config"].get("reward_rows", {}).get("judge", "rf")
-    judge = "RF" if judge == "rf" else judge.split(":")[-1].split("(")[0]
-    regression = "r2" in m["rf_test"]
-    head, label = ("r2", "R²") if regression else ("f1", "macro-F1")
-    all_val = m.get("rf_validation_all_features", {}).get(head, float("nan"))
-    test = m["rf_test"]
-    rows = VERDICT_ROWS.get(doc["reward"].get("verdict"), "held-out reward rows")
-    lines = [
-        f"selected {len(doc['selected'])}/{len(doc['feature_names'])}: {', '.join(doc['selected'])}",
-        f"{judge}-verified ({rows}; optimistic, the search chose on them) {label} "
-        f"{m['rf_validation'][head]:.3f} (all features {all_val:.3f}), "
-        f"reward {doc['reward']['rf']['total']:.4f}",
-        f"test {label} {test[head]:.3f} (all features {m['rf_test_all_features'][head]:.3f}), "
-        + (
-            f"MAE {test['mae']:.4g}, RMSE {test['rmse']:.4g}"
-            if regression
-            else f"accuracy {test['accuracy']:.3f}"
-        ),
-        f"wall-clock {doc['provenance']['wall_clock_s']:.1f} s",
-    ]
-    size = doc["reward"].get("polish", {}).get("size_rule")
-    if size and size["beats_chance"] is False:
-        lines.append(
-            "no column beats chance: no subset tried predicted better than the majority by "
-            "more than the best of as many random subsets would; kept the single best column"
-        )
+    """The run's answer in plain words (``run.summary``), then what else it measured."""
+    lines = summary_lines(doc.get("summary") or summary_of(doc))
     if "stability" in doc:
         st = doc["stability"]
         lo, hi = st["index_ci95"]
@@ -397,8 +366,8 @@ def summary_text(doc: dict, out) -> str:
     if "groups" in doc:
         g = doc["groups"]
         lines.append(f"groups selected: {', '.join(g['selected']) or 'none'}")
-    if out is not None:
-        lines.append(f"wrote {Path(out) / 'mask.json'}")
+    took = f"took {doc['provenance']['wall_clock_s']:.1f} s"
+    lines.append(f"{took}; wrote {Path(out) / 'mask.json'}" if out is not None else took)
     return "\n".join(lines)
 
 

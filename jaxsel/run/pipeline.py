@@ -28,6 +28,7 @@ from jaxsel.run.inputs import resolve
 from jaxsel.run.selection import select_stage
 from jaxsel.run.spec import RunSpec
 from jaxsel.run.stability import stability_section
+from jaxsel.run.summary import summary_of
 from jaxsel.search.heldout import front_points, names_of, test_metrics
 
 
@@ -138,6 +139,7 @@ def _documented(run, sel, out, progress, measured, ident, t_start) -> dict:
         fingerprint=fingerprint, front=front, stability=stable, rf_seconds=rf_seconds,
     )  # fmt: skip
     doc = widen_document(doc, inputs.whole.feature_names, inputs.dropped)
+    doc["summary"] = summary_of(doc)
     if out is not None:
         if stable:
             from jaxsel import plots

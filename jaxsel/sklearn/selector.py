@@ -269,6 +269,8 @@ class PPOSelector(SelectorMixin, BaseEstimator):
     def _set_from_document(self, doc):
         self.support_ = np.asarray(doc["mask"], dtype=bool)
         self.n_features_to_select_ = int(self.support_.sum())
+        if "summary" in doc:
+            self.summary_ = doc["summary"]
         if "front" in doc:
             self.front_ = doc["front"]
         if "stability" in doc:

@@ -1,0 +1,91 @@
+"""A run's answer in plain words: the columns chosen, the score to trust (the held-out test
+split's, beside all columns'), the search's own estimate named as optimistic, and the warnings
+a user must see (a subset below all columns beyond noise, nothing beating chance).
+
+``summary_of`` gives these facts as ``mask.json``'s ``summary`` (``PPOSelector.summary_``);
+``summary_lines`` words them for the terminal.
+"""
+
+from __future__ import annotations
+
+import math
+
+from jaxsel.errors import listed
+
+ROWS = {
+    "oob": "out-of-bag on every judge row",
+    "kfold": "out-of-fold by blocks on every judge row",
+    "holdout": "on the reward's held-out rows",
+}
+
+
+def summary_of(doc: dict) -> dict:
+    """The facts of the summary from a mask document."""
+    m = doc["metrics"]
+    regression = "r2" in m["rf_test"]
+    head = "r2" if regression else "f1"
+    test, test_all = m["rf_test"][head], m["rf_test_all_features"][head]
+    n_test = int(doc["dataset"].get("n_test", 0))
+    se = _standard_error(test_all, n_test, regression)
+    size = doc["reward"].get("polish", {}).get("size_rule") or {}
+    out = {
+        "selected": list(doc["selected"]),
+        "n_features": len(doc["feature_names"]),
+        "metric": "R²" if regression else "macro-F1",
+        "test": test,
+        "test_all_columns": test_all,
+        "test_rows": n_test,
+        "test_standard_error": se,
+        # below all columns by more than twice the difference's standard error
+        "below_all_columns": bool(se is not None and test_all - test > 2 * math.sqrt(2) * se),
+        "search_estimate": m["rf_validation"][head],
+        "search_estimate_all_columns": m.get("rf_validation_all_features", {}).get(head),
+        "search_rows": ROWS.get(doc["reward"].get("verdict"), ROWS["holdout"]),
+        "beats_chance": size.get("beats_chance"),
+    }
+    if "front" in doc:
+        out["front"] = [
+            {"k": p["k"], "test": p["rf_test"][head], "selected": p["selected"]}
+            for p in doc["front"]
+        ]
+    return out
+
+
+def _standard_error(score: float, n: int, regression: bool) -> float | None:
+    """A binomial standard error of a classification score on ``n`` rows (None for R², whose
+    error the document does not carry, or no rows); rows in blocks err together, so it is a
+    floor, not the whole noise."""
+    if regression or n < 1 or not 0 <= score <= 1:
+        return None
+    return math.sqrt(max(score * (1 - score), 1e-12) / n)
+
+
+def summary_lines(s: dict) -> list[str]:
+    """The summary in plain words, for the end of a command's output."""
+    metric, k, d = s["metric"], len(s["selected"]), s["n_features"]
+    rows = f" on {s['test_rows']:,} test rows the selection never saw" if s["test_rows"] else ""
+    lines = [
+        f"selected {k} of {d} columns: {listed(s['selected'], 12)}",
+        f"score to trust: test {metric} {s['test']:.3f}{rows} "
+        f"(all {d} columns: {s['test_all_columns']:.3f})",
+    ]
+    if s["below_all_columns"]:
+        lines.append(
+            f"warning: the selected columns score {s['test_all_columns'] - s['test']:.3f} below "
+            f"all columns on the test split, beyond its noise (standard error "
+            f"{s['test_standard_error']:.3f}); keep more columns (a smaller count penalty or "
+            "a larger size)"
+        )
+    if s["beats_chance"] is False:
+        lines.append(
+            "no column beats chance: no subset tried predicted better than the majority by "
+            "more than the best of as many random subsets would; kept the single best column"
+        )
+    estimate = f"the search's own estimate: {metric} {s['search_estimate']:.3f}"
+    if s["search_estimate_all_columns"] is not None:
+        estimate += f" (all columns {s['search_estimate_all_columns']:.3f})"
+    lines.append(f"{estimate}, {s['search_rows']}: optimistic, the search chose on those rows")
+    if "front" in s:
+        lines.append(f"front (k, test {metric}, columns):")
+        lines += [f"  {p['k']:>3}  {p['test']:.3f}  {listed(p['selected'])}" for p in s["front"]]
+    return lines

@@ -1,0 +1,62 @@
+"""The run's summary: the columns chosen, the test score named as the one to trust, the
+search's estimate named as optimistic, and the warnings (below all columns beyond noise,
+nothing beats chance), from a mask document's facts."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from jaxsel.run.summary import summary_lines, summary_of
+
+
+def _doc(test=0.90, test_all=0.95, n_test=400, beats_chance=True, front=False):
+    doc = {
+        "feature_names": [f"c{i}" for i in range(30)],
+        "selected": ["c1", "c4"],
+        "metrics": {
+            "rf_test": {"accuracy": test, "f1": test},
+            "rf_test_all_features": {"accuracy": test_all, "f1": test_all},
+            "rf_validation": {"f1": 0.97},
+            "rf_validation_all_features": {"f1": 0.96},
+        },
+        "dataset": {"n_test": n_test},
+        "reward": {"verdict": "oob", "polish": {"size_rule": {"beats_chance": beats_chance}}},
+    }
+    if front:
+        doc["front"] = [
+            {"k": k, "rf_test": {"f1": 0.8 + k / 100}, "selected": [f"c{i}" for i in range(k)]}
+            for k in (1, 3, 20)
+        ]
+    return doc
+
+
+def test_the_score_to_trust_is_the_test_splits_and_the_estimate_is_called_optimistic():
+    s = summary_of(_doc(test=0.94, test_all=0.95))
+    lines = summary_lines(s)
+    assert lines[0] == "selected 2 of 30 columns: c1, c4"
+    assert lines[1].startswith("score to trust: test macro-F1 0.940 on 400 test rows")
+    assert "(all 30 columns: 0.950)" in lines[1]
+    assert not s["below_all_columns"]  # 0.01 lies within the noise of 400 rows
+    assert "optimistic" in lines[-1] and "out-of-bag" in lines[-1]
+    assert not any(x.startswith("warning") for x in lines)
+
+
+def test_a_subset_below_all_columns_beyond_noise_is_warned_of():
+    s = summary_of(_doc(test=0.85, test_all=0.95, n_test=400))
+    assert s["test_standard_error"] == pytest.approx(math.sqrt(0.95 * 0.05 / 400))
+    assert s["below_all_columns"]
+    (warning,) = [x for x in summary_lines(s) if x.startswith("warning")]
+    assert "0.100 below all columns" in warning
+    few = summary_of(_doc(test=0.85, test_all=0.95, n_test=20))  # 20 rows: within the noise
+    assert not few["below_all_columns"]
+
+
+def test_nothing_beating_chance_and_the_front_are_said_in_short_lines():
+    lines = summary_lines(summary_of(_doc(beats_chance=False, front=True)))
+    assert any(x.startswith("no column beats chance") for x in lines)
+    front = lines[lines.index("front (k, test macro-F1, columns):") + 1 :]
+    assert [x.split()[0] for x in front] == ["1", "3", "20"]
+    assert "… and 12 more" in front[-1]
+    assert max(map(len, lines)) <= 300
