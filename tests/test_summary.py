@@ -45,11 +45,11 @@ def test_the_score_to_trust_is_the_test_splits_and_the_estimate_is_called_optimi
 
 def test_a_subset_below_all_columns_beyond_noise_is_warned_of():
     s = summary_of(_doc(test=0.85, test_all=0.95, n_test=400))
-    assert s["test_standard_error"] == pytest.approx(math.sqrt(0.95 * 0.05 / 400))
+    assert s["test_standard_error"] == pytest.approx(math.sqrt((0.85 * 0.15 + 0.95 * 0.05) / 400))
     assert s["below_all_columns"]
     (warning,) = [x for x in summary_lines(s) if x.startswith("warning")]
     assert "0.100 below all columns" in warning
-    few = summary_of(_doc(test=0.85, test_all=0.95, n_test=20))  # 20 rows: within the noise
+    few = summary_of(_doc(test=0.85, test_all=0.95, n_test=40))  # 40 rows: within the noise
     assert not few["below_all_columns"]
 
 

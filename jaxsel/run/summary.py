@@ -26,7 +26,7 @@ def summary_of(doc: dict) -> dict:
     head = "r2" if regression else "f1"
     test, test_all = m["rf_test"][head], m["rf_test_all_features"][head]
     n_test = int(doc["dataset"].get("n_test", 0))
-    se = _standard_error(test_all, n_test, regression)
+    se = _standard_error(test, test_all, n_test, regression)
     size = doc["reward"].get("polish", {}).get("size_rule") or {}
     out = {
         "selected": list(doc["selected"]),
@@ -36,8 +36,7 @@ def summary_of(doc: dict) -> dict:
         "test_all_columns": test_all,
         "test_rows": n_test,
         "test_standard_error": se,
-        # below all columns by more than twice the difference's standard error
-        "below_all_columns": bool(se is not None and test_all - test > 2 * math.sqrt(2) * se),
+        "below_all_columns": bool(se is not None and test_all - test > 2 * se),
         "search_estimate": m["rf_validation"][head],
         "search_estimate_all_columns": m.get("rf_validation_all_features", {}).get(head),
         "search_rows": ROWS.get(doc["reward"].get("verdict"), ROWS["holdout"]),
@@ -51,13 +50,13 @@ def summary_of(doc: dict) -> dict:
     return out
 
 
-def _standard_error(score: float, n: int, regression: bool) -> float | None:
-    """A binomial standard error of a classification score on ``n`` rows (None for R², whose
-    error the document does not carry, or no rows); rows in blocks err together, so it is a
-    floor, not the whole noise."""
-    if regression or n < 1 or not 0 <= score <= 1:
+def _standard_error(a: float, b: float, n: int, regression: bool) -> float | None:
+    """The binomial standard error of the difference of two classification scores on the same
+    ``n`` rows, taken as independent (None for R², whose error the document does not carry,
+    or no rows); rows in blocks err together, so it is a floor, not the whole noise."""
+    if regression or n < 1 or not (0 <= a <= 1 and 0 <= b <= 1):
         return None
-    return math.sqrt(max(score * (1 - score), 1e-12) / n)
+    return math.sqrt((a * (1 - a) + b * (1 - b)) / n)
 
 
 def summary_lines(s: dict) -> list[str]:
@@ -72,8 +71,8 @@ def summary_lines(s: dict) -> list[str]:
     if s["below_all_columns"]:
         lines.append(
             f"warning: the selected columns score {s['test_all_columns'] - s['test']:.3f} below "
-            f"all columns on the test split, beyond its noise (standard error "
-            f"{s['test_standard_error']:.3f}); keep more columns (a smaller count penalty or "
+            f"all columns on the test split, more than twice the difference's standard error "
+            f"({s['test_standard_error']:.3f}); keep more columns (a smaller count penalty or "
             "a larger size)"
         )
     if s["beats_chance"] is False:
