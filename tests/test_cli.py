@@ -326,3 +326,21 @@ def test_train_on_a_raw_signal_log(files, tmp_path, capsys):
         doc["selected"]
     )
     assert not any(name.startswith("noise_") for name in doc["selected"])
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["--frobnicate"]])
+def test_help_and_a_usage_error_answer_before_jax_and_scikit_learn(argv):
+    """The parser's own work imports neither (their import is most of a second each):
+    ``--help`` and a usage error answer at once (``benchmarks/bench_startup.py``)."""
+    probe = (
+        "import sys\n"
+        "from jaxsel.cli import train\n"
+        "try:\n"
+        f"    train.main({argv!r})\n"
+        "except SystemExit as e:\n"
+        "    code = e.code\n"
+        "heavy = sorted(m for m in ('jax', 'sklearn', 'scipy', 'flax') if m in sys.modules)\n"
+        "print(code, heavy, file=sys.stderr)\n"
+    )
+    res = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=60)
+    assert res.stderr.strip().splitlines()[-1] == f"{0 if argv == ['--help'] else 2} []"

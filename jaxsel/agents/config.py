@@ -7,12 +7,10 @@ import dataclasses
 import itertools
 import numbers
 
-import jax.numpy as jnp
 import numpy as np
-from flax import struct
 
 from jaxsel.errors import JaxselError
-from jaxsel.reward.composite import RewardWeights
+from jaxsel.reward.weights import RewardWeights
 
 # The fields of ``TrainConfig`` that shape the training program (``ppo.make_train``).
 PROGRAM_FIELDS = (
@@ -125,8 +123,10 @@ class TrainConfig:
         return self
 
 
-class Hyperparams(struct.PyTreeNode):
-    """Per-agent PPO hyperparameters (vmappable). Defaults from the paper: lr 1e-3, clip 0.2, γ 0.95."""
+@dataclasses.dataclass(frozen=True)
+class Hyperparams:
+    """Per-agent PPO hyperparameters (vmappable: ``agents.ppo`` registers the pytree). Defaults
+    from the paper: lr 1e-3, clip 0.2, γ 0.95. A plain dataclass, read without JAX."""
 
     lr: float = 1e-3
     clip_eps: float = 0.2
@@ -140,6 +140,9 @@ class Hyperparams(struct.PyTreeNode):
     # The agent's own count penalty λ, for a grid over λ (an accuracy–size front); NaN: the
     # reward's (``RewardWeights.count_penalty``). Set by the grid, not by [ppo].
     count_penalty: float = float("nan")
+
+    def replace(self, **changes) -> Hyperparams:
+        return dataclasses.replace(self, **changes)
 
     def as_dict(self):
         """The [ppo] section: every field but the reward's ``count_penalty``."""
@@ -201,6 +204,8 @@ def expand_grid(base: Hyperparams, grid: dict[str, list[float]], seeds: list[int
 
 
 def _stack(hps):
+    import jax.numpy as jnp
+
     fields = [f.name for f in dataclasses.fields(Hyperparams)]
     return Hyperparams(
         **{f: jnp.asarray([float(getattr(h, f)) for h in hps], jnp.float32) for f in fields}

@@ -8,6 +8,7 @@ between RF calibrations, which swap a new reward map into ``env_params``.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from typing import NamedTuple
 
@@ -24,6 +25,10 @@ from jaxsel.initializers import orthogonal
 from jaxsel.reward import compact, reward_of_words
 
 NEG = -1e9
+
+jax.tree_util.register_dataclass(
+    Hyperparams, data_fields=[f.name for f in dataclasses.fields(Hyperparams)], meta_fields=[]
+)
 
 
 class ActorCritic(nn.Module):

@@ -58,9 +58,10 @@ def cli_main(main=None, *, flags: dict | None = None):
     return wrapper
 
 
-class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+class HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
     """Appends an option's default to its help unless the help already states one or there is
-    none to state (``None``, a flag's ``False``)."""
+    none to state (``None``, a flag's ``False``); the description and the examples after the
+    options keep their lines."""
 
     def _get_help_string(self, action):
         text = action.help or ""

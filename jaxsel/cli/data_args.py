@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 
-from jaxsel import data
 from jaxsel.agents.config import check_seed
 from jaxsel.errors import JaxselError
 
@@ -99,6 +98,8 @@ def _split_for(source: str, split: str | None) -> str:
 
 
 def dataset_from_args(args):
+    from jaxsel import data
+
     if not 0 < args.test_size < 1:
         raise JaxselError(f"--test-size must lie in (0, 1), got {args.test_size}")
     check_seed(args.seed)

@@ -8,15 +8,14 @@ over devices. The run itself is ``jaxsel.run.train_run``; this module parses the
 
 from __future__ import annotations
 
+# Light imports only at the top: ``--help`` and a usage error answer before JAX and
+# scikit-learn are imported (``main`` imports them once the arguments are read).
 import argparse
 import dataclasses
 import json
 import warnings
 from pathlib import Path
 
-import jax
-
-from jaxsel import compile_cache, distributed
 from jaxsel.agents.config import (
     HYPERPARAM_RANGES,
     Hyperparams,
@@ -32,8 +31,7 @@ from jaxsel.groups import COUNT_BY, load_groups
 from jaxsel.io.atomic import check_writable
 from jaxsel.progress import BARS
 from jaxsel.reward import RewardConfig, RewardWeights
-from jaxsel.reward.rows import CONSTANT_COLUMNS
-from jaxsel.run import RunSpec, train_run
+from jaxsel.reward.config import CONSTANT_COLUMNS
 from jaxsel.run.summary import summary_lines, summary_of
 from jaxsel.search.config import SCREENS, SelectionConfig, flag_names
 
@@ -59,11 +57,23 @@ FLAGS |= {name: f"ppo {name}" for name in HYPERPARAM_RANGES if name not in FLAGS
 __all__ = ["build_parser", "dataset_from_args", "main", "spec_from_args", "summary_text"]
 
 
+EXAMPLES = """examples:
+  python -m jaxsel.train                                   the simulated robot, defaults
+  python -m jaxsel.train --data wine.csv --target label    any CSV table
+  python -m jaxsel.train --data t.csv --group run          rows grouped by recording
+  python -m jaxsel.train --k 5                             exactly 5 features
+  python -m jaxsel.train --front                           a subset for each of 8 penalties
+  python -m jaxsel.train --out runs/r2 --resume            after a kill
+
+The run ends with the columns selected and the test score to trust; mask.json holds them."""
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = ArgumentParser(
         prog="python -m jaxsel.train",
         description=__doc__.split("\n\n")[0].split(": ", 1)[1],
         formatter_class=HelpFormatter,
+        epilog=EXAMPLES,
     )
     add_data_arguments(ap)
     run = ap.add_argument_group("run")
@@ -237,7 +247,7 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
-def spec_from_args(args) -> RunSpec:
+def spec_from_args(args):
     """The run's spec from the flags over the ``--config`` TOML's sections, validated."""
     check_seed(args.seed)
     doc = load_toml(args.config) if args.config else {}
@@ -248,6 +258,8 @@ def spec_from_args(args) -> RunSpec:
         raise JaxselError("--front-polish-fits polishes a front's points: add --front")
     if args.devices is not None and args.devices < 1:
         raise JaxselError(f"--devices must be at least 1, got {args.devices}")
+    from jaxsel.run.spec import RunSpec
+
     spec = RunSpec(
         config=_train_config_from(args, doc.get("train", {})),
         base=_hyperparams_from(args, doc.get("ppo", {})),
@@ -373,7 +385,12 @@ def summary_text(doc: dict, out) -> str:
 
 @cli_main(flags=FLAGS)
 def main(argv=None):
-    args = build_parser().parse_args(argv)
+    args = build_parser().parse_args(argv)  # --help and usage errors end here, before JAX
+    import jax
+
+    from jaxsel import compile_cache, distributed
+    from jaxsel.run.pipeline import train_run
+
     compile_cache.enable()
     cluster = distributed.cluster_from(
         args.coordinator, args.num_processes, args.process_id, args.distributed_timeout

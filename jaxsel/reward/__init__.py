@@ -7,9 +7,19 @@ the environment and the agents import; the host side (``host.Reward``, ``judge``
 the only part that needs scikit-learn.
 """
 
-from jaxsel.reward.composite import RewardParams, RewardWeights, evaluate, reward_of_words
+import importlib
+
 from jaxsel.reward.config import RewardConfig
-from jaxsel.reward.metrics import METRICS, agreement
+from jaxsel.reward.weights import RewardWeights
+
+# The JAX side, imported on first use so that reading the configuration needs no JAX.
+_LAZY = {
+    "RewardParams": "composite",
+    "evaluate": "composite",
+    "reward_of_words": "composite",
+    "METRICS": "metrics",
+    "agreement": "metrics",
+}
 
 __all__ = [
     "METRICS",
@@ -20,3 +30,9 @@ __all__ = [
     "evaluate",
     "reward_of_words",
 ]
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        return getattr(importlib.import_module(f"jaxsel.reward.{_LAZY[name]}"), name)
+    raise AttributeError(f"module 'jaxsel.reward' has no attribute {name!r}")

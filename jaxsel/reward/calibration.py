@@ -32,9 +32,10 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
+from jaxsel.reward.config import CAPACITY  # GP rows: RF-scored masks the residual remembers
+
 N_KNOTS = 16  # knots of the raw-score curve
 MAX_COUNT_KNOTS = 64  # knots of the size curve (every size when d < 64)
-CAPACITY = 512  # GP rows: RF-scored masks the residual remembers
 
 
 class Calibration(struct.PyTreeNode):

@@ -14,68 +14,23 @@ fixed shape, so a refitted one swaps in without recompiling.
 
 from __future__ import annotations
 
-import numbers
+import dataclasses
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 from flax import struct
 
 from jaxsel import bitmask
-from jaxsel.errors import JaxselError
 from jaxsel.reward import calibration
 from jaxsel.reward.calibration import Calibration
 from jaxsel.reward.proxy import ProxyModel, metrics_of_scores, proxy_metrics
+from jaxsel.reward.weights import RewardWeights
 
-
-class RewardWeights(struct.PyTreeNode):
-    """Weights of the composite reward (all may vary across agents)."""
-
-    metric_weights: (
-        jnp.ndarray
-    )  # (4,) w1..w4 for accuracy, precision, recall, F1 ((2,), regression)
-    lambda_cls: float = 1.0  # λ1
-    lambda_count: float = 1.0  # λ2
-    count_penalty: float = 0.004  # λ, per selected feature
-    lambda_corr: float = 1.0  # λ3
-    corr_penalty: float = 0.02  # α
-
-    @classmethod
-    def default(cls, **kw):
-        """The paper's weights, with ``kw`` replacing some (checked: a one-line error for a
-        value that is not a non-negative number, or metric weights that are not 4 of them
-        with a positive sum)."""
-        w = kw.pop("metric_weights", (0.25, 0.25, 0.25, 0.25))
-        if (
-            not isinstance(w, list | tuple)
-            or len(w) != 4
-            or not all(_non_negative_number(x) for x in w)
-            or not sum(w) > 0
-        ):
-            raise JaxselError(
-                f"reward metric_weights must be 4 non-negative numbers with a positive sum, got {w!r}"
-            )
-        for name, v in kw.items():
-            if not _non_negative_number(v):
-                raise JaxselError(f"reward {name} must be a non-negative number, got {v!r}")
-        return cls(metric_weights=jnp.asarray(w, dtype=jnp.float32), **kw)
-
-    def for_task(self, task: str, regression_metric: str = "r2") -> RewardWeights:
-        """These weights for the dataset's task: a regression target's metrics are R² and the
-        MAE skill (``metrics.REGRESSION_METRICS``), weighted 1 for ``regression_metric`` and
-        0 for the other; classification keeps its four."""
-        if task != "regression":
-            return self
-        w = (1.0, 0.0) if regression_metric == "r2" else (0.0, 1.0)
-        return self.replace(metric_weights=jnp.asarray(w, jnp.float32))
-
-
-# The weights' scalar fields (all but ``metric_weights``), as the resolved config lists them.
-SCALAR_WEIGHTS = ("lambda_cls", "lambda_count", "count_penalty", "lambda_corr", "corr_penalty")
-
-
-def _non_negative_number(v) -> bool:
-    return not isinstance(v, bool) and isinstance(v, numbers.Real) and 0 <= v < np.inf
+jax.tree_util.register_dataclass(
+    RewardWeights,
+    data_fields=[f.name for f in dataclasses.fields(RewardWeights)],
+    meta_fields=[],
+)
 
 
 class RewardParams(struct.PyTreeNode):

@@ -5,11 +5,12 @@ from __future__ import annotations
 import dataclasses
 
 from jaxsel.errors import JaxselError
-from jaxsel.reward import calibration
 
 TEACHERS = ("rf", "masked_net", "auto")
 VERDICTS = ("auto", "oob", "kfold", "holdout")
 REGRESSION_METRICS = ("r2", "mae")
+CONSTANT_COLUMNS = ("drop", "error")  # a flat column: left out with a warning, or refused
+CAPACITY = 512  # GP rows of the calibration map: RF-scored masks the residual remembers
 
 
 @dataclasses.dataclass(frozen=True)
@@ -25,7 +26,7 @@ class RewardConfig:
     shrinkage: float = 0.3  # blend toward the identity (measured: best RF rank agreement)
     rf_trees: int = 100
     rf_max_fit_rows: int = 4000
-    calibration_capacity: int = calibration.CAPACITY  # RF-scored masks the map's GP term keeps
+    calibration_capacity: int = CAPACITY  # RF-scored masks the map's GP term keeps
     # Let a map fitted on ``calibration_fit.MIN_SOFT_ROWS`` or more judged subsets read the proxy's
     # soft accuracy instead of its metric score. Every reward then computes it: at d = 23,
     # B = 1,024 the batch proxy runs 0.88× and the env's rank-1 step 0.24× (``bench_reward.py

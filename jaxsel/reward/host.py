@@ -17,14 +17,7 @@ from jaxsel.errors import JaxselError
 from jaxsel.reward import calibration_fit, compact, verdict_store
 from jaxsel.reward.calibration import Calibration
 from jaxsel.reward.checks import check_task, check_weighted, teacher_mode
-from jaxsel.reward.composite import (
-    SCALAR_WEIGHTS,
-    RewardParams,
-    RewardWeights,
-    compose,
-    correlation_term,
-    evaluate_jit,
-)
+from jaxsel.reward.composite import RewardParams, compose, correlation_term, evaluate_jit
 from jaxsel.reward.config import RewardConfig
 from jaxsel.reward.judge import ForestJudge, make_judge
 from jaxsel.reward.judge_rows import verdict_folds, verdict_kind, verdict_rows
@@ -32,6 +25,7 @@ from jaxsel.reward.masked_net import MaskedNetConfig, fit_masked_net, score_mask
 from jaxsel.reward.metrics import agreement
 from jaxsel.reward.proxy_fit import fit_proxy, fit_regression_proxy
 from jaxsel.reward.rows import reward_rows
+from jaxsel.reward.weights import SCALAR_WEIGHTS, RewardWeights
 
 # Host calls' batch. Power-of-two buckets compiled a program per size (~2 s each on the robot
 # data) and rounded differently in the last bit (9 of 1,280 random subsets between 64 and

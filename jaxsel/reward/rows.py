@@ -16,7 +16,7 @@ import numpy as np
 
 from jaxsel.data import Dataset, block_split
 from jaxsel.errors import JaxselError, JaxselWarning
-from jaxsel.reward.config import RewardConfig
+from jaxsel.reward.config import CONSTANT_COLUMNS, RewardConfig
 
 
 @dataclasses.dataclass(frozen=True)
@@ -70,9 +70,6 @@ def flat_columns(dataset: Dataset, config: RewardConfig) -> dict[int, str]:
         for j in np.flatnonzero(np.ptp(fit, axis=0) == 0):
             flat.setdefault(int(j), "the reward's fit rows (an inner split of the training rows)")
     return dict(sorted(flat.items()))
-
-
-CONSTANT_COLUMNS = ("drop", "error")
 
 
 def screen_columns(dataset: Dataset, config: RewardConfig, constant_columns: str = "drop"):

@@ -13,7 +13,7 @@ import numpy as np
 from jaxsel.agents.config import Hyperparams, TrainConfig
 from jaxsel.errors import JaxselError
 from jaxsel.reward import RewardConfig, RewardWeights
-from jaxsel.reward.composite import SCALAR_WEIGHTS
+from jaxsel.reward.weights import SCALAR_WEIGHTS
 from jaxsel.search.config import SelectionConfig
 
 

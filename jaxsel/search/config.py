@@ -11,10 +11,10 @@ import numbers
 
 from jaxsel.errors import JaxselError
 from jaxsel.groups import COUNT_BY
-from jaxsel.reward.rows import CONSTANT_COLUMNS
-from jaxsel.search.polish import POLISH_FITS
+from jaxsel.reward.config import CONSTANT_COLUMNS
 
 SCREENS = ("auto", "shadow", "off")  # ``search.shadow.SCREENS``
+POLISH_FITS = 20  # the polish's judge budget in full fits (``PolishConfig.max_fits``)
 
 
 def _field(default, *, estimator: str | None, flag: str | None, least=None, **kw):

@@ -40,6 +40,7 @@ import numpy as np
 from jaxsel import bitmask
 from jaxsel.reward.host import Reward
 from jaxsel.reward.verdict_noise import expected_best_null
+from jaxsel.search.config import POLISH_FITS
 
 # A forest's fixed cost (fit set-up, prediction), in trees: robot data, fit + predict of 10,
 # 20 and 100 trees took 0.059, 0.096 and 0.406 s, 0.15× and 0.24× of the full forest.
@@ -51,7 +52,7 @@ class PolishConfig:
     """The RF-verified polish's settings (``rf_polish``); the defaults and the measurements
     behind them are in ``docs/decisions.md``."""
 
-    max_fits: float = 20  # budget in full RF fits (~0.4 s each on the robot data); 0: off
+    max_fits: float = POLISH_FITS  # budget in full RF fits (~0.4 s each on the robot data); 0: off
     per_round: int = 2  # moves judged in full per round, best screen first
     # An add must beat the current RF reward by this much (and the null): below one standard
     # deviation of the difference between two forests' verdicts on one
@@ -75,7 +76,6 @@ class PolishConfig:
     judge_every_move: bool = False
 
 
-POLISH_FITS = int(PolishConfig.max_fits)
 _DROP, _ADD, _SWAP = 0, 1, 2
 
 

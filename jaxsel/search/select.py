@@ -22,10 +22,11 @@ from jaxsel.groups import FeatureGroups
 from jaxsel.reward.host import Reward
 from jaxsel.reward.metrics import headline, metric_names
 from jaxsel.search.candidates import candidates_fn, feature_scores, hill_climb
+from jaxsel.search.config import POLISH_FITS
 from jaxsel.search.evidence import smallest_within_noise
 from jaxsel.search.fixed_size import resize, swap_climb
 from jaxsel.search.group_space import GroupSpace
-from jaxsel.search.polish import POLISH_FITS, PolishConfig, polish
+from jaxsel.search.polish import PolishConfig, polish
 
 
 @dataclasses.dataclass

@@ -14,8 +14,7 @@ from numbers import Integral, Real
 from sklearn.utils._param_validation import HasMethods, Interval, Options, RealNotInt, StrOptions
 
 from jaxsel.groups import COUNT_BY
-from jaxsel.reward.config import REGRESSION_METRICS, TEACHERS
-from jaxsel.reward.rows import CONSTANT_COLUMNS
+from jaxsel.reward.config import CONSTANT_COLUMNS, REGRESSION_METRICS, TEACHERS
 from jaxsel.search.config import SCREENS
 
 SPLITS = {"auto", "stratified", "group", "block"}
