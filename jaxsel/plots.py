@@ -24,6 +24,63 @@ def _save(fig, path):
     plt.close(fig)
 
 
+MAX_COLUMNS_SHOWN = 40  # the features picture's columns: the chosen ones, then the best scored
+
+
+def features(doc: dict, out_dir) -> str:
+    """The run's answer as a picture, ``features.png``: every column (up to
+    ``MAX_COLUMNS_SHOWN``: the chosen ones, then the best scored), its feature score, and how
+    often the agents' final subsets held it (and the stability resamples, where run); the
+    chosen columns in blue."""
+    path = f"{out_dir}/features.png"
+    _save(features_figure(doc), path)
+    return path
+
+
+def features_figure(doc: dict):
+    """``features``' figure, unsaved."""
+    names = list(doc["feature_names"])
+    chosen = set(doc["selected"])
+    raw = doc["feature_scores"]
+    score = {n: (np.nan if raw.get(n) is None else float(raw[n])) for n in names}
+    agents = [set(a["selected"]) for a in doc.get("agents", [])]
+    held = {n: np.mean([n in a for a in agents]) if agents else np.nan for n in names}
+    resampled = doc.get("stability", {}).get("frequency")
+
+    def rank(n):
+        return (n not in chosen, -np.nan_to_num(score[n], nan=-np.inf), n)
+
+    shown = sorted(names, key=rank)[: max(MAX_COLUMNS_SHOWN, len(chosen))]
+    x = np.arange(len(shown))
+    colours = ["tab:blue" if n in chosen else "tab:gray" for n in shown]
+    fig, ax = plt.subplots(2, 1, figsize=(max(6.0, 0.3 * len(shown) + 2), 5.6), sharex=True)
+    ax[0].bar(x, [np.nan_to_num(score[n]) for n in shown], color=colours)
+    ax[0].set(ylabel="feature score", title=_features_title(doc, len(shown), len(names)))
+    width = 0.4 if resampled else 0.8
+    ax[1].bar(x - (width / 2 if resampled else 0), [held[n] for n in shown], width,
+              color=colours, label="agents' final subsets")  # fmt: skip
+    if resampled:
+        ax[1].bar(x + width / 2, [resampled.get(n, 0.0) for n in shown], width,
+                  color=colours, alpha=0.45, hatch="//", label="stability resamples")  # fmt: skip
+        ax[1].legend(fontsize=7, frameon=False)
+    ax[1].set(ylabel="agents (resamples) holding it", ylim=(0, 1.05))
+    ax[1].set_xticks(x, shown, rotation=90, fontsize=7)
+    for label, name in zip(ax[1].get_xticklabels(), shown, strict=True):
+        if name in chosen:
+            label.set(color="tab:blue", fontweight="bold")
+    return fig
+
+
+def _features_title(doc: dict, shown: int, total: int) -> str:
+    s = doc.get("summary", {})
+    head = f"{len(doc['selected'])} of {total} columns chosen (blue)"
+    if "test" in s:
+        head += f": test {s['metric']} {s['test']:.3f}, all columns {s['test_all_columns']:.3f}"
+    return head + (
+        f"\nthe {shown} shown: the chosen, then the best scored" if shown < total else ""
+    )
+
+
 def training_curves(updates: list[dict], out_dir) -> list[str]:
     """``updates``: one dict per PPO update (agent-mean): episodes, episode_return, value_loss,
     n_features, jaccard. x-axis: cumulative finished episodes."""

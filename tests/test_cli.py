@@ -77,15 +77,16 @@ def finished(finished_run):
 
 def test_outputs_and_schema(finished_run):
     finished, stderr = finished_run
-    names = {p.name for p in finished.iterdir()}
+    names = {str(p.relative_to(finished)) for p in finished.rglob("*")}
     assert {
         "mask.json",
         "metrics.jsonl",
         "run.json",
         "checkpoints",
-        "reward_value_loss.png",
-        "features_jaccard.png",
-        "selected_correlation.png",
+        "features.png",
+        "diagnostics/reward_value_loss.png",
+        "diagnostics/features_jaccard.png",
+        "diagnostics/selected_correlation.png",
     } <= names
     doc = load_mask(finished / "mask.json")
     assert doc["feature_names"] == [*(f"f{i}" for i in range(8)), "const"]

@@ -42,3 +42,36 @@ def test_names_in_other_scripts_draw_without_font_warnings(tmp_path):
             tmp_path,
         )
     assert (tmp_path / "stability.png").stat().st_size > 0
+
+
+def _doc(d=6, chosen=("x1", "x3"), stability=False):
+    names = [f"x{i}" for i in range(d)]
+    doc = {
+        "feature_names": names,
+        "selected": list(chosen),
+        "feature_scores": {n: (None if i == 0 else 1.0 / (i + 1)) for i, n in enumerate(names)},
+        "agents": [{"selected": ["x1", "x3"]}, {"selected": ["x1", "x2"]}],
+        "summary": {"metric": "macro-F1", "test": 0.9, "test_all_columns": 0.92},
+    }
+    if stability:
+        doc["stability"] = {"frequency": dict.fromkeys(names, 0.5)}
+    return doc
+
+
+def test_the_features_picture_shows_every_column_chosen_first_and_how_often_agents_held_it():
+    fig = plots.features_figure(_doc())
+    top, bottom = fig.axes
+    names = [t.get_text() for t in bottom.get_xticklabels()]
+    assert names[:2] == ["x1", "x3"] and sorted(names) == [f"x{i}" for i in range(6)]
+    blue = to_hex("tab:blue")
+    assert [t.get_text() for t in bottom.get_xticklabels() if to_hex(t.get_color()) == blue] == [
+        "x1",
+        "x3",
+    ]
+    held = [p.get_height() for p in bottom.patches]
+    assert held[:2] == [1.0, 0.5]  # both agents held x1, one held x3
+    assert "2 of 6 columns chosen" in top.get_title() and "0.900" in top.get_title()
+    wide = plots.features_figure(_doc(d=300, stability=True))
+    assert len(wide.axes[1].get_xticklabels()) == plots.MAX_COLUMNS_SHOWN
+    assert "the 40 shown" in wide.axes[0].get_title()
+    assert len(wide.axes[1].patches) == 2 * plots.MAX_COLUMNS_SHOWN  # agents and resamples

@@ -12,7 +12,7 @@ from jaxsel import distributed
 from jaxsel.errors import JaxselError
 from jaxsel.io.atomic import check_writable, write_json, write_text
 
-OWN_FILES = {"mask.json", "metrics.jsonl", "run.json", "checkpoints"}
+OWN_FILES = {"mask.json", "metrics.jsonl", "run.json", "checkpoints", "diagnostics"}
 
 
 def prepare_out(out: Path, identity: str, resume: bool, clear: bool = True) -> None:

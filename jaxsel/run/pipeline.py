@@ -120,8 +120,11 @@ def _documented(run, sel, out, progress, measured, ident, t_start) -> dict:
     if out is not None:
         from jaxsel import plots  # matplotlib: only where there is a folder to draw into
 
-        plots.training_curves(run.curves, out)
-        plots.correlation_heatmap(dataset.train().X[:, sel.mask], names_of(dataset, sel.mask), out)
+        diagnostics = out / "diagnostics"  # the RL run's own curves, for those who tune it
+        diagnostics.mkdir(exist_ok=True)
+        plots.training_curves(run.curves, diagnostics)
+        X = dataset.train().X[:, sel.mask]
+        plots.correlation_heatmap(X, names_of(dataset, sel.mask), diagnostics)
         if front:
             plots.front(front, out, selected_k=int(sel.mask.sum()))
     task = dataset.task
@@ -141,9 +144,10 @@ def _documented(run, sel, out, progress, measured, ident, t_start) -> dict:
     doc = widen_document(doc, inputs.whole.feature_names, inputs.dropped)
     doc["summary"] = summary_of(doc)
     if out is not None:
-        if stable:
-            from jaxsel import plots
+        from jaxsel import plots
 
+        plots.features(doc, out)
+        if stable:
             plots.stability(stable, doc["selected"], out)
         save_mask(out / "mask.json", doc)
     return doc
