@@ -20,6 +20,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
 
+from bench_refit import settings  # noqa: E402
 from machine import machine_line  # noqa: E402
 from sklearn.datasets import load_breast_cancer  # noqa: E402
 from sklearn.ensemble import RandomForestClassifier  # noqa: E402
@@ -84,15 +85,9 @@ def main(argv=None):
     args = ap.parse_args(argv)
     print(machine_line(), f"· {os.cpu_count()} cores")
     X, y = load_breast_cancer(return_X_y=True)
-    settings = (
-        dict(total_steps=256, num_envs=16, num_steps=8, hidden=(32,), polish_fits=2)
-        | dict(selection_starts=2, verify_top=2, rf_trees=20, teacher="rf")
-        if args.smoke
-        else dict(total_steps=8_192, polish_fits=4)
-    )
     rows = []
     for jobs in (1, 2):
-        row = search(jobs, settings, X, y)
+        row = search(jobs, settings(args.smoke), X, y)
         rows.append(row)
         print(
             f"GridSearchCV(n_jobs={jobs}) over PPOSelector(n_jobs=1): {row['wall_s']:.1f} s, "

@@ -41,6 +41,15 @@ class TimedSelector(PPOSelector):
 FITS: list[dict] = []
 
 
+def settings(smoke: bool) -> dict:
+    """The selector's budget: the smoke test's tiny one, or a short real run's."""
+    if smoke:
+        return dict(total_steps=256, num_envs=16, num_steps=8, hidden=(32,), polish_fits=2) | dict(
+            selection_starts=2, verify_top=2, rf_trees=20, teacher="rf"
+        )
+    return dict(total_steps=8_192, polish_fits=4)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument(
@@ -50,15 +59,9 @@ def main(argv=None):
     args = ap.parse_args(argv)
     print(machine_line())
     X, y = load_breast_cancer(return_X_y=True)
-    settings = (
-        dict(total_steps=256, num_envs=16, num_steps=8, hidden=(32,), polish_fits=2)
-        | dict(selection_starts=2, verify_top=2, rf_trees=20, teacher="rf")
-        if args.smoke
-        else dict(total_steps=8_192, polish_fits=4)
-    )
     pipe = Pipeline(
         [
-            ("select", TimedSelector(**settings, random_state=0)),
+            ("select", TimedSelector(**settings(args.smoke), random_state=0)),
             ("clf", RandomForestClassifier(100, random_state=0)),
         ]
     )

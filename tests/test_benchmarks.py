@@ -239,3 +239,17 @@ def test_bench_quality_jaxsel_and_its_ablations(tmp_path):
     assert ks[0] >= ks[-1]  # from no penalty to 16 times the default
     assert {v["best_classic"] for v in res["front_vs_classic"].values()} == {"skb"}
     assert res["summary"]["front_cost"] > 0
+
+
+def test_bench_startup_times_help_and_a_usage_error(tmp_path):
+    out = tmp_path / "s.json"
+    res = subprocess.run(
+        [sys.executable, str(BENCH / "bench_startup.py"), "--runs", "1", "--json", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert res.returncode == 0, res.stderr[-2000:]
+    cases = json.loads(out.read_text())["cases"]
+    assert set(cases) == {"--help", "usage error"}
+    assert all(len(c["runs_s"]) == 1 and c["median_s"] > 0 for c in cases.values())
