@@ -99,7 +99,8 @@ def test_every_layout_selects_the_same_on_the_robot(tmp_path):
     )  # fmt: skip
     assert res.returncode == 0, res.stderr[-3000:]
     res = run(["jaxsel.launch", "-n", "2", "--", *robot, "--out", str(tmp_path / "processes")])
-    assert "wrote" in res.stdout and res.stdout.count("selected ") == 1  # process 0 reports
+    reports = [x for x in res.stdout.splitlines() if x.startswith("selected ")]
+    assert "wrote" in res.stdout and len(reports) == 1  # process 0 reports
     one, devices, processes = (
         json.loads((tmp_path / out / "mask.json").read_text())
         for out in ("one", "devices", "processes")

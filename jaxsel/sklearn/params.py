@@ -26,21 +26,23 @@ from jaxsel.search.config import SelectionConfig, estimator_names
 DEPRECATED = {"k": "n_features_to_select", "judge": "estimator", "fixed_features": "keep_features"}
 
 
-def resolved_options(est, n_features=None) -> dict:
+def resolved_options(est, n_features=None, warn: bool = False) -> dict:
     """``est``'s size, judge and kept columns from the present names, or from a former name
     where only that is set (with a ``FutureWarning``): {"k": None for "auto" or an int,
     "estimator", "keep_features"}. A fraction of ``n_features`` columns needs ``n_features``
-    (in ``fit``; None until then)."""
+    (in ``fit``; None until then). ``warn``: say which former names are set (``fit`` does,
+    once)."""
     given = {}
     for old, new in DEPRECATED.items():
         value = getattr(est, old)
         if value is None:
             continue
-        warnings.warn(
-            f"{old} is deprecated and will be removed in a later release: use {new}",
-            FutureWarning,
-            stacklevel=4,
-        )
+        if warn:
+            warnings.warn(
+                f"{old} is deprecated and will be removed in a later release: use {new}",
+                FutureWarning,
+                stacklevel=3,
+            )
         given[new] = value
     size = est.n_features_to_select
     if "n_features_to_select" in given and size == "auto":

@@ -188,6 +188,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         from jaxsel.run import train_run
 
         self.run_spec()  # the parameters are checked before the data
+        resolved_options(self, warn=True)
         seed = seed_of(self.random_state)
         ds = self.make_dataset(X, y, groups, sample_weight, seed=seed)
         spec = self.run_spec(ds.feature_names, ds.n_features, seed)
