@@ -38,14 +38,16 @@ from jaxsel.run import RunSpec, train_run  # noqa: E402
 from jaxsel.search.config import SelectionConfig  # noqa: E402
 
 
-def run_jaxsel(ds, total_steps: int, selection: SelectionConfig = SelectionConfig()) -> dict:
+def run_jaxsel(
+    ds, total_steps: int, selection: SelectionConfig = SelectionConfig(), teacher: str = "auto"
+) -> dict:
     spec = RunSpec(
         config=TrainConfig(total_steps=total_steps, checkpoint_every=0),
         base=Hyperparams(),
         grid={},
         seeds=[0],
         weights=RewardWeights.default(),
-        reward_config=RewardConfig(seed=0),
+        reward_config=RewardConfig(seed=0, teacher=teacher),
         selection=selection,
     )
     t0 = time.perf_counter()
@@ -118,7 +120,7 @@ def main(argv=None):
     ds = data.robot_dataset(loads, seed=0)
     cap = args.cap_s or (8 if args.smoke else 300 if args.quick else 900)
     jx = (
-        run_jaxsel(ds, 2048, SelectionConfig(starts=2, verify_top=2, polish_fits=2))
+        run_jaxsel(ds, 2048, SelectionConfig(starts=2, verify_top=2, polish_fits=2), "rf")
         if args.smoke
         else run_jaxsel(ds, TrainConfig.total_steps)
     )
