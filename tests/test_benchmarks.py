@@ -169,11 +169,13 @@ def test_bench_refit_times_every_fit(tmp_path):
 
 @pytest.mark.slow  # a fresh process: ~30 s of imports and compiles on 2 cores
 def test_bench_cli_times_a_fresh_process(tmp_path):
-    out = tmp_path / "c.json"
-    _run("bench_cli.py", "--json", out)
+    out, config = tmp_path / "c.json", tmp_path / "rf.toml"
+    config.write_text('[reward_rows]\nteacher = "rf"\n')  # the trial has tests of its own
+    args = ["--conditions", "1", "--total-steps", "512", "--polish-fits", "0", "--config", config]
+    _run("bench_cli.py", "--json", out, "--", *args)
     doc = json.loads(out.read_text())
     (run,) = doc["runs"]
-    assert doc["args"] == ["--conditions", "1", "--total-steps", "512", "--polish-fits", "0"]
+    assert doc["args"] == list(map(str, args))
     assert run["process_s"] > run["train_run_s"] > 0 and run["selected"]
 
 
