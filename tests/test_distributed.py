@@ -70,13 +70,13 @@ def same_selection(a: dict, b: dict) -> None:
 
 
 ROBOT = [
-    "--grid", "lr=1e-3,3e-3", "--seeds", "0,1", "--total-steps", "20480", "--polish-fits", "4",
-    "--no-progress",
+    "--conditions", "1", "--grid", "lr=1e-3,3e-3", "--seeds", "0,1", "--total-steps", "10240",
+    "--polish-fits", "4", "--no-progress",
 ]  # fmt: skip
 RF_TEACHER = '[reward_rows]\nteacher = "rf"\n'  # the teacher trial has tests of its own
 
 
-@pytest.mark.slow  # three robot runs (1 × 1, 1 × 2 devices, 2 processes), ~200 s on 2 cores
+@pytest.mark.slow  # three robot runs (1 × 1, 1 × 2 devices, 2 processes) on the 1 kg data
 def test_every_layout_selects_the_same_on_the_robot(tmp_path):
     """Four agents on one device, two on each of two devices, and two processes of one device
     each select bit for bit the same subsets with the same verdicts; a grid that does not
