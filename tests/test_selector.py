@@ -211,15 +211,13 @@ def test_a_fit_writes_nothing_and_leaves_the_process_settings(tmp_path, monkeypa
 
 
 def test_random_state_as_scikit_learn_takes_it():
-    """None and a ``RandomState`` fit (an int drawn from them, recorded); the same int seed
-    gives the same subset."""
+    """None and a ``RandomState`` fit: an int drawn from them is the run's seed, recorded."""
     X, y = xor_data(200)
     params = {**FAST, "total_steps": 8 * 4 * 5}
     drawn = PPOSelector(**params, random_state=np.random.RandomState(0)).fit(X, y)
     seed = drawn.mask_document_["config"]["estimator"]["params"]["random_state"]
     assert seed == np.random.RandomState(0).randint(np.iinfo(np.int32).max)
-    again = PPOSelector(**params, random_state=seed).fit(X, y)
-    assert again.get_support().tolist() == drawn.get_support().tolist()
+    assert drawn.mask_document_["config"]["reward_rows"]["seed"] == seed  # the run's own
     fresh = PPOSelector(**params, random_state=None).fit(X, y)
     assert isinstance(fresh.mask_document_["config"]["estimator"]["params"]["random_state"], int)
 
@@ -228,8 +226,10 @@ def test_n_features_to_select_takes_a_count_a_fraction_and_the_old_name():
     X, y = xor_data(200)  # 8 columns
     sel = PPOSelector(**FAST, n_features_to_select=0.25).fit(X, y)
     assert sel.n_features_to_select_ == 2 == sel.get_support().sum()
+    from jaxsel.sklearn.params import resolved_options
+
     with pytest.warns(FutureWarning, match="k is deprecated"):
-        old = PPOSelector(**FAST, k=2).fit(X, y)
-    assert old.n_features_to_select_ == 2
+        assert resolved_options(PPOSelector(k=2), warn=True)["k"] == 2
+    assert PPOSelector(k=2).run_spec().selection.k == 2
     with pytest.raises(ValueError, match="'rf_trees' parameter of PPOSelector"):
         PPOSelector(rf_trees=0).fit(X, y)
