@@ -243,6 +243,7 @@ def test_bench_quality_jaxsel_and_its_ablations(tmp_path):
     assert res["summary"]["front_cost"] > 0
 
 
+@pytest.mark.slow  # two fresh processes and the machine line's imports
 def test_bench_startup_times_help_and_a_usage_error(tmp_path):
     out = tmp_path / "s.json"
     res = subprocess.run(

@@ -204,22 +204,22 @@ def test_a_fit_writes_nothing_and_leaves_the_process_settings(tmp_path, monkeypa
         monkeypatch.delenv(name, raising=False)
     filters, cache = list(warnings.filters), jax.config.jax_compilation_cache_dir
     X, y = xor_data(200)
-    PPOSelector(**FAST).fit(X, y)
+    fresh = PPOSelector(**FAST, random_state=None).fit(X, y)  # an int drawn, and recorded
+    assert isinstance(fresh.mask_document_["config"]["estimator"]["params"]["random_state"], int)
     assert list(tmp_path.rglob("*")) == []
     assert warnings.filters == filters
     assert jax.config.jax_compilation_cache_dir == cache
 
 
 def test_random_state_as_scikit_learn_takes_it():
-    """None and a ``RandomState`` fit: an int drawn from them is the run's seed, recorded."""
+    """A ``RandomState`` fits: an int drawn from it is the run's seed, recorded (None: in the
+    test above)."""
     X, y = xor_data(200)
     params = {**FAST, "total_steps": 8 * 4 * 5}
     drawn = PPOSelector(**params, random_state=np.random.RandomState(0)).fit(X, y)
     seed = drawn.mask_document_["config"]["estimator"]["params"]["random_state"]
     assert seed == np.random.RandomState(0).randint(np.iinfo(np.int32).max)
     assert drawn.mask_document_["config"]["reward_rows"]["seed"] == seed  # the run's own
-    fresh = PPOSelector(**params, random_state=None).fit(X, y)
-    assert isinstance(fresh.mask_document_["config"]["estimator"]["params"]["random_state"], int)
 
 
 def test_n_features_to_select_takes_a_count_a_fraction_and_the_old_name():
