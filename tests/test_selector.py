@@ -222,6 +222,7 @@ def test_random_state_as_scikit_learn_takes_it():
     assert drawn.mask_document_["config"]["reward_rows"]["seed"] == seed  # the run's own
 
 
+@pytest.mark.slow  # a fit of its own size
 def test_n_features_to_select_takes_a_count_a_fraction_and_the_old_name():
     X, y = xor_data(200)  # 8 columns
     sel = PPOSelector(**FAST, n_features_to_select=0.25).fit(X, y)

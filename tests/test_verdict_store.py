@@ -137,6 +137,7 @@ def test_a_second_fit_on_the_same_rows_fits_no_forest_and_selects_the_same(
         assert docs[0][key] == docs[1][key]
 
 
+@pytest.mark.slow  # two selector fits
 def test_damaged_store_files_are_skipped_once_and_rewritten(wine, tmp_path):
     """Every store file cut to 100 bytes (a full disk, a copy cut short): the next fit warns
     once, selects what it selected, and leaves readable files behind."""
