@@ -162,6 +162,7 @@ def test_an_add_that_a_null_would_match_is_refused():
     assert rf_polish(noisy, np.array(start), no_null)[0].tolist() == list(better)
 
 
+@pytest.mark.slow  # six tables' selections, ~35 s
 def test_a_pure_noise_table_selects_one_column_and_says_nothing_beats_chance():
     """Ten normal columns, a random label: after a calibration's worth of judged subsets and
     the polish, the best seen rarely clears the null (a false alarm on at most 1 of 6
