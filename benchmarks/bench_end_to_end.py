@@ -120,7 +120,7 @@ def main(argv=None):
     ds = data.robot_dataset(loads, seed=0)
     cap = args.cap_s or (8 if args.smoke else 300 if args.quick else 900)
     jx = (
-        run_jaxsel(ds, 2048, SelectionConfig(starts=2, verify_top=2, polish_fits=2), "rf")
+        run_jaxsel(ds, 2048, SelectionConfig(selection_starts=2, verify_top=2, polish_fits=2), "rf")
         if args.smoke
         else run_jaxsel(ds, TrainConfig.total_steps)
     )

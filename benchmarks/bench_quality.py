@@ -160,7 +160,7 @@ def run_method(
             m = select_from_random_starts(
                 reward,
                 seed=spec.reward_config.seed,
-                n_starts=spec.selection.starts + 2,
+                n_starts=spec.selection.selection_starts + 2,
                 init_p=float(
                     E.start_probability(
                         spec.base.init_p, screened.n_features, spec.config.start_features

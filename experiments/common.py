@@ -79,7 +79,7 @@ class Mode:
                 combos=("1",),
                 methods=("skb",),
                 updates_per_chunk=1,
-                selection=SelectionConfig(starts=2, verify_top=2, polish_fits=2),
+                selection=SelectionConfig(selection_starts=2, verify_top=2, polish_fits=2),
                 reward_config=RewardConfig(seed=0, rf_trees=20, rf_max_fit_rows=1000, teacher="rf"),
                 network=SMOKE_NETWORK,
             )

@@ -274,16 +274,16 @@ def test_config_file_sets_reward_rows_and_selection(tmp_path):
     cfg = tmp_path / "c.toml"
     cfg.write_text(
         "[reward_rows]\nrf_max_fit_rows = 9000\nshrinkage = 0.5\n"
-        "[selection]\nstarts = 4\nverify_top = 3\npolish_fits = 7\nconstant_columns = 'error'\n"
+        "[selection]\nselection_starts = 4\nverify_top = 3\npolish_fits = 7\nconstant_columns = 'error'\n"
     )
     parse = train_cli.build_parser().parse_args
     spec = train_cli.spec_from_args(parse(["--config", str(cfg), "--seed", "5"]))
     assert (spec.reward_config.rf_max_fit_rows, spec.reward_config.shrinkage) == (9000, 0.5)
     assert spec.reward_config.seed == 5
     sel = spec.selection
-    assert (sel.starts, sel.verify_top, sel.polish_fits) == (4, 3, 7)
+    assert (sel.selection_starts, sel.verify_top, sel.polish_fits) == (4, 3, 7)
     assert spec.resolved()["selection"] == {
-        "starts": 4,
+        "selection_starts": 4,
         "verify_top": 3,
         "polish_fits": 7,
         "constant_columns": "error",
@@ -295,6 +295,10 @@ def test_config_file_sets_reward_rows_and_selection(tmp_path):
     assert (spec.selection.polish_fits, spec.selection.constant_columns) == (2, "drop")
     default = train_cli.spec_from_args(parse([]))
     assert default.selection.polish_fits == SelectionConfig.polish_fits
+    cfg.write_text("[selection]\nstarts = 4\n")  # the key's former name: read, with a warning
+    with pytest.warns(FutureWarning, match="selection key starts is now selection_starts"):
+        spec = train_cli.spec_from_args(parse(["--config", str(cfg)]))
+    assert spec.selection.selection_starts == 4
 
 
 @pytest.mark.slow  # a CLI run of its own, ~90 s on 2 cores; the signal reader's tests run by default

@@ -13,7 +13,7 @@ ROOT = Path(__file__).resolve().parent.parent / "jaxsel"
 
 # Bottom up; a name is the part of a module's path after ``jaxsel.`` up to the next dot.
 LAYERS = (
-    ("errors", "bitmask", "progress", "caches", "initializers", "__version__"),
+    ("errors", "bitmask", "progress", "caches", "initializers", "options", "__version__"),
     ("data", "distributed", "groups", "stability", "compile_cache"),
     ("reward",),
     ("env",),

@@ -129,9 +129,9 @@ def test_the_best_of_many_nulls_grows_with_their_number():
 
 
 def test_bad_verdict_settings_are_one_line_errors(cancer):
-    with pytest.raises(JaxselError, match="reward_rows.verdict must be one of"):
+    with pytest.raises(JaxselError, match="^verdict must be one of"):
         RewardConfig(verdict="loo").validate()
-    with pytest.raises(JaxselError, match="reward_rows.verdict_folds must be an integer"):
+    with pytest.raises(JaxselError, match="^verdict_folds must be an integer"):
         RewardConfig(verdict_folds=1).validate()
     X, y = cancer
     order = np.argsort(y[:240], kind="stable")  # 12 blocks, 6 of each class

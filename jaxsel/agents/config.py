@@ -10,6 +10,7 @@ import numbers
 import numpy as np
 
 from jaxsel.errors import JaxselError
+from jaxsel.options import option
 from jaxsel.reward.weights import RewardWeights
 
 # The fields of ``TrainConfig`` that shape the training program (``ppo.make_train``).
@@ -29,29 +30,84 @@ PROGRAM_FIELDS = (
 class TrainConfig:
     """Static settings: changing one recompiles."""
 
-    num_envs: int = 64
-    num_steps: int = 16  # rollout length per update
-    total_steps: int = 81_920  # env steps per agent (rounded up to whole chunks)
-    update_epochs: int = 4
-    num_minibatches: int = 4
-    hidden: tuple = (64, 64)
-    updates_per_chunk: int = 10  # updates per jitted call; RF calibration/checkpoints between
-    anneal_lr: bool = True
-    max_steps: int = 0  # episode step budget; 0 → d + 1
-    init_mode: str = "bernoulli"
-    init_size: int = 0
-    # A Bernoulli start holds init_p·d features on average, at most this many (init_p lowered
-    # to start_features / d on wide data: ``env.start_probability``); 0: no limit.
-    start_features: int = 8
-    # Auto-resets draw from a per-update pool of max(num_envs, 64) scored initial subsets.
-    reset_pool: bool = True
-    calibrate_every: int = 3  # chunks between RF calibrations; 0 disables
-    calibration_subsets: int = 5  # new distinct visited subsets RF-scored per calibration
-    # Stop training once the best RF-judged reward has not risen for this many calibrations
-    # (``run._early_stop``); 0: train all ``total_steps``.
-    patience: int = 0
-    keep_checkpoints: int = 3
-    checkpoint_every: int = 1  # chunks between checkpoints; 0 disables
+    num_envs: int = option(
+        64,
+        help="parallel envs per agent",
+        flag="--num-envs",
+        estimator="num_envs",
+        estimator_default=32,
+    )
+    num_steps: int = option(
+        16,
+        help="rollout length per PPO update",
+        flag="--num-steps",
+        estimator="num_steps",
+        estimator_default=8,
+    )
+    total_steps: int = option(
+        81_920,
+        help="env steps per agent (rounded up to whole chunks)",
+        flag="--total-steps",
+        estimator="total_steps",
+        estimator_default=20_000,
+    )
+    update_epochs: int = option(4, help="PPO epochs over each rollout")
+    num_minibatches: int = option(
+        4,
+        help="minibatches per PPO epoch",
+        estimator_default=2,  # 1 where envs × steps is odd
+    )
+    hidden: tuple = option(
+        (64, 64),
+        help="the policy and value networks' hidden layer sizes",
+        flag="--hidden",
+        estimator="hidden",
+        estimator_default=(64,),
+        metavar="N,N,...",
+    )
+    updates_per_chunk: int = option(
+        10,
+        help="PPO updates per jitted call; calibrations and checkpoints come between calls",
+        estimator_default=5,
+    )
+    anneal_lr: bool = option(True, help="anneal the learning rate linearly to 0")
+    max_steps: int = option(0, help="an episode's step budget; 0: d + 1")
+    init_mode: str = option(
+        "bernoulli", help="an episode's first subset: empty, fixed (init_size) or bernoulli"
+    )
+    init_size: int = option(0, help="the first subset's size with init_mode fixed")
+    start_features: int = option(
+        8,
+        help="a Bernoulli start holds init_p·d features on average, at most this many (init_p "
+        "lowered to start_features / d on wide data: env.start_probability); 0: no limit",
+    )
+    reset_pool: bool = option(
+        True,
+        help="auto-resets draw from a per-update pool of max(num_envs, 64) scored first subsets",
+    )
+    calibrate_every: int = option(
+        3,
+        help="chunks between the judge's calibrations of the reward; 0: none",
+        flag="--calibrate-every",
+        estimator="calibrate_every",
+    )
+    calibration_subsets: int = option(
+        5, help="new distinct visited subsets the judge scores per calibration"
+    )
+    patience: int = option(
+        0,
+        help="stop training once the best judged reward has not risen for this many "
+        "calibrations (metrics.jsonl's last line says so); 0: train every step",
+        flag="--patience",
+        estimator="patience",
+    )
+    keep_checkpoints: int = option(3, help="checkpoints kept in the run folder")
+    checkpoint_every: int = option(
+        1,
+        help="chunks between checkpoints; 0: none",
+        flag="--checkpoint-every",
+        estimator_default=0,  # a fit writes no file
+    )
 
     @property
     def num_chunks(self) -> int:
@@ -85,7 +141,7 @@ class TrainConfig:
             else:
                 ok, kind = isinstance(v, str), "a string"
             if not ok:
-                raise JaxselError(f"train {f.name} must be {kind}, got {v!r}")
+                raise JaxselError(f"{f.name} must be {kind}, got {v!r}", f.name)
         for name in (
             "num_envs",
             "num_steps",
@@ -95,10 +151,13 @@ class TrainConfig:
             "updates_per_chunk",
         ):
             if getattr(self, name) < 1:
-                raise JaxselError(f"{name} must be at least 1, got {getattr(self, name)}")
+                raise JaxselError(f"{name} must be at least 1, got {getattr(self, name)}", name)
         if (self.num_envs * self.num_steps) % self.num_minibatches:
             raise JaxselError(
-                f"num_envs × num_steps ({self.num_envs * self.num_steps}) must divide into {self.num_minibatches} minibatches"
+                f"num_minibatches ({self.num_minibatches}) must divide num_envs × num_steps "
+                f"({self.num_envs * self.num_steps})",
+                "num_minibatches",
+                mentions=("num_envs", "num_steps"),
             )
         for name in (
             "calibrate_every",
@@ -111,14 +170,18 @@ class TrainConfig:
             "start_features",
         ):
             if getattr(self, name) < 0:
-                raise JaxselError(f"{name} must not be negative, got {getattr(self, name)}")
+                raise JaxselError(f"{name} must not be negative, got {getattr(self, name)}", name)
         if not self.hidden or any(h < 1 for h in self.hidden):
-            raise JaxselError(f"hidden layer sizes must be positive, got {self.hidden}")
+            raise JaxselError(f"hidden layer sizes must be positive, got {self.hidden}", "hidden")
         if self.patience and not self.calibrate_every:
-            raise JaxselError("patience counts calibrations: it needs calibrate_every > 0")
+            raise JaxselError(
+                "patience counts calibrations: it needs calibrate_every > 0",
+                "patience",
+                mentions=("calibrate_every",),
+            )
         if self.init_mode not in ("empty", "fixed", "bernoulli"):
             raise JaxselError(
-                f"init_mode must be empty, fixed or bernoulli, got '{self.init_mode}'"
+                f"init_mode must be empty, fixed or bernoulli, got '{self.init_mode}'", "init_mode"
             )
         return self
 
@@ -128,15 +191,17 @@ class Hyperparams:
     """Per-agent PPO hyperparameters (vmappable: ``agents.ppo`` registers the pytree). Defaults
     from the paper: lr 1e-3, clip 0.2, γ 0.95. A plain dataclass, read without JAX."""
 
-    lr: float = 1e-3
-    clip_eps: float = 0.2
-    ent_coef: float = 0.01
-    vf_coef: float = 0.5
-    gamma: float = 0.95
-    gae_lambda: float = 0.95
-    max_grad_norm: float = 0.5
-    clip_final_frac: float = 1.0  # clip range decays linearly to this fraction of clip_eps
-    init_p: float = 0.1  # Bernoulli initial-subset probability
+    lr: float = option(1e-3, help="learning rate", flag="--lr", estimator="lr")
+    clip_eps: float = option(0.2, help="PPO clip range", flag="--clip", estimator="clip")
+    ent_coef: float = option(0.01, help="entropy bonus", flag="--ent-coef", estimator="ent_coef")
+    vf_coef: float = option(0.5, help="value loss weight")
+    gamma: float = option(0.95, help="discount factor", flag="--gamma", estimator="gamma")
+    gae_lambda: float = option(0.95, help="GAE λ")
+    max_grad_norm: float = option(0.5, help="gradient clipping by global norm")
+    clip_final_frac: float = option(
+        1.0, help="the clip range decays linearly to this fraction of clip_eps"
+    )
+    init_p: float = option(0.1, help="a Bernoulli first subset's probability per feature")
     # The agent's own count penalty λ, for a grid over λ (an accuracy–size front); NaN: the
     # reward's (``RewardWeights.count_penalty``). Set by the grid, not by [ppo].
     count_penalty: float = float("nan")

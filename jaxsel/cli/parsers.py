@@ -8,10 +8,10 @@ import dataclasses
 import sys
 from pathlib import Path
 
-from jaxsel.agents.config import REWARD_FIELDS, Hyperparams, TrainConfig, check_lambdas
+from jaxsel.agents.config import REWARD_FIELDS, Hyperparams, check_lambdas
 from jaxsel.errors import JaxselError
-from jaxsel.reward import RewardConfig, RewardWeights
-from jaxsel.search.config import SelectionConfig
+from jaxsel.run.options import sections
+from jaxsel.search.config import FORMER_KEYS
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -29,14 +29,6 @@ GRID_KEYS = {
     "count_penalty": "count_penalty",
 }
 
-# Each section of a config file, and the fields it may set.
-TOML_SECTIONS = {
-    "train": TrainConfig,
-    "ppo": Hyperparams,
-    "reward": RewardWeights,
-    "reward_rows": RewardConfig,
-    "selection": SelectionConfig,
-}
 # Fields a section's class has that the file does not set: --seed sets the reward's seed, the
 # data its task; a grid (or --front) sets an agent's own count penalty.
 NOT_IN_TOML = {"reward_rows": {"seed", "task"}, "ppo": set(REWARD_FIELDS)}
@@ -102,7 +94,7 @@ def toml_keys() -> dict[str, set]:
     """The keys each section of a config file may hold: its class's fields."""
     return {
         section: {f.name for f in dataclasses.fields(cls)} - NOT_IN_TOML.get(section, set())
-        for section, cls in TOML_SECTIONS.items()
+        for section, cls in sections().items()
     }
 
 
@@ -124,7 +116,8 @@ def load_toml(path) -> dict:
             raise JaxselError(
                 f"config file {path}: unknown section [{section}] (use {', '.join(known)})"
             )
-        unknown = sorted(set(values) - known[section])
+        former = set(FORMER_KEYS) if section == "selection" else set()
+        unknown = sorted(set(values) - known[section] - former)
         if unknown:
             raise JaxselError(
                 f"config file {path}: unknown key(s) in [{section}]: {', '.join(unknown)}"

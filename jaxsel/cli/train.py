@@ -12,7 +12,6 @@ from __future__ import annotations
 # scikit-learn are imported (``main`` imports them once the arguments are read).
 import argparse
 import dataclasses
-import json
 import warnings
 from pathlib import Path
 
@@ -25,15 +24,16 @@ from jaxsel.agents.config import (
 )
 from jaxsel.cli.common import ArgumentParser, HelpFormatter, cli_main
 from jaxsel.cli.data_args import add_data_arguments, dataset_from_args
+from jaxsel.cli.options import add_flags, built, given
 from jaxsel.cli.parsers import load_toml, parse_grid, parse_lambdas, parse_seeds
 from jaxsel.errors import JaxselError, JaxselWarning
-from jaxsel.groups import COUNT_BY, load_groups
+from jaxsel.groups import load_groups
 from jaxsel.io.atomic import check_writable
 from jaxsel.progress import BARS
 from jaxsel.reward import RewardConfig, RewardWeights
-from jaxsel.reward.config import CONSTANT_COLUMNS
+from jaxsel.run.options import flag_names
 from jaxsel.run.summary import summary_lines, summary_of
-from jaxsel.search.config import SCREENS, SelectionConfig, flag_names
+from jaxsel.search.config import SelectionConfig
 
 # A library parameter → the flag that sets it, for the one-line errors (``cli_main``); a PPO
 # hyperparameter by every place that sets it.
@@ -41,8 +41,8 @@ FLAGS = flag_names() | {
     "lr": "ppo lr (--lr, grid lr)",
     "clip_eps": "ppo clip_eps (--clip, grid clip)",
     "ent_coef": "ppo ent_coef (--ent-coef, grid ent)",
-    "gamma": "ppo gamma (grid gamma)",
-    "count_penalty": "reward count_penalty (grid count, --front-lambdas)",
+    "gamma": "ppo gamma (--gamma, grid gamma)",
+    "count_penalty": "reward count_penalty (--count-penalty, grid count, --front-lambdas)",
     "out": "--out",
     "resume": "--resume",
     "devices": "--devices",
@@ -129,13 +129,6 @@ def build_parser() -> argparse.ArgumentParser:
         help="seconds to wait for the coordinator and for every process to join",
     )
     run.add_argument(
-        "--polish-fits",
-        type=int,
-        help="budget, in RF fits (~0.4 s each on the robot data; a 10-tree screen counts "
-        "15/105 of one), of the local search that polishes the selected subset; 0: off "
-        f"(default {SelectionConfig.polish_fits})",
-    )
-    run.add_argument(
         "--front",
         action="store_true",
         help="the accuracy–size front: agents for a grid of count penalties (multiples 0…16 of "
@@ -147,103 +140,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="L1,L2,...",
         help="the front's count penalties (implies --front)",
     )
-    run.add_argument(
-        "--front-polish-fits",
-        type=int,
-        help="RF fits of the polish of each front point but the reward's own penalty's, which "
-        "gets --polish-fits (default 0: those points are their agents' verified best, or a "
-        "point's subset that scores better under their penalty)",
-    )
-    run.add_argument(
-        "--keep-features",
-        metavar="A,B,...",
-        help="feature columns every subset holds (never offered to the agent; counted in the "
-        "subset's size and its count penalty)",
-    )
-    run.add_argument(
-        "--k",
-        type=int,
-        help="select exactly K features (K groups with --groups): the candidates brought to K "
-        "and searched by swaps",
-    )
-    run.add_argument(
-        "--groups",
-        metavar="prefix|FILE.json",
-        help="select feature groups whole: 'prefix', one group per signal of a --signals log "
-        "(its '<signal>_' columns), or a JSON file of {name: [columns]} (or a list of column "
-        "lists); other columns stay alone. The agent's actions add a group, every search flips "
-        "groups, mask.json lists the groups chosen",
-    )
-    run.add_argument(
-        "--count-by",
-        choices=COUNT_BY,
-        help="with --groups, what the count penalty counts: each group once, or each of its "
-        "columns (default groups)",
-    )
-    run.add_argument(
-        "--stability",
-        type=int,
-        metavar="B",
-        help="repeat the selection on B block bootstrap resamples of the training rows: each "
-        "feature's selection frequency and Nogueira's stability index in mask.json, "
-        "stability.png (B more runs' time)",
-    )
-    run.add_argument(
-        "--judge",
-        metavar="MODULE:CLASS",
-        help="the classifier that judges subsets (calibration, verification, the polish, the "
-        "test split), e.g. sklearn.ensemble:ExtraTreesClassifier; it has no cheap screen, so "
-        "every move the polish screens is a full fit (default rf: RandomForest)",
-    )
-    run.add_argument(
-        "--judge-params", metavar="JSON", help="the --judge class's parameters, a JSON object"
-    )
-    run.add_argument(
-        "--regression-metric",
-        choices=["r2", "mae"],
-        help="a regression target's reward metric: R², or the MAE skill 1 − MAE / mean |y − ȳ| "
-        "(default r2)",
-    )
-    run.add_argument(
-        "--constant-columns",
-        choices=CONSTANT_COLUMNS,
-        help="a feature column with no variance on the rows it is fitted on (the training "
-        "split or the reward's inner split): leave it out with a warning and list it under "
-        "mask.json's 'dropped', or refuse the table (default drop)",
-    )
-    run.add_argument(
-        "--screen",
-        choices=SCREENS,
-        help="leave out, before the search, the columns whose forest importance does not beat "
-        "that of shadow columns (each column permuted across rows; 3 forests of 200 trees on "
-        "the reward's fit rows): 'auto' on tables of 200 columns or more, 'shadow' always, "
-        "'off' never (default auto)",
-    )
-    run.add_argument(
-        "--size-tolerance",
-        type=float,
-        help="the size rule without --k: the smallest subset the judge scored within this many "
-        "paired standard errors of the best one (1: the one-standard-error rule, 0: the best "
-        "judged subset; default 1)",
-    )
-    hp = ap.add_argument_group("training (defaults from TrainConfig / Hyperparams)")
-    hp.add_argument(
-        "--total-steps", type=int, help=f"env steps per agent (default {TrainConfig.total_steps})"
-    )
-    hp.add_argument(
-        "--num-envs", type=int, help=f"parallel envs per agent (default {TrainConfig.num_envs})"
-    )
-    hp.add_argument(
-        "--patience",
-        type=int,
-        help="stop training once the best RF-judged reward has not risen for N calibrations "
-        "(metrics.jsonl's last line says so; default 0: train every step)",
-    )
-    hp.add_argument("--lr", type=float, help=f"learning rate (default {Hyperparams.lr})")
-    hp.add_argument("--clip", type=float, help=f"PPO clip range (default {Hyperparams.clip_eps})")
-    hp.add_argument(
-        "--ent-coef", type=float, help=f"entropy bonus (default {Hyperparams.ent_coef})"
-    )
+    add_flags(ap.add_argument_group("selection ([selection] in --config)"), "selection")
+    judge = ap.add_argument_group("reward and judge ([reward], [reward_rows] in --config)")
+    add_flags(judge, "reward")
+    add_flags(judge, "reward_rows", skip=("seed",))
+    hp = ap.add_argument_group("training ([train], [ppo] in --config)")
+    add_flags(hp, "train")
+    add_flags(hp, "ppo")
     return ap
 
 
@@ -252,7 +155,7 @@ def spec_from_args(args):
     check_seed(args.seed)
     doc = load_toml(args.config) if args.config else {}
     selection = selection_from(args, doc.get("selection", {}))
-    weights = RewardWeights.default(**doc.get("reward", {}))
+    weights = _section(args, doc, "reward", lambda kw: RewardWeights.default(**kw))
     grid = _grid_from(args, weights)
     if selection.front_polish_fits and "count_penalty" not in grid:
         raise JaxselError("--front-polish-fits polishes a front's points: add --front")
@@ -261,60 +164,46 @@ def spec_from_args(args):
     from jaxsel.run.spec import RunSpec
 
     spec = RunSpec(
-        config=_train_config_from(args, doc.get("train", {})),
-        base=_hyperparams_from(args, doc.get("ppo", {})),
+        config=_section(args, doc, "train", lambda kw: _make(TrainConfig, "train", kw)),
+        base=_section(args, doc, "ppo", _hyperparams),
         grid=grid,
         seeds=parse_seeds(args.seeds) if args.seeds else [args.seed],
         weights=weights,
-        reward_config=_reward_config_from(args, doc.get("reward_rows", {})),
+        reward_config=_section(args, doc, "reward_rows", lambda kw: _reward_config(kw, args.seed)),
         selection=selection,
         devices=1 if args.devices is None else args.devices,
     )
     return spec.validate()
 
 
-def _train_config_from(args, section: dict) -> TrainConfig:
-    train_kw = dict(section)
-    if isinstance(train_kw.get("hidden"), list):
-        train_kw["hidden"] = tuple(train_kw["hidden"])
-    for flag in ("total_steps", "num_envs", "patience"):
-        if getattr(args, flag) is not None:
-            train_kw[flag] = getattr(args, flag)
+def _section(args, doc: dict, section: str, make):
+    """One typed config from the config file's ``section`` with the flags over it."""
+    flagged = given(args, section, skip=("seed",))
+    kw = dict(doc.get(section, {})) | flagged
+    return built(section, make, kw, set(flagged))
+
+
+def _make(cls, section: str, kw: dict):
+    if isinstance(kw.get("hidden"), list):
+        kw = kw | {"hidden": tuple(kw["hidden"])}
     try:
-        config = TrainConfig(**train_kw)
+        config = cls(**kw)
     except TypeError as exc:
-        raise JaxselError(f"bad [train] config: {exc}") from None
-    config.validate()
-    return config
+        raise JaxselError(f"bad [{section}] config: {exc}") from None
+    return config.validate()
 
 
-def _reward_config_from(args, section: dict) -> RewardConfig:
-    reward_rows = dict(section)
-    if args.judge is not None:
-        reward_rows["judge"] = args.judge
-    if args.judge_params is not None:
-        reward_rows["judge_params"] = _json_object(args.judge_params, "--judge-params")
-    if args.regression_metric is not None:
-        reward_rows["regression_metric"] = args.regression_metric
-    if not isinstance(reward_rows.get("judge", "rf"), str):
-        raise JaxselError(
-            f"reward_rows judge must be 'rf' or module:Class, got {reward_rows['judge']!r}"
-        )
-    try:
-        return RewardConfig(**reward_rows, seed=args.seed).validate()
-    except TypeError as exc:
-        raise JaxselError(f"bad [reward_rows] config: {exc}") from None
+def _reward_config(kw: dict, seed: int) -> RewardConfig:
+    if not isinstance(kw.get("judge", "rf"), str):
+        raise JaxselError(f"reward_rows judge must be 'rf' or module:Class, got {kw['judge']!r}")
+    return _make(RewardConfig, "reward_rows", kw | {"seed": seed})
 
 
-def _hyperparams_from(args, section: dict) -> Hyperparams:
-    ppo_kw = dict(section)
-    for flag, field in (("lr", "lr"), ("clip", "clip_eps"), ("ent_coef", "ent_coef")):
-        if getattr(args, flag) is not None:
-            ppo_kw[field] = getattr(args, flag)
-    for k, v in ppo_kw.items():
+def _hyperparams(kw: dict) -> Hyperparams:
+    for k, v in kw.items():
         if isinstance(v, bool) or not isinstance(v, int | float):
             raise JaxselError(f"[ppo] {k} must be a number, got {v!r}")
-    return Hyperparams(**{k: float(v) for k, v in ppo_kw.items()}).validate()
+    return Hyperparams(**{k: float(v) for k, v in kw.items()}).validate()
 
 
 def _grid_from(args, weights: RewardWeights) -> dict:
@@ -334,35 +223,13 @@ def _grid_from(args, weights: RewardWeights) -> dict:
 def selection_from(args, section: dict) -> SelectionConfig:
     """The ``[selection]`` table with the selection flags over it, validated; a refusal names
     the flag where one set the value, else the file's key."""
-    kw = dict(section)
-    flags = flag_names()
-    given = {name for name in flags if getattr(args, name, None) is not None}
-    for name in given:
-        kw[name] = getattr(args, name)
-    if "keep_features" in given:
-        kw["keep_features"] = [n.strip() for n in args.keep_features.split(",") if n.strip()]
-        if not kw["keep_features"]:
-            raise JaxselError("--keep-features needs at least one column name")
-    if "groups" in given and args.groups != "prefix":
-        kw["groups"] = load_groups(args.groups, ())
-    if "count_by" in given and "groups" not in kw:
+    flagged = given(args, "selection")
+    if "groups" in flagged and flagged["groups"] != "prefix":
+        flagged["groups"] = load_groups(flagged["groups"], ())
+    if "count_by" in flagged and "groups" not in (section | flagged):
         raise JaxselError("--count-by says what the count penalty counts of --groups: add --groups")
-    try:
-        return SelectionConfig.from_section(kw)
-    except JaxselError as exc:
-        if exc.param in given:
-            raise exc.renamed(flags) from None
-        raise exc.renamed({exc.param: f"selection {exc.param}"}) from None
-
-
-def _json_object(text: str, flag: str) -> dict:
-    try:
-        value = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise JaxselError(f"{flag} is not valid JSON ({exc.msg} at column {exc.colno})") from None
-    if not isinstance(value, dict):
-        raise JaxselError(f"{flag} must be a JSON object of parameters, got {text!r}")
-    return value
+    kw = dict(section) | flagged
+    return built("selection", SelectionConfig.from_section, kw, set(flagged))
 
 
 def summary_text(doc: dict, out) -> str:

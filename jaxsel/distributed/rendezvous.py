@@ -114,8 +114,8 @@ class _Watchdog:
             who = "process 0 (the coordinator)" if pid == 0 else f"process {pid}"
             sys.stderr.write(
                 f"error: {who} of {self.cluster.num_processes} stopped before the run ended; "
-                "this process stops too (rerun every process with --resume to continue from "
-                "the last checkpoint)\n"
+                "this process stops too (rerun every process, resuming, to continue from the "
+                "last checkpoint)\n"
             )
             sys.stderr.flush()
             os._exit(2)
@@ -191,7 +191,7 @@ def _host_rendezvous(cluster: Cluster) -> dict[int, socket.socket]:
                 _send_line(conn, {"error": problem})
                 for other in peers.values():
                     _send_line(other, {"error": problem})
-                raise JaxselError(problem)
+                raise JaxselError(problem, mentions=HELLO_PARAMS)
             peers[hello["id"]] = conn
         for conn in peers.values():
             _send_line(conn, {"ok": True})
@@ -204,17 +204,21 @@ def _host_rendezvous(cluster: Cluster) -> dict[int, socket.socket]:
     return peers
 
 
+# The parameters a rendezvous refusal names (a command renames them to its flags).
+HELLO_PARAMS = ("num_processes", "process_id")
+
+
 def _check_hello(hello, cluster: Cluster, peers) -> str | None:
     if not isinstance(hello, dict) or not isinstance(hello.get("id"), int):
         return f"something that is not a jaxsel process connected to port {cluster.port + 1}"
     pid, n = hello["id"], hello.get("n")
     if n != cluster.num_processes:
         return (
-            f"mismatched process counts: process {pid} was started with --num-processes {n}, "
+            f"mismatched process counts: process {pid} was started with num_processes {n}, "
             f"process 0 with {cluster.num_processes}"
         )
     if pid in peers or pid == 0:
-        return f"two processes were started with --process-id {pid}"
+        return f"two processes were started with process_id {pid}"
     return None
 
 
@@ -252,7 +256,9 @@ def _join_rendezvous(cluster: Cluster) -> socket.socket:
     if not isinstance(reply, dict) or not reply.get("ok"):
         conn.close()
         problem = reply.get("error") if isinstance(reply, dict) else None
-        raise JaxselError(problem or f"process 0 at {where} closed the rendezvous")
+        raise JaxselError(
+            problem or f"process 0 at {where} closed the rendezvous", mentions=HELLO_PARAMS
+        )
     return conn
 
 

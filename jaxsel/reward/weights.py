@@ -10,6 +10,7 @@ import numbers
 import numpy as np
 
 from jaxsel.errors import JaxselError
+from jaxsel.options import option
 
 
 @dataclasses.dataclass(frozen=True)
@@ -17,12 +18,24 @@ class RewardWeights:
     """Weights of the composite reward (all may vary across agents); a pytree once
     ``reward.composite``, which scores with them, is imported."""
 
-    metric_weights: object  # (4,) w1..w4 for accuracy, precision, recall, F1 ((2,), regression)
-    lambda_cls: float = 1.0  # λ1
-    lambda_count: float = 1.0  # λ2
-    count_penalty: float = 0.004  # λ, per selected feature
-    lambda_corr: float = 1.0  # λ3
-    corr_penalty: float = 0.02  # α
+    metric_weights: object = option(
+        help="w1..w4 on accuracy, precision, recall and F1 (a regression target: R², MAE skill)"
+    )
+    lambda_cls: float = option(1.0, help="λ1, the metrics' weight")
+    lambda_count: float = option(1.0, help="λ2, the count penalty's weight")
+    count_penalty: float = option(
+        0.004,
+        help="λ, the reward's penalty per selected feature",
+        flag="--count-penalty",
+        estimator="count_penalty",
+    )
+    lambda_corr: float = option(1.0, help="λ3, the correlation penalty's weight")
+    corr_penalty: float = option(
+        0.02,
+        help="α, the penalty on the selected features' mean absolute correlation",
+        flag="--corr-penalty",
+        estimator="corr_penalty",
+    )
 
     @classmethod
     def default(cls, **kw):
@@ -37,11 +50,12 @@ class RewardWeights:
             or not sum(w) > 0
         ):
             raise JaxselError(
-                f"reward metric_weights must be 4 non-negative numbers with a positive sum, got {w!r}"
+                f"metric_weights must be 4 non-negative numbers with a positive sum, got {w!r}",
+                "metric_weights",
             )
         for name, v in kw.items():
             if not _non_negative_number(v):
-                raise JaxselError(f"reward {name} must be a non-negative number, got {v!r}")
+                raise JaxselError(f"{name} must be a non-negative number, got {v!r}", name)
         import jax.numpy as jnp
 
         return cls(metric_weights=jnp.asarray(w, dtype=jnp.float32), **kw)

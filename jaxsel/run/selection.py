@@ -25,7 +25,7 @@ def select_stage(run: training.Training, progress: bool = False) -> S.Selection:
             run.env_params(),
             policy_logits(tuple(run.spec.config.hidden)),
             run.seeds,
-            n_random=sel.starts,
+            selection_starts=sel.selection_starts,
             verify_top=sel.verify_top,
             polish_fits=sel.polish_fits,
             progress=bar,

@@ -25,13 +25,13 @@ def feature_scores(reward_sum, count) -> np.ndarray:
         return np.where(count > 0, reward_sum / np.maximum(count, 1), np.nan)
 
 
-def candidate_words(policy, net_params, env_params: E.EnvParams, key, n_random: int):
+def candidate_words(policy, net_params, env_params: E.EnvParams, key, n_starts: int):
     """Greedy final subsets of ``policy`` (``apply(params, obs, n_actions)`` → logits) from
-    the empty set and ``n_random`` Bernoulli(``start_p``) starts (each with the forced
+    the empty set and ``n_starts`` Bernoulli(``start_p``) starts (each with the forced
     features; on wide data capped, ``EnvParams.start_cap``)."""
     d = env_params.n_features
-    starts = jax.random.bernoulli(key, env_params.start_p, (n_random, d))
-    keys = jax.random.split(jax.random.fold_in(key, 1), n_random)
+    starts = jax.random.bernoulli(key, env_params.start_p, (n_starts, d))
+    keys = jax.random.split(jax.random.fold_in(key, 1), n_starts)
     starts = jax.vmap(E.cap_start, in_axes=(0, 0, None))(keys, starts, env_params)
     starts = jnp.concatenate([env_params.with_forced(jnp.zeros((1, d), bool)), starts])
     words = bitmask.pack(starts)
@@ -40,11 +40,11 @@ def candidate_words(policy, net_params, env_params: E.EnvParams, key, n_random: 
 
 
 @functools.lru_cache(maxsize=8)
-def candidates_fn(policy, n_random: int):
+def candidates_fn(policy, n_starts: int):
     """Jitted candidate rollouts of ``policy`` for all agents, built once per policy."""
     return jax.jit(
         jax.vmap(
-            lambda p, k, env_params: candidate_words(policy, p, env_params, k, n_random),
+            lambda p, k, env_params: candidate_words(policy, p, env_params, k, n_starts),
             in_axes=(0, 0, None),
         )
     )

@@ -1,63 +1,134 @@
 """``SelectionConfig``: how a run picks its subset from the trained agents, in one frozen,
 validated place. Its fields are the TOML ``[selection]`` keys and the resolved config's
-``selection`` section; each field's metadata names the ``PPOSelector`` parameter and the
-``python -m jaxsel.train`` flag that set it (``tests/test_config_homes.py`` holds them to it).
+``selection`` section; each is an ``options.option`` with its help, flag and ``PPOSelector``
+parameter.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import numbers
+import warnings
 
 from jaxsel.errors import JaxselError
 from jaxsel.groups import COUNT_BY
+from jaxsel.options import option
 from jaxsel.reward.config import CONSTANT_COLUMNS
 
 SCREENS = ("auto", "shadow", "off")  # ``search.shadow.SCREENS``
 POLISH_FITS = 20  # the polish's judge budget in full fits (``PolishConfig.max_fits``)
-
-
-def _field(default, *, estimator: str | None, flag: str | None, least=None, **kw):
-    """A field with its ``PPOSelector`` parameter and CLI flag (None: there is none) and, for
-    an integer, its least value."""
-    meta = {"estimator": estimator, "flag": flag, "least": least}
-    return dataclasses.field(default=default, metadata=meta, **kw)
+# A former key of the [selection] table → the present one (read, with a warning, one release).
+FORMER_KEYS = {"starts": "selection_starts"}
 
 
 @dataclasses.dataclass(frozen=True)
 class SelectionConfig:
     """The selection stage's settings (``search.select``), the polish's budgets among them."""
 
-    # Random starts for the policy's greedy rollouts (plus the empty set).
-    starts: int = _field(16, estimator="selection_starts", flag=None, least=0)
-    # Candidates per agent re-scored by the judge (2 per agent in a grid).
-    verify_top: int = _field(6, estimator="verify_top", flag=None, least=1)
-    # Judge fits of the local search that polishes the winner (``PolishConfig.max_fits``).
-    polish_fits: int = _field(POLISH_FITS, estimator="polish_fits", flag="--polish-fits", least=0)
-    # A front's other points' polish (the reward's own λ's gets ``polish_fits``): 0 keeps the
-    # front's judge cost near one run's (``docs/decisions.md``).
-    front_polish_fits: int = _field(
-        0, estimator="front_polish_fits", flag="--front-polish-fits", least=0
+    selection_starts: int = option(
+        16,
+        help="random starts of each agent's greedy rollouts (besides the empty set)",
+        flag="--selection-starts",
+        estimator="selection_starts",
+        least=0,
     )
-    # A column flat on the rows it is fitted on: drop it (with a warning) or refuse the table.
-    constant_columns: str = _field("drop", estimator="constant_columns", flag="--constant-columns")
-    # Select exactly k features (k groups with groups); None: as many as pay.
-    k: int | None = _field(None, estimator="n_features_to_select", flag="--k", least=1)
-    # Column names every subset holds, counted in its size.
-    keep_features: tuple = _field((), estimator="keep_features", flag="--keep-features")
-    # The selection repeated on this many block bootstrap resamples; 0: off.
-    stability: int = _field(0, estimator="stability", flag="--stability", least=2)
-    # Feature groups selected whole: "prefix" (one per signal of a signal log) or
-    # {name: [column, ...]}; None: every column alone (``jaxsel.groups``).
-    groups: object = _field(None, estimator="feature_groups", flag="--groups")
-    # What the count penalty counts where there are groups.
-    count_by: str = _field("groups", estimator="count_by", flag="--count-by")
-    # Leave out the columns whose forest importance does not beat shadow columns'
-    # (``search.shadow``) before the search: "auto" on tables of 200 columns or more.
-    screen: str = _field("auto", estimator="screen", flag="--screen")
-    # The size rule's tolerance in paired standard errors: the smallest judged subset within
-    # this many of the best judged one (1: the one-standard-error rule; 0: the best itself).
-    size_tolerance: float = _field(1.0, estimator="size_tolerance", flag="--size-tolerance")
+    verify_top: int = option(
+        6,
+        help="candidates per agent the judge re-scores (2 per agent in a grid)",
+        flag="--verify-top",
+        estimator="verify_top",
+        least=1,
+    )
+    polish_fits: int = option(
+        POLISH_FITS,
+        help="budget, in judge fits (~0.4 s each on the robot data; a 10-tree screen counts "
+        "15/105 of one), of the local search that polishes the selected subset; 0: off",
+        flag="--polish-fits",
+        estimator="polish_fits",
+        least=0,
+    )
+    # 0 keeps a front's judge cost near one run's (``docs/decisions.md``).
+    front_polish_fits: int = option(
+        0,
+        help="judge fits of the polish of each front point but the reward's own penalty's, "
+        "which gets the polish budget (0: those points are their agents' verified best, or a "
+        "point's subset that scores better under their penalty)",
+        flag="--front-polish-fits",
+        estimator="front_polish_fits",
+        least=0,
+    )
+    constant_columns: str = option(
+        "drop",
+        help="a feature column with no variance on the rows it is fitted on (the training "
+        "split or the reward's inner split): leave it out with a warning and list it under "
+        "mask.json's 'dropped', or refuse the table",
+        flag="--constant-columns",
+        estimator="constant_columns",
+        choices=CONSTANT_COLUMNS,
+    )
+    k: int | None = option(
+        None,
+        help="select exactly K features (K groups with groups): the candidates brought to K "
+        "and searched by swaps; unset, the size the evidence supports",
+        flag="--k",
+        estimator="n_features_to_select",
+        estimator_spelling="auto",
+        least=1,
+    )
+    keep_features: tuple = option(
+        (),
+        help="feature columns every subset holds (never offered to the agent; counted in the "
+        "subset's size and its count penalty)",
+        flag="--keep-features",
+        estimator="keep_features",
+        estimator_spelling=None,
+        metavar="A,B,...",
+    )
+    stability: int = option(
+        0,
+        help="repeat the selection on B block bootstrap resamples of the training rows: each "
+        "feature's selection frequency and Nogueira's stability index in mask.json, "
+        "stability.png (B more runs' time); 0: off",
+        flag="--stability",
+        estimator="stability",
+        metavar="B",
+        least=2,
+    )
+    groups: object = option(
+        None,
+        help="select feature groups whole: 'prefix', one group per signal of a --signals log "
+        "(its '<signal>_' columns), or a JSON file of {name: [columns]} (or a list of column "
+        "lists); other columns stay alone. The agent's actions add a group, every search flips "
+        "groups, mask.json lists the groups chosen",
+        flag="--groups",
+        estimator="feature_groups",
+        metavar="prefix|FILE.json",
+    )
+    count_by: str = option(
+        "groups",
+        help="with groups, what the count penalty counts: each group once, or each of its columns",
+        flag="--count-by",
+        estimator="count_by",
+        choices=COUNT_BY,
+    )
+    screen: str = option(
+        "auto",
+        help="leave out, before the search, the columns whose forest importance does not beat "
+        "that of shadow columns (each column permuted across rows; 3 forests of 200 trees on "
+        "the reward's fit rows): 'auto' on tables of 200 columns or more, 'shadow' always, "
+        "'off' never",
+        flag="--screen",
+        estimator="screen",
+        choices=SCREENS,
+    )
+    size_tolerance: float = option(
+        1.0,
+        help="the size rule without a set size: the smallest subset the judge scored within "
+        "this many paired standard errors of the best one (1: the one-standard-error rule, 0: "
+        "the best judged subset)",
+        flag="--size-tolerance",
+        estimator="size_tolerance",
+    )
 
     def validate(self) -> SelectionConfig:
         """Itself, or a ``JaxselError`` naming the field (``param``) that is wrong."""
@@ -98,7 +169,7 @@ class SelectionConfig:
         """The resolved config's ``selection`` section: the fields always recorded, and the
         others where they are set (``front_polish_fits`` with a front)."""
         out = {
-            "starts": self.starts,
+            "selection_starts": self.selection_starts,
             "verify_top": self.verify_top,
             "polish_fits": self.polish_fits,
             "constant_columns": self.constant_columns,
@@ -120,25 +191,19 @@ class SelectionConfig:
     @classmethod
     def from_section(cls, section: dict) -> SelectionConfig:
         """From a TOML ``[selection]`` table (or a resolved config's); unknown keys refused."""
+        kw = dict(section)
+        for old, new in FORMER_KEYS.items():
+            if old in kw and new not in kw:
+                warnings.warn(
+                    f"selection key {old} is now {new}; {old} will not be read in a later release",
+                    FutureWarning,
+                    stacklevel=2,
+                )
+                kw[new] = kw.pop(old)
         known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(section) - known)
+        unknown = sorted(set(kw) - known)
         if unknown:
             raise JaxselError(f"unknown selection key(s): {', '.join(unknown)}")
-        kw = dict(section)
         if isinstance(kw.get("keep_features"), list):
             kw["keep_features"] = tuple(kw["keep_features"])
         return cls(**kw).validate()
-
-
-def estimator_names() -> dict:
-    """Field → the ``PPOSelector`` parameter that sets it."""
-    return {f.name: f.metadata["estimator"] for f in dataclasses.fields(SelectionConfig)}
-
-
-def flag_names() -> dict:
-    """Field → the ``python -m jaxsel.train`` flag that sets it (fields with one)."""
-    return {
-        f.name: f.metadata["flag"]
-        for f in dataclasses.fields(SelectionConfig)
-        if f.metadata["flag"] is not None
-    }

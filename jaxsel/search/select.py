@@ -22,7 +22,7 @@ from jaxsel.groups import FeatureGroups
 from jaxsel.reward.host import Reward
 from jaxsel.reward.metrics import headline, metric_names
 from jaxsel.search.candidates import candidates_fn, feature_scores, hill_climb
-from jaxsel.search.config import POLISH_FITS
+from jaxsel.search.config import POLISH_FITS, SelectionConfig
 from jaxsel.search.evidence import smallest_within_noise
 from jaxsel.search.fixed_size import resize, swap_climb
 from jaxsel.search.group_space import GroupSpace
@@ -52,9 +52,9 @@ def select(
     env_params: E.EnvParams,
     policy,
     seeds,
-    n_random: int = 16,
-    verify_top: int = 6,
-    polish_fits: int = POLISH_FITS,
+    selection_starts: int = SelectionConfig.selection_starts,
+    verify_top: int = SelectionConfig.verify_top,
+    polish_fits: int = SelectionConfig.polish_fits,
     progress=None,
     count_penalties=None,
     k: int | None = None,
@@ -87,7 +87,17 @@ def select(
     to_columns = groups.expand if groups is not None else lambda m: m
     bar.set_postfix_str(f"proxy {'swaps' if k else 'hill-climb'} of every agent's candidates")
     shortlists = _shortlists(
-        reward, runner, env_params, policy, seeds, n_random, verify_top, k, groups, spaces, lams
+        reward,
+        runner,
+        env_params,
+        policy,
+        seeds,
+        selection_starts,
+        verify_top,
+        k,
+        groups,
+        spaces,
+        lams,
     )
     reward.rf_metrics(to_columns(np.concatenate([top for top, _ in shortlists])))
     agents, winners = _verified(shortlists, spaces, lams, bar)
@@ -134,7 +144,7 @@ def _verified(shortlists, spaces, lams, bar) -> tuple[list[dict], dict]:
 
 
 def _shortlists(
-    reward, runner, env_params, policy, seeds, n_random, verify_top, k, groups, spaces, lams
+    reward, runner, env_params, policy, seeds, selection_starts, verify_top, k, groups, spaces, lams
 ) -> list:
     """Each agent's (top candidates by the proxy, candidates seen): its policy's rollouts and
     its best subset, climbed. Each process climbs its own agents' candidates; every process
@@ -143,8 +153,8 @@ def _shortlists(
     d = reward.n_features
     n_agents = len(lams)
     keys = jnp.stack([jax.random.fold_in(jax.random.PRNGKey(int(s)), 7) for s in seeds])
-    cand = candidates_fn(policy, n_random)(runner.params, keys, env_params)
-    cand = np.asarray(cand)  # (A, 1 + n_random, W)
+    cand = candidates_fn(policy, selection_starts)(runner.params, keys, env_params)
+    cand = np.asarray(cand)  # (A, 1 + selection_starts, W)
     best = np.asarray(runner.best_words)  # (A, W)
     width = d if groups is None else groups.n_groups
 

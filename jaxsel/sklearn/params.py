@@ -20,7 +20,8 @@ from jaxsel.agents.config import (
 from jaxsel.errors import JaxselError
 from jaxsel.groups import COUNT_BY
 from jaxsel.reward import RewardConfig, RewardWeights
-from jaxsel.search.config import SelectionConfig, estimator_names
+from jaxsel.run.options import all_options, estimator_names, options_of
+from jaxsel.search.config import FORMER_KEYS, SelectionConfig
 
 # A former parameter name → the present one (kept one release with a ``FutureWarning``).
 DEPRECATED = {"k": "n_features_to_select", "judge": "estimator", "fixed_features": "keep_features"}
@@ -66,21 +67,18 @@ def seed_of(random_state, draw: bool = True) -> int:
 
 def run_spec_of(est, options: dict, seed: int, feature_names=None):
     """The ``RunSpec`` (unvalidated) that ``PPOSelector`` ``est``'s parameters make, its size,
-    judge and kept columns from ``resolved_options`` and its seed from ``seed_of``."""
+    judge and kept columns from ``resolved_options`` and its seed from ``seed_of``; every other
+    field is its parameter's value, or the value ``PPOSelector`` sets (``options``), or the
+    field's default."""
     from jaxsel.run import RunSpec
 
+    batch = est.num_envs * est.num_steps
     config = TrainConfig(
-        num_envs=est.num_envs,
-        num_steps=est.num_steps,
-        total_steps=est.total_steps,
-        num_minibatches=2 if (est.num_envs * est.num_steps) % 2 == 0 else 1,
-        hidden=tuple(est.hidden),
-        updates_per_chunk=5,
-        calibrate_every=est.calibrate_every,
-        patience=est.patience,
-        checkpoint_every=0,
+        **_fields_of(
+            est, "train", hidden=tuple(est.hidden), num_minibatches=2 if batch % 2 == 0 else 1
+        )
     )
-    weights = RewardWeights.default(count_penalty=est.count_penalty, corr_penalty=est.corr_penalty)
+    weights = RewardWeights.default(**_fields_of(est, "reward"))
     grid = {}
     if est.front or est.front_lambdas is not None:
         grid["count_penalty"] = (
@@ -89,35 +87,45 @@ def run_spec_of(est, options: dict, seed: int, feature_names=None):
             else front_lambdas(weights.count_penalty)
         )
     selection = SelectionConfig(
-        starts=est.selection_starts,
-        verify_top=est.verify_top,
-        polish_fits=est.polish_fits,
-        front_polish_fits=est.front_polish_fits,
-        constant_columns=est.constant_columns,
-        screen=est.screen,
-        size_tolerance=est.size_tolerance,
-        k=options["k"],
-        keep_features=fixed_names(options["keep_features"], feature_names),
-        stability=est.stability,
-        groups=group_names(est.feature_groups, est.count_by, feature_names),
-        count_by=est.count_by,
+        **_fields_of(
+            est,
+            "selection",
+            k=options["k"],
+            keep_features=fixed_names(options["keep_features"], feature_names),
+            groups=group_names(est.feature_groups, est.count_by, feature_names),
+        )
     )
     return RunSpec(
         config=config,
-        base=Hyperparams(lr=est.lr, clip_eps=est.clip, ent_coef=est.ent_coef, gamma=est.gamma),
+        base=Hyperparams(**_fields_of(est, "ppo")),
         grid=grid,
         seeds=[seed],
         weights=weights,
         reward_config=RewardConfig(
-            seed=seed,
-            rf_trees=int(est.rf_trees),
-            teacher=est.teacher,
-            judge=options["estimator"],
-            n_jobs=est.n_jobs,
-            regression_metric=est.regression_metric,
+            **_fields_of(
+                est,
+                "reward_rows",
+                seed=seed,
+                judge=options["estimator"],
+                rf_trees=int(est.rf_trees),
+            )
         ),
         selection=selection,
     )
+
+
+def _fields_of(est, section: str, **given) -> dict:
+    """``section``'s fields that ``est`` sets: ``given``, then each field's parameter, then
+    the value ``PPOSelector`` sets where it differs from the field's default."""
+    kw = {}
+    for o in options_of(section):
+        if o.name in given:
+            kw[o.name] = given[o.name]
+        elif o.estimator is not None:
+            kw[o.name] = getattr(est, o.estimator)
+        elif o.differs:
+            kw[o.name] = o.estimator_default
+    return kw
 
 
 def fixed_names(keep_features, feature_names=None) -> tuple:
@@ -189,26 +197,7 @@ def group_names(feature_groups, count_by: str, feature_names=None) -> dict | Non
 ESTIMATOR_NAMES = {k: v for k, v in estimator_names().items() if k != v} | {"judge": "estimator"}
 
 # A CLI run's resolved config, by section and key, for the parameters it records.
-CONFIG_KEYS = {
-    "total_steps": ("train", "total_steps"),
-    "num_envs": ("train", "num_envs"),
-    "num_steps": ("train", "num_steps"),
-    "hidden": ("train", "hidden"),
-    "calibrate_every": ("train", "calibrate_every"),
-    "patience": ("train", "patience"),
-    "lr": ("ppo", "lr"),
-    "clip": ("ppo", "clip_eps"),
-    "ent_coef": ("ppo", "ent_coef"),
-    "gamma": ("ppo", "gamma"),
-    "count_penalty": ("reward", "count_penalty"),
-    "corr_penalty": ("reward", "corr_penalty"),
-    "regression_metric": ("reward_rows", "regression_metric"),
-    "rf_trees": ("reward_rows", "rf_trees"),
-    "teacher": ("reward_rows", "teacher"),
-    "estimator": ("reward_rows", "judge"),
-    "n_jobs": ("reward_rows", "n_jobs"),
-    "random_state": ("reward_rows", "seed"),
-} | {param: ("selection", field) for field, param in estimator_names().items()}
+CONFIG_KEYS = {o.estimator: (o.section, o.name) for o in all_options() if o.estimator is not None}
 
 
 def params_from_config(config: dict, known) -> dict:
@@ -217,6 +206,9 @@ def params_from_config(config: dict, known) -> dict:
     if own is not None:
         params = dict(own)
     else:
+        selection = config.get("selection", {})
+        former = {new: selection[old] for old, new in FORMER_KEYS.items() if old in selection}
+        config = config | {"selection": former | selection}  # a mask of a former release
         params = {
             name: config[section][key]
             for name, (section, key) in CONFIG_KEYS.items()
