@@ -71,6 +71,7 @@ hidden = [32]
 updates_per_chunk = 2
 calibrate_every = 2
 calibration_subsets = 3
+checkpoint_every = 1  # the resume tests kill runs that train for seconds
 
 [reward_rows]
 teacher = "rf"

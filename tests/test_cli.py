@@ -261,6 +261,36 @@ def test_out_folder_of_another_run_is_refused(files, finished):
     assert (finished / "mask.json").read_bytes() == before
 
 
+@pytest.mark.slow  # two runs, ~12 s on 2 cores (the rule itself: the test below); -m slow
+def test_a_run_too_short_for_checkpoints_writes_none_and_a_resume_starts_over(files, tmp_path):
+    """``checkpoint_every = "auto"`` (the default): a run whose training ends within
+    ``CHECKPOINT_AFTER_S`` writes no checkpoint folder; ``--resume`` there starts over, with
+    one line saying so, and selects as the run did."""
+    d, table, _ = files
+    cfg = tmp_path / "auto.toml"
+    cfg.write_text((d / "tiny.toml").read_text().replace("checkpoint_every = 1", ""))
+    out = tmp_path / "short"
+    train(*run_args(table, cfg), "--out", out)
+    assert not (out / "checkpoints").exists()
+    first = load_mask(out / "mask.json")["selected"]
+    again = train(*run_args(table, cfg), "--out", out, "--resume")
+    assert "holds this run but no checkpoint" in again.stderr and "starts over" in again.stderr
+    assert load_mask(out / "mask.json")["selected"] == first
+
+
+def test_the_auto_checkpoint_rule_waits_for_the_training_time(monkeypatch):
+    from jaxsel.agents.config import TrainConfig
+    from jaxsel.run import training
+
+    due = training._checkpoint_rule(TrainConfig(), resumed=False)
+    assert not due(0, False) and not due(7, True)  # well within 30 s: none, not even the last
+    assert training._checkpoint_rule(TrainConfig(), resumed=True)(0, False)
+    monkeypatch.setattr(training, "CHECKPOINT_AFTER_S", 0.0)
+    assert training._checkpoint_rule(TrainConfig(), resumed=False)(0, False)
+    every = training._checkpoint_rule(TrainConfig(checkpoint_every=3), resumed=False)
+    assert [c for c in range(8) if every(c, c == 7)] == [2, 5, 7]
+
+
 def test_resume_without_checkpoint_is_refused(files, tmp_path):
     d, table, cfg = files
     res = train(

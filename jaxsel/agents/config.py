@@ -13,6 +13,9 @@ from jaxsel.errors import JaxselError
 from jaxsel.options import option
 from jaxsel.reward.weights import RewardWeights
 
+# ``checkpoint_every="auto"``: checkpoints once training has run this many seconds.
+CHECKPOINT_AFTER_S = 30.0
+
 # The fields of ``TrainConfig`` that shape the training program (``ppo.make_train``).
 PROGRAM_FIELDS = (
     "num_envs",
@@ -102,11 +105,15 @@ class TrainConfig:
         estimator="patience",
     )
     keep_checkpoints: int = option(3, help="checkpoints kept in the run folder")
-    checkpoint_every: int = option(
-        1,
-        help="chunks between checkpoints; 0: none",
+    checkpoint_every: int | str = option(
+        "auto",
+        help="chunks between checkpoints (for --resume); 0: none; auto: after every chunk once "
+        f"training has run {CHECKPOINT_AFTER_S:g} s, so that a run that trains in seconds "
+        "writes none",
         flag="--checkpoint-every",
         estimator_default=0,  # a fit writes no file
+        metavar="N|auto",
+        least=0,
     )
 
     @property
@@ -128,6 +135,8 @@ class TrainConfig:
     def validate(self):
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
+            if f.name == "checkpoint_every" and v == "auto":
+                continue
             if f.name == "hidden":
                 ok = isinstance(v, tuple | list) and all(
                     isinstance(h, numbers.Integral) and not isinstance(h, bool) for h in v
@@ -135,9 +144,9 @@ class TrainConfig:
                 kind = "a list of layer sizes"
             elif isinstance(f.default, bool):
                 ok, kind = isinstance(v, bool), "true or false"
-            elif isinstance(f.default, int):
+            elif isinstance(f.default, int) or f.name == "checkpoint_every":
                 ok = isinstance(v, numbers.Integral) and not isinstance(v, bool)
-                kind = "an integer"
+                kind = "an integer" if f.name != "checkpoint_every" else "an integer or 'auto'"
             else:
                 ok, kind = isinstance(v, str), "a string"
             if not ok:
@@ -169,7 +178,7 @@ class TrainConfig:
             "patience",
             "start_features",
         ):
-            if getattr(self, name) < 0:
+            if getattr(self, name) != "auto" and getattr(self, name) < 0:
                 raise JaxselError(f"{name} must not be negative, got {getattr(self, name)}", name)
         if not self.hidden or any(h < 1 for h in self.hidden):
             raise JaxselError(f"hidden layer sizes must be positive, got {self.hidden}", "hidden")

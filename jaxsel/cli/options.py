@@ -12,9 +12,16 @@ from jaxsel.options import shown
 from jaxsel.run.options import Option, options_of
 
 
+def _auto_or_int(text: str):
+    """``auto``, or an integer (argparse's usage error names the flag otherwise)."""
+    return text if text == "auto" else int(text)
+
+
 def _flag_type(o: Option):
     if o.choices is not None:
         return str
+    if o.default == "auto" and o.least is not None:
+        return _auto_or_int
     if isinstance(o.default, bool):
         raise TypeError(f"{o.name}: a true/false option has no flag type")
     if isinstance(o.default, int) or o.least is not None:

@@ -27,12 +27,21 @@ logging.getLogger("absl").setLevel(logging.ERROR)
 
 
 class Checkpoints:
+    """A run's checkpoint folder, made on the first save (a run that saves none leaves none)."""
+
     def __init__(self, directory, keep: int = 3):
         self.directory = Path(directory).absolute()
-        self.manager = ocp.CheckpointManager(
-            self.directory,
-            options=ocp.CheckpointManagerOptions(max_to_keep=max(1, keep), create=True),
-        )
+        self.keep = max(1, keep)
+        self._manager = None
+
+    @property
+    def manager(self) -> ocp.CheckpointManager:
+        if self._manager is None:
+            self._manager = ocp.CheckpointManager(
+                self.directory,
+                options=ocp.CheckpointManagerOptions(max_to_keep=self.keep, create=True),
+            )
+        return self._manager
 
     def save(self, step: int, state, host: dict) -> None:
         """Write checkpoint ``step``; on a full disk, the unfinished one is removed (the last
@@ -116,7 +125,8 @@ class Checkpoints:
         self.manager.reload()
 
     def close(self):
-        self.manager.close()
+        if self._manager is not None:
+            self._manager.close()
 
 
 def _storable(x):

@@ -6,18 +6,20 @@ from __future__ import annotations
 
 import json
 import shutil
+import warnings
 from pathlib import Path
 
 from jaxsel import distributed
-from jaxsel.errors import JaxselError
+from jaxsel.errors import JaxselError, JaxselWarning
 from jaxsel.io.atomic import check_writable, write_json, write_text
 
 OWN_FILES = {"mask.json", "metrics.jsonl", "run.json", "checkpoints", "diagnostics"}
 
 
-def prepare_out(out: Path, identity: str, resume: bool, clear: bool = True) -> None:
+def prepare_out(out: Path, identity: str, resume: bool, clear: bool = True) -> bool:
     """Refuse a folder that holds something else; on a fresh start (and with ``clear``) clear
-    this run's own files."""
+    this run's own files. Whether the run resumes: a resume of this run where it wrote no
+    checkpoint (it trained too briefly to need one) starts over, and says so."""
     if out.exists() and not out.is_dir():
         raise JaxselError(f"out {out} exists and is not a folder", "out")
     check_writable(out / "run.json", "out")
@@ -40,28 +42,39 @@ def prepare_out(out: Path, identity: str, resume: bool, clear: bool = True) -> N
                 "choose another folder",
                 "out",
             )
-    if resume:
-        if not (out / "checkpoints").exists():
-            raise JaxselError(f"resume: no checkpoint in {out / 'checkpoints'}", "resume")
-        return
+    if resume and (out / "checkpoints").exists():
+        return True
+    if resume and not marker.exists():
+        raise JaxselError(f"resume: no checkpoint in {out / 'checkpoints'}", "resume")
+    if resume and clear:
+        warnings.warn(
+            f"resume: {out} holds this run but no checkpoint (a run writes them once it has "
+            "trained for a while): it starts over",
+            JaxselWarning,
+            stacklevel=2,
+        )
     if not clear:
-        return
+        return False
     for name in entries:
         p = out / name
         if name in OWN_FILES or name.endswith(".png"):
             shutil.rmtree(p) if p.is_dir() else p.unlink()
+    return False
 
 
-def open_out(out: Path, identity: str, run_doc: dict, resume: bool) -> None:
+def open_out(out: Path, identity: str, run_doc: dict, resume: bool) -> bool:
     """Check the output folder (every process), then clear it and write ``run.json``
-    (``run_doc``, process 0); every process waits for that before going on."""
-    prepare_out(out, identity, resume, clear=False)
+    (``run_doc``, process 0); every process waits for that before going on. Whether the run
+    resumes (``prepare_out``)."""
+    asked = resume
+    resume = prepare_out(out, identity, asked, clear=False)
     distributed.barrier("jaxsel-out-checked")
     if distributed.is_primary():
-        prepare_out(out, identity, resume)
+        prepare_out(out, identity, asked)
         out.mkdir(parents=True, exist_ok=True)
         write_json(out / "run.json", run_doc)
     distributed.barrier("jaxsel-out-written")
+    return resume
 
 
 def append_metrics(out: Path | None, line: dict) -> None:

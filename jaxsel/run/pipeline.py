@@ -70,7 +70,7 @@ def _train_run(dataset, spec, out, resume, progress) -> dict | None:
     identity = spec.identity(fingerprint)
     if out is not None:
         run_doc = {"identity": identity, "config": spec.resolved(), "dataset": fingerprint}
-        open_out(out, identity, run_doc, resume)
+        resume = open_out(out, identity, run_doc, resume)
     primary = distributed.is_primary()
     progress = int(progress) if primary else 0
     with stage("fitting the reward and compiling the agents' start", progress):

@@ -17,7 +17,7 @@ import numpy as np
 
 from jaxsel import bitmask, distributed
 from jaxsel import env as E
-from jaxsel.agents.config import TrainConfig, expand_grid
+from jaxsel.agents.config import CHECKPOINT_AFTER_S, TrainConfig, expand_grid
 from jaxsel.agents.ppo import make_train, rescore
 from jaxsel.errors import JaxselError
 from jaxsel.io.checkpoint import Checkpoints
@@ -140,6 +140,7 @@ def train(
         with stage("compiling the training program", progress):
             chunk_fn.compile(run.runner, run.hps, distributed.replicated(run.env_params()))
     bar = progress_bar(config.num_chunks, run.start_chunk, progress)
+    due = _checkpoint_rule(config, resumed=run.start_chunk > 0)
     for chunk in range(run.start_chunk, config.num_chunks):
         t0 = time.perf_counter()
         run.runner, (metrics, visited) = chunk_fn(
@@ -154,7 +155,7 @@ def train(
         run.lines.append(line)
         append_metrics(out, line)
         last = chunk + 1 == config.num_chunks or "stopped" in line
-        if ckpt is not None and ((chunk + 1) % config.checkpoint_every == 0 or last):
+        if ckpt is not None and due(chunk, last):
             host = {"chunk": chunk + 1, "identity": identity, **run.reward.cache_state()}
             ckpt.save(chunk + 1, run.device_state(), host)
         bar.update(1)
@@ -162,6 +163,26 @@ def train(
         if "stopped" in line:
             break
     bar.close()
+
+
+def _checkpoint_rule(config, resumed: bool):
+    """``due(chunk, last)``: whether to checkpoint after ``chunk``. Every ``checkpoint_every``
+    chunks and after the last; ``"auto"``: after each chunk once training has run
+    ``CHECKPOINT_AFTER_S`` (the slowest process's clock, so that all save together), at once
+    after a resume."""
+    every = config.checkpoint_every
+    if every != "auto":
+        return lambda chunk, last: (chunk + 1) % every == 0 or last
+    start = time.perf_counter()
+    long_enough = [resumed]
+
+    def due(chunk, last):
+        if not long_enough[0]:
+            ran = max(distributed.each_process(time.perf_counter() - start))
+            long_enough[0] = ran >= CHECKPOINT_AFTER_S
+        return long_enough[0]
+
+    return due
 
 
 def calibration_round(run: Training, visited: dict, chunk: int) -> dict:
