@@ -26,9 +26,15 @@ def _doc(test=0.90, test_all=0.95, n_test=400, beats_chance=True, front=False):
     }
     if front:
         doc["front"] = [
-            {"k": k, "rf_test": {"f1": 0.8 + k / 100}, "selected": [f"c{i}" for i in range(k)]}
-            for k in (1, 3, 20)
+            {
+                "k": k,
+                "rf_test": {"f1": 0.8 + k / 100},
+                "selected": ["c1", "c4"] if k == 2 else [f"c{i}" for i in range(k)],
+                "count_penalty": lams,
+            }
+            for k, lams in ((20, [0.0]), (2, [0.004, 0.008]), (1, [0.064]))
         ]
+        doc["config"] = {"reward": {"count_penalty": 0.004}}
     return doc
 
 
@@ -56,7 +62,12 @@ def test_a_subset_below_all_columns_beyond_noise_is_warned_of():
 def test_nothing_beating_chance_and_the_front_are_said_in_short_lines():
     lines = summary_lines(summary_of(_doc(beats_chance=False, front=True)))
     assert any(x.startswith("no column beats chance") for x in lines)
-    front = lines[lines.index("front (k, test macro-F1, columns):") + 1 :]
-    assert [x.split()[0] for x in front] == ["1", "3", "20"]
-    assert "… and 12 more" in front[-1]
+    at = lines.index("front (k, test macro-F1, columns; * the selected point):")
+    front = lines[at + 1 : at + 4]
+    assert [x[2:5].strip() for x in front] == ["20", "2", "1"]
+    assert front[1] == "*   2  0.820  c1, c4"  # the selected point, marked
+    assert not front[0].startswith("*") and not front[2].startswith("*")
+    assert "… and 12 more" in front[0]
+    assert lines[at + 4].startswith("the selected point is the one at the reward's own count")
+    assert "(0.004, one of 4 penalties)" in lines[at + 4]
     assert max(map(len, lines)) <= 300

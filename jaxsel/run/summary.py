@@ -43,10 +43,21 @@ def summary_of(doc: dict) -> dict:
         "beats_chance": size.get("beats_chance"),
     }
     if "front" in doc:
+        own = doc.get("config", {}).get("reward", {}).get("count_penalty")
         out["front"] = [
-            {"k": p["k"], "test": p["rf_test"][head], "selected": p["selected"]}
+            {
+                "k": p["k"],
+                "test": p["rf_test"][head],
+                "selected": p["selected"],
+                "count_penalty": list(p.get("count_penalty", [])),
+                "chosen": p["selected"] == doc["selected"],
+            }
             for p in doc["front"]
         ]
+        out["front_choice"] = {
+            "count_penalty": own,
+            "penalties": sum(len(p["count_penalty"]) for p in out["front"]),
+        }
     return out
 
 
@@ -85,6 +96,19 @@ def summary_lines(s: dict) -> list[str]:
         estimate += f" (all columns {s['search_estimate_all_columns']:.3f})"
     lines.append(f"{estimate}, {s['search_rows']}: optimistic, the search chose on those rows")
     if "front" in s:
-        lines.append(f"front (k, test {metric}, columns):")
-        lines += [f"  {p['k']:>3}  {p['test']:.3f}  {listed(p['selected'])}" for p in s["front"]]
+        lines.append(f"front (k, test {metric}, columns; * the selected point):")
+        lines += [
+            f"{'*' if p.get('chosen') else ' '} {p['k']:>3}  {p['test']:.3f}  "
+            f"{listed(p['selected'])}"
+            for p in s["front"]
+        ]
+        choice = s.get("front_choice") or {}
+        if choice.get("count_penalty") is not None:
+            lines.append(
+                f"the selected point is the one at the reward's own count penalty "
+                f"({choice['count_penalty']:g}, one of {choice['penalties']} penalties); its agent "
+                "trained beside the others, sharing the judge's calibrations, and the judge verified 2 "
+                "candidates per agent (6 for a lone one), so it can differ from a run of that "
+                "penalty alone"
+            )
     return lines
