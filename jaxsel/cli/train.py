@@ -12,6 +12,7 @@ from __future__ import annotations
 # scikit-learn are imported (``main`` imports them once the arguments are read).
 import argparse
 import dataclasses
+import sys
 import warnings
 from pathlib import Path
 
@@ -29,7 +30,7 @@ from jaxsel.cli.parsers import load_toml, parse_grid, parse_lambdas, parse_seeds
 from jaxsel.errors import JaxselError, JaxselWarning
 from jaxsel.groups import load_groups
 from jaxsel.io.atomic import check_writable
-from jaxsel.progress import BARS
+from jaxsel.progress import BARS, STAGES, stage
 from jaxsel.reward import RewardConfig, RewardWeights
 from jaxsel.run.options import flag_names
 from jaxsel.run.summary import summary_lines, summary_of
@@ -253,10 +254,13 @@ def summary_text(doc: dict, out) -> str:
 @cli_main(flags=FLAGS)
 def main(argv=None):
     args = build_parser().parse_args(argv)  # --help and usage errors end here, before JAX
-    import jax
+    # A terminal hears from the run at once; a pipe or a test keeps its one-line errors.
+    shown = STAGES if not args.no_progress and sys.stderr.isatty() else 0
+    with stage("loading JAX and scikit-learn", shown):
+        import jax
 
-    from jaxsel import compile_cache, distributed
-    from jaxsel.run.pipeline import train_run
+        from jaxsel import compile_cache, distributed
+        from jaxsel.run.pipeline import train_run
 
     compile_cache.enable()
     cluster = distributed.cluster_from(
@@ -280,7 +284,9 @@ def main(argv=None):
         )
     out = Path(args.out)
     check_writable(out / "run.json", "out")  # before the data are built
-    dataset = dataset_from_args(args)
+    robot = args.data == "robot" and not args.signals
+    with stage("simulating the robot" if robot else "reading the data", shown):
+        dataset = dataset_from_args(args)
     try:
         doc = train_run(
             dataset, spec, out=out, resume=args.resume, progress=0 if args.no_progress else BARS
