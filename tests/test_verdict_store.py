@@ -156,3 +156,45 @@ def test_damaged_store_files_are_skipped_once_and_rewritten(wine, tmp_path):
     assert sum(issubclass(w.category, JaxselWarning) for w in caught) == 1
     assert again.get_support().tolist() == first.get_support().tolist()
     assert all(VS.load(f) for f in files)  # rewritten whole
+
+
+SHARED_FIT = """
+import sys
+import numpy as np
+from sklearn.datasets import load_breast_cancer
+from jaxsel import PPOSelector
+X, y = load_breast_cancer(return_X_y=True)
+sel = PPOSelector(
+    teacher="rf", total_steps=1024, num_envs=16, num_steps=8, hidden=(16,), calibrate_every=2,
+    selection_starts=3, verify_top=2, polish_fits=4, rf_trees=20, cache_dir=sys.argv[1],
+).fit(X, y)
+print("support", np.flatnonzero(sel.get_support()).tolist())
+"""
+
+
+@pytest.mark.slow  # two fits at once and a third, ~60 s on 2 cores; -m slow
+def test_two_fits_sharing_a_cache_folder_at_once_both_finish_and_select_alike(tmp_path):
+    """Two processes fill one cache folder (verdicts and compiled programs) together; both
+    finish and select alike, and a third fit reads what they left without a warning."""
+    import os
+    import subprocess
+    import sys
+
+    shared = tmp_path / "cache"
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("JAX_", "JAXSEL_"))}
+    env["JAX_PLATFORMS"] = "cpu"
+    cmd = [sys.executable, "-W", "error::jaxsel.errors.JaxselWarning", "-c", SHARED_FIT]
+    procs = [
+        subprocess.Popen([*cmd, str(shared)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True, env=env)
+        for _ in range(2)
+    ]  # fmt: skip
+    outs = [p.communicate(timeout=600) for p in procs]
+    for p, (_, err) in zip(procs, outs, strict=True):
+        assert p.returncode == 0, err[-2000:]
+    supports = [next(x for x in out.splitlines() if x.startswith("support")) for out, _ in outs]
+    assert supports[0] == supports[1]
+    assert list((shared / "verdicts").glob("*.npz")) and any((shared / "xla").iterdir())
+    third = subprocess.run([*cmd, str(shared)], capture_output=True, text=True, env=env)
+    assert third.returncode == 0, third.stderr[-2000:]
+    assert supports[0] in third.stdout
