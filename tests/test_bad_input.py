@@ -370,6 +370,34 @@ def test_all_checkpoints_corrupt(tmp_path):
         Checkpoints(tmp_path / "ck").restore_latest({"a": np.zeros(3)})
 
 
+def test_a_checkpoint_the_disk_has_no_room_for_is_refused_before_orbax_writes(
+    tmp_path, monkeypatch
+):
+    """The free space is checked against the largest finished checkpoint before a save: too
+    little, and nothing is written, the last finished one kept, the message names it."""
+    import collections
+    import shutil
+
+    from jaxsel.errors import StorageError
+    from jaxsel.io import checkpoint
+
+    ck = checkpoint.Checkpoints(tmp_path / "ck", keep=3)
+    ck.save(1, {"a": np.zeros(1000)}, {"chunk": 1})
+    size = checkpoint._bytes_under(tmp_path / "ck" / "1")
+    usage = collections.namedtuple("usage", "total used free")
+    monkeypatch.setattr(shutil, "disk_usage", lambda _: usage(0, 0, size))  # not 1.5× of it
+    with pytest.raises(StorageError, match=r"checkpoint 2 in .*; checkpoint 1 is kept"):
+        ck.save(2, {"a": np.ones(1000)}, {"chunk": 2})
+    assert sorted(p.name for p in (tmp_path / "ck").iterdir()) == ["1"]
+    fresh = checkpoint.Checkpoints(tmp_path / "new")
+    with pytest.raises(StorageError, match=r"no checkpoint was finished"):
+        fresh.save(1, {"a": np.ones(10**6)}, {"chunk": 1})  # 8 MB of state, a few kB free
+    assert not (tmp_path / "new").exists()
+    monkeypatch.setattr(shutil, "disk_usage", lambda _: usage(0, 0, 10 * size + (1 << 20)))
+    ck.save(2, {"a": np.ones(1000)}, {"chunk": 2})
+    assert checkpoint.finished_steps(tmp_path / "ck") == [2, 1]
+
+
 def test_a_full_disk_keeps_the_last_checkpoint_and_says_so_in_one_line(tmp_path, capsys):
     """A checkpoint that cannot be written for lack of space: its unfinished folder removed,
     the last finished one kept (and restorable), one line naming the folder, exit code 1."""

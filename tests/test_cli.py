@@ -274,7 +274,10 @@ def test_a_run_too_short_for_checkpoints_writes_none_and_a_resume_starts_over(fi
     assert not (out / "checkpoints").exists()
     first = load_mask(out / "mask.json")["selected"]
     again = train(*run_args(table, cfg), "--out", out, "--resume")
-    assert "holds this run but no checkpoint" in again.stderr and "starts over" in again.stderr
+    assert (
+        "holds this run but no finished checkpoint" in again.stderr
+        and "starts over" in again.stderr
+    )
     assert load_mask(out / "mask.json")["selected"] == first
 
 

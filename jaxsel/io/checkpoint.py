@@ -12,6 +12,8 @@ global arrays, process 0 the rest, and a restore puts the agents back on the sam
 
 from __future__ import annotations
 
+import contextlib
+import json
 import logging
 import shutil
 from pathlib import Path
@@ -24,6 +26,9 @@ from jaxsel import distributed
 from jaxsel.errors import JaxselError, StorageError, no_space
 
 logging.getLogger("absl").setLevel(logging.ERROR)
+
+# A checkpoint is refused where the disk has less room than this many times its expected size.
+SPACE_MARGIN = 1.5
 
 
 class Checkpoints:
@@ -48,6 +53,7 @@ class Checkpoints:
         finished ones stay, for ``--resume`` once there is space) and a ``StorageError``
         names the folder."""
         state = jax.tree_util.tree_map(_storable, state)
+        self._check_space(step, state, host)
         absl_logger = logging.getLogger("absl")
         level = absl_logger.level
         absl_logger.setLevel(logging.CRITICAL)  # orbax's writer threads log each failure
@@ -63,13 +69,44 @@ class Checkpoints:
         except Exception as exc:
             if not no_space(exc):
                 raise
+            level = logging.CRITICAL  # the writer threads still failing stay quiet
+            self._abandon()
             self._remove_unfinished()
-            raise StorageError(
-                f"no space left on the device for checkpoint {step} in {self.directory}; "
-                "the last finished checkpoint is kept: free space and resume the run"
-            ) from None
+            raise self._no_space(step) from None
         finally:
             absl_logger.setLevel(level)
+
+    def _check_space(self, step: int, state, host: dict) -> None:
+        """Refuse, before orbax starts writing, a checkpoint the disk has no room for (the
+        largest finished one's size, or the state's bytes, with a margin): a writer that runs
+        out of space mid-save leaves its threads reporting tracebacks after the error."""
+        need = max(
+            [_bytes_under(self.directory / str(s)) for s in finished_steps(self.directory)]
+            + [sum(np.asarray(x).nbytes for x in jax.tree_util.tree_leaves(state))]
+        )
+        need = int(need * SPACE_MARGIN) + len(json.dumps(host, default=str)) + (1 << 16)
+        where = self.directory
+        while not where.exists():
+            where = where.parent
+        if shutil.disk_usage(where).free < need:
+            raise self._no_space(step)
+
+    def _no_space(self, step: int) -> StorageError:
+        kept = [s for s in finished_steps(self.directory) if s != step]
+        where = (
+            f"checkpoint {max(kept)} is kept: free space and resume the run"
+            if kept
+            else "no checkpoint was finished: free space and resume (it starts over)"
+        )
+        return StorageError(
+            f"no space left on the device for checkpoint {step} in {self.directory}; " + where
+        )
+
+    def _abandon(self) -> None:
+        """Close the manager after a failed save, waiting for its writer threads to end."""
+        with contextlib.suppress(Exception):
+            self._manager.close()
+        self._manager = None
 
     def _remove_unfinished(self) -> None:
         if distributed.is_primary():
@@ -127,6 +164,20 @@ class Checkpoints:
     def close(self):
         if self._manager is not None:
             self._manager.close()
+
+
+def _bytes_under(folder: Path) -> int:
+    return sum(p.stat().st_size for p in folder.rglob("*") if p.is_file())
+
+
+def finished_steps(directory: Path) -> list[int]:
+    """The steps of the finished checkpoints in ``directory`` (orbax's step folders), newest
+    first; none where it does not exist."""
+    if not Path(directory).is_dir():
+        return []
+    return sorted(
+        (int(p.name) for p in Path(directory).iterdir() if p.name.isdigit()), reverse=True
+    )
 
 
 def _storable(x):

@@ -12,6 +12,7 @@ from pathlib import Path
 from jaxsel import distributed
 from jaxsel.errors import JaxselError, JaxselWarning
 from jaxsel.io.atomic import check_writable, write_json, write_text
+from jaxsel.io.checkpoint import finished_steps
 
 OWN_FILES = {"mask.json", "metrics.jsonl", "run.json", "checkpoints", "diagnostics"}
 
@@ -42,14 +43,14 @@ def prepare_out(out: Path, identity: str, resume: bool, clear: bool = True) -> b
                 "choose another folder",
                 "out",
             )
-    if resume and (out / "checkpoints").exists():
+    if resume and finished_steps(out / "checkpoints"):
         return True
     if resume and not marker.exists():
         raise JaxselError(f"resume: no checkpoint in {out / 'checkpoints'}", "resume")
     if resume and clear:
         warnings.warn(
-            f"resume: {out} holds this run but no checkpoint (a run writes them once it has "
-            "trained for a while): it starts over",
+            f"resume: {out} holds this run but no finished checkpoint (a run writes them once "
+            "it has trained for a while): it starts over",
             JaxselWarning,
             stacklevel=2,
         )
