@@ -243,8 +243,8 @@ def test_bench_quality_jaxsel_and_its_ablations(tmp_path):
     assert res["summary"]["front_cost"] > 0
 
 
-@pytest.mark.slow  # two fresh processes and the machine line's imports
-def test_bench_startup_times_help_and_a_usage_error(tmp_path):
+@pytest.mark.slow  # three fresh processes and the machine line's imports
+def test_bench_startup_times_help_a_usage_error_and_a_runs_first_line(tmp_path):
     out = tmp_path / "s.json"
     res = subprocess.run(
         [sys.executable, str(BENCH / "bench_startup.py"), "--runs", "1", "--json", str(out)],
@@ -254,5 +254,5 @@ def test_bench_startup_times_help_and_a_usage_error(tmp_path):
     )
     assert res.returncode == 0, res.stderr[-2000:]
     cases = json.loads(out.read_text())["cases"]
-    assert set(cases) == {"--help", "usage error"}
+    assert set(cases) == {"--help", "usage error", "first line of a run"}
     assert all(len(c["runs_s"]) == 1 and c["median_s"] > 0 for c in cases.values())
