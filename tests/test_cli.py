@@ -3,6 +3,7 @@ determinism, and refusals with exit code 2."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -382,3 +383,27 @@ def test_help_and_a_usage_error_answer_before_jax_and_scikit_learn(argv):
     )
     res = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=60)
     assert res.stderr.strip().splitlines()[-1] == f"{0 if argv == ['--help'] else 2} []"
+
+
+def test_a_terminal_hears_from_a_run_at_once_and_a_pipe_keeps_one_line_errors(tmp_path, capsys):
+    """On a terminal the run names each stage before JAX is imported; on a pipe (or with
+    ``--no-progress``) a refusal is the error line alone."""
+    import io
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    argv = ["--data", str(tmp_path / "missing.csv"), "--out", str(tmp_path / "o")]
+    terminal = Terminal()
+    with pytest.raises(SystemExit), contextlib.redirect_stderr(terminal):
+        train_cli.main(argv)
+    lines = terminal.getvalue().splitlines()
+    assert lines[0].startswith("loading JAX and scikit-learn … ") and lines[0].endswith(" s")
+    assert lines[1].startswith("reading the data … ")
+    assert lines[-1].startswith("error: ") and "missing.csv" in lines[-1]
+    capsys.readouterr()
+    with pytest.raises(SystemExit):
+        train_cli.main(argv)
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("error: ")
