@@ -5,6 +5,7 @@ module reaches for another module's private name."""
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 import pytest
@@ -103,3 +104,30 @@ def test_the_layer_check_catches_an_upward_import(tmp_path, bad):
     path.write_text(bad + "\n")
     ((_, module, name),) = list(_imports(path))
     assert RANK[_part(module, name)] > RANK["reward"]
+
+
+def _message_texts(call: ast.Call):
+    for arg in call.args:
+        for node in ast.walk(arg):
+            if isinstance(node, ast.Constant) and isinstance(node.value, str):
+                yield node.value
+
+
+def test_no_library_error_or_warning_spells_a_command_line_flag():
+    """A library refusal names the Python parameter; only ``jaxsel.cli`` speaks of flags
+    (``JaxselError.renamed``). ``--xla_…`` is XLA's own flag, named for the CPU device count."""
+    flag = re.compile(r"(?<![\w-])--(?!xla_)[a-z][a-z-]*")
+    found = []
+    for path, own in _modules():
+        if own == "cli":
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if not isinstance(node, ast.Call):
+                continue
+            name = getattr(node.func, "id", None) or getattr(node.func, "attr", None)
+            if name not in ("JaxselError", "StorageError", "warn", "write"):
+                continue
+            for text in _message_texts(node):
+                if flag.search(text):
+                    found.append(f"{path.relative_to(ROOT.parent)}:{node.lineno}: {text!r}")
+    assert not found, "\n".join(found)
