@@ -82,13 +82,14 @@ class Checkpoints:
         out of space mid-save leaves its threads reporting tracebacks after the error."""
         need = max(
             [_bytes_under(self.directory / str(s)) for s in finished_steps(self.directory)]
-            + [sum(np.asarray(x).nbytes for x in jax.tree_util.tree_leaves(state))]
+            + [sum(getattr(x, "nbytes", 0) for x in jax.tree_util.tree_leaves(state))]
         )
         need = int(need * SPACE_MARGIN) + len(json.dumps(host, default=str)) + (1 << 16)
         where = self.directory
         while not where.exists():
             where = where.parent
-        if shutil.disk_usage(where).free < need:
+        room = shutil.disk_usage(where).free >= need
+        if min(distributed.each_process(float(room))) < 1:  # every process refuses together
             raise self._no_space(step)
 
     def _no_space(self, step: int) -> StorageError:
