@@ -72,6 +72,7 @@ The run ends with the columns selected and the test score to trust; mask.json ho
 def build_parser() -> argparse.ArgumentParser:
     ap = ArgumentParser(
         prog="python -m jaxsel.train",
+        usage="%(prog)s [--data FILE | --signals FILE] [--out DIR] [options]",
         description=__doc__.split("\n\n")[0].split(": ", 1)[1],
         formatter_class=HelpFormatter,
         epilog=EXAMPLES,
