@@ -69,9 +69,11 @@ def same_selection(a: dict, b: dict) -> None:
     assert a["metrics"] == b["metrics"]  # the verdicts travel bit for bit
 
 
+# 4 agents on the 1 kg data, short and with a small forest: a run ~27 s on 2 cores (65 s at
+# 10,240 steps and 100 trees); the four agents still end on different subsets.
 ROBOT = [
-    "--conditions", "1", "--grid", "lr=1e-3,3e-3", "--seeds", "0,1", "--total-steps", "10240",
-    "--polish-fits", "4", "--no-progress",
+    "--conditions", "1", "--grid", "lr=1e-3,3e-3", "--seeds", "0,1", "--total-steps", "4096",
+    "--rf-trees", "40", "--polish-fits", "4", "--no-progress",
 ]  # fmt: skip
 RF_TEACHER = '[reward_rows]\nteacher = "rf"\n'  # the teacher trial has tests of its own
 
