@@ -4,6 +4,7 @@ in ``mask.json``'s provenance."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -123,3 +124,42 @@ def test_on_a_parity_the_trial_keeps_the_teacher():
     assert got["rf_reward_teacher_best"] > 0.75 > 0.6 > got["rf_reward_proxy_best"], got
     assert rw.teacher is not None and rw.target == "teacher"
     assert not rw.teacher_cache  # the map learns from the agents' subsets, not the trial's climb
+
+
+@pytest.mark.slow  # three short runs, ~17 s on 2 cores; -m slow
+def test_a_second_run_on_the_same_rows_takes_the_trials_outcome_from_the_store(
+    tmp_path, monkeypatch
+):
+    """The trial's choice is kept beside the verdict store: a run on the same rows and settings
+    takes it (a loser's network is not even trained), selects as the first did, and a change
+    of a setting the trial reads (the count penalty) runs the trial again."""
+    from jaxsel.agents.config import Hyperparams, TrainConfig
+    from jaxsel.reward import RewardWeights, verdict_store
+    from jaxsel.run import RunSpec, train_run
+    from jaxsel.search.config import SelectionConfig
+
+    X, y = make_classification(300, 6, n_informative=3, n_redundant=0, random_state=0)
+    ds = data.from_arrays(X.astype(np.float32), y, seed=0)
+    spec = RunSpec(
+        config=TrainConfig(num_envs=8, num_steps=4, total_steps=64, num_minibatches=2,
+                           hidden=(16,), updates_per_chunk=2, calibrate_every=0,
+                           checkpoint_every=0),
+        base=Hyperparams(),
+        grid={},
+        seeds=[0],
+        weights=RewardWeights.default(),
+        reward_config=RewardConfig(teacher="auto", teacher_steps=1, rf_trees=10),
+        selection=SelectionConfig(selection_starts=2, verify_top=2, polish_fits=2),
+    )  # fmt: skip
+    monkeypatch.setenv(verdict_store.ENV, str(tmp_path / "verdicts"))
+    first = train_run(ds, spec, progress=0)
+    again = train_run(ds, spec, progress=0)
+    other = dataclasses.replace(spec, weights=RewardWeights.default(count_penalty=0.01))
+    third = train_run(ds, other, progress=0)
+    trial = first["provenance"]["teacher"]["trial"]
+    assert "from_store" not in trial and trial["chosen"] == "rf"  # one step: it learnt nothing
+    kept = again["provenance"]["teacher"]
+    assert kept["trial"] == trial | {"from_store": True} and kept["training_seconds"] == 0.0
+    assert again["selected"] == first["selected"] and again["metrics"] == first["metrics"]
+    assert "from_store" not in third["provenance"]["teacher"]["trial"]
+    assert len(list((tmp_path / "verdicts").glob("trial-*.json"))) == 2

@@ -155,9 +155,12 @@ def add(path: Path, key: tuple[int, int, bytes], row) -> None:
 
 
 def _prune(folder: Path) -> None:
+    """Keep the ``MAX_FILES`` newest store files, and as many kept trial outcomes
+    (``search.teacher_trial.keep_trial``)."""
     try:
-        files = sorted(folder.glob("*.npz"), key=lambda p: p.stat().st_mtime)
-        for old in files[:-MAX_FILES]:
-            old.unlink()
+        for pattern in ("*.npz", "trial-*.json"):
+            files = sorted(folder.glob(pattern), key=lambda p: p.stat().st_mtime)
+            for old in files[:-MAX_FILES]:
+                old.unlink()
     except OSError:
         return

@@ -27,7 +27,7 @@ from jaxsel.reward.calibrate import calibrate, visited_masks
 from jaxsel.reward.host import Reward
 from jaxsel.run.inputs import RunInputs
 from jaxsel.search.polish import best_judged
-from jaxsel.search.teacher_trial import teacher_trial
+from jaxsel.search.teacher_trial import keep_trial, stored_trial, teacher_trial
 
 CURVE_KEYS = ("episodes", "episode_return", "value_loss", "n_features", "jaccard")
 
@@ -71,11 +71,20 @@ def build(inputs: RunInputs) -> Training:
         dataset, spec.weights, spec.reward_config, forced=inputs.forced, count_weights=count_weights
     )
     teacher = None
-    if reward.teacher_mode != "rf":
+    seed = spec.reward_config.seed
+    kept = stored_trial(reward, seed) if reward.teacher_mode == "auto" else None
+    if kept is not None and kept["chosen"] == "rf":  # it lost on these rows: no network
+        reward.drop_teacher()
+        teacher = {"training_seconds": 0.0, "trial": kept}
+    elif reward.teacher_mode != "rf":
         reward.masked_network()  # trained before the trial, so its seconds are its own
         teacher = {"training_seconds": round(reward.teacher_seconds, 3)}
-        if reward.teacher_mode == "auto":
-            teacher["trial"] = teacher_trial(reward, spec.reward_config.seed)
+        if kept is not None:
+            reward.adopt_teacher()
+            teacher["trial"] = kept
+        elif reward.teacher_mode == "auto":
+            teacher["trial"] = teacher_trial(reward, seed)
+            keep_trial(reward, seed, teacher["trial"])
     hps, seeds, grid_rows = expand_grid(spec.base, spec.grid, spec.seeds)
     env_base = E.EnvParams(
         reward=reward.params,

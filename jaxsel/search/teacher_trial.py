@@ -5,7 +5,9 @@ the proxy's, and the judge scores the best few of each with the rows' roles swap
 on the fit rows), so that neither side is credited for its luck on the rows it was chosen on.
 The network stays the calibration's target only where its best beats the proxy's by more than
 ``MARGIN``; elsewhere it is dropped and the run goes on as with ``teacher="rf"``. The trial's
-verdicts are not cached, so that no later search starts from them (docs/decisions.md).
+verdicts are not cached, so that no later search starts from them (docs/decisions.md); its
+outcome is, beside the judge's verdict store (``stored_trial``): a later run on the same rows
+and settings takes the choice without the trial, or the network's training where it lost.
 
 Why a climb and not an agreement score: where the network matters (a parity of three columns,
 invisible to the Gaussian proxy and to every single column), the subsets the agents visit
@@ -16,10 +18,14 @@ sees the interaction finds the third.
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import time
 
 import numpy as np
 
+from jaxsel.io.atomic import write_json
+from jaxsel.reward import verdict_store
 from jaxsel.reward.host import Reward
 from jaxsel.search.candidates import climb, hill_climb
 
@@ -76,3 +82,59 @@ def teacher_trial(reward: Reward, seed: int) -> dict:
         "rf_reward_proxy_best": round(rf_proxy, 6),
         "seconds": round(time.perf_counter() - t0, 3),
     }
+
+
+def trial_path(reward: Reward, seed: int):
+    """Where the trial's outcome on ``reward``'s rows and settings is kept: beside the judge's
+    verdict store (None where there is none). The key holds every input of the trial: the rows
+    (the proxy's, the network's, the judge's), the reward's settings but its jobs, the weights
+    and penalties, the kept features and group counts, the trial's constants and seed, and the
+    versions of the libraries that train the network."""
+    store = reward.judge.store_path
+    if store is None:
+        return None
+    import flax
+    import jax
+    import optax
+
+    rc = dataclasses.asdict(reward.config) | {"n_jobs": None, "judge": str(reward.config.judge)}
+    w = reward.weights
+    settings = {
+        "judge": store.stem,
+        "config": repr(sorted(rc.items())),
+        "weights": [float(x) for x in np.ravel(w.metric_weights)]
+        + [float(getattr(w, f)) for f in ("lambda_cls", "lambda_count", "count_penalty")]
+        + [float(getattr(w, f)) for f in ("lambda_corr", "corr_penalty")],
+        "forced": np.flatnonzero(reward.forced).tolist(),
+        "count_weights": None
+        if reward.params.count_weights is None
+        else np.asarray(reward.params.count_weights, np.float64).round(12).tolist(),
+        "trial": [STARTS, START_FEATURES, JUDGED, ROUNDS, MARGIN, int(seed)],
+        "versions": [jax.__version__, flax.__version__, optax.__version__],
+    }
+    arrays = (reward.X_fit, reward.y_fit, reward.X_val, reward.y_val)
+    arrays += (reward.X_rf_val, reward.y_rf_val, reward.w_fit, reward.w_val)
+    return store.parent / f"trial-{verdict_store.judge_key(arrays, settings)}.json"
+
+
+def stored_trial(reward: Reward, seed: int) -> dict | None:
+    """The trial's outcome a run on the same rows and settings kept, or None."""
+    path = trial_path(reward, seed)
+    try:
+        doc = json.loads(path.read_text()) if path is not None and path.exists() else None
+    except (OSError, ValueError):
+        return None  # unreadable: the trial runs again and rewrites it
+    if not isinstance(doc, dict) or doc.get("chosen") not in ("masked_net", "rf"):
+        return None
+    return doc | {"from_store": True}
+
+
+def keep_trial(reward: Reward, seed: int, outcome: dict) -> None:
+    """Keep ``outcome`` for later runs on the same rows and settings (a store that cannot be
+    written is skipped, as the verdicts' is)."""
+    path = trial_path(reward, seed)
+    if path is not None:
+        try:
+            write_json(path, outcome)
+        except OSError:
+            pass
