@@ -50,7 +50,7 @@ def spec(config=TINY, grid=None, seeds=(0,), devices=1):
         grid=parse_grid(grid),
         seeds=list(seeds),
         weights=RewardWeights.default(),
-        reward_config=RewardConfig(),
+        reward_config=RewardConfig(teacher="rf"),  # the trial has tests of its own
         selection=SelectionConfig(polish_fits=8),
         devices=devices,
     )

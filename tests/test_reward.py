@@ -129,7 +129,9 @@ def test_a_subsets_proxy_reward_does_not_depend_on_the_call(cancer_reward):
     masks = rng.random((2 * PROXY_CHUNK + 5, cancer_reward.n_features)) < 0.3
     together = cancer_reward.proxy(masks)
     assert together["reward"].shape == (len(masks),)
-    for i in range(len(masks)):
+    # Each chunk's first and last subsets, and a few inside: where a call's rows would show.
+    edges = {0, 1, len(masks) - 1} | {c * PROXY_CHUNK + o for c in (1, 2) for o in (-1, 0, 1)}
+    for i in sorted(edges | set(rng.choice(len(masks), 8, replace=False).tolist())):
         alone = cancer_reward.proxy(masks[i : i + 1])
         for k, v in alone.items():
             np.testing.assert_array_equal(v[0], together[k][i])

@@ -67,6 +67,8 @@ def build(inputs: RunInputs) -> Training:
     spec, dataset, groups = inputs.spec, inputs.dataset, inputs.groups
     config = spec.config
     count_weights = None if groups is None else groups.count_weights(spec.selection.count_by)
+    hps, seeds, grid_rows = expand_grid(spec.base, spec.grid, spec.seeds)
+    sharding = agent_sharding(spec.devices, len(seeds))  # refused before the reward's fit
     reward = Reward(
         dataset, spec.weights, spec.reward_config, forced=inputs.forced, count_weights=count_weights
     )
@@ -85,7 +87,6 @@ def build(inputs: RunInputs) -> Training:
         elif reward.teacher_mode == "auto":
             teacher["trial"] = teacher_trial(reward, seed)
             keep_trial(reward, seed, teacher["trial"])
-    hps, seeds, grid_rows = expand_grid(spec.base, spec.grid, spec.seeds)
     env_base = E.EnvParams(
         reward=reward.params,
         init_p=spec.base.init_p,
@@ -96,7 +97,6 @@ def build(inputs: RunInputs) -> Training:
         forced=tuple(int(i) for i in np.flatnonzero(inputs.forced)),
         groups=None if groups is None else jnp.asarray(groups.padded()),
     )
-    sharding = agent_sharding(spec.devices, len(seeds))  # refused before anything compiles
     init_v, _ = compiled_train(config)
     keys = jnp.stack([jax.random.PRNGKey(int(s)) for s in seeds])
     runner = init_v(keys, hps, env_base)
