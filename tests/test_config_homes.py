@@ -146,3 +146,16 @@ def test_a_refusal_names_the_parameter_as_each_caller_knows_it(capsys, tmp_path)
     with pytest.raises(SystemExit):
         train_cli.main(["--k", "0", "--out", out])
     assert "error: --k must be an integer ≥ 1, got 0" in capsys.readouterr().err
+
+
+def test_a_mask_of_a_former_release_gives_its_selection_starts_back():
+    """An old mask's ``config.selection.starts`` is the estimator's ``selection_starts``."""
+    from jaxsel.sklearn.params import params_from_config
+
+    known = set(PPOSelector().get_params())
+    old = {"selection": {"starts": 4, "verify_top": 3}, "train": {"num_envs": 16}}
+    assert params_from_config(old, known) == {
+        "selection_starts": 4,
+        "verify_top": 3,
+        "num_envs": 16,
+    }
