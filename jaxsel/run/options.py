@@ -6,6 +6,7 @@ it). Plain Python: ``--help`` reads it without JAX."""
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 from jaxsel.agents.config import Hyperparams, TrainConfig
 from jaxsel.options import SAME, shown
@@ -43,7 +44,8 @@ class Option:
     shown_default: str | None
 
 
-def all_options() -> list[Option]:
+@functools.cache
+def all_options() -> tuple[Option, ...]:
     """Every option of every section, in the sections' and fields' order (fields declared
     without ``option`` are not options: set by the run, not by a user)."""
     out = []
@@ -77,7 +79,7 @@ def all_options() -> list[Option]:
                     shown_default=m["shown_default"],
                 )
             )
-    return out
+    return tuple(out)
 
 
 def options_of(section: str) -> list[Option]:

@@ -27,7 +27,7 @@ from jaxsel.reward.calibrate import calibrate, visited_masks
 from jaxsel.reward.host import Reward
 from jaxsel.run.inputs import RunInputs
 from jaxsel.search.polish import best_judged
-from jaxsel.search.teacher_trial import keep_trial, stored_trial, teacher_trial
+from jaxsel.search.teacher_trial import keep_trial, stored_trial, teacher_trial, trial_path
 
 CURVE_KEYS = ("episodes", "episode_return", "value_loss", "n_features", "jaccard")
 
@@ -74,7 +74,8 @@ def build(inputs: RunInputs) -> Training:
     )
     teacher = None
     seed = spec.reward_config.seed
-    kept = stored_trial(reward, seed) if reward.teacher_mode == "auto" else None
+    trial_at = trial_path(reward, seed) if reward.teacher_mode == "auto" else None
+    kept = stored_trial(trial_at)
     if kept is not None and kept["chosen"] == "rf":  # it lost on these rows: no network
         reward.drop_teacher()
         teacher = {"training_seconds": 0.0, "trial": kept}
@@ -86,7 +87,7 @@ def build(inputs: RunInputs) -> Training:
             teacher["trial"] = kept
         elif reward.teacher_mode == "auto":
             teacher["trial"] = teacher_trial(reward, seed)
-            keep_trial(reward, seed, teacher["trial"])
+            keep_trial(trial_at, teacher["trial"])
     env_base = E.EnvParams(
         reward=reward.params,
         init_p=spec.base.init_p,

@@ -117,9 +117,8 @@ def trial_path(reward: Reward, seed: int):
     return store.parent / f"trial-{verdict_store.judge_key(arrays, settings)}.json"
 
 
-def stored_trial(reward: Reward, seed: int) -> dict | None:
-    """The trial's outcome a run on the same rows and settings kept, or None."""
-    path = trial_path(reward, seed)
+def stored_trial(path) -> dict | None:
+    """The trial's outcome kept at ``path`` (``trial_path``) by an earlier run, or None."""
     try:
         doc = json.loads(path.read_text()) if path is not None and path.exists() else None
     except (OSError, ValueError):
@@ -129,10 +128,9 @@ def stored_trial(reward: Reward, seed: int) -> dict | None:
     return doc | {"from_store": True}
 
 
-def keep_trial(reward: Reward, seed: int, outcome: dict) -> None:
-    """Keep ``outcome`` for later runs on the same rows and settings (a store that cannot be
-    written is skipped, as the verdicts' is)."""
-    path = trial_path(reward, seed)
+def keep_trial(path, outcome: dict) -> None:
+    """Keep ``outcome`` at ``path`` for later runs on the same rows and settings (a store that
+    cannot be written is skipped, as the verdicts' is)."""
     if path is not None:
         try:
             write_json(path, outcome)
