@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import sys
+import time
 import warnings
 from pathlib import Path
 
@@ -295,6 +296,9 @@ def main(argv=None):
     except jax.errors.JaxRuntimeError as exc:
         if cluster is None:
             raise
+        # A collective fails as soon as a peer is gone; the rendezvous' watchdog names the
+        # process that stopped (and exits) within moments: give it those before a vaguer line.
+        time.sleep(2.0)
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise JaxselError(f"a step across the processes failed: {first}") from None
     if doc is not None:  # process 0 writes the files and prints the summary
