@@ -159,6 +159,39 @@ def front(points: list[dict], out_dir, selected_k: int | None = None) -> str:
     return path
 
 
+def size_curve(doc: dict, out_dir) -> str | None:
+    """The size rule's curve (``mask.json``'s ``size_curve``): the searched and the fresh score
+    against k, the fresh one's paired standard error to the best as a band, the best and the
+    kept size marked; None where the run fixed its size (no curve)."""
+    curve = doc.get("size_curve")
+    if not curve:
+        return None
+    metric = "R²" if "r2" in doc["metrics"]["rf_test"] else "macro-F1"
+    k = np.array([p["k"] for p in curve])
+    fresh = np.array([p["fresh"] for p in curve])
+    se = np.array([p["standard_error"] for p in curve])
+    fig, ax = plt.subplots(figsize=(5.5, 3.8))
+    ax.plot(k, [p["searched"] for p in curve], "o--", color="0.55",
+            label="searched judge (the verdicts the search climbed)")  # fmt: skip
+    ax.plot(k, fresh, "o-", color="C0", label="fresh judge (verdicts no search step chose on)")
+    ax.fill_between(k, fresh - se, fresh + se, color="C0", alpha=0.15, lw=0)
+    for flag, marker, label in (("best", "*", "best"), ("chosen", "o", "kept")):
+        at = [i for i, p in enumerate(curve) if p[flag]]
+        if at:
+            ax.plot(k[at], fresh[at], marker, ms=14, mfc="none", mec="black" if flag == "chosen"
+                    else "C3", label=f"{label}: {int(k[at[0]])} columns")  # fmt: skip
+    rule = doc["reward"].get("polish", {}).get("size_rule", {})
+    title = "Size curve"
+    if "max_loss" in rule:
+        title += f" (kept: within min({rule['tolerance']:g} SE, {rule['max_loss']:g}) of the best)"
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.set(xlabel="features kept (k)", ylabel=metric, title=title)
+    ax.legend(fontsize=7)
+    path = f"{out_dir}/size.png"
+    _save(fig, path)
+    return path
+
+
 def stability(section: dict, selected, out_dir) -> str:
     """Each feature's selection frequency over the bootstrap resamples (``mask.json``'s
     ``stability``), most often first; the run's own selection in its own colour."""

@@ -323,6 +323,7 @@ def test_config_file_sets_reward_rows_and_selection(tmp_path):
         "constant_columns": "error",
         "screen": "auto",
         "size_tolerance": 1.0,
+        "max_loss": 0.01,
     }
     flags = ["--polish-fits", "2", "--constant-columns", "drop"]
     spec = train_cli.spec_from_args(parse(["--config", str(cfg), *flags]))

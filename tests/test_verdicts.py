@@ -167,8 +167,8 @@ def test_a_pure_noise_table_selects_one_column_and_says_nothing_beats_chance():
     """Ten normal columns, a random label: after a calibration's worth of judged subsets and
     the polish, the best seen rarely clears the null (a false alarm on at most 1 of 6
     tables), and where it does not the selection is one column."""
-    from jaxsel.search.evidence import smallest_within_noise
     from jaxsel.search.polish import PolishConfig, polish
+    from jaxsel.search.size_curve import choose_size
 
     quiet = 0
     for seed in range(7, 13):
@@ -177,25 +177,9 @@ def test_a_pure_noise_table_selects_one_column_and_says_nothing_beats_chance():
         reward = Reward(_independent(X, y), config=RewardConfig(rf_trees=50))
         reward.rf_metrics(rng.random((24, 10)) < 0.5)  # as calibration judges visited subsets
         start = reward.rf_scored_masks()[0]
-        mask, report = smallest_within_noise(reward, polish(reward, start, PolishConfig())[0])
+        polished = polish(reward, start, PolishConfig())[0]
+        mask, report = choose_size(reward, polished, tolerance=1.0, max_loss=0.01)
         if not report["beats_chance"]:
             quiet += 1
             assert mask.sum() == 1
     assert quiet >= 5
-
-
-def test_the_size_rule_takes_the_smallest_subset_within_one_standard_error(cancer):
-    from jaxsel.search.evidence import smallest_within_noise
-
-    reward = Reward(_independent(*cancer), config=RewardConfig(rf_trees=50))
-    big, small = _mask(30, [0, 7, 20, 21, 22, 23, 27]), _mask(30, [22, 27])
-    reward.rf_metrics(np.stack([big, small, _mask(30, [9])]))
-    r = reward.rf_reward(np.stack([big, small]))["reward"]
-    se = reward.rf_paired_standard_errors(big, small[None])[0]
-    mask, report = smallest_within_noise(reward, big)
-    assert report["beats_chance"]
-    best = reward.rf_scored_masks()[np.argmax(reward.rf_reward(reward.rf_scored_masks())["reward"])]
-    if r.argmax() == 0 and r[0] - r[1] <= se:  # the two-column subset is within noise of the best
-        assert mask.tolist() == small.tolist()
-    assert report["chosen_size"] <= best.sum()
-    assert report["chosen_reward"] >= report["best_reward"] - report["standard_error"] - 1e-12

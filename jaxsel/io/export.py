@@ -40,6 +40,7 @@ def mask_document(
     front: list | None = None,
     stability: dict | None = None,
     groups: dict | None = None,
+    size_curve: list | None = None,
 ) -> dict:
     """Assemble (and validate) the mask JSON document."""
     mask = [bool(b) for b in np.asarray(mask, dtype=bool)]
@@ -71,6 +72,8 @@ def mask_document(
         doc["stability"] = stability
     if groups:
         doc["groups"] = groups
+    if size_curve:
+        doc["size_curve"] = size_curve
     validate_document(doc, "mask document")
     return doc
 
@@ -95,6 +98,7 @@ def widen_document(doc: dict, names, dropped: list, fingerprint: dict | None = N
         front=doc.get("front"),
         stability=doc.get("stability"),
         groups=doc.get("groups"),
+        size_curve=doc.get("size_curve"),
     )
 
 

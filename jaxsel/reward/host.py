@@ -14,7 +14,7 @@ import numpy as np
 from jaxsel import bitmask, distributed
 from jaxsel.data import Dataset
 from jaxsel.errors import JaxselError
-from jaxsel.reward import calibration_fit, compact, verdict_store
+from jaxsel.reward import calibration_fit, compact, fresh_judge, verdict_store
 from jaxsel.reward.calibration import Calibration
 from jaxsel.reward.checks import check_task, check_weighted, teacher_mode
 from jaxsel.reward.composite import RewardParams, compose, correlation_term, evaluate_jit
@@ -359,6 +359,17 @@ class Reward:
         (``balanced``: of the balanced accuracy)."""
         return self.judge.paired_standard_errors(
             np.asarray(base, bool), check_masks(masks, self.n_features), balanced
+        )
+
+    def fresh_metrics(self, masks) -> np.ndarray:
+        """(S, k) metrics by the fresh judge (``fresh_judge``: other folds and forest seed on
+        the judge's rows, verdicts no search step chose on), cached."""
+        return fresh_judge.fresh_metrics(self, check_masks(masks, self.n_features))
+
+    def fresh_paired_standard_errors(self, base, masks) -> np.ndarray:
+        """(S,) the standard error of each fresh verdict less ``base``'s, on the same rows."""
+        return fresh_judge.fresh_paired_standard_errors(
+            self, base, check_masks(masks, self.n_features)
         )
 
     def rf_subsets_tried(self) -> int:

@@ -24,6 +24,9 @@ from jaxsel.reward.verdict_noise import paired_standard_error, row_losses, stand
 # Partial forests kept for a later full verdict (~1.4 MB each at 10 trees on the robot data).
 KEEP_PARTIAL = 8
 KINDS = ("oob", "kfold", "holdout")
+# Fit rows from which a forest's trees are grown on every core (``n_jobs``): 100 trees on
+# 300 rows took 0.150 s on one thread and 0.219 s on two, on 3,000 rows 0.615 s and 0.438 s.
+PARALLEL_MIN_ROWS = 1000
 
 
 def _key(mask) -> bytes:
@@ -320,20 +323,28 @@ class ForestJudge:
     def _forest(self, trees: int, forest_seed: int):
         """The unfitted forest of a verdict (a list of one per fold for ``"kfold"``), warm
         started, so that a screen's trees are reused by the full verdict."""
+        n_jobs = self._fit_jobs()
         if self.kind == "kfold":
             return [
                 make_estimator(
                     task=self.task,
                     trees=self._fold_trees(trees),
                     seed=forest_seed,
-                    n_jobs=self.n_jobs,
+                    n_jobs=n_jobs,
                     warm_start=True,
                 )
                 for _ in range(self.n_folds)
             ]
         return make_estimator(
-            task=self.task, trees=trees, seed=forest_seed, n_jobs=self.n_jobs, warm_start=True
+            task=self.task, trees=trees, seed=forest_seed, n_jobs=n_jobs, warm_start=True
         )
+
+    def _fit_jobs(self):
+        """The forests' ``n_jobs``: one thread below ``PARALLEL_MIN_ROWS`` fit rows, where
+        joblib's start-up and polling cost more than a second core saves (a forest's trees and
+        verdict are the same on any number of threads)."""
+        rows = len(self.y_fit)
+        return 1 if rows < PARALLEL_MIN_ROWS else self.n_jobs
 
     def _fold_trees(self, trees: int) -> int:
         """A fold's share of ``trees``: the folds together grow about one forest."""

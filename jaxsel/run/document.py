@@ -74,4 +74,21 @@ def run_document(run, sel, metrics: dict, identity: str, wall_s: float, **sectio
         groups=None
         if groups is None
         else groups.section(dataset.feature_names, sel.mask, spec.selection.count_by),
+        size_curve=size_curve_section(dataset, sel.size_curve),
     )
+
+
+def size_curve_section(dataset, curve: list) -> list[dict]:
+    """``mask.json``'s ``size_curve``: per size the columns and the scores (``search.size_curve``)."""
+    return [
+        {
+            "k": p["k"],
+            "selected": names_of(dataset, p["mask"]),
+            "searched": round(p["searched"], 6),
+            "fresh": round(p["fresh"], 6),
+            "standard_error": round(p["standard_error"], 6),
+            "best": bool(p["best"]),
+            "chosen": bool(p["chosen"]),
+        }
+        for p in curve
+    ]

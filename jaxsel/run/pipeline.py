@@ -22,6 +22,7 @@ from jaxsel.io.checkpoint import Checkpoints
 from jaxsel.io.export import named_metrics, save_mask, widen_document
 from jaxsel.io.run_folder import open_out
 from jaxsel.progress import stage
+from jaxsel.reward import fresh_judge
 from jaxsel.run import training
 from jaxsel.run.document import run_document
 from jaxsel.run.inputs import resolve
@@ -96,6 +97,7 @@ def _train_run(dataset, spec, out, resume, progress) -> dict | None:
     sel = select_stage(run, progress)
     judge_all = run.reward.rf_metrics(everything[None])[0]
     run.reward.judge.save_store()
+    fresh_judge.save_store(run.reward)
     distributed.check_same(sel.mask, "the selected subset")
     rf_seconds = distributed.each_process(run.reward.judge.seconds)
     if not primary:  # the files and the test split's metrics are process 0's
@@ -147,6 +149,7 @@ def _documented(run, sel, out, progress, measured, ident, t_start) -> dict:
         from jaxsel import plots
 
         plots.features(doc, out)
+        plots.size_curve(doc, out)
         if stable:
             plots.stability(stable, doc["selected"], out)
         save_mask(out / "mask.json", doc)

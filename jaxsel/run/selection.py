@@ -34,6 +34,7 @@ def select_stage(run: training.Training, progress: bool = False) -> S.Selection:
             front_polish_fits=sel.front_polish_fits,
             groups=run.inputs.groups,
             size_tolerance=sel.size_tolerance,
+            max_loss=sel.max_loss,
         )
 
 

@@ -42,6 +42,16 @@ def summary_of(doc: dict) -> dict:
         "search_rows": ROWS.get(doc["reward"].get("verdict"), ROWS["holdout"]),
         "beats_chance": size.get("beats_chance"),
     }
+    if "best_size" in size and "max_loss" in size:
+        out["size"] = {
+            "best_k": size["best_size"],
+            "best_fresh": size["best_fresh"],
+            "chosen_k": size["chosen_size"],
+            "chosen_fresh": size["chosen_fresh"],
+            "slack": size["slack"],
+            "max_loss": size["max_loss"],
+            "tolerance": size["tolerance"],
+        }
     if "front" in doc:
         own = doc.get("config", {}).get("reward", {}).get("count_penalty")
         out["front"] = [
@@ -83,14 +93,29 @@ def summary_lines(s: dict) -> list[str]:
         lines.append(
             f"warning: the selected columns score {s['test_all_columns'] - s['test']:.3f} below "
             f"all columns on the test split, more than twice the difference's standard error "
-            f"({s['test_standard_error']:.3f}); keep more columns (a smaller count penalty or "
-            "a larger size)"
+            f"({s['test_standard_error']:.3f}); keep more columns (--max-loss 0 keeps the best "
+            "size of the curve, --k N sets the size)"
         )
     if s["beats_chance"] is False:
         lines.append(
             "no column beats chance: no subset tried predicted better than the majority by "
             "more than the best of as many random subsets would; kept the single best column"
         )
+    size = s.get("size")
+    if size and s["beats_chance"] is not False:
+        line = (
+            f"size: best at {size['best_k']} columns ({size['best_fresh']:.3f} on fresh "
+            f"verdicts); chose {size['chosen_k']} ({size['chosen_fresh']:.3f})"
+        )
+        if size["chosen_k"] != size["best_k"]:
+            cap = size["slack"] >= size["max_loss"] - 1e-12
+            line += (
+                f", within max_loss {size['max_loss']:g}"
+                if cap
+                else f", within {size['tolerance']:g} standard error ({size['slack']:.3f})"
+            )
+            line += " (--max-loss 0 keeps the best size)"
+        lines.append(line)
     estimate = f"the search's own estimate: {metric} {s['search_estimate']:.3f}"
     if s["search_estimate_all_columns"] is not None:
         estimate += f" (all columns {s['search_estimate_all_columns']:.3f})"

@@ -129,6 +129,14 @@ class SelectionConfig:
         flag="--size-tolerance",
         estimator="size_tolerance",
     )
+    max_loss: float = option(
+        0.01,
+        help="the size rule's cap, in the metric's own units (macro-F1, R²): the subset kept "
+        "scores at most this much below the best size's fresh score, whatever the standard "
+        "error (0: the best size)",
+        flag="--max-loss",
+        estimator="max_loss",
+    )
 
     def validate(self) -> SelectionConfig:
         """Itself, or a ``JaxselError`` naming the field (``param``) that is wrong."""
@@ -158,6 +166,9 @@ class SelectionConfig:
             raise JaxselError(
                 f"size_tolerance must be a number in [0, 100), got {tol!r}", "size_tolerance"
             )
+        loss = self.max_loss
+        if isinstance(loss, bool) or not isinstance(loss, numbers.Real) or not 0 <= loss <= 1:
+            raise JaxselError(f"max_loss must be a number in [0, 1], got {loss!r}", "max_loss")
         keep = self.keep_features
         if not isinstance(keep, tuple | list) or not all(isinstance(n, str) for n in keep):
             raise JaxselError(
@@ -175,6 +186,7 @@ class SelectionConfig:
             "constant_columns": self.constant_columns,
             "screen": self.screen,
             "size_tolerance": self.size_tolerance,
+            "max_loss": self.max_loss,
         }
         if self.k is not None:
             out["k"] = self.k

@@ -1,11 +1,11 @@
-"""The size the evidence supports: the smallest judged subset whose verdict lies within one
-standard error of the best verdict seen (the one-standard-error rule), and whether any subset
-beats the empty one (the majority's prediction) by more than chance.
+"""The size the evidence supports, as a formula over a size curve (``search.size_curve``): the
+smallest size within a slack of the best fresh score, the slack the smaller of
+``size_tolerance`` paired standard errors and ``max_loss``; and whether any subset beats the
+empty one (the majority's prediction) by more than chance.
 
-Every subset the judge scored in full is a candidate (calibration's, the verified candidates,
-the polish's moves), so the rule costs no fit. The standard error is the paired one of each
-candidate's verdict less the best's, on the same rows (``verdict_noise``): two subsets that
-share most columns err on the same rows, and an unpaired error would call far more a tie.
+The standard error is the paired one of each point's verdict less the best's, on the same rows
+(``verdict_noise``): two subsets that share most columns err on the same rows, and an unpaired
+error would call far more a tie.
 """
 
 from __future__ import annotations
@@ -29,40 +29,20 @@ def beats_chance(reward, mask, compared: int) -> bool:
     return bool(score[0] - score[1] > expected_best_null(compared) * se)
 
 
-def smallest_within_noise(reward, mask, tolerance: float = 1.0) -> tuple[np.ndarray, dict]:
-    """(subset, report): the rule, within ``tolerance`` paired standard errors, applied to
-    every judged subset holding the forced features, ``mask`` among them. Where the best does not beat the empty subset by the expected best
-    of as many null subsets (``expected_best_null``), nothing beats chance: the subset is the
-    best single column of the best subset (no column where features are forced,
-    ``beats_chance``)."""
-    mask = np.asarray(mask, bool)
-    forced = reward.forced
-    pool = reward.rf_scored_masks()
-    pool = pool[(pool | ~forced).all(1) & pool.any(1)]  # the empty one only where the search
-    pool = np.unique(np.concatenate([pool, mask[None]]), axis=0)  # ended there (a large λ)
-    r = reward.rf_reward(pool)["reward"]
-    b = int(np.argmax(r))
-    scale = float(reward.weights.lambda_cls)
-    se = reward.rf_paired_standard_errors(pool[b], pool) * scale
-    within = r >= r[b] - tolerance * se
-    sizes = pool.sum(1)
-    least = sizes[within].min()
-    pick = int(np.argmax(np.where(within & (sizes == least), r, -np.inf)))
-    chosen = pool[pick]
-    some = np.flatnonzero(sizes > 0)
-    best = pool[some[np.argmax(r[some])]] if len(some) else pool[b]
-    chance = not len(some) or not beats_chance(reward, best, reward.rf_subsets_tried())
-    if chance and not forced.any() and chosen.any():
-        singles = np.eye(len(mask), dtype=bool)[np.flatnonzero(best)]
-        chosen = singles[int(np.argmax(reward.rf_reward(singles)["reward"]))]
-    report = {
-        "subsets_compared": int(len(pool)),
-        "best_size": int(sizes[b]),
-        "best_reward": float(r[b]),
-        "standard_error": float(se[pick]),
-        "tolerance": float(tolerance),
-        "chosen_size": int(chosen.sum()),
-        "chosen_reward": float(reward.rf_reward(chosen[None])["reward"][0]),
-        "beats_chance": not chance,
-    }
-    return chosen, report
+def chosen_size(fresh, standard_errors, tolerance: float, max_loss: float) -> tuple[int, float]:
+    """(index, slack) of the size the rule keeps, from a size curve by increasing size: the
+    smallest whose shortfall from the best fresh score is at most its slack,
+
+        δᵢ = min(tolerance · SEᵢ, max_loss),   chosen = min { i : f_best − fᵢ ≤ δᵢ },
+
+    SEᵢ the paired standard error of point i's fresh verdict less the best's (0 at the best).
+    The slack is the one-standard-error rule where the verdicts are precise and never more than
+    ``max_loss`` of the metric where they are not (few rows): a size the user chose to give up
+    at most that much for."""
+    fresh = np.asarray(fresh, np.float64)
+    se = np.asarray(standard_errors, np.float64)
+    b = int(np.argmax(fresh))
+    slack = np.minimum(float(tolerance) * se, float(max_loss))
+    ok = fresh[b] - fresh <= slack + 1e-12
+    pick = int(np.flatnonzero(ok)[0])
+    return pick, float(slack[pick])

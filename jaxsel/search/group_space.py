@@ -77,6 +77,13 @@ class GroupSpace:
         base = self._cols(np.asarray(base, bool)[None])[0]
         return self.features.rf_paired_standard_errors(base, self._cols(masks), balanced)
 
+    def fresh_metrics(self, masks) -> np.ndarray:
+        return self.features.fresh_metrics(self._cols(masks))
+
+    def fresh_paired_standard_errors(self, base, masks) -> np.ndarray:
+        base = self._cols(np.asarray(base, bool)[None])[0]
+        return self.features.fresh_paired_standard_errors(base, self._cols(masks))
+
     def rf_reward(self, masks, second_forest: bool = False) -> dict:
         return self.features.rf_reward(self._cols(masks), second_forest)
 

@@ -19,10 +19,11 @@ An add or a swap must win by more than ``add_margin`` and by more than the best 
 compared adds and swaps would gain by chance (the null: ``verdict_noise.expected_best_null`` of
 their number, times the paired standard error of the move's verdict less the current one's,
 ``null=True``), or it is set aside: the best of many chance gains clears a fixed margin, and
-lets a noise column in. ``confirm=True`` also asks the forest with seed + 1 to back it (off:
+lets a noise column in. A drop is held to the null of as many compared drops: taking the best
+of many drops for a gain of 1e-9 let chance pick the column that goes. ``confirm=True`` also asks the forest with seed + 1 to back it (off:
 beside the null it changed nothing). ``recheck_adds``:
 when the search ends, each feature it brought in is judged for a drop, past the budget if need
-be, and a drop that raises the judge's reward is taken (a floating search's conditional
+be, and a drop that raises the judge's reward beyond the null is taken (a floating search's conditional
 exclusion, done once at the end, so the end can only rise): a later add can make an earlier one
 redundant, and the screen, or the budget's end, may have left that drop unjudged.
 
@@ -63,8 +64,10 @@ class PolishConfig:
     swaps: int = 16  # swaps searched once no flip gains
     recheck_adds: bool = True  # at the end, judge a drop of each feature the search added
     fixed_size: bool = False  # swaps only, so the subset keeps its size (``--k``)
-    # The size rule after the polish (``search.evidence``), in paired standard errors.
+    # The size rule after the polish (``search.evidence``): paired standard errors, and the
+    # cap in the metric's units.
     size_tolerance: float = 1.0
+    max_loss: float = 0.01
     # Hold every add and swap to the best chance gain of as many moves (module docstring).
     null: bool = True
     # Ask the second forest to back every add and swap: with the null it changed no default
@@ -142,24 +145,29 @@ def rf_polish(
             continue
         reward.rf_reward(neigh[~known][pick])  # judged and cached
     if cfg.recheck_adds and not cfg.fixed_size:
-        mask = _drop_redundant_adds(reward, mask, current, brought)
+        mask = _drop_redundant_adds(reward, mask, current, brought, cfg.null)
     return mask, spent()
 
 
 def _beats_null(reward: Reward, mask, neigh, kind, gain, passed, log: dict) -> np.ndarray:
-    """Which of the ``passed`` moves gain more than chance would: a drop always (it only
-    simplifies); an add or a swap by more than the expected best of as many null moves as the
-    round compares, in paired standard errors of its verdict less ``mask``'s."""
-    grow = passed & (kind != _DROP)
-    if not grow.any():
+    """Which of the ``passed`` moves gain more than chance would: by more than the expected
+    best of as many null moves of their kind (drops; adds and swaps) as the round compares, in
+    paired standard errors of the move's verdict less ``mask``'s. A drop is held to it too:
+    the best of many drops gains a little by chance alone, and the column it takes out is
+    then chance's pick (the size rule, on fresh verdicts, is what makes the subset small)."""
+    if not passed.any():
         return passed
-    z = expected_best_null(int((kind != _DROP).sum()))
     se = np.zeros(len(neigh))
-    se[grow] = reward.rf_paired_standard_errors(mask, neigh[grow])
+    se[passed] = reward.rf_paired_standard_errors(mask, neigh[passed])
+    z = np.where(
+        kind == _DROP,
+        expected_best_null(int((kind == _DROP).sum())),
+        expected_best_null(int((kind != _DROP).sum())),
+    )
     margin = z * float(reward.weights.lambda_cls) * se  # the reward's scale of the metric
-    ok = ~grow | (gain > margin)
-    log["null_refused"] += int((grow & ~ok).sum())
-    log["null_margin"] = max(log["null_margin"], float(margin[grow].max()))
+    ok = gain > margin
+    log["null_refused"] += int((passed & ~ok).sum())
+    log["null_margin"] = max(log["null_margin"], float(margin[passed].max()))
     return passed & ok
 
 
@@ -174,14 +182,19 @@ def _promising(reward: Reward, mask, moves, margin, cfg: PolishConfig) -> np.nda
     return near[np.argsort(-gain[near], kind="stable")[: cfg.per_round]]
 
 
-def _drop_redundant_adds(reward: Reward, mask, current: float, brought: list[int]):
+def _drop_redundant_adds(reward: Reward, mask, current: float, brought: list[int], null: bool):
     """Drop, best first, each of the ``brought`` features whose drop raises the judge's reward
-    of ``mask`` (``current``), until none does."""
+    of ``mask`` (``current``), by more than the best of as many null drops would with
+    ``null``, until none does."""
     while brought:
         drops = mask[None] ^ np.eye(len(mask), dtype=bool)[brought]
         judged = reward.rf_reward(drops)["reward"]
         b = int(np.argmax(judged))
-        if judged[b] <= current + 1e-9:
+        margin = 1e-9
+        if null:
+            se = float(reward.rf_paired_standard_errors(mask, drops[b][None])[0])
+            margin = max(margin, expected_best_null(len(brought)) * reward.weights.lambda_cls * se)
+        if judged[b] <= current + margin:
             break
         mask, current = drops[b], float(judged[b])
         brought = brought[:b] + brought[b + 1 :]

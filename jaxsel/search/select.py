@@ -23,10 +23,10 @@ from jaxsel.reward.host import Reward
 from jaxsel.reward.metrics import headline, metric_names
 from jaxsel.search.candidates import candidates_fn, feature_scores, hill_climb
 from jaxsel.search.config import POLISH_FITS, SelectionConfig
-from jaxsel.search.evidence import smallest_within_noise
 from jaxsel.search.fixed_size import resize, swap_climb
 from jaxsel.search.group_space import GroupSpace
 from jaxsel.search.polish import PolishConfig, polish
+from jaxsel.search.size_curve import choose_size
 
 
 @dataclasses.dataclass
@@ -41,6 +41,9 @@ class Selection:
     start: np.ndarray  # (d,) bool: the winner before the polish (what polish_fits=0 selects)
     polish: dict  # the RF-verified local search from the winner: fits spent, reward before/after
     count_penalty: float = 0.0  # the λ it was selected under
+    # The size rule's curve (``search.size_curve``): per size its subset (``mask``, columns),
+    # searched and fresh scores, paired SE to the best, ``best`` and ``chosen``; empty for ``k``.
+    size_curve: list = dataclasses.field(default_factory=list)
     # Where the agents' count penalties differ (a front): one Selection per distinct λ, in
     # increasing λ, this one among them; else empty.
     front: list = dataclasses.field(default_factory=list)
@@ -61,6 +64,7 @@ def select(
     front_polish_fits: float = 0,
     groups: FeatureGroups | None = None,
     size_tolerance: float = 1.0,
+    max_loss: float = 0.01,
 ) -> Selection:
     """Pick the subset from a (stacked, leading agent axis) runner state whose networks
     ``policy`` applies (``ppo.policy_logits``). ``progress``: a tqdm-like bar, advanced once
@@ -102,7 +106,10 @@ def select(
     reward.rf_metrics(to_columns(np.concatenate([top for top, _ in shortlists])))
     agents, winners = _verified(shortlists, spaces, lams, bar)
     config = PolishConfig(
-        max_fits=polish_fits, fixed_size=k is not None, size_tolerance=size_tolerance
+        max_fits=polish_fits,
+        fixed_size=k is not None,
+        size_tolerance=size_tolerance,
+        max_loss=max_loss,
     )
     if groups is not None:  # a handful of group moves: each judged before one is taken
         config = dataclasses.replace(config, judge_every_move=True)
@@ -179,8 +186,10 @@ def _polished(view, space, winner, budget, runner, to_columns, lam) -> Selection
     t0 = time.perf_counter()
     log: dict = {}
     mask, fits, starts = polish(space, start, budget, log)
+    curve = []
     if not budget.fixed_size:  # ``k`` fixes the size; else the evidence picks it
-        mask, log["size_rule"] = smallest_within_noise(space, mask, budget.size_tolerance)
+        mask, log["size_rule"] = choose_size(space, mask, budget.size_tolerance, budget.max_loss)
+        curve = [p | {"mask": to_columns(p["mask"])} for p in log["size_rule"].pop("curve")]
     mask, start = to_columns(mask), to_columns(start)
     polish_s = time.perf_counter() - t0
     rf = view.rf_reward(mask[None])
@@ -205,6 +214,7 @@ def _polished(view, space, winner, budget, runner, to_columns, lam) -> Selection
             **log,
         },
         count_penalty=float(lam),
+        size_curve=curve,
     )
 
 
@@ -318,6 +328,7 @@ def select_from_random_starts(
     verify_top: int = 6,
     polish_fits: int = POLISH_FITS,
     size_tolerance: float = 1.0,
+    max_loss: float = 0.01,
 ) -> np.ndarray:
     """Selection without a policy: ``n_starts`` Bernoulli(``init_p``) subsets (as many as one
     agent's candidates: the empty-set and 16 random-start rollouts and its best subset) down
@@ -327,4 +338,4 @@ def select_from_random_starts(
     starts = (rng.random((n_starts, reward.n_features)) < init_p) | reward.forced
     start = verify(reward, starts, verify_top)["mask"]
     polished = polish(reward, start, PolishConfig(max_fits=polish_fits))[0]
-    return smallest_within_noise(reward, polished, size_tolerance)[0]
+    return choose_size(reward, polished, size_tolerance, max_loss)[0]

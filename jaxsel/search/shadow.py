@@ -53,6 +53,44 @@ def applies(screen: str, n_features: int, has_groups: bool) -> bool:
     return screen == "shadow" or n_features >= AUTO_MIN_FEATURES
 
 
+def shadow_votes(X, y, weight, task: str, config: RewardConfig, rng) -> tuple:
+    """((d,) votes, (d,) summed margins): in how many of ``FORESTS`` forests, each on ``X``'s
+    columns beside a fresh set of their shadows, each column's importance beat the largest
+    shadow's, and by how much in all."""
+    d = X.shape[1]
+    votes = np.zeros(d, np.int64)
+    margin = np.zeros(d)
+    for i in range(FORESTS):
+        shadows = rng.permuted(X, axis=0)
+        forest = make_estimator(task=task, trees=TREES, seed=config.seed + i, n_jobs=config.n_jobs)
+        forest.fit(np.hstack([X, shadows]), y, sample_weight=weight)
+        importance = forest.feature_importances_
+        best_shadow = importance[d:].max()
+        votes += importance[:d] > best_shadow
+        margin += importance[:d] - best_shadow
+    return votes, margin
+
+
+def noise_null(reward, mask) -> np.ndarray:
+    """(d,) bool: the columns of ``mask`` that fail the shadow null within the subset: beside
+    the subset's own shadows, in forests fitted on the reward's fit rows, their importance does
+    not beat the largest shadow's in ``VOTES`` of ``FORESTS`` (never a kept feature)."""
+    mask = np.asarray(mask, bool)
+    cols = np.flatnonzero(mask & ~reward.forced)
+    failed = np.zeros(len(mask), bool)
+    if len(cols) < 2:  # a lone column is the chance test's (``evidence.beats_chance``)
+        return failed
+    rng = np.random.default_rng([reward.config.seed, 19])
+    X, y, w = reward.X_fit, reward.y_fit, reward.w_fit
+    if len(y) > MAX_ROWS:
+        rows = np.sort(rng.choice(len(y), MAX_ROWS, replace=False))
+        X, y, w = X[rows], y[rows], None if w is None else w[rows]
+    votes, _ = shadow_votes(X[:, np.flatnonzero(mask)], y, w, reward.task, reward.config, rng)
+    inside = np.flatnonzero(mask)
+    failed[inside[votes < VOTES]] = True
+    return failed & ~reward.forced
+
+
 def shadow_screen(dataset, config: RewardConfig, forced=None, least: int = 2) -> ShadowScreen:
     """Each column's votes over ``FORESTS`` forests with shadows, fitted on the reward's fit
     rows; kept: ``VOTES`` or more, the ``forced`` columns, and at least ``least`` columns (the
@@ -65,19 +103,7 @@ def shadow_screen(dataset, config: RewardConfig, forced=None, least: int = 2) ->
         rows = np.sort(rng.choice(rows, MAX_ROWS, replace=False))
     X, y = train.X[rows], train.y[rows]
     weight = None if train.weight is None else train.weight[rows]
-    d = X.shape[1]
-    votes = np.zeros(d, np.int64)
-    margin = np.zeros(d)
-    for i in range(FORESTS):
-        shadows = rng.permuted(X, axis=0)
-        forest = make_estimator(
-            task=dataset.task, trees=TREES, seed=config.seed + i, n_jobs=config.n_jobs
-        )
-        forest.fit(np.hstack([X, shadows]), y, sample_weight=weight)
-        importance = forest.feature_importances_
-        best_shadow = importance[d:].max()
-        votes += importance[:d] > best_shadow
-        margin += importance[:d] - best_shadow
+    votes, margin = shadow_votes(X, y, weight, dataset.task, config, rng)
     kept = votes >= VOTES
     if forced is not None:
         kept |= np.asarray(forced, bool)

@@ -57,6 +57,7 @@ PARAMETER_CONSTRAINTS = {
     "constant_columns": [StrOptions(set(CONSTANT_COLUMNS))],
     "screen": [StrOptions(set(SCREENS))],
     "size_tolerance": [Interval(Real, 0, 100, closed="left")],
+    "max_loss": [Interval(Real, 0, 1, closed="both")],
     "n_features_to_select": [
         StrOptions({"auto"}),
         _positive(),

@@ -105,6 +105,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         screen: str = D("screen"),
         n_features_to_select=D("n_features_to_select"),
         size_tolerance: float = D("size_tolerance"),
+        max_loss: float = D("max_loss"),
         front: bool = False,
         front_lambdas: tuple | None = None,
         front_polish_fits: int = D("front_polish_fits"),
@@ -147,6 +148,7 @@ class PPOSelector(SelectorMixin, BaseEstimator):
         self.screen = screen
         self.n_features_to_select = n_features_to_select
         self.size_tolerance = size_tolerance
+        self.max_loss = max_loss
         self.front = front
         self.front_lambdas = front_lambdas
         self.front_polish_fits = front_polish_fits
