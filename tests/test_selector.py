@@ -119,6 +119,11 @@ def test_selects_the_xor_pair_in_a_pipeline(capsys):
     np.testing.assert_array_equal(pipe[0].feature_scores_, want)  # the document's, in order
     assert np.isfinite(pipe[0].feature_scores_[:2]).all()  # the agent added the pair
     assert pipe.score(X, y) > 0.9
+    curve = pipe[0].mask_document_["size_curve"]  # validated against the schema on the way
+    assert [p["k"] for p in curve] == sorted({p["k"] for p in curve})
+    assert sum(p["best"] for p in curve) == sum(p["chosen"] for p in curve) == 1
+    chosen = next(p for p in curve if p["chosen"])
+    assert chosen["selected"] == [f"x{i}" for i in range(8) if support[i]]
 
 
 @pytest.mark.slow  # four fits of new shapes, ~65 s on 2 cores; -m slow

@@ -80,64 +80,47 @@ def climbed():
     return reward, masks, searched
 
 
-def test_the_fresh_score_takes_back_part_of_what_the_search_climbed():
-    """On a table whose label is noise, the best of 12 subsets by the searched verdict leads the
-    rest by chance alone; on the fresh verdicts (other forest seed, other bootstrap draws) its
-    lead is smaller on average over six such searches: the part of its luck that came from the
-    searched forest. (The rows' own luck stays: both judges score the same rows.)"""
-    rng = np.random.default_rng(0)
-    X, y = rng.normal(size=(300, 12)), rng.integers(0, 2, 300)
-    ds = data.from_arrays(X, y, block=np.arange(300), split="stratified")
-    reward = Reward(ds, config=RewardConfig(rf_trees=20))
-    head = head_index(reward.task)
-    taken_back = []
-    for _ in range(6):
-        masks = rng.random((12, 12)) < 0.4
-        searched = reward.rf_metrics(masks)[:, head]
-        fresh = reward.fresh_metrics(masks)[:, head]
-        assert not np.allclose(fresh, searched)
-        b = int(np.argmax(searched))
-        taken_back.append((searched[b] - searched.mean()) - (fresh[b] - fresh.mean()))
-    assert np.mean(taken_back) > 0.01
+def test_the_fresh_verdict_is_another_forests_out_of_bag_estimate(climbed):
+    """On independent rows the fresh verdict is scikit-learn's own out-of-bag estimate of a
+    forest with another seed and twice the trees, on the same judge rows: the searched
+    forest's luck, which the search climbed, is drawn anew (the rows' own luck stays)."""
+    from sklearn.ensemble import RandomForestClassifier
+
+    from jaxsel.reward import fresh_judge
+    from jaxsel.reward.judge_rows import verdict_rows
+    from jaxsel.reward.metrics import classification_metrics_np
+
+    reward, masks, searched = climbed
+    fresh = reward.fresh_metrics(masks)
+    assert (np.abs(fresh[:, head_index(reward.task)] - searched) > 1e-9).mean() > 0.5
+    X, y, _, _ = verdict_rows(reward)
+    m = masks[int(np.argmax(searched))]
+    trees = fresh_judge.OOB_TREES_FACTOR * reward.config.rf_trees
+    seed = reward.config.seed + fresh_judge.SEED_OFFSET
+    rf = RandomForestClassifier(trees, random_state=seed, oob_score=True).fit(X[:, m], y)
+    pred = rf.classes_[np.argmax(rf.oob_decision_function_, axis=1)]
+    np.testing.assert_allclose(
+        reward.fresh_metrics(m[None])[0], classification_metrics_np(y, pred, 2)
+    )
 
 
-@pytest.fixture(scope="module")
-def climbed():
-    """A reward on breast cancer whose judge scored 24 random 6-column subsets: the best of them
-    by the searched verdict is a search's pick."""
+def test_fresh_folds_are_whole_blocks_drawn_apart_from_the_searched_ones():
     X, y = load_breast_cancer(return_X_y=True)
     order = np.random.default_rng(0).permutation(len(y))
-    ds = data.from_arrays(X[order], y[order], block=np.arange(len(y)), split="stratified")
-    reward = Reward(ds, config=RewardConfig(rf_trees=30))
-    rng = np.random.default_rng(1)
-    masks = np.zeros((24, 30), bool)
-    for m in masks:
-        m[rng.choice(30, 6, replace=False)] = True
-    head = head_index(reward.task)
-    searched = reward.rf_metrics(masks)[:, head]
-    return reward, masks, searched
+    reward = Reward(
+        data.from_arrays(X[order], y[order], block_rows=10), config=RewardConfig(rf_trees=30)
+    )
+    from jaxsel.reward import fresh_judge
+    from jaxsel.reward.judge_rows import verdict_rows
 
-
-def test_the_fresh_score_takes_back_part_of_what_the_search_climbed():
-    """On tables whose label is noise, the best of 30 subsets by the searched verdict leads the
-    rest by chance alone; on the fresh verdicts (other forest seed, other bootstrap draws) its
-    lead is smaller on average: the part of its luck that came from the searched forest. (The
-    rows' own luck stays: both judges score the same rows.)"""
-    taken_back = []
-    for seed in range(4):
-        rng = np.random.default_rng(seed)
-        X, y = rng.normal(size=(300, 12)), rng.integers(0, 2, 300)
-        ds = data.from_arrays(X, y, block=np.arange(300), split="stratified")
-        reward = Reward(ds, config=RewardConfig(rf_trees=30))
-        masks = rng.random((30, 12)) < 0.4
-        masks[:, 0] = True
-        head = head_index(reward.task)
-        searched = reward.rf_metrics(masks)[:, head]
-        fresh = reward.fresh_metrics(masks)[:, head]
-        assert not np.allclose(fresh, searched)
-        b = int(np.argmax(searched))
-        taken_back.append((searched[b] - searched.mean()) - (fresh[b] - fresh.mean()))
-    assert np.mean(taken_back) > 0.01
+    fresh = fresh_judge.fresh_judge(reward)
+    assert fresh.kind == "kfold" and fresh.n_folds == fresh_judge.FOLDS
+    blocks = verdict_rows(reward)[3]
+    for b in np.unique(blocks):
+        assert len(np.unique(fresh.folds[blocks == b])) == 1
+    searched = reward.judge.folds
+    together = {(a, b) for a, b in zip(searched, fresh.folds, strict=True)}
+    assert len(together) > fresh.n_folds  # not the searched folds renamed
 
 
 def test_the_chosen_size_lies_on_a_curve_that_reaches_past_its_best(climbed):

@@ -71,3 +71,21 @@ def test_nothing_beating_chance_and_the_front_are_said_in_short_lines():
     assert lines[at + 4].startswith("the selected point is the one at the reward's own count")
     assert "(0.004, one of 4 penalties)" in lines[at + 4]
     assert max(map(len, lines)) <= 300
+
+
+def test_the_size_line_says_the_best_and_the_kept_size_and_what_allowed_the_gap():
+    doc = _doc()
+    rule = {"beats_chance": True, "best_size": 9, "best_fresh": 0.982, "chosen_size": 7}
+    rule |= {"chosen_fresh": 0.9755, "tolerance": 1.0, "max_loss": 0.01}
+    doc["reward"]["polish"]["size_rule"] = rule | {"slack": 0.01}
+    line = next(x for x in summary_lines(summary_of(doc)) if x.startswith("size:"))
+    assert line == (
+        "size: best at 9 columns (0.982 on fresh verdicts); chose 7 (0.976), within max_loss "
+        "0.01 (--max-loss 0 keeps the best size)"
+    )
+    doc["reward"]["polish"]["size_rule"] = rule | {"slack": 0.007}  # the standard error's
+    line = next(x for x in summary_lines(summary_of(doc)) if x.startswith("size:"))
+    assert "within 1 standard error (0.007)" in line
+    doc["reward"]["polish"]["size_rule"] = rule | {"slack": 0.0, "chosen_size": 9}
+    line = next(x for x in summary_lines(summary_of(doc)) if x.startswith("size:"))
+    assert line.endswith("chose 9 (0.976)")

@@ -54,8 +54,7 @@ def run_document(run, sel, metrics: dict, identity: str, wall_s: float, **sectio
             "proxy": reward_parts(sel.proxy),
             "weights": weights,
             "verdict": run.reward.judge.kind,
-            "polish": {k: v for k, v in sel.polish.items() if k != "seconds"}
-            | {"selected_before": names_of(dataset, sel.start)},
+            "polish": _polish_section(dataset, sel),
         },
         config=spec.resolved() | {"run_id": identity, "dataset_meta": jsonable(dataset.meta)},
         dataset=sections["fingerprint"],
@@ -76,6 +75,17 @@ def run_document(run, sel, metrics: dict, identity: str, wall_s: float, **sectio
         else groups.section(dataset.feature_names, sel.mask, spec.selection.count_by),
         size_curve=size_curve_section(dataset, sel.size_curve),
     )
+
+
+def _polish_section(dataset, sel) -> dict:
+    """``reward.polish``: the polish's log, its start's names, and the size rule's report with
+    the columns that failed the noise null by name."""
+    out = {k: v for k, v in sel.polish.items() if k != "seconds"}
+    rule = out.get("size_rule")
+    if rule and "failed_null" in rule:
+        names = dataset.feature_names
+        out["size_rule"] = rule | {"failed_null": [names[i] for i in rule["failed_null"]]}
+    return out | {"selected_before": names_of(dataset, sel.start)}
 
 
 def size_curve_section(dataset, curve: list) -> list[dict]:
