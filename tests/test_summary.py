@@ -34,7 +34,7 @@ def _doc(test=0.90, test_all=0.95, n_test=400, beats_chance=True, front=False):
             }
             for k, lams in ((20, [0.0]), (2, [0.004, 0.008]), (1, [0.064]))
         ]
-        doc["config"] = {"reward": {"count_penalty": 0.004}}
+        doc["config"] = {"reward": {"count_penalty": 0.004}, "selection": {"verify_top": 1}}
     return doc
 
 
@@ -70,6 +70,7 @@ def test_nothing_beating_chance_and_the_front_are_said_in_short_lines():
     assert "… and 12 more" in front[0]
     assert lines[at + 4].startswith("the selected point is the one at the reward's own count")
     assert "(0.004, one of 4 penalties)" in lines[at + 4]
+    assert "the judge verified 1 candidate per agent (1 for a lone one)" in lines[at + 4]
     assert max(map(len, lines)) <= 300
 
 

@@ -64,9 +64,13 @@ def summary_of(doc: dict) -> dict:
             }
             for p in doc["front"]
         ]
+        verify_top = doc.get("config", {}).get("selection", {}).get("verify_top")
         out["front_choice"] = {
             "count_penalty": own,
             "penalties": sum(len(p["count_penalty"]) for p in out["front"]),
+            # a grid's agents each have at most 2 candidates verified (``search.select``)
+            "verified_per_agent": None if verify_top is None else min(int(verify_top), 2),
+            "verify_top": verify_top,
         }
     return out
 
@@ -132,8 +136,18 @@ def summary_lines(s: dict) -> list[str]:
             lines.append(
                 f"the selected point is the one at the reward's own count penalty "
                 f"({choice['count_penalty']:g}, one of {choice['penalties']} penalties); its agent "
-                "trained beside the others, sharing the judge's calibrations, and the judge verified 2 "
-                "candidates per agent (6 for a lone one), so it can differ from a run of that "
-                "penalty alone"
+                "trained beside the others, sharing the judge's calibrations"
+                + _verified_words(choice)
+                + ", so it can differ from a run of that penalty alone"
             )
     return lines
+
+
+def _verified_words(choice: dict) -> str:
+    """How many candidates the judge verified per agent of the front's grid and how many it
+    verifies for a lone agent (``verify_top``), where the document records it."""
+    per, top = choice.get("verified_per_agent"), choice.get("verify_top")
+    if per is None:
+        return ""
+    one = "candidate" if per == 1 else "candidates"
+    return f", and the judge verified {per} {one} per agent ({top} for a lone one)"

@@ -114,10 +114,11 @@ def select(
     if groups is not None:  # a handful of group moves: each judged before one is taken
         config = dataclasses.replace(config, judge_every_move=True)
     points = []
-    for lam, budget in polish_plan(list(winners), own, config, front_polish_fits):
+    for i, (lam, budget) in enumerate(polish_plan(list(winners), own, config, front_polish_fits)):
         bar.set_postfix_str("RF polish" if len(winners) == 1 else f"RF polish, λ = {lam:g}")
+        sized = i == 0  # the size curve is the main λ's; a front's other points are its λ's
         points.append(
-            _polished(views[lam], spaces[lam], winners[lam], budget, runner, to_columns, lam)
+            _polished(views[lam], spaces[lam], winners[lam], budget, runner, to_columns, lam, sized)
         )
         bar.update(1)
     for x in agents:
@@ -180,14 +181,15 @@ def _shortlists(
     return [_unpacked(row, width) for row in rows]
 
 
-def _polished(view, space, winner, budget, runner, to_columns, lam) -> Selection:
-    """The polish of one λ's winning agent's subset, judged under that λ (``view``)."""
+def _polished(view, space, winner, budget, runner, to_columns, lam, sized=True) -> Selection:
+    """The polish of one λ's winning agent's subset, judged under that λ (``view``), and with
+    ``sized`` the size rule's choice off its size curve."""
     before, agent, start = winner
     t0 = time.perf_counter()
     log: dict = {}
     mask, fits, starts = polish(space, start, budget, log)
     curve = []
-    if not budget.fixed_size:  # ``k`` fixes the size; else the evidence picks it
+    if sized and not budget.fixed_size:  # ``k`` fixes the size; else the evidence picks it
         mask, log["size_rule"] = choose_size(space, mask, budget.size_tolerance, budget.max_loss)
         curve = [p | {"mask": to_columns(p["mask"])} for p in log["size_rule"].pop("curve")]
     mask, start = to_columns(mask), to_columns(start)
@@ -240,14 +242,15 @@ def best_of_front(points: list[Selection], views: dict) -> list[Selection]:
     """Each λ's point made the best, by the judge under that λ, of every point's subset: all
     of them are judged already (free), and over one shared pool a larger λ never picks a
     larger subset (the argmax of a score less λ·k), where separate searches can end apart. A
-    point keeps its own subset unless another's is strictly better under its λ."""
+    point keeps its own subset unless another's is strictly better under its λ; the point the
+    size rule chose (it has a size curve) keeps its own."""
     masks = np.stack([p.mask for p in points])
     out = []
     for i, p in enumerate(points):
         view = views[p.count_penalty]
         r = view.rf_reward(masks)["reward"]
         j = int(np.argmax(r))
-        if r[j] <= r[i]:
+        if r[j] <= r[i] or p.size_curve:
             out.append(p)
             continue
         rf = view.rf_reward(masks[j][None])
