@@ -157,7 +157,8 @@ def test_a_group_polish_judges_every_move_before_taking_one(wine_blocks):
         best = flips[2]  # one move judged before the polish, as calibration may have
         space.rf_reward(best[None])
         first = float(space.rf_reward(start[None])["reward"][0])
-        cfg = PolishConfig(max_fits=40, judge_every_move=every, recheck_adds=False)
+        # no null: this is about which moves are judged, not whether chance could match them
+        cfg = PolishConfig(max_fits=40, judge_every_move=every, recheck_adds=False, null=False)
         end, _ = rf_polish(space, start, cfg)
         judged = [space.rf_cached(m) for m in flips]
         if every:

@@ -387,6 +387,8 @@ class ForestJudge:
         count = np.zeros(n, np.int64)
         for tree, drawn in zip(rf.estimators_, rf.estimators_samples_, strict=True):
             out = np.flatnonzero(np.bincount(drawn, minlength=n) == 0)
+            if not len(out):  # a tree whose bootstrap drew every row (a handful of rows)
+                continue
             total[out] += tree.predict(X[out]) if regression else tree.predict_proba(X[out])
             count[out] += 1
         seen = count > 0

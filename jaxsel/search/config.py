@@ -123,9 +123,9 @@ class SelectionConfig:
     )
     size_tolerance: float = option(
         1.0,
-        help="the size rule without a set size: the smallest subset the judge scored within "
-        "this many paired standard errors of the best one (1: the one-standard-error rule, 0: "
-        "the best judged subset)",
+        help="the size rule without a set size: the smallest size of the size curve whose fresh "
+        "score is within this many paired standard errors of the best size's (capped by "
+        "max_loss; 1: the one-standard-error rule, 0: the best size)",
         flag="--size-tolerance",
         estimator="size_tolerance",
     )

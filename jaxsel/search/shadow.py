@@ -74,7 +74,8 @@ def shadow_votes(X, y, weight, task: str, config: RewardConfig, rng) -> tuple:
 def noise_null(reward, mask) -> np.ndarray:
     """(d,) bool: the columns of ``mask`` that fail the shadow null within the subset: beside
     the subset's own shadows, in forests fitted on the reward's fit rows, their importance does
-    not beat the largest shadow's in ``VOTES`` of ``FORESTS`` (never a kept feature)."""
+    not beat the largest shadow's in ``VOTES`` of ``FORESTS`` (never a kept feature, and never
+    every column: the one with the largest margin stays)."""
     mask = np.asarray(mask, bool)
     cols = np.flatnonzero(mask & ~reward.forced)
     failed = np.zeros(len(mask), bool)
@@ -85,10 +86,13 @@ def noise_null(reward, mask) -> np.ndarray:
     if len(y) > MAX_ROWS:
         rows = np.sort(rng.choice(len(y), MAX_ROWS, replace=False))
         X, y, w = X[rows], y[rows], None if w is None else w[rows]
-    votes, _ = shadow_votes(X[:, np.flatnonzero(mask)], y, w, reward.task, reward.config, rng)
     inside = np.flatnonzero(mask)
-    failed[inside[votes < VOTES]] = True
-    return failed & ~reward.forced
+    votes, margin = shadow_votes(X[:, inside], y, w, reward.task, reward.config, rng)
+    fails = (votes < VOTES) & ~reward.forced[inside]
+    if fails.all():  # never the whole subset: its best column stays (the chance test's)
+        fails[np.argmax(margin)] = False
+    failed[inside[fails]] = True
+    return failed
 
 
 def shadow_screen(dataset, config: RewardConfig, forced=None, least: int = 2) -> ShadowScreen:

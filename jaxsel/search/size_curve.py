@@ -83,6 +83,7 @@ def size_curve(reward, mask, max_loss: float) -> list[dict]:
             best = max(scores.values())
             short = scores[k] < best if add else best - scores[k] > max_loss
             run = run + 1 if short else 0
+    points.pop(0, None)  # the empty subset (a polish that ended there) is no size to keep
     sizes = sorted(points)
     stack = np.stack([points[k] for k in sizes])
     searched = reward.rf_metrics(stack)[:, head]

@@ -49,9 +49,10 @@ class PPOSelector(SelectorMixin, BaseEstimator):
     (``"error"``). ``screen``: on a table of 200 columns or more (``"auto"``; ``"shadow"``
     always, ``"off"`` never) the columns whose forest importance does not beat permuted
     copies' are left out before the search (``mask_document_["dropped"]``).
-    ``n_features_to_select``: ``"auto"``, the size the evidence supports: the smallest subset
-    the judge scored within ``size_tolerance`` paired standard errors of the best one (1: the
-    one-standard-error rule; 0: the best judged subset); an integer, exactly that many; a
+    ``n_features_to_select``: ``"auto"``, the size the evidence supports: the smallest size of
+    the size curve (``mask_document_["size_curve"]``: the best subset at each size re-scored by
+    verdicts no search step chose on) within min(``size_tolerance`` paired standard errors,
+    ``max_loss``) of the best size's score; an integer, exactly that many; a
     fraction in (0, 1), that share of X's columns (at least one). The size selected is
     ``n_features_to_select_``. ``front=True``: agents for a grid of
     count penalties (``front_lambdas``, default multiples 0…16 of ``count_penalty``) trained
