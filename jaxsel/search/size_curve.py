@@ -7,8 +7,8 @@ the moves it has scored and the few the proxy and then its first trees rank firs
 is re-scored by the fresh judge (``reward.fresh_judge``): the search climbed its own verdicts,
 so its best subset is partly the luckiest, and only a score it did not climb can say whether a
 larger subset is really better. The walk up goes on until the fresh score has not risen for
-two sizes (so a larger answer can win where it is better), the walk down until two sizes in a
-row fall short of the best by more than the cap on the slack.
+two sizes (so a larger answer can win where it is better), the walk down until a size falls
+short of the best by more than the cap on the slack.
 
 The rule (``evidence.chosen_size``) then takes the smallest size within a slack of the best
 fresh score, the slack capped in the user's units by ``max_loss``.
@@ -62,8 +62,9 @@ def _step(reward, mask, add: bool) -> np.ndarray | None:
 def size_curve(reward, mask, max_loss: float) -> list[dict]:
     """The curve through ``mask`` (module docstring): per size (increasing) the subset, its
     searched and its fresh score. It walks up by single adds until the fresh score has not
-    risen for ``STOP_AFTER`` sizes, and down by single drops until ``STOP_AFTER`` sizes in a
-    row fall short of the best fresh score by more than ``max_loss`` (no slack reaches them)."""
+    risen for ``STOP_AFTER[True]`` sizes, and down by single drops until ``STOP_AFTER[False]``
+    sizes in a row fall short of the best fresh score by more than ``max_loss`` (no slack
+    reaches them)."""
     head = head_index(reward.task)
     mask = np.asarray(mask, bool)
     points = {int(mask.sum()): mask}
@@ -94,10 +95,11 @@ def size_curve(reward, mask, max_loss: float) -> list[dict]:
 
 
 def choose_size(reward, mask, tolerance: float, max_loss: float) -> tuple[np.ndarray, dict]:
-    """(subset, report): the size rule on the size curve of ``mask`` and the judged pool. Where
-    the best judged subset does not beat the empty one by more than the best of as many null
-    subsets would, nothing beats chance: the subset is the best single column of the best
-    subset (no column where features are forced)."""
+    """(subset, report): the size rule (``evidence.chosen_size``) on the size curve through
+    ``mask``, then the kept columns held to the shadow null (``shadow.noise_null``; not over
+    groups). Where the curve's best subset does not beat the empty one by more than the best of
+    as many null subsets would, nothing beats chance: the subset is the best single column of
+    that subset (no column where features are forced)."""
     curve = size_curve(reward, mask, max_loss)
     stack = np.stack([p["mask"] for p in curve])
     fresh = np.array([p["fresh"] for p in curve])
