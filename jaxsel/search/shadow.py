@@ -77,9 +77,10 @@ def noise_null(reward, mask) -> np.ndarray:
     not beat the largest shadow's in ``VOTES`` of ``FORESTS`` (never a kept feature, and never
     every column: the one with the largest margin stays)."""
     mask = np.asarray(mask, bool)
-    cols = np.flatnonzero(mask & ~reward.forced)
     failed = np.zeros(len(mask), bool)
-    if len(cols) < 2:  # a lone column is the chance test's (``evidence.beats_chance``)
+    if (
+        mask & ~reward.forced
+    ).sum() < 2:  # a lone column is the chance test's (``evidence.beats_chance``)
         return failed
     rng = np.random.default_rng([reward.config.seed, 19])
     X, y, w = reward.X_fit, reward.y_fit, reward.w_fit
